@@ -1,0 +1,293 @@
+"""Whole-file and whole-experiment analysis: what ``cellwet track``, ``contact`` and ``analyze``
+run. Files -> arrays -> tables; statistics and reports are built from the tables."""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cellwet import CellwetError
+from cellwet.analysis import contact as contact_mod
+from cellwet.analysis import tracking
+from cellwet.analysis.io import open_stack, reconcile
+from cellwet.analysis.segment import segment
+from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
+
+MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating",
+                    "chamber_length_um", "pixel_size_um", "frame_interval_s"]
+KINDS = ("dic", "confocal_top", "confocal_bottom", "zstack")
+
+
+@dataclass(frozen=True)
+class TrackSettings:
+    """The analysis parameters, recorded in every output."""
+
+    modality: str = "dic"
+    cell_diameter_um: float = 10.0
+    max_step_um: float = 8.0  # linking search range per frame
+    gap_frames: int = 2  # gaps bridged by the linker
+    encounter_distance_um: float = 12.0
+    min_frames: int = 5  # keep cells that moved more than this many frames without encounters
+    lag_s: float = 45.0
+    end_margin_um: float = 30.0
+
+    def __post_init__(self):
+        for k, v in asdict(self).items():
+            if k != "modality" and not (isinstance(v, (int, float)) and v >= 0):
+                raise CellwetError(f"analysis setting {k}: expected a number >= 0, got {v!r}")
+
+
+def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: float | None = None,
+               frame_interval_s: float | None = None) -> tuple[pd.DataFrame, dict]:
+    """Segment every frame of a stack and link the cells. Returns (tracks, info)."""
+    stack = open_stack(path, pixel_size_um=pixel_size_um, frame_interval_s=frame_interval_s,
+                       require_time=True)
+    if stack.n_frames < 2:
+        raise CellwetError(f"{path}: a time-lapse needs at least 2 frames, found {stack.n_frames}")
+    px = stack.pixel_size_um
+    dets = []
+    empty_frames = 0
+    for t in range(stack.n_frames):
+        lab = segment(stack.frame(t), modality=settings.modality, pixel_size_um=px,
+                      cell_diameter_um=settings.cell_diameter_um)
+        d = tracking.detect(lab, t)
+        empty_frames += d.empty
+        dets.append(d)
+    det = pd.concat(dets, ignore_index=True)
+    tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
+                           memory=settings.gap_frames)
+    tracks = tracking.add_physical(tracks, pixel_size_um=px, frame_interval_s=stack.frame_interval_s)
+    info = dict(path=str(path), axes=stack.axes, n_frames=stack.n_frames, pixel_size_um=px,
+                frame_interval_s=stack.frame_interval_s, n_detections=len(det),
+                empty_frames=int(empty_frames), frame_shape=list(stack.frame_shape))
+    return tracks, info
+
+
+def filter_and_measure(tracks: pd.DataFrame, *, settings: TrackSettings, frame_interval_s: float,
+                       chamber_x0_um: float | None = None,
+                       chamber_length_um: float | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The paper's filters (encounters, > min_frames, chamber ends), then V_x and per-cell
+    metrics. Returns (filtered tracks, cells)."""
+    if tracks.empty:
+        return tracks.assign(segment=pd.Series(dtype=int)), pd.DataFrame()
+    t = tracking.flag_encounters(tracks, encounter_distance_um=settings.encounter_distance_um)
+    if chamber_length_um is not None and np.isfinite(chamber_length_um):
+        t = tracking.exclude_chamber_ends(t, chamber_x0_um=chamber_x0_um or 0.0,
+                                          chamber_length_um=chamber_length_um,
+                                          margin_um=settings.end_margin_um)
+    seg = tracking.cut_segments(t, min_frames=settings.min_frames)
+    if seg.empty:
+        return seg, pd.DataFrame()
+    vel = tracking.velocities(seg, lag_s=settings.lag_s, frame_interval_s=frame_interval_s)
+    cells = tracking.per_cell_metrics(seg, vel)
+    return seg, cells
+
+
+def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
+                frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
+                force: bool = False) -> dict:
+    """``cellwet track``: tracks.csv (trackpy columns + physical), cells.csv, run.json."""
+    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um)
+    tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
+                              frame_interval_s=frame_interval_s)
+    seg, cells = filter_and_measure(tracks, settings=settings,
+                                    frame_interval_s=info["frame_interval_s"])
+    outp = prepare_out_dir(out, force=force)
+    cols = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "area_px"]
+    write_csv(outp / "tracks.csv", tracks[cols])
+    write_csv(outp / "cells.csv", cells)
+    write_json(outp / "run.json", provenance(command="track", input=info,
+                                             settings=asdict(settings)))
+    return dict(n_tracks=int(tracks["particle"].nunique()) if len(tracks) else 0,
+                n_frames=info["n_frames"], n_cells=len(cells))
+
+
+def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,
+                  cell_diameter_um: float = 10.0) -> pd.DataFrame:
+    """Matched contact areas for one top/bottom pair of files (2D images or T x Y x X)."""
+    st = open_stack(top_path, pixel_size_um=pixel_size_um)
+    sb = open_stack(bottom_path, pixel_size_um=pixel_size_um)
+    px = reconcile("pixel size (um)", st.pixel_size_um, sb.pixel_size_um, f"{top_path} vs {bottom_path}")
+    if st.n_frames != sb.n_frames or st.frame_shape != sb.frame_shape:
+        raise CellwetError(f"{top_path} and {bottom_path}: top and bottom must have the same frames "
+                           f"and size ({st.n_frames}x{st.frame_shape} vs {sb.n_frames}x{sb.frame_shape})")
+    rows = []
+    for t in range(st.n_frames):
+        df = contact_mod.contact_areas(st.frame(t), sb.frame(t), pixel_size_um=px,
+                                       cell_diameter_um=cell_diameter_um)
+        rows.append(df.assign(time_point=t))
+    return pd.concat(rows, ignore_index=True)
+
+
+def average_over_time_points(pairs: pd.DataFrame, *, max_distance_um: float = 8.0,
+                             n_time_points: int = 3) -> pd.DataFrame:
+    """Link matched cells across time points by nearest position and average their ratios over
+    the first ``n_time_points`` (the paper: 3 per cell)."""
+    if pairs.empty:
+        return pd.DataFrame(columns=["cell", "x_um", "y_um", "n_time_points", "area_top_um2",
+                                     "area_bottom_um2", "area_ratio_bottom_over_top",
+                                     "area_ratio_top_over_bottom"])
+    pairs = pairs[pairs["time_point"] < pairs["time_point"].min() + n_time_points]
+    first_t = pairs["time_point"].min()
+    base = pairs[pairs["time_point"] == first_t].reset_index(drop=True)
+    ids = {}
+    assigned = []
+    for t, g in pairs.groupby("time_point"):
+        for i, r in g.iterrows():
+            d = np.hypot(base.x_um - r.x_um, base.y_um - r.y_um)
+            j = int(d.idxmin())
+            if d[j] <= max_distance_um:
+                assigned.append((j, i))
+    rows = []
+    idx = pd.DataFrame(assigned, columns=["cell", "row"])
+    for cell, g in idx.groupby("cell"):
+        sub = pairs.loc[g["row"]]
+        rows.append(dict(cell=int(cell), x_um=sub.x_um.mean(), y_um=sub.y_um.mean(),
+                         n_time_points=int(sub.time_point.nunique()),
+                         area_top_um2=sub.area_top_um2.mean(),
+                         area_bottom_um2=sub.area_bottom_um2.mean(),
+                         area_ratio_bottom_over_top=sub.area_ratio_bottom_over_top.mean(),
+                         area_ratio_top_over_bottom=sub.area_ratio_top_over_bottom.mean()))
+    return pd.DataFrame(rows)
+
+
+def contact_pair(top: str, bottom: str, *, out: str, pixel_size_um: float | None = None,
+                 force: bool = False) -> dict:
+    """``cellwet contact``: contact.csv (per time point) and cells.csv (averaged per cell)."""
+    pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um)
+    cells = average_over_time_points(pairs)
+    outp = prepare_out_dir(out, force=force)
+    write_csv(outp / "contact.csv", pairs)
+    write_csv(outp / "cells.csv", cells)
+    write_json(outp / "run.json", provenance(command="contact", top=str(top), bottom=str(bottom)))
+    return dict(n_cells=len(cells))
+
+
+# ---------------------------------------------------------------------------------------------
+def read_manifest(path: str | Path) -> pd.DataFrame:
+    """Read and check a manifest; paths resolve against the manifest's folder."""
+    path = Path(path)
+    if not path.is_file():
+        raise CellwetError(f"manifest {path}: not found")
+    try:
+        m = pd.read_csv(path)
+    except Exception as exc:
+        raise CellwetError(f"manifest {path}: not a readable CSV ({exc})") from None
+    missing = [c for c in MANIFEST_COLUMNS if c not in m.columns]
+    if missing:
+        raise CellwetError(f"manifest {path}: missing column(s) {', '.join(missing)}; "
+                           f"expected {', '.join(MANIFEST_COLUMNS)}")
+    bad = m[~m["kind"].isin(KINDS)]
+    if len(bad):
+        raise CellwetError(f"manifest {path}, row {bad.index[0] + 2}: kind {bad['kind'].iloc[0]!r} "
+                           f"is not one of {', '.join(KINDS)}")
+    for col in ("chamber_height_um", "chamber_length_um", "pixel_size_um", "frame_interval_s"):
+        vals = pd.to_numeric(m[col], errors="coerce")
+        wrong = m[col].notna() & vals.isna()
+        if wrong.any():
+            raise CellwetError(f"manifest {path}, row {int(np.flatnonzero(wrong)[0]) + 2}: {col} = "
+                               f"{m[col][wrong].iloc[0]!r} is not a number")
+        m[col] = vals
+    m["path"] = [str((path.parent / p).resolve()) if not Path(p).is_absolute() else p for p in m["path"]]
+    for p in m["path"]:
+        if not Path(p).exists():
+            raise CellwetError(f"manifest {path}: image file {p} not found")
+    if "chamber_x0_um" not in m:
+        m["chamber_x0_um"] = 0.0
+    if "sample" not in m:
+        m["sample"] = ""
+    return m
+
+
+def _opt(v):
+    return None if v is None or (isinstance(v, float) and not np.isfinite(v)) else float(v)
+
+
+def _analyze_dic_row(row: dict, settings: TrackSettings):
+    tracks, info = track_file(row["path"], settings=settings, pixel_size_um=_opt(row["pixel_size_um"]),
+                              frame_interval_s=_opt(row["frame_interval_s"]))
+    seg, cells = filter_and_measure(tracks, settings=settings, frame_interval_s=info["frame_interval_s"],
+                                    chamber_x0_um=_opt(row.get("chamber_x0_um")) or 0.0,
+                                    chamber_length_um=_opt(row["chamber_length_um"]))
+    return tracks, seg, cells, info
+
+
+def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int = 1,
+                     settings: TrackSettings | None = None) -> dict:
+    """``cellwet analyze``: cells.csv, conditions.csv, days.csv, stats.csv, report.md + figures."""
+    from cellwet import stats
+    from cellwet.report.experiment import write_report
+
+    settings = settings or TrackSettings()
+    m = read_manifest(manifest)
+    outp = prepare_out_dir(out, force=force)
+    cond_cols = ["day", "chamber_height_um", "bottom_coating", "chamber_length_um"]
+    dic_rows = m[m["kind"] == "dic"].to_dict("records")
+    all_tracks, all_cells, infos = [], [], []
+    if jobs > 1 and len(dic_rows) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            results = list(ex.map(_analyze_dic_row, dic_rows, [settings] * len(dic_rows)))
+    else:
+        results = [_analyze_dic_row(r, settings) for r in dic_rows]
+    for row, (tracks, seg, cells, info) in zip(dic_rows, results):
+        meta = {c: row[c] for c in cond_cols}
+        infos.append(info)
+        if len(seg):
+            all_tracks.append(seg.assign(file=Path(row["path"]).name, **meta))
+        if len(cells):
+            all_cells.append(cells.assign(file=Path(row["path"]).name, source="dic", **meta))
+    # confocal pairs: same day and sample
+    conf = m[m["kind"].isin(["confocal_top", "confocal_bottom"])]
+    for (day, sample), g in conf.groupby(["day", "sample"], sort=True):
+        tops, bots = g[g.kind == "confocal_top"], g[g.kind == "confocal_bottom"]
+        if len(tops) != 1 or len(bots) != 1:
+            raise CellwetError(f"manifest {manifest}: day {day} sample {sample!r} needs exactly one "
+                               f"confocal_top and one confocal_bottom row, found {len(tops)} and {len(bots)}")
+        rt, rb = tops.iloc[0], bots.iloc[0]
+        pairs = contact_table(rt["path"], rb["path"], pixel_size_um=_opt(rt["pixel_size_um"]))
+        cells = average_over_time_points(pairs)
+        if len(cells):
+            all_cells.append(cells.assign(file=Path(rt["path"]).name, source="confocal",
+                                          **{c: rt[c] for c in cond_cols}))
+    zrows = []
+    for _, r in m[m["kind"] == "zstack"].iterrows():
+        st = open_stack(r["path"], pixel_size_um=_opt(r["pixel_size_um"]), require_pixel=False)
+        zs = np.stack([st.frame(0, z) for z in range(st.n_slices)]) if "Z" in st.axes else \
+            np.stack(list(st.frames()))
+        prof = contact_mod.z_profile(zs)
+        step = st.z_step_um or np.nan
+        zrows.append(prof.assign(z_um=prof["z_index"] * step, file=Path(r["path"]).name,
+                                 **{c: r[c] for c in cond_cols}))
+    cells = pd.concat(all_cells, ignore_index=True) if all_cells else pd.DataFrame(columns=cond_cols)
+    if "vx_um_per_s" not in cells:
+        cells["vx_um_per_s"] = np.nan
+    if "area_ratio_bottom_over_top" not in cells:
+        cells["area_ratio_bottom_over_top"] = np.nan
+    tracks = pd.concat(all_tracks, ignore_index=True) if all_tracks else pd.DataFrame()
+    conditions = stats.summarize_conditions(cells)
+    days = stats.summarize_days(cells[cells["vx_um_per_s"].notna()])
+    comparisons = stats.compare_conditions(cells)
+    write_csv(outp / "cells.csv", cells)
+    write_csv(outp / "tracks.csv", tracks)
+    write_csv(outp / "conditions.csv", conditions)
+    write_csv(outp / "days.csv", days)
+    write_csv(outp / "stats.csv", comparisons)
+    if zrows:
+        write_csv(outp / "zprofiles.csv", pd.concat(zrows, ignore_index=True))
+    run_info = provenance(command="analyze", manifest=str(Path(manifest).resolve()),
+                          settings=asdict(settings), inputs=infos)
+    write_json(outp / "run.json", run_info)
+    report = write_report(outp, cells=cells, conditions=conditions, comparisons=comparisons,
+                          tracks=tracks, manifest=m, settings=asdict(settings),
+                          zprofiles=pd.concat(zrows, ignore_index=True) if zrows else None)
+    return dict(n_cells=int(cells["vx_um_per_s"].notna().sum() + cells["area_ratio_bottom_over_top"].notna().sum()),
+                n_conditions=len(conditions), report=str(report))
+
+
+def load_json(path) -> dict:
+    return json.loads(Path(path).read_text())

@@ -1,0 +1,166 @@
+"""Label-free and fluorescence segmentation of cells, with parameters in um.
+
+All functions take the image first and options keyword-only, and return a new label image
+(0 = background); the input is never modified.
+
+* ``dic``: DIC shows a cell as shear relief (a bright and a dark flank along the shear axis) on a
+  flat background, so the local standard deviation of the flattened image at the scale of
+  ``texture_um`` marks cells. Otsu threshold, fill holes, opening, size filter, then a
+  distance-transform watershed splits touching cells.
+* ``phase``: phase contrast shows halos and dark cytoplasm: the same texture measure works, at a
+  slightly larger scale.
+* ``fluorescence``: the paper's confocal pipeline: subtract the mean background, threshold at a
+  fraction of each cell's maximum, dilate, fill holes, erode, smooth (see :mod:`contact`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage as ndi
+
+from cellwet import CellwetError
+
+MODALITIES = ("dic", "phase", "fluorescence")
+
+
+def flatten_background(image: np.ndarray, *, pixel_size_um: float, scale_um: float = 30.0) -> np.ndarray:
+    """Subtract a Gaussian-smoothed background of ``scale_um`` and divide by the global std."""
+    a = np.asarray(image, dtype=np.float64)
+    bg = ndi.gaussian_filter(a, scale_um / pixel_size_um)
+    d = a - bg
+    s = d.std()
+    return d / s if s > 0 else d
+
+
+def local_std(image: np.ndarray, *, sigma_px: float) -> np.ndarray:
+    """sqrt(G*(I^2) - (G*I)^2): the local standard deviation at scale sigma."""
+    a = np.asarray(image, dtype=np.float64)
+    m = ndi.gaussian_filter(a, sigma_px)
+    m2 = ndi.gaussian_filter(a * a, sigma_px)
+    return np.sqrt(np.clip(m2 - m * m, 0, None))
+
+
+def _otsu(values: np.ndarray) -> float:
+    from skimage.filters import threshold_otsu
+
+    v = values[np.isfinite(values)]
+    if v.size == 0 or v.max() == v.min():
+        return float("inf")
+    return float(threshold_otsu(v))
+
+
+def texture_mask(image: np.ndarray, *, pixel_size_um: float, texture_um: float,
+                 min_area_um2: float, threshold_scale: float = 1.0) -> np.ndarray:
+    """Foreground by local texture: flatten, local std, Otsu (times ``threshold_scale``),
+    fill holes, open, remove small objects."""
+    from skimage import morphology
+
+    flat = flatten_background(image, pixel_size_um=pixel_size_um)
+    tex = local_std(flat, sigma_px=max(texture_um / pixel_size_um, 0.7))
+    thr = _otsu(tex) * threshold_scale
+    mask = tex > thr
+    mask = ndi.binary_fill_holes(mask)
+    r = max(1, int(round(0.5 * texture_um / pixel_size_um)))
+    mask = ndi.binary_opening(mask, structure=morphology.disk(r))
+    mask = ndi.binary_fill_holes(mask)
+    min_px = max(1, int(min_area_um2 / pixel_size_um ** 2))
+    return morphology.remove_small_objects(mask, max_size=min_px - 1) if min_px > 1 else mask
+
+
+def split_touching(mask: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float) -> np.ndarray:
+    """Label a mask, splitting touching cells by a watershed on the distance transform with
+    markers at least ``cell_diameter_um / 2`` apart."""
+    from skimage.feature import peak_local_max
+    from skimage.segmentation import watershed
+
+    dist = ndi.distance_transform_edt(mask)
+    min_dist = max(1, int(0.5 * cell_diameter_um / pixel_size_um))
+    lab0, _ = ndi.label(mask)
+    peaks = peak_local_max(dist, min_distance=min_dist, labels=lab0, exclude_border=False,
+                           threshold_abs=0.2 * min_dist)
+    markers = np.zeros(mask.shape, dtype=np.int32)
+    markers[tuple(peaks.T)] = np.arange(1, len(peaks) + 1)
+    # objects without a peak keep a label of their own
+    lab = watershed(-dist, markers, mask=mask) if len(peaks) else lab0
+    missing = mask & (lab == 0)
+    if missing.any():
+        extra, n = ndi.label(missing)
+        lab = np.where(missing, extra + lab.max(), lab)
+    return _relabel(lab)
+
+
+def _relabel(lab: np.ndarray) -> np.ndarray:
+    from skimage.segmentation import relabel_sequential
+
+    return relabel_sequential(lab.astype(np.int32))[0]
+
+
+def segment(image: np.ndarray, *, modality: str, pixel_size_um: float,
+            cell_diameter_um: float = 10.0, split: bool = True) -> np.ndarray:
+    """Label the cells of one frame.
+
+    Parameters
+    ----------
+    image : 2D array
+    modality : "dic", "phase" or "fluorescence"
+    pixel_size_um : float
+    cell_diameter_um : float
+        Typical cell diameter: sets the minimum object area (``0.1 * pi d^2 / 4``), the
+        texture scale and the watershed marker spacing.
+    split : bool
+        Split touching cells with a watershed.
+    """
+    if modality not in MODALITIES:
+        raise CellwetError(f"modality {modality!r}: expected one of {MODALITIES}")
+    a = np.asarray(image)
+    if a.ndim != 2:
+        raise CellwetError(f"segment: expected a 2D frame, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise CellwetError("segment: frame holds NaN or infinite values")
+    if a.max() == a.min():
+        return np.zeros(a.shape, dtype=np.int32)  # an empty frame: no cells
+    min_area = 0.1 * np.pi * cell_diameter_um ** 2 / 4
+    if modality == "fluorescence":
+        from cellwet.analysis.contact import fluorescence_mask
+
+        mask = fluorescence_mask(a, pixel_size_um=pixel_size_um, min_area_um2=min_area)
+    else:
+        texture_um = 0.1 * cell_diameter_um if modality == "dic" else 0.15 * cell_diameter_um
+        mask = texture_mask(a, pixel_size_um=pixel_size_um, texture_um=max(texture_um, pixel_size_um),
+                            min_area_um2=min_area)
+    if not mask.any():
+        return np.zeros(a.shape, dtype=np.int32)
+    if split:
+        return split_touching(mask, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um)
+    return _relabel(ndi.label(mask)[0])
+
+
+def match_instances(pred: np.ndarray, truth: np.ndarray, *, iou_threshold: float = 0.5) -> dict:
+    """Per-object quality: F1 at an IoU threshold and mean IoU of matched truth objects.
+
+    Each truth object is matched to the predicted object of highest IoU (one-to-one for
+    IoU > 0.5, which is unique). Returns precision, recall, f1, mean_iou (over all truth
+    objects, unmatched counting 0), n_pred, n_true.
+    """
+    p = np.asarray(pred).ravel().astype(np.int64)
+    t = np.asarray(truth).ravel().astype(np.int64)
+    n_p, n_t = int(p.max()), int(t.max())
+    if n_t == 0 or n_p == 0:
+        return dict(precision=0.0, recall=0.0, f1=0.0, mean_iou=0.0, n_pred=n_p, n_true=n_t)
+    inter = np.bincount(t * (n_p + 1) + p, minlength=(n_t + 1) * (n_p + 1)).reshape(n_t + 1, n_p + 1)
+    area_t = inter.sum(axis=1)
+    area_p = inter.sum(axis=0)
+    union = area_t[:, None] + area_p[None, :] - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iou = np.where(union > 0, inter / union, 0.0)[1:, 1:]
+    # drop truth/pred ids that do not occur
+    iou = iou[area_t[1:] > 0][:, area_p[1:] > 0]
+    best = iou.max(axis=1)
+    tp = int((best > iou_threshold).sum())
+    npred = iou.shape[1]
+    ntrue = iou.shape[0]
+    prec = tp / npred if npred else 0.0
+    rec = tp / ntrue if ntrue else 0.0
+    f1 = 2 * prec * rec / (prec + rec) if prec + rec else 0.0
+    return dict(precision=prec, recall=rec, f1=f1, mean_iou=float(best.mean()), n_pred=npred,
+                n_true=ntrue)

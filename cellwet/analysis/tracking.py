@@ -1,0 +1,169 @@
+"""Detection, linking, the paper's track filters and velocities, over DataFrames with fixed
+column names (trackpy's ``frame, x, y, particle`` in pixels, plus ``t_s, x_um, y_um``).
+
+Linking is trackpy's (``trackpy.link``, a well-kept nearest-neighbour/subnet linker) with
+``memory`` bridging gaps; the ids are then renumbered by first appearance (frame, then y, then
+x), so the same input always gives the same ids.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+
+from cellwet import CellwetError
+
+DETECTION_COLUMNS = ["frame", "x", "y", "area_px", "label"]
+
+
+def detect(labels: np.ndarray, frame: int) -> pd.DataFrame:
+    """Centroids (pixels) and areas of a labelled frame."""
+    from skimage import measure
+
+    rows = [(frame, r.centroid[1], r.centroid[0], r.area, r.label)
+            for r in measure.regionprops(labels)]
+    return pd.DataFrame(rows, columns=DETECTION_COLUMNS)
+
+
+def link(detections: pd.DataFrame, *, search_range_px: float, memory: int = 2) -> pd.DataFrame:
+    """Link detections into tracks with trackpy; deterministic ids by first appearance."""
+    import trackpy
+
+    trackpy.quiet()
+    if detections.empty:
+        return detections.assign(particle=pd.Series(dtype=int))
+    det = detections.sort_values(["frame", "y", "x"]).reset_index(drop=True)
+    with warnings.catch_warnings():
+        # trackpy 0.7 sorts in place, which pandas >= 3.1 deprecates; that is trackpy's affair
+        warnings.filterwarnings("ignore", message=".*inplace keyword.*", module="trackpy")
+        warnings.filterwarnings("ignore", message=".*inplace keyword.*")
+        linked = trackpy.link(det, search_range=search_range_px, memory=memory)
+    first = linked.sort_values(["frame", "y", "x"]).drop_duplicates("particle")
+    remap = {p: i for i, p in enumerate(first["particle"])}
+    linked = linked.assign(particle=linked["particle"].map(remap).astype(int))
+    return linked.sort_values(["particle", "frame"]).reset_index(drop=True)
+
+
+def add_physical(tracks: pd.DataFrame, *, pixel_size_um: float, frame_interval_s: float) -> pd.DataFrame:
+    """Add t_s, x_um, y_um (a new frame; the input is not modified)."""
+    return tracks.assign(t_s=tracks["frame"] * frame_interval_s, x_um=tracks["x"] * pixel_size_um,
+                         y_um=tracks["y"] * pixel_size_um)
+
+
+def flag_encounters(tracks: pd.DataFrame, *, encounter_distance_um: float,
+                    merge_area_factor: float = 1.6) -> pd.DataFrame:
+    """Mark detections involved in an encounter (column ``encounter``).
+
+    An encounter is a detection closer than ``encounter_distance_um`` to another in the same
+    frame, or one whose area exceeds ``merge_area_factor`` times its track's median area (two
+    cells segmented as one).
+    """
+    out = tracks.copy()
+    enc = np.zeros(len(out), dtype=bool)
+    xy = out[["x_um", "y_um"]].to_numpy()
+    for _, idx in out.groupby("frame").indices.items():
+        if len(idx) < 2:
+            continue
+        p = xy[idx]
+        d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+        np.fill_diagonal(d, np.inf)
+        enc[idx] |= d.min(axis=1) < encounter_distance_um
+    if "area_px" in out:
+        med = out.groupby("particle")["area_px"].transform("median")
+        enc |= (out["area_px"] > merge_area_factor * med).to_numpy()
+    out["encounter"] = enc
+    return out
+
+
+def cut_segments(tracks: pd.DataFrame, *, min_frames: int = 5) -> pd.DataFrame:
+    """Cut each track at encounters and at frame gaps; keep runs of more than ``min_frames``
+    consecutive encounter-free frames (the paper: cells that moved more than 5 frames without
+    encountering another cell). Adds ``segment`` (a new id per kept run)."""
+    kept = []
+    seg_id = 0
+    for pid, g in tracks.sort_values(["particle", "frame"]).groupby("particle", sort=True):
+        ok = ~g["encounter"].to_numpy()
+        frames = g["frame"].to_numpy()
+        run_start = None
+        for i in range(len(g) + 1):
+            good = i < len(g) and ok[i] and (run_start is None or frames[i] == frames[i - 1] + 1)
+            if good and run_start is None:
+                run_start = i
+            elif not good and run_start is not None:
+                if i - run_start > min_frames:
+                    kept.append(g.iloc[run_start:i].assign(segment=seg_id))
+                    seg_id += 1
+                run_start = i if (i < len(g) and ok[i]) else None
+    if not kept:
+        return tracks.iloc[0:0].assign(segment=pd.Series(dtype=int))
+    return pd.concat(kept, ignore_index=True)
+
+
+def exclude_chamber_ends(tracks: pd.DataFrame, *, chamber_x0_um: float, chamber_length_um: float,
+                         margin_um: float = 30.0) -> pd.DataFrame:
+    """Drop positions closer than ``margin_um`` to either chamber end (the ends that meet the
+    flow-through channels); the chamber runs along x from ``chamber_x0_um``."""
+    lo = chamber_x0_um + margin_um
+    hi = chamber_x0_um + chamber_length_um - margin_um
+    if hi <= lo:
+        raise CellwetError(f"chamber_length_um = {chamber_length_um:g}: shorter than twice the "
+                           f"{margin_um:g} um end margin")
+    return tracks[(tracks["x_um"] >= lo) & (tracks["x_um"] <= hi)].copy()
+
+
+def velocities(tracks: pd.DataFrame, *, lag_s: float = 45.0, frame_interval_s: float,
+               id_column: str = "segment") -> pd.DataFrame:
+    """V_x(t) and V_y(t) from positions ``lag_s`` apart within each track: one row per pair
+    (``t_s`` the start), columns vx_um_per_s, vy_um_per_s, speed_um_per_s."""
+    lag = int(round(lag_s / frame_interval_s))
+    if lag < 1:
+        raise CellwetError(f"lag_s = {lag_s:g} is shorter than the frame interval {frame_interval_s:g} s")
+    rows = []
+    for pid, g in tracks.groupby(id_column, sort=True):
+        g = g.set_index("frame").sort_index()
+        fr = g.index.to_numpy()
+        have = set(fr.tolist())
+        for f in fr:
+            if f + lag in have:
+                dt = lag * frame_interval_s
+                dx = g.at[f + lag, "x_um"] - g.at[f, "x_um"]
+                dy = g.at[f + lag, "y_um"] - g.at[f, "y_um"]
+                rows.append((pid, f, f * frame_interval_s, dx / dt, dy / dt, np.hypot(dx, dy) / dt))
+    return pd.DataFrame(rows, columns=[id_column, "frame", "t_s", "vx_um_per_s", "vy_um_per_s",
+                                       "speed_um_per_s"])
+
+
+def per_cell_metrics(tracks: pd.DataFrame, vel: pd.DataFrame, *, id_column: str = "segment",
+                     gradient_direction: tuple[float, float] = (1.0, 0.0)) -> pd.DataFrame:
+    """Per cell (track segment): mean V_x, mean speed, and chemotaxis metrics.
+
+    ``fmi_x`` forward migration index = net displacement along the gradient / path length;
+    ``directness`` = net displacement / path length; ``chemotactic_index`` = cosine of the angle
+    between the net displacement and the gradient.
+    """
+    gx, gy = gradient_direction
+    norm = np.hypot(gx, gy)
+    gx, gy = gx / norm, gy / norm
+    v = vel.groupby(id_column).agg(vx_um_per_s=("vx_um_per_s", "mean"),
+                                   speed_um_per_s=("speed_um_per_s", "mean"),
+                                   n_velocities=("vx_um_per_s", "size"))
+    rows = []
+    for pid, g in tracks.groupby(id_column, sort=True):
+        g = g.sort_values("frame")
+        x, y = g["x_um"].to_numpy(), g["y_um"].to_numpy()
+        path = float(np.hypot(np.diff(x), np.diff(y)).sum())
+        dx, dy = x[-1] - x[0], y[-1] - y[0]
+        net = float(np.hypot(dx, dy))
+        rows.append(dict(**{id_column: pid}, particle=int(g["particle"].iloc[0]), n_frames=len(g),
+                         duration_s=float(g["t_s"].iloc[-1] - g["t_s"].iloc[0]),
+                         x_mean_um=float(x.mean()), y_mean_um=float(y.mean()),
+                         path_length_um=path, net_displacement_um=net,
+                         fmi_x=(dx * gx + dy * gy) / path if path > 0 else np.nan,
+                         directness=net / path if path > 0 else np.nan,
+                         chemotactic_index=(dx * gx + dy * gy) / net if net > 0 else np.nan))
+    cells = pd.DataFrame(rows)
+    if cells.empty:
+        return cells
+    return cells.join(v, on=id_column)

@@ -1,0 +1,198 @@
+"""Command line: a thin dispatcher over the library. Every bad input ends with a one-line
+message naming the file or parameter and a non-zero exit, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from cellwet import CellwetError, __version__
+
+
+def _cmd_scenes(args) -> int:
+    from cellwet.sim.scene import build_scene, builtin_scene_names
+
+    for name in builtin_scene_names():
+        sc = build_scene(name)
+        print(f"{name:18s} {sc.description}\n{'':18s} reproduces: {sc.reproduces}")
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from cellwet.sim.results import simulate_scene
+    from cellwet.sim.scene import build_scene, parse_sets
+
+    scene = build_scene(args.scene, preset_name=args.preset, sets=parse_sets(args.set))
+    s = simulate_scene(scene, args.out, force=args.force, resume=args.resume,
+                       progress=not args.quiet)
+    print(f"{scene.name}: speed {s['speed_um_per_s']:.4g} um/s ({s['speed_um_per_min']:.3g} um/min), "
+          f"H_eff {s['effective_height_um']:.3g} um, length {s['cell_length_um']:.3g} um, "
+          f"steady={s['steady']} after {s['sim_time_s']:.1f} s ({s['wall_s']:.1f} s wall); "
+          f"{s['stop_reason']}")
+    if s["contact_angle_deg"] is not None:
+        print(f"contact angle {s['contact_angle_deg']:.1f} deg")
+    print(f"wrote {args.out}/summary.json, timeseries.csv, fields.npz, shape.png")
+    return 0
+
+
+def _cmd_track(args) -> int:
+    from cellwet.analysis.pipeline import track_stack
+
+    res = track_stack(args.stack, out=args.out, modality=args.modality,
+                      pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
+                      cell_diameter_um=args.cell_diameter_um, force=args.force)
+    print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv")
+    return 0
+
+
+def _cmd_contact(args) -> int:
+    from cellwet.analysis.pipeline import contact_pair
+
+    res = contact_pair(args.top, args.bottom, out=args.out, pixel_size_um=args.pixel_size_um,
+                       force=args.force)
+    print(f"matched {res['n_cells']} cells; wrote {args.out}/contact.csv")
+    return 0
+
+
+def _cmd_analyze(args) -> int:
+    from cellwet.analysis.pipeline import analyze_manifest
+
+    res = analyze_manifest(args.manifest, out=args.out, force=args.force, jobs=args.jobs)
+    print(f"analysed {res['n_cells']} cells in {res['n_conditions']} conditions; "
+          f"report: {res['report']}")
+    return 0
+
+
+def _cmd_synth(args) -> int:
+    from cellwet.synth.experiment import SynthConfig, write_experiment
+
+    cfg = SynthConfig.small() if args.small else SynthConfig()
+    res = write_experiment(args.out, cfg, seed=args.seed, force=args.force)
+    print(f"wrote {res['n_files']} image files and a manifest to {args.out} "
+          f"(ground truth in {args.out}/truth)")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from cellwet.report.compare import compare
+
+    res = compare(args.experiment, args.model, out=args.out, force=args.force)
+    print(f"wrote {res['figure']}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from cellwet.report.demo import run_demo
+
+    res = run_demo(args.out, force=args.force)
+    print(f"demo finished in {res['wall_s']:.0f} s; report: {res['report']}")
+    return 0
+
+
+def _cmd_theory(args) -> int:
+    from cellwet.theory.rectangle import point_stress_speed
+
+    v = point_stress_speed(band_width_um=args.band_width_um, stress_pN_per_um=args.stress_pN_per_um,
+                           viscosity_pN_s_per_um=args.viscosity_pN_s_per_um, height_um=args.height_um)
+    print(f"v_c = lambda beta / (4 nu H) = {v:.5g} um/s ({60 * v:.4g} um/min)")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    raise CellwetError("bench: not implemented in this release (the speed-for-accuracy study "
+                       "is open work); see README, 'Convergence'")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cellwet", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"cellwet {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def out_arg(sp, required=True):
+        sp.add_argument("--out", required=required, help="output folder (refused if not empty)")
+        sp.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
+
+    sp = sub.add_parser("scenes", help="list built-in scenes")
+    sp.set_defaults(func=_cmd_scenes)
+
+    sp = sub.add_parser("simulate", help="run one scene to steady state")
+    sp.add_argument("scene", help="built-in scene name or a .toml file")
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a physical or numerical key (repeatable)")
+    sp.add_argument("--preset", default="standard", help="numerics preset: draft, standard, paper")
+    sp.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
+    sp.add_argument("--quiet", action="store_true", help="no progress lines")
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_simulate)
+
+    sp = sub.add_parser("theory", help="analytical prediction of the rectangle model (Eq. 6)")
+    sp.add_argument("--height-um", type=float, required=True)
+    sp.add_argument("--band-width-um", type=float, default=2.0)
+    sp.add_argument("--stress-pN-per-um", type=float, default=250.0)
+    sp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0)
+    sp.set_defaults(func=_cmd_theory)
+
+    sp = sub.add_parser("track", help="segment and track cells in a time-lapse stack")
+    sp.add_argument("stack", help="TIFF/OME-TIFF stack or a folder of per-frame TIFFs")
+    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic")
+    sp.add_argument("--pixel-size-um", type=float, default=None)
+    sp.add_argument("--frame-interval-s", type=float, default=None)
+    sp.add_argument("--cell-diameter-um", type=float, default=10.0)
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_track)
+
+    sp = sub.add_parser("contact", help="top/bottom contact areas from confocal images")
+    sp.add_argument("top")
+    sp.add_argument("bottom")
+    sp.add_argument("--pixel-size-um", type=float, default=None)
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_contact)
+
+    sp = sub.add_parser("analyze", help="analyse a whole experiment from its manifest")
+    sp.add_argument("manifest")
+    sp.add_argument("--jobs", type=int, default=1)
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_analyze)
+
+    sp = sub.add_parser("synth", help="render a synthetic experiment with ground truth")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--small", action="store_true", help="the small bundled-size experiment")
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_synth)
+
+    sp = sub.add_parser("compare", help="model-vs-experiment plots")
+    sp.add_argument("--experiment", required=True, help="an analysed experiment folder")
+    sp.add_argument("--model", required=True, help="a model predictions folder or CSV")
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_compare)
+
+    sp = sub.add_parser("demo", help="the whole chain on the bundled synthetic experiment")
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_demo)
+
+    sp = sub.add_parser("bench", help="speed-for-accuracy benchmark of the simulator")
+    sp.add_argument("--quick", action="store_true")
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CellwetError as exc:
+        print(f"cellwet {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"cellwet {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (OSError, ValueError) as exc:
+        # file-system and parsing problems from libraries: still one line, still non-zero
+        print(f"cellwet {args.command}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

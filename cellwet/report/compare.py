@@ -1,0 +1,88 @@
+"""Model-vs-experiment plots: V_x vs chamber height per coating, experiment (mean +/- SEM over
+cells, day means shown) beside the model, absolute and normalised to each series' mean (the paper
+compares only qualitatively); area ratio vs the model's bottom/top contact ratio where the model
+gives one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cellwet import CellwetError
+from cellwet.outputs import prepare_out_dir, provenance, save_figure, write_csv, write_json
+
+MODEL_COLUMNS = ["chamber_height_um", "bottom_coating", "speed_um_per_s"]
+
+
+def read_model(path: str | Path) -> pd.DataFrame:
+    p = Path(path)
+    f = p / "model_predictions.csv" if p.is_dir() else p
+    if not f.is_file():
+        raise CellwetError(f"model {path}: expected a CSV or a folder holding model_predictions.csv")
+    m = pd.read_csv(f)
+    miss = [c for c in MODEL_COLUMNS if c not in m]
+    if miss:
+        raise CellwetError(f"model {f}: missing column(s) {', '.join(miss)}")
+    return m
+
+
+def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force: bool = False) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    exp = Path(experiment)
+    if not (exp / "cells.csv").is_file():
+        raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")
+    cells = pd.read_csv(exp / "cells.csv")
+    mod = read_model(model)
+    outp = prepare_out_dir(out, force=force)
+    v = cells[cells["vx_um_per_s"].notna()]
+    g = v.groupby(["bottom_coating", "chamber_height_um"])["vx_um_per_s"]
+    e = g.agg(["mean", "sem", "size"]).reset_index()
+    dm = v.groupby(["bottom_coating", "chamber_height_um", "day"])["vx_um_per_s"].mean().reset_index()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for i, (coat, ge) in enumerate(e.groupby("bottom_coating")):
+        c = plt.cm.tab10(i)
+        axes[0].errorbar(ge.chamber_height_um, 60 * ge["mean"], yerr=60 * ge["sem"], marker="o",
+                         color=c, capsize=3, label=f"experiment {coat}")
+        d = dm[dm.bottom_coating == coat]
+        axes[0].scatter(d.chamber_height_um, 60 * d.vx_um_per_s, color=c, s=12, alpha=0.5)
+        gm = mod[mod.bottom_coating == coat].sort_values("chamber_height_um")
+        if len(gm):
+            axes[0].plot(gm.chamber_height_um, 60 * gm.speed_um_per_s, "--", color=c, label=f"model {coat}")
+            axes[1].plot(gm.chamber_height_um, gm.speed_um_per_s / gm.speed_um_per_s.mean(), "--", color=c)
+        axes[1].errorbar(ge.chamber_height_um, ge["mean"] / ge["mean"].mean(),
+                         yerr=ge["sem"] / ge["mean"].mean(), marker="o", color=c, capsize=3)
+    axes[0].set_xlabel("chamber height (um)")
+    axes[0].set_ylabel("V_x (um/min)")
+    axes[0].legend(fontsize=7)
+    axes[0].set_title("absolute (dots: day means)")
+    axes[1].set_xlabel("chamber height (um)")
+    axes[1].set_ylabel("V_x / mean over heights")
+    axes[1].set_title("normalised per series")
+    if "area_ratio_bottom_over_top" in cells and "contact_ratio_bottom_over_top" in mod:
+        r = cells.dropna(subset=["area_ratio_bottom_over_top"]).groupby(
+            ["bottom_coating", "chamber_height_um"])["area_ratio_bottom_over_top"].median().reset_index()
+        j = r.merge(mod, on=["bottom_coating", "chamber_height_um"])
+        axes[2].scatter(j.contact_ratio_bottom_over_top, j.area_ratio_bottom_over_top)
+        for _, row in j.iterrows():
+            axes[2].annotate(f"{row.bottom_coating} {row.chamber_height_um:g}",
+                             (row.contact_ratio_bottom_over_top, row.area_ratio_bottom_over_top), fontsize=7)
+        lim = [0, max(1.5, float(np.nanmax(j[["contact_ratio_bottom_over_top",
+                                               "area_ratio_bottom_over_top"]].to_numpy(), initial=1)))]
+        axes[2].plot(lim, lim, color="grey", lw=0.8)
+    axes[2].set_xlabel("model contact length ratio, bottom/top")
+    axes[2].set_ylabel("experiment area ratio, bottom/top (median)")
+    fig.tight_layout()
+    save_figure(fig, outp / "compare.png", dpi=110)
+    plt.close(fig)
+    table = e.rename(columns={"mean": "exp_mean_vx_um_per_s", "sem": "exp_sem_vx_um_per_s",
+                              "size": "n_cells"}).merge(
+        mod, on=["bottom_coating", "chamber_height_um"], how="left")
+    write_csv(outp / "compare.csv", table)
+    write_json(outp / "run.json", provenance(command="compare", experiment=str(exp), model=str(model)))
+    return dict(figure=str(outp / "compare.png"), table=table)

@@ -1,0 +1,62 @@
+"""``cellwet demo``: the whole chain on the bundled synthetic experiment.
+
+synthetic experiment (regenerated from its seed, byte-identical to the checksums in
+``synthetic_data/``) -> analysis -> statistics -> model predictions (one small simulation) ->
+model-vs-experiment comparison -> one report page.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from cellwet.analysis.pipeline import analyze_manifest
+from cellwet.outputs import atomic_write_text, prepare_out_dir, write_csv, write_json
+from cellwet.report.compare import compare
+from cellwet.report.predictions import chamber_predictions
+from cellwet.synth.experiment import SynthConfig, write_experiment
+
+BUNDLED_SEED = 2019
+
+
+def run_demo(out: str | Path, *, force: bool = False) -> dict:
+    t0 = time.perf_counter()
+    outp = prepare_out_dir(out, force=force)
+    cfg = SynthConfig.small()
+    print("1/4 synthetic experiment ...", flush=True)
+    write_experiment(outp / "experiment", cfg, seed=BUNDLED_SEED, force=True)
+    print("2/4 analysis and statistics ...", flush=True)
+    res = analyze_manifest(outp / "experiment" / "manifest.csv", out=outp / "analysis", force=True)
+    print("3/4 model predictions (one draft simulation) ...", flush=True)
+    pred, summary = chamber_predictions(cfg.heights_um, cfg.coatings)
+    (outp / "model").mkdir(exist_ok=True)
+    write_csv(outp / "model" / "model_predictions.csv", pred)
+    write_json(outp / "model" / "single_substrate_summary.json", summary)
+    print("4/4 model vs experiment ...", flush=True)
+    cmp = compare(outp / "analysis", outp / "model", out=outp / "compare", force=True)
+    report = outp / "REPORT.md"
+    analysis_md = (outp / "analysis" / "report.md").read_text().replace("](", "](analysis/")
+    table = cmp["table"].copy()
+    for c in [c for c in table.columns if c.endswith("_um_per_s")]:
+        table[c.replace("_um_per_s", "_um_per_min")] = (60 * table.pop(c)).round(3)
+    text = ["# cellwet demo report\n",
+            "Synthetic experiment (`cellwet synth --small --seed 2019`: ground truth in "
+            "`experiment/truth/`, never read by the analysis) analysed with `cellwet analyze`, "
+            "then compared with the model.\n",
+            "## Model vs experiment\n",
+            "![compare](compare/compare.png)\n",
+            table.drop(columns=["source"], errors="ignore").to_markdown(index=False)
+            if hasattr(table, "to_markdown") and _has_tabulate() else table.to_string(index=False),
+            "\n\nModel: " + str(pred["source"].iloc[0]) + ". The coating effect is not modelled "
+            "in this demo (see cellwet/report/predictions.py).\n",
+            analysis_md]
+    atomic_write_text(report, "\n".join(text))
+    return dict(wall_s=time.perf_counter() - t0, report=str(report), n_cells=res["n_cells"])
+
+
+def _has_tabulate() -> bool:
+    try:
+        import tabulate  # noqa: F401
+        return True
+    except ImportError:
+        return False

@@ -1,0 +1,211 @@
+"""What a scene places on the grid: substrate fields chi, protrusion bands G(psi), polarity rho_a,
+and the initial cell.
+
+Substrates (paper, Supplemental "Phase field model"): a substrate with its face at ``y_B`` is
+``chi(y) = 1/2 - 1/2 tanh(3 (y - y_B) / delta)``. On a periodic box a half-space is not periodic,
+so each substrate here is a slab of finite thickness whose far face is inert (no adhesion, no
+repulsion; the cell never reaches it). ``chi`` of a chamber is the sum of the bottom and top slabs,
+which equals the paper's chamber formula inside the box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cellwet import CellwetError
+from cellwet.sim.grid import Grid
+from cellwet.sim.params import Numerics, PhysicalParams
+
+
+def double_well(a: np.ndarray) -> np.ndarray:
+    """G(a) = 18 a^2 (1 - a)^2, minima at 0 and 1, int G(tanh profile) = width / 2."""
+    return 18.0 * a * a * (1.0 - a) ** 2
+
+
+def double_well_derivative(a: np.ndarray) -> np.ndarray:
+    """G'(a) = 36 a (1 - a) (1 - 2 a)."""
+    return 36.0 * a * (1.0 - a) * (1.0 - 2.0 * a)
+
+
+def wrap(d: np.ndarray, period: float) -> np.ndarray:
+    """Map a coordinate difference into [-period/2, period/2)."""
+    return (d + 0.5 * period) % period - 0.5 * period
+
+
+def periodic_slab(y: np.ndarray, lo: float, hi: float, width: float, period: float) -> np.ndarray:
+    """Smooth indicator of the interval [lo, hi] on a periodic axis.
+
+    ``1/2 [tanh(3 (y - lo) / w) - tanh(3 (y - hi) / w)]`` summed over the periodic images, so it
+    is smooth across the wrap. Each face has the paper's ``tanh(3 d / delta)`` profile.
+    """
+    out = np.zeros_like(y, dtype=float)
+    for shift in (-period, 0.0, period):
+        out += 0.5 * (np.tanh(3.0 * (y + shift - lo) / width) - np.tanh(3.0 * (y + shift - hi) / width))
+    return out
+
+
+@dataclass(frozen=True)
+class Substrate:
+    """One substrate: the face position, which side the cell is on, adhesion and friction."""
+
+    face_y_um: float
+    side: int  # +1: cell above the face (bottom substrate), -1: cell below it (top)
+    adhesion_pN: float
+    friction_Pa_s_per_um: float
+    thickness_um: float
+
+    def chi(self, y: np.ndarray, width: float, period: float, shift: float = 0.0) -> np.ndarray:
+        """The substrate field chi(y + side*shift): 1 inside the substrate, 0 in the cell's space."""
+        if self.side > 0:
+            lo, hi = self.face_y_um - self.thickness_um, self.face_y_um
+        else:
+            lo, hi = self.face_y_um, self.face_y_um + self.thickness_um
+        return periodic_slab(y + self.side * shift, lo, hi, width, period)
+
+    def face_profile(self, y: np.ndarray, width: float, period: float) -> np.ndarray:
+        """chi of the adhesive face alone, ``1/2 - side/2 tanh(3 (y - y_face)/delta)``, wrapped
+        around the face (only G(chi) of it is used, which vanishes away from the face)."""
+        d = wrap(y - self.face_y_um, period)
+        return 0.5 - 0.5 * self.side * np.tanh(3.0 * d / width)
+
+    def band_profile(self, y: np.ndarray, eps: float, band_width: float, period: float) -> np.ndarray:
+        """psi of the protrusion band: ``1/2 + 1/2 tanh(3 [y_B + eps + lambda/2 - y] / lambda)``
+        (bottom), mirrored for the top; centred a distance eps + lambda/2 from the face."""
+        centre = self.face_y_um + self.side * (eps + 0.5 * band_width)
+        d = wrap(y - centre, period)
+        return 0.5 - 0.5 * self.side * np.tanh(3.0 * d / band_width)
+
+
+@dataclass
+class SceneGeometry:
+    """Fields of a scene on a grid: substrates, chi, adhesion potential W, band G(psi)."""
+
+    grid: Grid
+    substrates: tuple[Substrate, ...]
+    chi: np.ndarray  # total substrate field (friction)
+    friction: np.ndarray  # xi_s chi summed over substrates, pN s / um^3
+    adhesion_potential: np.ndarray  # W(y) summed over substrates, pN / um
+    band: np.ndarray  # G(psi) summed over substrates (protrusion band), or (1 - chi)
+    bottom_y_um: float
+    top_y_um: float | None
+
+
+def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> SceneGeometry:
+    """Place the substrates, the adhesion potential and the protrusion band of a scene.
+
+    ``W(chi) = -2 A G(chi)/delta + (g/2) chi(y + eps)`` for the bottom substrate (the top: eps ->
+    -eps), so ``int -2A G(chi)/delta dy = -A``: an adhesion energy ``-A`` per contact length.
+    """
+    eps = params.interface_width_um
+    delta = params.substrate_width_um
+    thick = numerics.substrate_thickness_um
+    ly = grid.ly_um
+    if thick < 3 * delta:
+        raise CellwetError(f"numerics substrate_thickness_um: expected >= 3*substrate_width_um = "
+                           f"{3 * delta:g} um, got {thick:g}")
+    y_b = thick
+    subs = [Substrate(y_b, +1, params.adhesion_pN,
+                      params.substrate_friction_Pa_s_per_um(params.adhesion_pN), thick)]
+    y_t = None
+    if params.chamber_height_um is not None:
+        y_t = y_b + params.chamber_height_um
+        need = y_t + thick
+        if need > ly + 1e-9:
+            raise CellwetError(
+                f"numerics domain_y_um: a chamber of height {params.chamber_height_um:g} um with "
+                f"substrates {thick:g} um thick needs domain_y_um >= {need:g}, got {ly:g}")
+        subs.append(Substrate(y_t, -1, params.adhesion_top_pN,
+                              params.substrate_friction_Pa_s_per_um(params.adhesion_top_pN),
+                              ly - y_t))  # the top slab fills the box up to the wrap
+    y = grid.Y
+    chi = np.zeros(grid.shape)
+    friction = np.zeros(grid.shape)
+    w = np.zeros(grid.shape)
+    band = np.zeros(grid.shape)
+    lam = params.effective_band_width_um
+    for s in subs:
+        c = s.chi(y, delta, ly)
+        chi += c
+        friction += s.friction_Pa_s_per_um * c
+        w += (-2.0 * s.adhesion_pN * double_well(s.face_profile(y, delta, ly)) / delta
+              + 0.5 * params.repulsion_pN_per_um * s.chi(y, delta, ly, shift=eps))
+        if params.protrusion_mode in ("band", "band_fraction"):
+            band += double_well(s.band_profile(y, eps, lam, ly))
+    if params.protrusion_mode == "whole_front":
+        band = np.clip(1.0 - chi, 0.0, 1.0)
+    dt = grid.dtype
+    return SceneGeometry(grid, tuple(subs), chi.astype(dt), friction.astype(dt), w.astype(dt),
+                         band.astype(dt), y_b, y_t)
+
+
+def polarity_field(grid: Grid, x_c: float, direction: int, width: float) -> np.ndarray:
+    """rho_a: 1 on the front half of the cell, 0 on the rear, a tanh step of ``width`` at x_c.
+
+    The paper uses a sharp step; a step spread over the interface width keeps the spectral
+    divergence of the active stress free of Gibbs ringing. Distances are wrapped around x_c, so
+    "front" stays right across the periodic boundary.
+    """
+    d = wrap(grid.X - x_c, grid.lx_um)
+    return 0.5 * (1.0 + np.tanh(3.0 * direction * d / width))
+
+
+def cap_profile(grid: Grid, *, x_c: float, base_y: float, radius: float, angle_rad: float,
+                eps: float, top_y: float | None = None) -> np.ndarray:
+    """A circular cap of contact angle ``angle_rad`` on the line ``y = base_y``, smoothed with the
+    equilibrium interface ``phi = 1/2 (1 - tanh(3 d / eps))`` of the signed distance d.
+
+    With ``top_y`` the cap is also cut by a ceiling (a cell squeezed in a chamber).
+    """
+    yc = base_y - radius * np.cos(angle_rad)
+    dx = wrap(grid.X - x_c, grid.lx_um)
+    d_disk = np.hypot(dx, grid.Y - yc) - radius
+    d = np.maximum(d_disk, base_y - grid.Y)
+    if top_y is not None:
+        d = np.maximum(d, grid.Y - top_y)
+    return 0.5 * (1.0 - np.tanh(3.0 * d / eps))
+
+
+def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
+    """A truncated disk near the wetting shape, scaled so that int phi = A0.
+
+    The angle is Young's ``cos(theta) = A/gamma - 1`` clipped to [40, 140] deg: a start close to
+    the final shape avoids the large transient flows of a far start (NOTES.md).
+    """
+    grid = geometry.grid
+    cos_t = np.clip(params.adhesion_pN / params.tension_pN - 1.0, np.cos(np.radians(140)),
+                    np.cos(np.radians(40)))
+    theta = float(np.arccos(cos_t))
+    eps = params.interface_width_um
+    # the diffuse cell reaches into the adhesive layer: start with phi > 1/2 on each face
+    base = geometry.bottom_y_um - 0.25 * eps
+    top = None if geometry.top_y_um is None else geometry.top_y_um + 0.25 * eps
+    a0 = params.area_um2
+
+    def area(r: float) -> float:
+        return grid.integrate(cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r,
+                                          angle_rad=theta, eps=eps, top_y=top))
+
+    lo, hi = 0.5, 0.5 * min(grid.lx_um, 4 * grid.ly_um)
+    if area(hi) < a0:
+        raise CellwetError(f"parameter area_um2: a cell of {a0:g} um^2 does not fit the "
+                           f"{grid.lx_um:g} x {grid.ly_um:g} um domain; enlarge domain_um")
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if area(mid) < a0 else (lo, mid)
+    r = 0.5 * (lo + hi)
+    phi = cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r, angle_rad=theta,
+                      eps=eps, top_y=top)
+    # the cell must not reach the domain edges (periodic images would touch)
+    half = phi > 0.5
+    cols = np.flatnonzero(half.any(axis=0))
+    if cols.size and (cols.min() * grid.dx < 2 * eps or (grid.nx - 1 - cols.max()) * grid.dx < 2 * eps):
+        raise CellwetError(f"numerics domain_x_um: the initial cell ({cols.size * grid.dx:.1f} um "
+                           f"long) does not fit {grid.lx_um:g} um with a margin of 2*eps")
+    rows = np.flatnonzero(half.any(axis=1))
+    if top is None and rows.size and (grid.ny - 1 - rows.max()) * grid.dy < 2 * eps:
+        raise CellwetError(f"numerics domain_y_um: the initial cell ({(rows.max() + 1) * grid.dy:.1f} "
+                           f"um tall with the substrate) does not fit {grid.ly_um:g} um with a "
+                           "margin of 2*eps")
+    return phi.astype(grid.dtype)

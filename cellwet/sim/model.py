@@ -1,0 +1,163 @@
+"""The problem: a scene's fields and terms assembled into one time step.
+
+A step (paper, Numerical Methods) takes phi^n and the previous velocity, computes the forces of
+the terms the scene switches on, solves the Stokes equation for u^n (warm-started from u^{n-1}),
+and advances phi. The cell is kept near the box centre by exact whole-cell rolls of the periodic
+fields (a co-moving frame in grid steps); the rolled distance is added back to the lab position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cellwet import CellwetError
+from cellwet.sim import observables
+from cellwet.sim.geometry import build_geometry, initial_cell, polarity_field
+from cellwet.sim.grid import Grid, NumpyFFT
+from cellwet.sim.params import Numerics, PhysicalParams
+from cellwet.sim.phasefield import PhiStepper, phi_derivatives, phi_rate
+from cellwet.sim.stokes import (SpectralPreconditioner, StokesOperator, solve_cg,
+                                solve_richardson)
+from cellwet.sim.terms.active import active_stress, oscillation_amplitude
+from cellwet.sim.terms.adhesion import adhesion_potential
+from cellwet.sim.terms.area import area_potential
+from cellwet.sim.terms.friction import drag_coefficient
+from cellwet.sim.terms.tension import tension_potential
+
+
+@dataclass
+class State:
+    """Everything needed to continue a run (a checkpoint holds exactly this)."""
+
+    phi: np.ndarray
+    ux: np.ndarray
+    uy: np.ndarray
+    t_s: float = 0.0
+    step: int = 0
+    frame_offset_um: float = 0.0  # distance the fields were rolled (co-moving frame)
+
+    def copy(self) -> "State":
+        return State(self.phi.copy(), self.ux.copy(), self.uy.copy(), self.t_s, self.step,
+                     self.frame_offset_um)
+
+
+@dataclass
+class StepInfo:
+    stokes_iterations: int = 0
+    stokes_residual: float = 0.0
+    stokes_converged: bool = True
+    area_um2: float = 0.0
+    x_c_um: float = 0.0
+    max_speed_um_per_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+class CellModel:
+    """Phase-field cell on one substrate or in a chamber (paper Eqs. S1, S2)."""
+
+    def __init__(self, params: PhysicalParams, numerics: Numerics, fft=None):
+        self.params = params
+        self.numerics = numerics
+        dtype = np.float32 if numerics.dtype == "float32" else np.float64
+        self.grid = Grid(numerics.nx, numerics.ny, numerics.domain_x_um, numerics.domain_y_um,
+                         dtype=dtype, fft=fft or NumpyFFT())
+        check_resolution(params, numerics)
+        self.geometry = build_geometry(params, numerics, self.grid)
+        self.drag = drag_coefficient(self.geometry.friction,
+                                     damping_Pa_s_per_um=params.damping_Pa_s_per_um).astype(dtype)
+        xi0 = float(self.drag.max())
+        self.precond = SpectralPreconditioner(
+            self.grid, xi0=xi0, nu_phitilde=params.viscosity_pN_s_per_um * numerics.precond_phitilde,
+            grad_div=numerics.precond_grad_div)
+        self.stepper = PhiStepper(self.grid, scheme=numerics.phase_field_scheme, dt_s=numerics.dt_s,
+                                  relaxation_um_per_s=params.relaxation_um_per_s,
+                                  interface_width_um=params.interface_width_um)
+        self._solve = solve_cg if numerics.stokes_method == "cg" else solve_richardson
+
+    # ------------------------------------------------------------------------------------------
+    def initial_state(self) -> State:
+        phi = initial_cell(self.params, self.geometry)
+        zeros = np.zeros_like(phi)
+        return State(phi, zeros, zeros.copy())
+
+    def forces(self, phi: np.ndarray, d, t_s: float, x_c: float
+               ) -> tuple[np.ndarray, np.ndarray, float]:
+        """F = (mu_ten + mu_adh + mu_area) grad(phi) + div(sigma^a); returns (Fx, Fy, area)."""
+        p = self.params
+        g = self.grid
+        area = g.integrate(phi)
+        mu = tension_potential(phi, d.laplacian, tension_pN=p.tension_pN,
+                               interface_width_um=p.interface_width_um)
+        mu += adhesion_potential(phi, self.geometry.adhesion_potential)
+        mu += area_potential(area, target_area_um2=p.area_um2,
+                             area_stiffness_pN_per_um=p.area_stiffness_pN_per_um)
+        fx = mu * d.phi_x
+        fy = mu * d.phi_y
+        if p.active:
+            amp = oscillation_amplitude(t_s, p.oscillation_period_s)
+            if amp != 0.0:
+                rho = polarity_field(g, x_c, p.polarity, p.interface_width_um)
+                sxx, sxy, syy = active_stress(phi, d.phi_x, d.phi_y, self.geometry.band, rho,
+                                              protrusion_coefficient=p.protrusion_coefficient,
+                                              interface_width_um=p.interface_width_um,
+                                              amplitude=amp)
+                sxx_h, sxy_h, syy_h = g.hat(sxx), g.hat(sxy), g.hat(syy)
+                fx = fx + g.real(g.ikx * sxx_h + g.iky * sxy_h)
+                fy = fy + g.real(g.ikx * sxy_h + g.iky * syy_h)
+        return fx, fy, area
+
+    def operator(self, phi: np.ndarray) -> StokesOperator:
+        return StokesOperator(self.grid, self.params.viscosity_pN_s_per_um * np.clip(phi, 0.0, None),
+                              self.drag)
+
+    def solve_velocity(self, state: State, d=None):
+        """The Stokes solve for the current phi (warm-started from the state's velocity)."""
+        d = d if d is not None else phi_derivatives(self.grid, state.phi)
+        x_c = observables.centre_of_mass_x(state.phi, self.grid)
+        fx, fy, area = self.forces(state.phi, d, state.t_s, x_c)
+        res = self._solve(self.operator(state.phi), fx, fy, state.ux, state.uy, self.precond,
+                          tol=self.numerics.stokes_tol, max_iter=self.numerics.stokes_max_iter)
+        return res, d, area, x_c
+
+    def step(self, state: State) -> tuple[State, StepInfo]:
+        n = self.numerics
+        p = self.params
+        res, d, area, x_c = self.solve_velocity(state)
+        rate = phi_rate(state.phi, d, res.ux, res.uy, relaxation_um_per_s=p.relaxation_um_per_s,
+                        interface_width_um=p.interface_width_um, floor=n.grad_floor)
+        phi = self.stepper.step(state.phi, rate)
+        new = State(phi, res.ux, res.uy, state.t_s + n.dt_s, state.step + 1, state.frame_offset_um)
+        self._recentre(new, x_c)
+        umax = float(np.sqrt((res.ux ** 2 + res.uy ** 2).max()))
+        info = StepInfo(res.iterations, res.residual, res.converged, area,
+                        x_c + state.frame_offset_um, umax)
+        return new, info
+
+    def _recentre(self, state: State, x_c: float) -> None:
+        """Roll the fields by whole cells so that the cell stays at the box centre."""
+        g = self.grid
+        shift = int(round((x_c - 0.5 * g.lx_um) / g.dx))
+        if shift:
+            state.phi = np.roll(state.phi, -shift, axis=1)
+            state.ux = np.roll(state.ux, -shift, axis=1)
+            state.uy = np.roll(state.uy, -shift, axis=1)
+            state.frame_offset_um += shift * g.dx
+
+
+def check_resolution(params: PhysicalParams, numerics: Numerics) -> None:
+    """Limits computable before a run: refuse settings the model cannot represent."""
+    eps = params.interface_width_um
+    h = min(numerics.dx_um, numerics.dy_um)
+    if eps < 2 * max(numerics.dx_um, numerics.dy_um):
+        raise CellwetError(
+            f"parameter interface_width_um = {eps:g} um is narrower than two grid cells "
+            f"({2 * max(numerics.dx_um, numerics.dy_um):.3g} um); refine the grid or widen eps")
+    if params.band_width_um < h and params.protrusion_mode == "band":
+        raise CellwetError(f"parameter band_width_um = {params.band_width_um:g} um is narrower "
+                           f"than a grid cell ({h:.3g} um)")
+    # the explicit advection limit (CFL at a generous 50 um/s bound is checked during the run)
+    if params.area_um2 > 0.6 * numerics.domain_x_um * numerics.domain_y_um:
+        raise CellwetError(f"parameter area_um2 = {params.area_um2:g} um^2 does not fit the "
+                           f"{numerics.domain_x_um:g} x {numerics.domain_y_um:g} um domain")

@@ -1,0 +1,155 @@
+"""Observables of a phase field: centre of mass, length, effective height, contact lengths,
+contact angle, flow profiles.
+
+Definitions (paper and NOTES.md): ``x_c = int x phi / int phi``; the cell outline is phi = 1/2;
+``H_eff = (1/L) int H(x) dx`` with ``H(x) = int phi dy`` over the space accessible to the cell
+(chi < 1/2) and L the length of the phi = 1/2 outline along x; a contact length is the length of
+the substrate face (y = y_face) where phi > 1/2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cellwet.sim.geometry import wrap
+from cellwet.sim.grid import Grid
+
+
+def centre_of_mass_x(phi: np.ndarray, grid: Grid) -> float:
+    """x_c = int x phi / int phi, periodic-safe (distances are taken from the box centre)."""
+    col = phi.sum(axis=0, dtype=np.float64)
+    xc0 = 0.5 * grid.lx_um
+    d = wrap(grid.x.astype(np.float64) - xc0, grid.lx_um)
+    total = col.sum()
+    if total <= 0:
+        return xc0
+    return float(xc0 + (d * col).sum() / total)
+
+
+def centre_of_mass_y(phi: np.ndarray, grid: Grid) -> float:
+    row = phi.sum(axis=1, dtype=np.float64)
+    return float((grid.y * row).sum() / row.sum())
+
+
+def _length_above_half(profile: np.ndarray, spacing: float) -> float:
+    """Length of the run of ``profile > 1/2`` around its maximum, ends linearly interpolated."""
+    n = profile.size
+    i0 = int(np.argmax(profile))
+    if profile[i0] <= 0.5:
+        return 0.0
+    # walk left and right on the periodic axis
+    left = 0.0
+    i = i0
+    for _ in range(n):
+        j = (i - 1) % n
+        if profile[j] <= 0.5:
+            left += spacing * (profile[i] - 0.5) / (profile[i] - profile[j])
+            break
+        left += spacing
+        i = j
+    right = 0.0
+    i = i0
+    for _ in range(n):
+        j = (i + 1) % n
+        if profile[j] <= 0.5:
+            right += spacing * (profile[i] - 0.5) / (profile[i] - profile[j])
+            break
+        right += spacing
+        i = j
+    return min(left + right, n * spacing)
+
+
+def accessible_mask(chi: np.ndarray) -> np.ndarray:
+    return chi < 0.5
+
+
+def cell_length(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:
+    """L: the x-extent of the phi = 1/2 outline within the accessible space."""
+    prof = np.where(accessible_mask(chi), phi, 0.0).max(axis=0)
+    return _length_above_half(prof, grid.dx)
+
+
+def height_profile(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> np.ndarray:
+    """H(x) = int phi dy over the accessible space (um)."""
+    return np.where(accessible_mask(chi), phi, 0.0).sum(axis=0, dtype=np.float64) * grid.dy
+
+
+def effective_height(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:
+    """H_eff = (1/L) int H(x) dx."""
+    length = cell_length(phi, grid, chi)
+    if length <= 0:
+        return 0.0
+    return float(height_profile(phi, grid, chi).sum() * grid.dx / length)
+
+
+def contact_length(phi: np.ndarray, grid: Grid, face_y_um: float) -> float:
+    """Length along the face y = face_y_um where phi > 1/2 (phi interpolated linearly in y)."""
+    fy = face_y_um / grid.dy
+    j = int(np.floor(fy)) % grid.ny
+    w = fy - np.floor(fy)
+    row = (1 - w) * phi[j] + w * phi[(j + 1) % grid.ny]
+    return _length_above_half(row.astype(np.float64), grid.dx)
+
+
+def outline(phi: np.ndarray, grid: Grid) -> np.ndarray:
+    """The phi = 1/2 contour of the cell, as (N, 2) points (x_um, y_um) of the longest contour."""
+    from skimage import measure
+
+    contours = measure.find_contours(phi.astype(np.float64), 0.5)
+    if not contours:
+        return np.zeros((0, 2))
+    c = max(contours, key=len)
+    return np.column_stack([c[:, 1] * grid.dx, c[:, 0] * grid.dy])
+
+
+def fit_circle(points: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares (Kasa) circle through points: returns (xc, yc, R)."""
+    x, y = points[:, 0], points[:, 1]
+    a = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    xc, yc = sol[0] / 2, sol[1] / 2
+    r = float(np.sqrt(sol[2] + xc * xc + yc * yc))
+    return float(xc), float(yc), r
+
+
+def contact_angle(phi: np.ndarray, grid: Grid, face_y_um: float, margin_um: float) -> dict:
+    """Contact angle of a static cell: a circle fitted to the outline more than ``margin_um``
+    above the face, intersected with the face line.
+
+    ``cos(theta) = -(y_centre - y_face) / R``; base length ``2 sqrt(R^2 - (y_c - y_face)^2)``;
+    height the top of the outline above the face.
+    """
+    pts = outline(phi, grid)
+    pts = pts[pts[:, 1] > face_y_um + margin_um]
+    if len(pts) < 8:
+        return dict(contact_angle_deg=float("nan"), base_length_um=float("nan"),
+                    height_um=float("nan"), radius_um=float("nan"))
+    xc, yc, r = fit_circle(pts)
+    c = np.clip(-(yc - face_y_um) / r, -1.0, 1.0)
+    half = np.sqrt(max(r * r - (yc - face_y_um) ** 2, 0.0))
+    return dict(contact_angle_deg=float(np.degrees(np.arccos(c))), base_length_um=float(2 * half),
+                height_um=float(pts[:, 1].max() - face_y_um), radius_um=r)
+
+
+def young_cap(area_um2: float, adhesion_pN: float, tension_pN: float) -> dict:
+    """Sharp-interface prediction: a circular cap of area A0 with Young's angle
+    ``cos(theta) = A/gamma - 1``; area ``R^2 (theta - sin theta cos theta)``, base
+    ``2 R sin theta``, height ``R (1 - cos theta)``. Complete wetting (A >= 2 gamma) has no cap."""
+    c = adhesion_pN / tension_pN - 1.0
+    if c >= 1.0:
+        return dict(contact_angle_deg=0.0, base_length_um=float("inf"), height_um=0.0,
+                    radius_um=float("inf"))
+    c = max(c, -1.0)
+    th = float(np.arccos(c))
+    r = float(np.sqrt(area_um2 / (th - np.sin(th) * np.cos(th))))
+    return dict(contact_angle_deg=float(np.degrees(th)), base_length_um=2 * r * np.sin(th),
+                height_um=r * (1 - np.cos(th)), radius_um=r)
+
+
+def vertical_flow_profile(phi: np.ndarray, ux: np.ndarray, grid: Grid, chi: np.ndarray) -> np.ndarray:
+    """(1/L) int |phi u_x| dx at each height y (Fig. S6), um/s."""
+    length = cell_length(phi, grid, chi)
+    if length <= 0:
+        return np.zeros(grid.ny)
+    return np.abs(phi * ux).sum(axis=1, dtype=np.float64) * grid.dx / length

@@ -1,0 +1,261 @@
+"""Physical parameters (paper Table S1) and numerical settings, kept apart and validated when built.
+
+Both are frozen dataclasses: build a new one with :func:`dataclasses.replace` or
+:func:`with_overrides`, never mutate. Units are in the field names.
+
+Unit system of the 2D cross-section (see paper/NOTES.md, item 6): lengths in um, time in s,
+tension and adhesion are energies per length (pN), 2D stresses pN/um, force densities pN/um^2,
+friction pN s/um^3 (= Pa s/um), viscosity pN s/um. Table S1 lists ``eta_a`` in pN um^2, which does
+not match the stress formula ``sigma = -eta_a G(psi) phi rho eps |grad phi|^2 n n`` dimensionally;
+we use the number 1e3 with unit pN so that sigma is a 2D stress (pN/um).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+from cellwet import CellwetError
+
+FRICTION_LAWS = ("constant", "linear", "exponential")
+PROTRUSION_MODES = ("band", "band_fraction", "whole_front", "none")
+STOKES_METHODS = ("richardson", "cg")
+
+
+@dataclass(frozen=True)
+class PhysicalParams:
+    """Physical parameters of one scene (Table S1 defaults).
+
+    Attributes map one-to-one to the paper's symbols: ``tension_pN`` = gamma,
+    ``interface_width_um`` = eps, ``area_um2`` = A0, ``area_stiffness_pN_per_um`` = M_a,
+    ``relaxation_um_per_s`` = Gamma, ``viscosity_pN_s_per_um`` = nu,
+    ``damping_Pa_s_per_um`` = xi_d, ``friction_Pa_s_per_um`` = xi_s,
+    ``protrusion_coefficient`` = eta_a, ``band_width_um`` = lambda,
+    ``substrate_width_um`` = delta, ``repulsion_pN_per_um`` = g, ``adhesion_pN`` = A (bottom),
+    ``adhesion_top_pN`` = A of the top substrate (None: no top substrate),
+    ``chamber_height_um`` = h (None: a single substrate).
+    """
+
+    tension_pN: float = 20.0
+    interface_width_um: float = 2.0
+    area_um2: float = 120.0
+    area_stiffness_pN_per_um: float = 20.0
+    relaxation_um_per_s: float = 0.4
+    viscosity_pN_s_per_um: float = 100.0
+    damping_Pa_s_per_um: float = 0.05
+    friction_Pa_s_per_um: float = 5.0
+    protrusion_coefficient: float = 1000.0
+    band_width_um: float = 2.0
+    substrate_width_um: float = 1.0
+    repulsion_pN_per_um: float = 5000.0
+    adhesion_pN: float = 20.0
+    adhesion_top_pN: float | None = None
+    chamber_height_um: float | None = None
+    # polarity: +1 moves to +x, -1 to -x
+    polarity: int = 1
+    # friction tied to adhesion (Fig. 4): constant xi_s, linear xi_b + xi_l A/A_l,
+    # exponential xi_b + xi_e exp(A/A_e)
+    friction_law: str = "constant"
+    friction_base_Pa_s_per_um: float = 1.0
+    friction_linear_Pa_s_per_um: float = 5.0
+    friction_linear_scale_pN: float = 1.0
+    friction_exp_Pa_s_per_um: float = 1.0
+    friction_exp_scale_pN: float = 7.0
+    # protrusion: "band" (width lambda, Eq. 3), "band_fraction" (lambda = fraction*h, Fig. S7),
+    # "whole_front" (factor (1-chi), Fig. S8), "none" (static scene)
+    protrusion_mode: str = "band"
+    band_fraction: float = 0.5
+    # oscillating active stress sin(2 pi t / T) (Fig. S12); None: constant
+    oscillation_period_s: float | None = None
+
+    def __post_init__(self) -> None:
+        positive = (
+            "tension_pN", "interface_width_um", "area_um2", "relaxation_um_per_s",
+            "viscosity_pN_s_per_um", "band_width_um", "substrate_width_um",
+        )
+        for name in positive:
+            _require(name, getattr(self, name), lambda v: v > 0, "a positive number")
+        non_negative = (
+            "area_stiffness_pN_per_um", "damping_Pa_s_per_um", "friction_Pa_s_per_um",
+            "protrusion_coefficient", "repulsion_pN_per_um", "adhesion_pN",
+            "friction_base_Pa_s_per_um", "friction_linear_Pa_s_per_um",
+            "friction_exp_Pa_s_per_um",
+        )
+        for name in non_negative:
+            _require(name, getattr(self, name), lambda v: v >= 0, "a number >= 0")
+        _require("friction_linear_scale_pN", self.friction_linear_scale_pN, lambda v: v > 0,
+                 "a positive number")
+        _require("friction_exp_scale_pN", self.friction_exp_scale_pN, lambda v: v > 0,
+                 "a positive number")
+        if self.adhesion_top_pN is not None:
+            _require("adhesion_top_pN", self.adhesion_top_pN, lambda v: v >= 0, "a number >= 0")
+        if (self.adhesion_top_pN is None) != (self.chamber_height_um is None):
+            raise CellwetError(
+                "parameters adhesion_top_pN and chamber_height_um: set both (a chamber) or neither "
+                "(a single substrate)"
+            )
+        if self.chamber_height_um is not None:
+            eps = self.interface_width_um
+            _require("chamber_height_um", self.chamber_height_um, lambda v: v > 2 * eps,
+                     f"a height above 2*interface_width_um = {2 * eps:g} um "
+                     "(the interface must fit between the substrates)")
+        if self.polarity not in (1, -1):
+            raise CellwetError(f"parameter polarity: expected +1 or -1, got {self.polarity!r}")
+        if self.friction_law not in FRICTION_LAWS:
+            raise CellwetError(f"parameter friction_law: expected one of {FRICTION_LAWS}, "
+                               f"got {self.friction_law!r}")
+        if self.protrusion_mode not in PROTRUSION_MODES:
+            raise CellwetError(f"parameter protrusion_mode: expected one of {PROTRUSION_MODES}, "
+                               f"got {self.protrusion_mode!r}")
+        if self.protrusion_mode == "band_fraction":
+            if self.chamber_height_um is None:
+                raise CellwetError("parameter protrusion_mode='band_fraction' needs chamber_height_um")
+            _require("band_fraction", self.band_fraction, lambda v: 0 < v <= 1, "a number in (0, 1]")
+        if self.oscillation_period_s is not None:
+            _require("oscillation_period_s", self.oscillation_period_s, lambda v: v > 0,
+                     "a positive number")
+
+    @property
+    def active(self) -> bool:
+        """True when the scene has an active stress (a moving cell)."""
+        return self.protrusion_mode != "none" and self.protrusion_coefficient > 0
+
+    @property
+    def effective_band_width_um(self) -> float:
+        """lambda, or band_fraction * h for the Fig. S7 variant."""
+        if self.protrusion_mode == "band_fraction":
+            return self.band_fraction * float(self.chamber_height_um)
+        return self.band_width_um
+
+    def substrate_friction_Pa_s_per_um(self, adhesion_pN: float) -> float:
+        """Friction coefficient xi_s of a substrate with adhesion A under the chosen law.
+
+        constant: xi_s; linear: xi_b + xi_l A / A_l; exponential: xi_b + xi_e exp(A / A_e).
+        """
+        if self.friction_law == "constant":
+            return self.friction_Pa_s_per_um
+        if self.friction_law == "linear":
+            return (self.friction_base_Pa_s_per_um
+                    + self.friction_linear_Pa_s_per_um * adhesion_pN / self.friction_linear_scale_pN)
+        return (self.friction_base_Pa_s_per_um
+                + self.friction_exp_Pa_s_per_um * math.exp(adhesion_pN / self.friction_exp_scale_pN))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Numerical settings: grid, domain, time step, Stokes solver, stopping rules.
+
+    ``nx, ny`` grid points; ``domain_x_um, domain_y_um`` periodic box; ``dt_s`` time step;
+    ``stokes_method`` "richardson" (the paper's fixed-point iteration, made consistent) or "cg"
+    (preconditioned conjugate gradients with the same spectral preconditioner);
+    ``stokes_tol`` the relative stopping tolerance (for richardson the paper's
+    max|u_{k+1}-u_k|/max|u_k|, for cg the relative residual); ``stokes_max_iter`` the cap;
+    ``max_time_s`` the time limit; ``steady_tol`` and ``steady_window_s`` the steady-state rule
+    (relative change of speed and effective height over the window); ``sample_every_s`` the
+    observable sampling interval; ``dtype`` "float64" or "float32".
+    """
+
+    nx: int = 128
+    ny: int = 64
+    domain_x_um: float = 50.0
+    domain_y_um: float = 25.0
+    dt_s: float = 0.01
+    stokes_method: str = "richardson"
+    stokes_tol: float = 1e-2
+    stokes_max_iter: int = 50
+    max_time_s: float = 300.0
+    steady_tol: float = 2e-3
+    steady_window_s: float = 20.0
+    sample_every_s: float = 0.5
+    dtype: str = "float64"
+    phase_field_scheme: str = "semi_implicit"
+    # spectral preconditioner L0 = xi0 - nu phitilde (lap + a grad div): phitilde, and a
+    precond_phitilde: float = 1.0
+    precond_grad_div: float = 1.0
+    grad_floor: float = 1e-6
+    # substrate thickness below y_B (single substrate) in um
+    substrate_thickness_um: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("nx", "ny"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 8 or v % 2:
+                raise CellwetError(f"numerics {name}: expected an even integer >= 8, got {v!r}")
+        for name in ("domain_x_um", "domain_y_um", "dt_s", "stokes_tol", "max_time_s",
+                     "steady_tol", "steady_window_s", "sample_every_s", "grad_floor",
+                     "substrate_thickness_um"):
+            _require(f"numerics {name}", getattr(self, name), lambda v: v > 0, "a positive number",
+                     prefix="")
+        if not isinstance(self.stokes_max_iter, int) or self.stokes_max_iter < 1:
+            raise CellwetError(f"numerics stokes_max_iter: expected an integer >= 1, "
+                               f"got {self.stokes_max_iter!r}")
+        if self.stokes_method not in STOKES_METHODS:
+            raise CellwetError(f"numerics stokes_method: expected one of {STOKES_METHODS}, "
+                               f"got {self.stokes_method!r}")
+        if self.phase_field_scheme not in ("explicit", "semi_implicit"):
+            raise CellwetError("numerics phase_field_scheme: expected explicit or semi_implicit, "
+                               f"got {self.phase_field_scheme!r}")
+        _require("numerics precond_phitilde", self.precond_phitilde, lambda v: v > 0,
+                 "a positive number", prefix="")
+        _require("numerics precond_grad_div", self.precond_grad_div, lambda v: 0 <= v <= 1,
+                 "a number in [0, 1]", prefix="")
+        if self.dtype not in ("float64", "float32"):
+            raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
+
+    @property
+    def dx_um(self) -> float:
+        return self.domain_x_um / self.nx
+
+    @property
+    def dy_um(self) -> float:
+        return self.domain_y_um / self.ny
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+# Presets: each a measured choice (README, "Convergence" and "Performance").
+PRESETS: dict[str, dict[str, Any]] = {
+    # the paper's numerics: 256 x 256 on 50 x 50 um, dt 2e-3 s, fixed-point iteration with the
+    # printed stopping rule (relative change < 0.1, at most 20 iterations)
+    "paper": dict(nx=256, ny=256, domain_x_um=50.0, domain_y_um=50.0, dt_s=2e-3,
+                  stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=20,
+                  phase_field_scheme="explicit", precond_phitilde=2.0, precond_grad_div=0.0),
+    # a domain sized to the scene (25 um tall), eps/dx = 5, CG Stokes solve
+    "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
+                     stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
+    # quick looks: eps/dx = 2.6, looser tolerances
+    "draft": dict(nx=64, ny=32, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
+                  stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=5, steady_tol=5e-3),
+}
+
+
+def preset(name: str, **overrides: Any) -> Numerics:
+    """Numerics of a named preset, overridden key by key."""
+    if name not in PRESETS:
+        raise CellwetError(f"preset {name!r}: expected one of {sorted(PRESETS)}")
+    return with_overrides(Numerics(**PRESETS[name]), overrides)
+
+
+def with_overrides(obj, overrides: Mapping[str, Any]):
+    """A copy of a frozen dataclass with fields replaced; unknown keys are refused."""
+    names = {f.name for f in fields(obj)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise CellwetError(f"unknown key {unknown[0]!r} for {type(obj).__name__}; known keys: "
+                           + ", ".join(sorted(names)))
+    return dataclasses.replace(obj, **dict(overrides))
+
+
+def _require(name: str, value: Any, ok, expected: str, prefix: str = "parameter ") -> None:
+    try:
+        good = value is not None and not isinstance(value, bool) and math.isfinite(value) and ok(value)
+    except TypeError:
+        good = False
+    if not good:
+        raise CellwetError(f"{prefix}{name}: expected {expected}, got {value!r}")

@@ -1,0 +1,87 @@
+"""The phase-field update (paper Eq. S1, with NOTES.md item 1 applied):
+
+``dphi/dt = -u . grad(phi) + Gamma (eps lap(phi) - G'(phi)/eps + c eps |grad phi|)``,
+``c = -div(grad phi / |grad phi|)``.
+
+``eps lap(phi) + c eps |grad phi| = eps n.(Hess phi).n`` (NOTES.md item 2): the relaxation keeps the
+tanh profile along the normal without curvature-driven motion. We evaluate the normal second
+derivative directly,
+
+``n.H.n = (phi_x^2 phi_xx + 2 phi_x phi_y phi_xy + phi_y^2 phi_yy) / (|grad phi|^2 + floor)``,
+
+which is stable where the spectral ``div(grad phi/|grad phi|)`` is noise.
+
+Schemes: ``explicit`` is forward Euler (the paper); ``semi_implicit`` adds and subtracts
+``Gamma eps lap(phi)``, treating it implicitly:
+``phi_hat^{n+1} = phi_hat^n + dt R_hat^n / (1 + dt Gamma eps k^2)``, which has the same steady
+states and damps the stiff diffusive modes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cellwet.sim.geometry import double_well_derivative
+from cellwet.sim.grid import Grid
+
+
+@dataclass
+class PhiDerivatives:
+    """Spectral derivatives of phi computed once per step and shared by all terms."""
+
+    phi_x: np.ndarray
+    phi_y: np.ndarray
+    phi_xx: np.ndarray
+    phi_xy: np.ndarray
+    phi_yy: np.ndarray
+
+    @property
+    def laplacian(self) -> np.ndarray:
+        return self.phi_xx + self.phi_yy
+
+
+def phi_derivatives(grid: Grid, phi: np.ndarray) -> PhiDerivatives:
+    h = grid.hat(phi)
+    ikx, iky = grid.ikx, grid.iky
+    # second derivatives use the full wavenumbers (Nyquist kept), first ones drop it
+    return PhiDerivatives(
+        phi_x=grid.real(ikx * h),
+        phi_y=grid.real(iky * h),
+        phi_xx=grid.real(-grid.kx2 * h),
+        phi_xy=grid.real(ikx * iky * h),
+        phi_yy=grid.real(-grid.ky2 * h),
+    )
+
+
+def normal_second_derivative(d: PhiDerivatives, floor: float) -> np.ndarray:
+    """n.(Hess phi).n with a floor under |grad phi|^2."""
+    g2 = d.phi_x ** 2 + d.phi_y ** 2
+    num = d.phi_x ** 2 * d.phi_xx + 2.0 * d.phi_x * d.phi_y * d.phi_xy + d.phi_y ** 2 * d.phi_yy
+    return num / (g2 + floor)
+
+
+def phi_rate(phi: np.ndarray, d: PhiDerivatives, ux: np.ndarray, uy: np.ndarray, *,
+             relaxation_um_per_s: float, interface_width_um: float, floor: float) -> np.ndarray:
+    """R = -u.grad(phi) + Gamma (eps n.H.n - G'(phi)/eps)."""
+    eps = interface_width_um
+    relax = eps * normal_second_derivative(d, floor) - double_well_derivative(phi) / eps
+    return -(ux * d.phi_x + uy * d.phi_y) + relaxation_um_per_s * relax
+
+
+class PhiStepper:
+    """Advance phi by one step of the chosen scheme."""
+
+    def __init__(self, grid: Grid, *, scheme: str, dt_s: float, relaxation_um_per_s: float,
+                 interface_width_um: float):
+        self.grid = grid
+        self.scheme = scheme
+        self.dt = dt_s
+        self.filter = 1.0 / (1.0 + dt_s * relaxation_um_per_s * interface_width_um * grid.k2)
+
+    def step(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        if self.scheme == "explicit":
+            return phi + self.dt * rate
+        g = self.grid
+        return phi + g.real(self.filter * g.hat(self.dt * rate))

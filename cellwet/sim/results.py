@@ -1,0 +1,145 @@
+"""Run a scene and write what ``cellwet simulate`` promises (DESIGN.md):
+
+``summary.json`` (speed, effective height, lengths, contact angle, steady flag, provenance),
+``timeseries.csv``, ``fields.npz`` (final phi, u, chi and the grid) and ``shape.png``.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cellwet.outputs import (atomic_write_bytes, prepare_out_dir, provenance, save_figure,
+                             write_csv, write_json)
+from cellwet.sim import observables as obs
+from cellwet.sim.model import CellModel, State
+from cellwet.sim.run import RunRecord, default_observers, load_checkpoint, run, window_speed
+from cellwet.sim.scene import Scene
+
+
+def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -> dict[str, Any]:
+    """The summary of a finished run. The speed is the mean over the last steady window."""
+    p, n, g, geo = model.params, model.numerics, model.grid, model.geometry
+    last = record.samples[-1]
+    t = state.t_s
+    w = min(n.steady_window_s, t)
+    if p.oscillation_period_s is not None:
+        per = p.oscillation_period_s
+        w = per * max(1, int(min(n.steady_window_s, t) // per))
+    speed = window_speed(record.samples, t - w, t) if w > 0 else float("nan")
+    static = not p.active
+    angle: dict[str, Any] = {}
+    if static:
+        angle = obs.contact_angle(state.phi, g, geo.bottom_y_um, margin_um=p.interface_width_um)
+    height = obs.effective_height(state.phi, g, geo.chi)
+    return {
+        "scene": scene.name,
+        "speed_um_per_s": speed,
+        "speed_um_per_min": speed * 60.0,
+        "effective_height_um": height,
+        "cell_length_um": obs.cell_length(state.phi, g, geo.chi),
+        "area_um2": g.integrate(state.phi),
+        "contact_length_bottom_um": obs.contact_length(state.phi, g, geo.bottom_y_um),
+        "contact_length_top_um": (None if geo.top_y_um is None
+                                  else obs.contact_length(state.phi, g, geo.top_y_um)),
+        "contact_angle_deg": angle.get("contact_angle_deg") if static else None,
+        "cap_height_um": angle.get("height_um") if static else None,
+        "cap_base_length_um": angle.get("base_length_um") if static else None,
+        "steady": bool(record.steady),
+        "stop_reason": record.stop_reason,
+        "speed_window_s": w,
+        "sim_time_s": t,
+        "steps": state.step,
+        "wall_s": record.wall_s,
+        "max_area_drift": record.max_area_drift,
+        "stokes_iterations_per_step": record.stokes_iterations_total / max(state.step, 1),
+        "stokes_unconverged_steps": record.stokes_unconverged_steps,
+        "last_stokes_residual": last.stokes_residual,
+        "preset": scene.preset,
+        "scene_source": scene.source,
+        "params": p.to_dict(),
+        "numerics": n.to_dict(),
+        **provenance(),
+    }
+
+
+def timeseries_frame(record: RunRecord):
+    import pandas as pd
+
+    df = pd.DataFrame([asdict(s) for s in record.samples])
+    first = ["t_s", "x_c_um", "speed_um_per_s", "area_um2", "effective_height_um"]
+    return df[first + [c for c in df.columns if c not in first]]
+
+
+def plot_shape(model: CellModel, state: State, title: str = ""):
+    """The cell (phi colour map, phi = 1/2 outline) with the flow phi*u as arrows, to scale."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g, geo = model.grid, model.geometry
+    fig, ax = plt.subplots(figsize=(8, 8 * g.ly_um / g.lx_um + 1.0))
+    ext = (0, g.lx_um, 0, g.ly_um)
+    ax.imshow(state.phi, origin="lower", extent=ext, cmap="viridis", vmin=0, vmax=1)
+    ax.contour(g.X, g.Y, state.phi, levels=[0.5], colors="k", linewidths=1.2)
+    ax.contour(g.X, g.Y, geo.chi, levels=[0.5], colors="w", linewidths=1.0, linestyles="--")
+    step = max(1, g.nx // 32)
+    sl = (slice(None, None, step), slice(None, None, step))
+    ax.quiver(g.X[sl], g.Y[sl], (state.phi * state.ux)[sl], (state.phi * state.uy)[sl],
+              color="r", scale_units="xy", angles="xy")
+    ax.set_xlabel("x (um, co-moving box)")
+    ax.set_ylabel("y (um)")
+    ax.set_aspect("equal")
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume: bool = False,
+                   progress: bool = True) -> dict[str, Any]:
+    """Run a scene to steady state (or its time limit) and write the outputs to ``out``."""
+    import matplotlib.pyplot as plt
+
+    out = prepare_out_dir(out, force=force, resume=resume)
+    model = CellModel(scene.params, scene.numerics)
+    ckpt = out / "checkpoint.npz"
+    state = record = None
+    if resume and ckpt.exists():
+        state, record = load_checkpoint(ckpt)
+        if state.phi.shape != model.grid.shape:
+            from cellwet import CellwetError
+
+            raise CellwetError(f"checkpoint {ckpt}: grid {state.phi.shape} does not match the scene's "
+                               f"{model.grid.shape}")
+    observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
+    state, record = run(model, state, observers, record)
+    summary = summarise(model, state, record, scene)
+    write_csv(out / "timeseries.csv", timeseries_frame(record))
+    buf = io.BytesIO()
+    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy, chi=model.geometry.chi,
+                        x_um=model.grid.x, y_um=model.grid.y,
+                        frame_offset_um=state.frame_offset_um)
+    atomic_write_bytes(out / "fields.npz", buf.getvalue())
+    fig = plot_shape(model, state, f"{scene.name}: v = {summary['speed_um_per_s']:.4g} um/s, "
+                                   f"H_eff = {summary['effective_height_um']:.3g} um")
+    save_figure(fig, out / "shape.png", dpi=110)
+    plt.close(fig)
+    write_json(out / "summary.json", summary)
+    if ckpt.exists() and record.stop_reason:
+        ckpt.unlink()
+    return summary
+
+
+def run_scene(scene: Scene) -> tuple[CellModel, State, RunRecord, dict[str, Any]]:
+    """Run a scene in memory (no files): for tests, sweeps and benchmarks."""
+    model = CellModel(scene.params, scene.numerics)
+    t0 = time.perf_counter()
+    state, record = run(model)
+    record.wall_s = time.perf_counter() - t0
+    return model, state, record, summarise(model, state, record, scene)

@@ -1,0 +1,324 @@
+"""The time loop and its observers.
+
+The loop only steps the model and hands each step to its observers; everything else (sampling
+observables, the blow-up guard, the area watch, steady-state detection, progress, checkpoints)
+is an observer. An observer may stop the run by returning a reason, or raise
+:class:`SimulationError` with a diagnostic.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cellwet import CellwetError
+from cellwet.sim import observables as obs
+from cellwet.sim.model import CellModel, State, StepInfo
+
+
+class SimulationError(CellwetError):
+    """A run went unstable or left the model's domain; the message says what, when and which limit."""
+
+
+@dataclass
+class Sample:
+    t_s: float
+    x_c_um: float
+    area_um2: float
+    effective_height_um: float
+    cell_length_um: float
+    contact_length_bottom_um: float
+    contact_length_top_um: float | None
+    stokes_iterations: float
+    stokes_residual: float
+    max_flow_um_per_s: float
+    speed_um_per_s: float = float("nan")
+
+
+@dataclass
+class RunRecord:
+    """What a run collected: samples, stop reason, counters."""
+
+    samples: list[Sample] = field(default_factory=list)
+    stop_reason: str = ""
+    steady: bool = False
+    steps: int = 0
+    wall_s: float = 0.0
+    max_area_drift: float = 0.0
+    stokes_iterations_total: int = 0
+    stokes_unconverged_steps: int = 0
+
+
+class Observer:
+    """Base observer: ``every`` steps it sees (model, state, info, record)."""
+
+    every: int = 1
+
+    def start(self, model: CellModel, state: State, record: RunRecord) -> None:
+        pass
+
+    def __call__(self, model: CellModel, state: State, info: StepInfo, record: RunRecord) -> str | None:
+        return None
+
+    def finish(self, model: CellModel, state: State, record: RunRecord) -> None:
+        pass
+
+
+class BlowUpGuard(Observer):
+    """Stops at the first step where a field is not finite, phi leaves [-0.5, 1.5], the flow
+    exceeds ``max_flow_um_per_s`` or the advective CFL number exceeds ``max_cfl``."""
+
+    def __init__(self, max_flow_um_per_s: float = 50.0, max_cfl: float = 0.5):
+        self.max_flow = max_flow_um_per_s
+        self.max_cfl = max_cfl
+
+    def __call__(self, model, state, info, record):
+        n = model.numerics
+        where = f"at step {state.step} (t = {state.t_s:.4g} s, dt_s = {n.dt_s:g})"
+        if not math.isfinite(info.max_speed_um_per_s) or not np.isfinite(state.phi).all():
+            raise SimulationError(f"simulation blew up {where}: the flow or phi is not finite; "
+                                  "reduce dt_s or check the parameters")
+        lo, hi = float(state.phi.min()), float(state.phi.max())
+        if lo < -0.5 or hi > 1.5:
+            raise SimulationError(f"simulation blew up {where}: phi left [-0.5, 1.5] "
+                                  f"(min {lo:.3g}, max {hi:.3g}); reduce dt_s")
+        if info.max_speed_um_per_s > self.max_flow:
+            raise SimulationError(f"simulation blew up {where}: max flow {info.max_speed_um_per_s:.3g}"
+                                  f" um/s exceeds the {self.max_flow:g} um/s limit; reduce dt_s")
+        cfl = info.max_speed_um_per_s * n.dt_s / min(n.dx_um, n.dy_um)
+        if cfl > self.max_cfl:
+            raise SimulationError(f"simulation unstable {where}: advective CFL number {cfl:.3g} "
+                                  f"exceeds {self.max_cfl:g}; reduce dt_s")
+        return None
+
+
+class AreaWatch(Observer):
+    """Tracks the largest relative area drift |int phi - A0| / A0; stops beyond ``limit``."""
+
+    def __init__(self, limit: float = 0.1):
+        self.limit = limit
+
+    def __call__(self, model, state, info, record):
+        a0 = model.params.area_um2
+        drift = abs(info.area_um2 - a0) / a0
+        record.max_area_drift = max(record.max_area_drift, drift)
+        if drift > self.limit:
+            raise SimulationError(
+                f"area drifted {100 * drift:.1f}% from A0 = {a0:g} um^2 at step {state.step} "
+                f"(t = {state.t_s:.4g} s), beyond the {100 * self.limit:g}% limit; raise "
+                "area_stiffness_pN_per_um or reduce dt_s")
+        return None
+
+
+class Sampler(Observer):
+    """Records the observables every ``sample_every_s`` of simulated time."""
+
+    def __init__(self, every_steps: int):
+        self.sample_every = every_steps
+        self._its = 0
+        self._n = 0
+
+    def start(self, model, state, record):
+        if not record.samples:
+            record.samples.append(take_sample(model, state, StepInfo(area_um2=model.grid.integrate(state.phi)), 0))
+
+    def __call__(self, model, state, info, record):
+        record.stokes_iterations_total += info.stokes_iterations
+        record.stokes_unconverged_steps += 0 if info.stokes_converged else 1
+        self._its += info.stokes_iterations
+        self._n += 1
+        if state.step % self.sample_every == 0:
+            s = take_sample(model, state, info, self._its / max(self._n, 1))
+            prev = record.samples[-1]
+            if s.t_s > prev.t_s:
+                s.speed_um_per_s = (s.x_c_um - prev.x_c_um) / (s.t_s - prev.t_s)
+            record.samples.append(s)
+            self._its = self._n = 0
+        return None
+
+
+def take_sample(model: CellModel, state: State, info: StepInfo, iterations: float) -> Sample:
+    g, geo = model.grid, model.geometry
+    phi = state.phi
+    top = geo.top_y_um
+    return Sample(
+        t_s=state.t_s,
+        x_c_um=obs.centre_of_mass_x(phi, g) + state.frame_offset_um,
+        area_um2=g.integrate(phi),
+        effective_height_um=obs.effective_height(phi, g, geo.chi),
+        cell_length_um=obs.cell_length(phi, g, geo.chi),
+        contact_length_bottom_um=obs.contact_length(phi, g, geo.bottom_y_um),
+        contact_length_top_um=None if top is None else obs.contact_length(phi, g, top),
+        stokes_iterations=iterations,
+        stokes_residual=info.stokes_residual,
+        max_flow_um_per_s=info.max_speed_um_per_s,
+    )
+
+
+def window_speed(samples: list[Sample], t0: float, t1: float) -> float:
+    """Mean centre-of-mass speed between the samples nearest to t0 and t1."""
+    ts = np.array([s.t_s for s in samples])
+    i0 = int(np.argmin(np.abs(ts - t0)))
+    i1 = int(np.argmin(np.abs(ts - t1)))
+    if ts[i1] <= ts[i0]:
+        return float("nan")
+    return (samples[i1].x_c_um - samples[i0].x_c_um) / (ts[i1] - ts[i0])
+
+
+class SteadyState(Observer):
+    """Stops when speed and shape are steady: over the last window W, the mean speed of the two
+    halves differs by less than ``tol |v| + v_floor`` and H_eff and L change by less than
+    ``tol`` relative. For an oscillating protrusion the halves are whole periods."""
+
+    def __init__(self, window_s: float, tol: float, every_steps: int,
+                 speed_floor_um_per_s: float = 2e-4):
+        self.window = window_s
+        self.tol = tol
+        self.every = every_steps
+        self.floor = speed_floor_um_per_s
+
+    def start(self, model, state, record):
+        period = model.params.oscillation_period_s
+        if period is not None:
+            self.window = max(self.window, 2 * period)
+            self.window = 2 * period * math.ceil(self.window / (2 * period))
+
+    def __call__(self, model, state, info, record):
+        t = state.t_s
+        w = self.window
+        if t < w + 1e-9 or len(record.samples) < 4:
+            return None
+        v1 = window_speed(record.samples, t - w, t - w / 2)
+        v2 = window_speed(record.samples, t - w / 2, t)
+        past = _sample_at(record.samples, t - w)
+        now = record.samples[-1]
+        dv = abs(v2 - v1)
+        dh = abs(now.effective_height_um - past.effective_height_um) / max(now.effective_height_um, 1e-9)
+        dl = abs(now.cell_length_um - past.cell_length_um) / max(now.cell_length_um, 1e-9)
+        if dv <= self.tol * abs(v2) + self.floor and dh <= self.tol and dl <= self.tol:
+            record.steady = True
+            return (f"steady: over the last {w:g} s speed changed {dv:.2e} um/s, H_eff "
+                    f"{100 * dh:.3f}%, length {100 * dl:.3f}% (tol {self.tol:g})")
+        return None
+
+
+def _sample_at(samples: list[Sample], t: float) -> Sample:
+    ts = np.array([s.t_s for s in samples])
+    return samples[int(np.argmin(np.abs(ts - t)))]
+
+
+class Progress(Observer):
+    """Prints a progress line to stderr every ``interval_s`` of wall time."""
+
+    def __init__(self, interval_s: float = 10.0, stream=None, label: str = ""):
+        self.interval = interval_s
+        self.stream = stream or sys.stderr
+        self.label = label
+        self.every = 10
+
+    def start(self, model, state, record):
+        self._t0 = time.perf_counter()
+        self._last = self._t0
+        self._t_sim0 = state.t_s
+
+    def __call__(self, model, state, info, record):
+        now = time.perf_counter()
+        if now - self._last >= self.interval:
+            self._last = now
+            tmax = model.numerics.max_time_s
+            rate = (state.t_s - self._t_sim0) / max(now - self._t0, 1e-9)
+            eta = (tmax - state.t_s) / rate if rate > 0 else float("inf")
+            s = record.samples[-1] if record.samples else None
+            v = f" v={s.speed_um_per_s:.4g} um/s H_eff={s.effective_height_um:.3g} um" if s else ""
+            print(f"{self.label}t={state.t_s:.1f}/{tmax:g} s step {state.step}{v} "
+                  f"(at most {eta:.0f} s left)", file=self.stream, flush=True)
+        return None
+
+
+class Checkpoint(Observer):
+    """Writes the state and samples every ``interval_s`` of simulated time to one NPZ file
+    (atomically), so an interrupted run resumes from it."""
+
+    def __init__(self, path: Path, every_steps: int):
+        self.path = Path(path)
+        self.every = every_steps
+
+    def __call__(self, model, state, info, record):
+        if state.step % self.every == 0:
+            save_checkpoint(self.path, state, record)
+        return None
+
+
+def save_checkpoint(path: Path, state: State, record: RunRecord) -> None:
+    import io
+    import json
+    from dataclasses import asdict
+
+    from cellwet.outputs import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy,
+                        meta=json.dumps({"t_s": state.t_s, "step": state.step,
+                                         "frame_offset_um": state.frame_offset_um,
+                                         "samples": [asdict(s) for s in record.samples],
+                                         "max_area_drift": record.max_area_drift}))
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: Path) -> tuple[State, RunRecord]:
+    import json
+
+    with np.load(path) as z:
+        meta = json.loads(str(z["meta"]))
+        state = State(z["phi"], z["ux"], z["uy"], meta["t_s"], meta["step"], meta["frame_offset_um"])
+    rec = RunRecord(samples=[Sample(**s) for s in meta["samples"]],
+                    max_area_drift=meta["max_area_drift"])
+    return state, rec
+
+
+def default_observers(model: CellModel, *, progress: bool = False, checkpoint: Path | None = None,
+                      checkpoint_every_s: float = 20.0, label: str = "") -> list[Observer]:
+    n = model.numerics
+    every = max(1, int(round(n.sample_every_s / n.dt_s)))
+    obsv: list[Observer] = [BlowUpGuard(), AreaWatch(), Sampler(every),
+                            SteadyState(n.steady_window_s, n.steady_tol, every)]
+    if progress:
+        obsv.append(Progress(label=label))
+    if checkpoint is not None:
+        obsv.append(Checkpoint(checkpoint, max(1, int(round(checkpoint_every_s / n.dt_s)))))
+    return obsv
+
+
+def run(model: CellModel, state: State | None = None, observers: list[Observer] | None = None,
+        record: RunRecord | None = None) -> tuple[State, RunRecord]:
+    """Step the model until an observer stops it or ``max_time_s`` is reached."""
+    state = state if state is not None else model.initial_state()
+    record = record if record is not None else RunRecord()
+    observers = observers if observers is not None else default_observers(model)
+    t0 = time.perf_counter()
+    for o in observers:
+        o.start(model, state, record)
+    tmax = model.numerics.max_time_s
+    dt = model.numerics.dt_s
+    reason = ""
+    while not reason:
+        if state.t_s + 0.5 * dt > tmax:
+            reason = f"time limit max_time_s = {tmax:g} s reached before steady state"
+            break
+        state, info = model.step(state)
+        for o in observers:
+            if state.step % o.every == 0:
+                r = o(model, state, info, record)
+                if r and not reason:
+                    reason = r
+    record.stop_reason = reason
+    record.steps = state.step
+    record.wall_s += time.perf_counter() - t0
+    for o in observers:
+        o.finish(model, state, record)
+    return state, record

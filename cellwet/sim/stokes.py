@@ -1,0 +1,163 @@
+"""Semi-implicit Fourier spectral solve of the Stokes equation (paper Eq. S2):
+
+``div[nu phi (grad u + grad u^T)] - xi(r) u + F = 0``,  ``xi(r) = xi_d + xi_s chi``,
+
+written ``L u = F`` with ``L u = -div[nu phi (grad u + grad u^T)] + xi u``, a symmetric positive
+definite operator (for xi_d > 0). Two solvers share one spectral preconditioner, the inverse of the
+constant-coefficient operator ``L0 = xi0 - nu phitilde (lap + a grad div)``, diagonal in Fourier
+space:
+
+* ``richardson``: the paper's fixed-point iteration ``L0 u_{k+1} = (L0 - L) u_k + F``. Its fixed
+  point is the full equation by construction (NOTES.md item 3: the printed right-hand side is
+  consistent only with this splitting). It converges for ``phitilde >= max(phi)`` and
+  ``xi0 >= max(xi)``; the paper uses ``a = 0`` (Laplacian only) and stops when
+  ``max|u_{k+1}-u_k| / max|u_k| < tol``.
+* ``cg``: preconditioned conjugate gradients on the same SPD system, stopping when the relative
+  residual ``||F - L u|| / ||F|| < tol``.
+
+Both report the relative residual of the full equation on exit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cellwet.sim.grid import Grid
+
+
+@dataclass
+class StokesResult:
+    ux: np.ndarray
+    uy: np.ndarray
+    iterations: int
+    residual: float  # ||F - L u||_2 / ||F||_2
+    converged: bool
+
+
+class StokesOperator:
+    """``L u = -div[nu phi (grad u + grad u^T)] + xi u`` for a frozen phi."""
+
+    def __init__(self, grid: Grid, viscosity: np.ndarray, drag: np.ndarray):
+        self.grid = grid
+        self.viscosity = viscosity  # nu * phi, pN s/um
+        self.drag = drag  # xi(r), pN s/um^3
+
+    def apply(self, ux: np.ndarray, uy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g = self.grid
+        ux_hat, uy_hat = g.hat(ux), g.hat(uy)
+        dxux = g.real(g.ikx * ux_hat)
+        dyux = g.real(g.iky * ux_hat)
+        dxuy = g.real(g.ikx * uy_hat)
+        dyuy = g.real(g.iky * uy_hat)
+        eta = self.viscosity
+        txx_hat = g.hat(2.0 * eta * dxux)
+        tyy_hat = g.hat(2.0 * eta * dyuy)
+        txy_hat = g.hat(eta * (dyux + dxuy))
+        div_x = g.real(g.ikx * txx_hat + g.iky * txy_hat)
+        div_y = g.real(g.ikx * txy_hat + g.iky * tyy_hat)
+        return self.drag * ux - div_x, self.drag * uy - div_y
+
+
+class SpectralPreconditioner:
+    """Inverse of ``L0 = xi0 - nu phitilde (lap + a grad div)`` in Fourier space.
+
+    Per wavevector k: transverse modes get ``1/(xi0 + nu phitilde k^2)``, longitudinal ones
+    ``1/(xi0 + (1 + a) nu phitilde k^2)``.
+    """
+
+    def __init__(self, grid: Grid, *, xi0: float, nu_phitilde: float, grad_div: float):
+        self.grid = grid
+        kx = (grid.ikx / 1j).real
+        ky = (grid.iky / 1j).real
+        kx, ky = np.broadcast_arrays(kx, ky)
+        k2 = kx ** 2 + ky ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.lxx = np.where(k2 > 0, kx * kx / k2, 0.0)
+            self.lxy = np.where(k2 > 0, kx * ky / k2, 0.0)
+            self.lyy = np.where(k2 > 0, ky * ky / k2, 0.0)
+        # the Laplacian includes the Nyquist modes the derivatives drop
+        k2_full = grid.k2
+        self.t = 1.0 / (xi0 + nu_phitilde * k2_full)
+        self.l = 1.0 / (xi0 + (1.0 + grad_div) * nu_phitilde * k2_full)
+
+    def apply_hat(self, rx_hat: np.ndarray, ry_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # P = T t + Lg l with T = I - Lg
+        d = self.l - self.t
+        zx = self.t * rx_hat + d * (self.lxx * rx_hat + self.lxy * ry_hat)
+        zy = self.t * ry_hat + d * (self.lxy * rx_hat + self.lyy * ry_hat)
+        return zx, zy
+
+    def apply(self, rx: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g = self.grid
+        zx, zy = self.apply_hat(g.hat(rx), g.hat(ry))
+        return g.real(zx), g.real(zy)
+
+
+def _norm(ax: np.ndarray, ay: np.ndarray) -> float:
+    return float(np.sqrt(np.vdot(ax, ax).real + np.vdot(ay, ay).real))
+
+
+def relative_residual(op: StokesOperator, ux, uy, fx, fy) -> float:
+    """||F - L u||_2 / ||F||_2 of the full equation."""
+    lx, ly = op.apply(ux, uy)
+    fn = _norm(fx, fy)
+    return _norm(fx - lx, fy - ly) / fn if fn > 0 else _norm(lx, ly)
+
+
+def solve_cg(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPreconditioner, *,
+             tol: float, max_iter: int) -> StokesResult:
+    """Preconditioned conjugate gradients for ``L u = F``, warm-started from u0."""
+    fn = _norm(fx, fy)
+    ux, uy = ux0.copy(), uy0.copy()
+    if fn == 0.0:
+        return StokesResult(np.zeros_like(fx), np.zeros_like(fy), 0, 0.0, True)
+    lx, ly = op.apply(ux, uy)
+    rx, ry = fx - lx, fy - ly
+    res = _norm(rx, ry) / fn
+    if res < tol:
+        return StokesResult(ux, uy, 0, res, True)
+    zx, zy = precond.apply(rx, ry)
+    px, py = zx.copy(), zy.copy()
+    rz = float(np.vdot(rx, zx).real + np.vdot(ry, zy).real)
+    it = 0
+    for it in range(1, max_iter + 1):
+        qx, qy = op.apply(px, py)
+        pq = float(np.vdot(px, qx).real + np.vdot(py, qy).real)
+        alpha = rz / pq
+        ux += alpha * px
+        uy += alpha * py
+        rx -= alpha * qx
+        ry -= alpha * qy
+        res = _norm(rx, ry) / fn
+        if res < tol:
+            break
+        zx, zy = precond.apply(rx, ry)
+        rz_new = float(np.vdot(rx, zx).real + np.vdot(ry, zy).real)
+        beta = rz_new / rz
+        rz = rz_new
+        px = zx + beta * px
+        py = zy + beta * py
+    return StokesResult(ux, uy, it, res, res < tol)
+
+
+def solve_richardson(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPreconditioner, *,
+                     tol: float, max_iter: int) -> StokesResult:
+    """The paper's semi-implicit iteration ``L0 u_{k+1} = (L0 - L) u_k + F`` with its stopping rule
+    ``max|u_{k+1} - u_k| / max|u_k| < tol`` or ``max_iter`` iterations."""
+    ux, uy = ux0.copy(), uy0.copy()
+    converged = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        lx, ly = op.apply(ux, uy)
+        dx, dy = precond.apply(fx - lx, fy - ly)
+        ux += dx
+        uy += dy
+        change = max(np.abs(dx).max(), np.abs(dy).max())
+        scale = max(np.abs(ux).max(), np.abs(uy).max())
+        if scale == 0.0 or change / scale < tol:
+            converged = True
+            break
+    res = relative_residual(op, ux, uy, fx, fy)
+    return StokesResult(ux, uy, it, res, converged)

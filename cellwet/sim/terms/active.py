@@ -1,0 +1,28 @@
+"""Active protrusive stress (paper Eq. 3), localised to the front half, the band and the interface:
+
+``sigma^a = -eta_a G(psi) phi rho_a eps |grad phi|^2 n n = -eta_a G(psi) phi rho_a eps (grad phi)(grad phi)^T``
+
+(NOTES.md item 5: no division by |grad phi|). For the whole-front variant (Fig. S8) ``G(psi)`` is
+replaced by ``(1 - chi)``; for oscillating protrusion (Fig. S12) the stress is multiplied by
+``sin(2 pi t / T)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def active_stress(phi: np.ndarray, phi_x: np.ndarray, phi_y: np.ndarray, band: np.ndarray,
+                  polarity: np.ndarray, *, protrusion_coefficient: float,
+                  interface_width_um: float, amplitude: float = 1.0
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(sigma_xx, sigma_xy, sigma_yy) of the active stress, pN/um."""
+    pre = -(protrusion_coefficient * amplitude * interface_width_um) * band * phi * polarity
+    return pre * phi_x * phi_x, pre * phi_x * phi_y, pre * phi_y * phi_y
+
+
+def oscillation_amplitude(t_s: float, period_s: float | None) -> float:
+    """1 for steady protrusion, sin(2 pi t / T) for the oscillating variant."""
+    if period_s is None:
+        return 1.0
+    return float(np.sin(2.0 * np.pi * t_s / period_s))

@@ -1,0 +1,107 @@
+"""Physics checks on small grids: Young's law, area conservation, symmetry, guards."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cellwet.sim import observables as obs
+from cellwet.sim.model import CellModel
+from cellwet.sim.params import PhysicalParams, preset
+from cellwet.sim.results import run_scene
+from cellwet.sim.run import SimulationError, run
+from cellwet.sim.scene import build_scene
+
+
+def test_young_cap_formula():
+    cap = obs.young_cap(120.0, 20.0, 20.0)
+    assert cap["contact_angle_deg"] == pytest.approx(90.0)
+    # a half disc: area pi R^2 / 2
+    assert cap["radius_um"] == pytest.approx(np.sqrt(240 / np.pi))
+    assert cap["height_um"] == pytest.approx(cap["radius_um"])
+    assert obs.young_cap(120.0, 40.0, 20.0)["contact_angle_deg"] == 0.0
+
+
+def test_contact_angle_of_an_exact_cap():
+    from cellwet.sim.geometry import cap_profile
+    from cellwet.sim.grid import Grid
+
+    g = Grid(256, 128, 50.0, 25.0)
+    for deg in (60, 90, 120):
+        phi = cap_profile(g, x_c=25.0, base_y=3.0, radius=8.0, angle_rad=np.radians(deg), eps=0.6)
+        a = obs.contact_angle(phi, g, 3.0, margin_um=1.0)
+        assert a["contact_angle_deg"] == pytest.approx(deg, abs=2.0)
+
+
+@pytest.fixture(scope="module")
+def static_a20():
+    return run_scene(build_scene("static_wetting", preset_name="standard",
+                                 sets={"adhesion_pN": 20.0, "max_time_s": 150.0}))
+
+
+def test_static_wetting_matches_young_at_90_degrees(static_a20):
+    *_, s = static_a20
+    assert abs(s["contact_angle_deg"] - 90.0) < 5.0
+    assert s["speed_um_per_s"] == pytest.approx(0.0, abs=1e-3)  # a symmetric static cell does not drift
+
+
+def test_area_is_held_within_one_percent(static_a20):
+    _, _, record, s = static_a20
+    assert record.max_area_drift < 0.01
+    areas = np.array([x.area_um2 for x in record.samples])
+    assert np.abs(areas / 120.0 - 1).max() < 0.01
+
+
+def test_polarity_reversal_gives_mirror_speed():
+    out = {}
+    for pol in (1, -1):
+        sc = build_scene("single_substrate", preset_name="draft", sets={"polarity": pol, "max_time_s": 20.0})
+        *_, s = run_scene(sc)
+        out[pol] = s["speed_um_per_s"]
+    assert out[1] > 0.02
+    # the mirror image is exact up to where the whole-cell rolls round (measured 2e-5)
+    assert out[-1] == pytest.approx(-out[1], rel=1e-3)
+
+
+def test_blow_up_is_caught_at_once_with_a_diagnostic():
+    model = CellModel(PhysicalParams(adhesion_pN=20.0), preset("draft", dt_s=2.0, max_time_s=200.0))
+    with pytest.raises(SimulationError, match="step [0-9]+ .*dt_s") as exc:
+        run(model)
+    assert "step" in str(exc.value)
+
+
+def test_simulate_cli_writes_the_promised_outputs(tmp_path, capsys):
+    from cellwet.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["simulate", "single_substrate", "--preset", "draft", "--set", "max_time_s=4",
+               "--quiet", "--out", str(out)])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("speed_um_per_s", "effective_height_um", "cell_length_um", "area_um2",
+                "contact_length_bottom_um", "contact_length_top_um", "contact_angle_deg", "steady",
+                "sim_time_s", "steps", "wall_s", "preset", "params", "numerics", "cellwet_version"):
+        assert key in s
+    assert s["contact_length_top_um"] is None and s["contact_angle_deg"] is None
+    head = (out / "timeseries.csv").read_text().splitlines()[0]
+    assert head.startswith("t_s,x_c_um,speed_um_per_s,area_um2,effective_height_um")
+    assert (out / "fields.npz").exists() and (out / "shape.png").exists()
+    # refuses to clobber, one line, non-zero
+    rc = main(["simulate", "single_substrate", "--preset", "draft", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--force" in err[0]
+
+
+def test_cli_bad_parameter_is_one_line(capsys):
+    from cellwet.cli import main
+
+    rc = main(["simulate", "single_substrate", "--set", "viscosity_pN_s_per_um=-3", "--out", "/tmp/x"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "viscosity_pN_s_per_um" in err[0]
+
+
+def test_chamber_scene_runs_and_has_top_contact():
+    sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 6.0})
+    *_, s = run_scene(sc)
+    assert s["contact_length_top_um"] is not None and s["contact_length_top_um"] > 0
+    assert s["effective_height_um"] < 6.0 + 0.5
