@@ -40,7 +40,7 @@ def _cmd_track(args) -> int:
 
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
-                      cell_diameter_um=args.cell_diameter_um, force=args.force)
+                      cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force)
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv")
     return 0
 
@@ -138,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--pixel-size-um", type=float, default=None)
     sp.add_argument("--frame-interval-s", type=float, default=None)
     sp.add_argument("--cell-diameter-um", type=float, default=10.0)
+    sp.add_argument("--lag-s", type=float, default=45.0,
+                    help="time between the positions that give V_x (paper: 45 s)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_track)
 

@@ -90,9 +90,11 @@ def filter_and_measure(tracks: pd.DataFrame, *, settings: TrackSettings, frame_i
 
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
-                force: bool = False) -> dict:
+                lag_s: float = 45.0, force: bool = False) -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical), cells.csv, run.json."""
-    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um)
+    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
+                             max_step_um=max(8.0, 0.8 * cell_diameter_um),
+                             encounter_distance_um=max(12.0, 1.2 * cell_diameter_um))
     tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
                               frame_interval_s=frame_interval_s)
     seg, cells = filter_and_measure(tracks, settings=settings,

@@ -119,7 +119,8 @@ def velocities(tracks: pd.DataFrame, *, lag_s: float = 45.0, frame_interval_s: f
     (``t_s`` the start), columns vx_um_per_s, vy_um_per_s, speed_um_per_s."""
     lag = int(round(lag_s / frame_interval_s))
     if lag < 1:
-        raise CellwetError(f"lag_s = {lag_s:g} is shorter than the frame interval {frame_interval_s:g} s")
+        raise CellwetError(f"lag_s = {lag_s:g} s is shorter than the frame interval "
+                           f"{frame_interval_s:g} s; pass --lag-s (a multiple of the interval)")
     rows = []
     for pid, g in tracks.groupby(id_column, sort=True):
         g = g.set_index("frame").sort_index()
