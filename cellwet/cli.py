@@ -35,6 +35,16 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_validate(args) -> int:
+    from cellwet.sim.validation import run_validation
+
+    studies = tuple(args.study) if args.study else ("young", "fig2", "convergence")
+    res = run_validation(args.out, studies=studies, jobs=args.jobs, quick=args.quick, force=args.force)
+    print(res["table"])
+    print(f"wrote {args.out}/validation.md and CSV tables ({res['n_runs']} runs)")
+    return 0
+
+
 def _cmd_track(args) -> int:
     from cellwet.analysis.pipeline import track_stack
 
@@ -90,11 +100,50 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_theory(args) -> int:
-    from cellwet.theory.rectangle import point_stress_speed
+    if args.theory == "point":
+        from cellwet.theory.rectangle import point_stress_speed
 
-    v = point_stress_speed(band_width_um=args.band_width_um, stress_pN_per_um=args.stress_pN_per_um,
-                           viscosity_pN_s_per_um=args.viscosity_pN_s_per_um, height_um=args.height_um)
-    print(f"v_c = lambda beta / (4 nu H) = {v:.5g} um/s ({60 * v:.4g} um/min)")
+        v = point_stress_speed(band_width_um=args.band_width_um, stress_pN_per_um=args.stress_pN_per_um,
+                               viscosity_pN_s_per_um=args.viscosity_pN_s_per_um, height_um=args.height_um)
+        print(f"v_c = lambda beta / (4 nu H) = {v:.5g} um/s ({60 * v:.4g} um/min)")
+    elif args.theory == "two-rect":
+        import numpy as np
+
+        from cellwet.theory import two_rectangles as tr
+        from cellwet.theory.rectangle import decay_rate
+
+        k = decay_rate(viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
+                       friction_Pa_s_per_um=args.friction_Pa_s_per_um)
+        alpha = 1 / np.tanh(k * args.length_um / 2)
+        x = np.linspace(0, args.length_um, 4001)
+        width = args.band_width_um
+        stress = -args.stress_pN_per_um * np.exp(-((x - (args.length_um - 2 * width)) / width) ** 2)
+        va, pa = tr.front_boundary_terms(x, stress, length_um=args.length_um,
+                                         viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
+                                         friction_Pa_s_per_um=args.friction_Pa_s_per_um)
+        kw = dict(h1_um=args.h1_um, h2_um=args.h2_um, beta=args.beta, kappa=k, alpha=alpha)
+        print(f"two rectangles H1={args.h1_um:g}, H2={args.h2_um:g} um, beta={args.beta:g}: "
+              f"v_c = {tr.speed_closed_form(va, pa, **kw):.5g} um/s (S14 corrected), "
+              f"{tr.speed_closed_form(va, pa, as_printed=True, **kw):.5g} (S14 as printed), "
+              f"{tr.speed_large_alpha(va, pa, **kw):.5g} (S15 large-alpha)")
+    elif args.theory == "check":
+        from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
+        from cellwet.report.theory_plots import plot_check
+
+        out = prepare_out_dir(args.out, force=args.force)
+        from cellwet.theory.check2d import check_table
+
+        df = check_table(dx_um=args.dx_um)
+        write_csv(out / "theory_check.csv", df)
+        plot_check(df, out / "theory_check.png")
+        write_json(out / "run.json", provenance(command="theory check", dx_um=args.dx_um))
+        print(df[["case", "height_um", "v_2d_um_per_s", "v_theory_um_per_s", "ratio_2d_over_theory"]]
+              .to_string(index=False))
+    elif args.theory == "predict":
+        from cellwet.theory.check2d import predict_from_run
+
+        r = predict_from_run(args.run)
+        print(", ".join(f"{k} = {v:.4g}" for k, v in r.items()))
     return 0
 
 
@@ -125,11 +174,34 @@ def build_parser() -> argparse.ArgumentParser:
     out_arg(sp)
     sp.set_defaults(func=_cmd_simulate)
 
-    sp = sub.add_parser("theory", help="analytical prediction of the rectangle model (Eq. 6)")
-    sp.add_argument("--height-um", type=float, required=True)
-    sp.add_argument("--band-width-um", type=float, default=2.0)
-    sp.add_argument("--stress-pN-per-um", type=float, default=250.0)
-    sp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0)
+    sp = sub.add_parser("validate", help="the simulator's validation study (Young's law, Fig. 2, convergence)")
+    sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))
+    sp.add_argument("--jobs", type=int, default=2)
+    sp.add_argument("--quick", action="store_true", help="eps = 2 only, two grids, short runs")
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_validate)
+
+    sp = sub.add_parser("theory", help="analytical model (Eqs. 5-6, S9-S15) and its checks")
+    tsub = sp.add_subparsers(dest="theory", required=True)
+    tp = tsub.add_parser("point", help="Eq. 6: v = lambda beta / (4 nu H)")
+    tp.add_argument("--height-um", type=float, required=True)
+    tp.add_argument("--band-width-um", type=float, default=2.0)
+    tp.add_argument("--stress-pN-per-um", type=float, default=250.0)
+    tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0)
+    tp = tsub.add_parser("two-rect", help="two-rectangle cell (S14, S15)")
+    tp.add_argument("--h1-um", type=float, required=True)
+    tp.add_argument("--h2-um", type=float, required=True)
+    tp.add_argument("--length-um", type=float, default=10.0)
+    tp.add_argument("--beta", type=float, default=1.0)
+    tp.add_argument("--band-width-um", type=float, default=1.0)
+    tp.add_argument("--stress-pN-per-um", type=float, default=250.0)
+    tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0)
+    tp.add_argument("--friction-Pa-s-per-um", type=float, default=5.0)
+    tp = tsub.add_parser("check", help="rectangle theory vs the 2D Stokes solver, H = 4-12 um")
+    tp.add_argument("--dx-um", type=float, default=0.25)
+    out_arg(tp)
+    tp = tsub.add_parser("predict", help="predict a simulation's speed from its H_eff and front stress")
+    tp.add_argument("run", help="a cellwet simulate output folder")
     sp.set_defaults(func=_cmd_theory)
 
     sp = sub.add_parser("track", help="segment and track cells in a time-lapse stack")

@@ -115,6 +115,30 @@ class AreaWatch(Observer):
         return None
 
 
+class DomainGuard(Observer):
+    """Stops when the cell spreads over nearly the whole periodic box (its front would meet its
+    own rear): length > domain_x_um - 4 eps, or the cell reaches the top of a one-substrate box."""
+
+    def __init__(self, every_steps: int):
+        self.every = every_steps
+
+    def __call__(self, model, state, info, record):
+        g, p = model.grid, model.params
+        length = obs.cell_length(state.phi, g, model.geometry.chi)
+        limit = g.lx_um - 4 * p.interface_width_um
+        if length > limit:
+            raise SimulationError(
+                f"the cell spread to {length:.1f} um at t = {state.t_s:.4g} s, beyond "
+                f"domain_x_um - 4*eps = {limit:.1f} um (complete wetting or a box too small); "
+                "enlarge domain_x_um")
+        if model.geometry.top_y_um is None:
+            top_rows = state.phi[-max(2, int(p.interface_width_um / g.dy)):, :]
+            if top_rows.max() > 0.5:
+                raise SimulationError(f"the cell reached the top of the box at t = {state.t_s:.4g} s; "
+                                      "enlarge domain_y_um")
+        return None
+
+
 class Sampler(Observer):
     """Records the observables every ``sample_every_s`` of simulated time."""
 
@@ -285,7 +309,7 @@ def default_observers(model: CellModel, *, progress: bool = False, checkpoint: P
                       checkpoint_every_s: float = 20.0, label: str = "") -> list[Observer]:
     n = model.numerics
     every = max(1, int(round(n.sample_every_s / n.dt_s)))
-    obsv: list[Observer] = [BlowUpGuard(), AreaWatch(), Sampler(every),
+    obsv: list[Observer] = [BlowUpGuard(), AreaWatch(), Sampler(every), DomainGuard(every),
                             SteadyState(n.steady_window_s, n.steady_tol, every)]
     if progress:
         obsv.append(Progress(label=label))

@@ -1,0 +1,149 @@
+"""The simulator's validation study, one command: ``cellwet validate --out DIR``.
+
+* ``young``: static wetting against Young's law ``cos(theta) = A/gamma - 1`` for A = 10, 20, 30 pN
+  at interface widths eps = 2, 1.5, 1 um (delta = eps/2, grid refined to keep the preset's eps/dx,
+  dt scaled with dx^2).
+* ``fig2``: steady speed, H_eff and speed x H_eff of a crawling cell on one substrate over
+  A = 10, 20, 30, 40 pN (paper Fig. 2b).
+* ``convergence``: steady speed and H_eff at A = 20 pN on successively finer grids (dt scaled with
+  dx^2), so that the error of each preset can be read off against the finest.
+
+Each run goes to a process pool (``--jobs``); results are written as CSV and a markdown table.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import pandas as pd
+
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.sim.observables import young_cap
+from cellwet.sim.params import preset
+
+BASE_DX = 50.0 / 128  # the standard preset's spacing
+BASE_DT = 1e-2
+
+
+def _even(n: float) -> int:
+    return 2 * int(math.ceil(n / 2))
+
+
+def refined_sets(dx_um: float, *, lx: float = 50.0, ly: float = 25.0) -> dict:
+    """Grid and dt for a spacing dx (dt scaled as dx^2 from the standard preset)."""
+    nx, ny = _even(lx / dx_um), _even(ly / dx_um)
+    dt = min(2e-2, BASE_DT * (lx / nx / BASE_DX) ** 2)
+    return {"nx": nx, "ny": ny, "domain_x_um": lx, "domain_y_um": ly, "dt_s": round(dt, 6)}
+
+
+def _run(job: dict) -> dict:
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.run import SimulationError
+    from cellwet.sim.scene import build_scene
+
+    t0 = time.perf_counter()
+    try:
+        sc = build_scene(job["scene"], preset_name="standard", sets=job["sets"])
+        _, _, _, s = run_scene(sc)
+        keep = ("speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
+                "contact_angle_deg", "cap_height_um", "cap_base_length_um", "steady", "sim_time_s",
+                "steps", "max_area_drift", "stokes_iterations_per_step")
+        out = {k: s[k] for k in keep}
+        out["error"] = ""
+    except SimulationError as exc:
+        out = {"error": str(exc)}
+    out["wall_s"] = time.perf_counter() - t0
+    return {**job["label"], **out}
+
+
+def young_jobs(eps_list=(2.0, 1.5, 1.0), adhesions=(10.0, 20.0, 30.0)) -> list[dict]:
+    jobs = []
+    for eps in eps_list:
+        dx = BASE_DX * eps / 2.0
+        for a in adhesions:
+            sets = {**refined_sets(dx), "adhesion_pN": a, "interface_width_um": eps,
+                    "substrate_width_um": eps / 2}
+            jobs.append({"scene": "static_wetting", "sets": sets,
+                         "label": {"study": "young", "adhesion_pN": a, "interface_width_um": eps,
+                                   "nx": sets["nx"], "ny": sets["ny"], "dt_s": sets["dt_s"]}})
+    return jobs
+
+
+def fig2_jobs(adhesions=(10.0, 20.0, 30.0, 40.0), max_time_s: float = 400.0) -> list[dict]:
+    return [{"scene": "single_substrate", "sets": {"adhesion_pN": a, "max_time_s": max_time_s},
+             "label": {"study": "fig2", "adhesion_pN": a}} for a in adhesions]
+
+
+def convergence_jobs(dx_list=(50 / 64, 50 / 96, 50 / 128, 50 / 192, 50 / 256),
+                     max_time_s: float = 400.0) -> list[dict]:
+    jobs = []
+    for dx in dx_list:
+        sets = {**refined_sets(dx), "adhesion_pN": 20.0, "max_time_s": max_time_s}
+        jobs.append({"scene": "single_substrate", "sets": sets,
+                     "label": {"study": "convergence", "adhesion_pN": 20.0, "dx_um": 50.0 / sets["nx"],
+                               "nx": sets["nx"], "ny": sets["ny"], "dt_s": sets["dt_s"]}})
+    return jobs
+
+
+def young_table(df: pd.DataFrame) -> pd.DataFrame:
+    d = df[df.study == "young"].copy()
+    if d.empty:
+        return d
+    y = d.apply(lambda r: pd.Series(young_cap(120.0, r.adhesion_pN, 20.0)), axis=1)
+    d["young_angle_deg"] = y["contact_angle_deg"]
+    d["young_height_um"] = y["height_um"]
+    d["young_base_um"] = y["base_length_um"]
+    d["angle_error_deg"] = d["contact_angle_deg"] - d["young_angle_deg"]
+    return d
+
+
+def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"), jobs: int = 2,
+                   quick: bool = False, force: bool = False) -> dict:
+    outp = prepare_out_dir(out, force=force)
+    todo = []
+    if "young" in studies:
+        todo += young_jobs(eps_list=(2.0,) if quick else (2.0, 1.5, 1.0))
+    if "fig2" in studies:
+        todo += fig2_jobs(max_time_s=100.0 if quick else 400.0)
+    if "convergence" in studies:
+        todo += convergence_jobs(dx_list=(50 / 64, 50 / 128) if quick else
+                                 (50 / 64, 50 / 96, 50 / 128, 50 / 192, 50 / 256),
+                                 max_time_s=100.0 if quick else 400.0)
+    # longest first, so the pool finishes together
+    todo.sort(key=lambda j: -(j["sets"].get("nx", 128) ** 2 / j["sets"].get("dt_s", BASE_DT)))
+    rows = []
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        for i, r in enumerate(ex.map(_run, todo)):
+            rows.append(r)
+            print(f"[{i + 1}/{len(todo)}] {r}", flush=True)
+            write_csv(outp / "validation.csv", pd.DataFrame(rows))
+    df = pd.DataFrame(rows)
+    parts = []
+    yt = young_table(df)
+    if len(yt):
+        write_csv(outp / "young.csv", yt)
+        parts.append("## Young's law\n\n" + yt[["adhesion_pN", "interface_width_um", "nx", "ny", "dt_s",
+                                                  "contact_angle_deg", "young_angle_deg", "angle_error_deg",
+                                                  "cap_height_um", "young_height_um", "cap_base_length_um",
+                                                  "young_base_um", "max_area_drift", "steady"]]
+                     .to_string(index=False))
+    f2 = df[df.study == "fig2"].copy()
+    if len(f2):
+        f2["speed_um_per_min"] = 60 * f2["speed_um_per_s"]
+        f2["speed_times_heff_um2_per_s"] = f2["speed_um_per_s"] * f2["effective_height_um"]
+        write_csv(outp / "fig2.csv", f2)
+        parts.append("## Fig. 2\n\n" + f2.to_string(index=False))
+    cv = df[df.study == "convergence"].copy()
+    if len(cv):
+        finest = cv.loc[cv["nx"].idxmax()]
+        cv["speed_rel_to_finest"] = cv["speed_um_per_s"] / finest["speed_um_per_s"] - 1
+        cv["heff_rel_to_finest"] = cv["effective_height_um"] / finest["effective_height_um"] - 1
+        write_csv(outp / "convergence.csv", cv)
+        parts.append("## Convergence (A = 20 pN)\n\n" + cv.to_string(index=False))
+    atomic_write_text(outp / "validation.md", "# cellwet validation\n\n" + "\n\n".join(parts) + "\n")
+    write_json(outp / "run.json", provenance(command="validate", studies=list(studies), quick=quick,
+                                             standard=preset("standard").to_dict()))
+    return {"table": "\n\n".join(parts), "n_runs": len(rows)}

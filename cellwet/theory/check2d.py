@@ -1,0 +1,142 @@
+"""The rectangle theory checked against the simulator's own 2D Stokes solver.
+
+phi is frozen as a smoothed rectangle (length L, height H, interface width eps) resting on the
+bottom of its box, the active stress is the model's (Eq. 3) in a band of width lambda a distance
+eps above the cell's bottom (or over the whole front height), and the simplified Stokes equation
+of Eq. 4 is solved with viscosity ``nu phi``, uniform friction ``xi phi`` inside the cell and a
+small damping outside:
+
+``div[nu phi (grad u + grad u^T)] - (xi phi + xi_out) u + div(sigma^a) = 0``.
+
+The speed of the shape is the least-squares rate at which the flow translates the outline,
+``v_2D = int (u . grad phi) d_x phi / int (d_x phi)^2`` (from ``d_t phi = -u . grad phi = -v d_x phi``).
+The theory gets the same vertically integrated stress ``sigma~_xx(x) = int sigma_xx dy`` and
+gives ``v`` by Eq. 5 with the rectangle's height.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cellwet.sim.geometry import double_well, polarity_field
+from cellwet.sim.grid import Grid
+from cellwet.sim.stokes import SpectralPreconditioner, StokesOperator, solve_cg
+from cellwet.sim.terms.active import active_stress
+from cellwet.theory.rectangle import carlsson_speed
+
+
+@dataclass(frozen=True)
+class RectangleCase:
+    height_um: float
+    length_um: float = 20.0
+    band_width_um: float | None = 2.0  # None: stress over the whole front height
+    interface_width_um: float = 1.0
+    viscosity_pN_s_per_um: float = 100.0
+    friction_Pa_s_per_um: float = 5.0
+    protrusion_coefficient: float = 1000.0
+    dx_um: float = 0.25
+    outside_damping: float = 1e-3  # xi_out, as a fraction of xi
+
+
+def rectangle_phi(grid: Grid, *, x_c: float, y0: float, length: float, height: float, eps: float):
+    sx = 0.5 * (1 + np.tanh(3 * (0.5 * length - np.abs(grid.X - x_c)) / eps))
+    sy = 0.5 * (1 + np.tanh(3 * (grid.Y - y0) / eps)) * 0.5 * (1 + np.tanh(3 * (y0 + height - grid.Y) / eps))
+    return sx * sy
+
+
+def solve_case(case: RectangleCase, *, tol: float = 1e-7, max_iter: int = 20000) -> dict:
+    eps = case.interface_width_um
+    lx = case.length_um + 12 * eps + 8.0
+    ly = case.height_um + 12 * eps
+    nx = 2 * int(np.ceil(lx / case.dx_um / 2))
+    ny = 2 * int(np.ceil(ly / case.dx_um / 2))
+    g = Grid(nx, ny, nx * case.dx_um, ny * case.dx_um)
+    x_c = 0.5 * g.lx_um
+    y0 = 6 * eps
+    phi = rectangle_phi(g, x_c=x_c, y0=y0, length=case.length_um, height=case.height_um, eps=eps)
+    if case.band_width_um is None:
+        band = np.ones(g.shape)
+    else:
+        lam = case.band_width_um
+        psi = 0.5 + 0.5 * np.tanh(3 * (y0 + eps + 0.5 * lam - g.Y) / lam)
+        band = double_well(psi)
+    phx, phy = g.gradient(phi)
+    rho = polarity_field(g, x_c, 1, eps)
+    sxx, sxy, syy = active_stress(phi, phx, phy, band, rho,
+                                  protrusion_coefficient=case.protrusion_coefficient,
+                                  interface_width_um=eps)
+    fx = g.real(g.ikx * g.hat(sxx) + g.iky * g.hat(sxy))
+    fy = g.real(g.ikx * g.hat(sxy) + g.iky * g.hat(syy))
+    xi = case.friction_Pa_s_per_um
+    drag = xi * phi + case.outside_damping * xi
+    op = StokesOperator(g, case.viscosity_pN_s_per_um * np.clip(phi, 0, None) + 1e-3 * case.viscosity_pN_s_per_um, drag)
+    pc = SpectralPreconditioner(g, xi0=xi, nu_phitilde=case.viscosity_pN_s_per_um, grad_div=1.0)
+    z = np.zeros(g.shape)
+    res = solve_cg(op, fx, fy, z, z, pc, tol=tol, max_iter=max_iter)
+    v2d = float(((res.ux * phx + res.uy * phy) * phx).sum() / (phx * phx).sum())
+    # the theory's input: sigma~_xx(x) = int sigma_xx dy, x relative to the cell centre
+    stilde = sxx.sum(axis=0) * g.dy
+    x = g.x - x_c
+    v_theory = carlsson_speed(x, stilde, length_um=case.length_um, height_um=case.height_um,
+                              viscosity_pN_s_per_um=case.viscosity_pN_s_per_um,
+                              friction_Pa_s_per_um=xi)
+    # the theory integrates over the rectangle [-L/2, L/2]: stress outside it (the diffuse tail) is
+    # folded in by extending the integration range to the box, where sinh/sinh > 1 slightly
+    return dict(height_um=case.height_um, band_width_um=case.band_width_um,
+                length_um=case.length_um, v_2d_um_per_s=v2d, v_theory_um_per_s=v_theory,
+                ratio_2d_over_theory=v2d / v_theory if v_theory else np.nan,
+                integrated_stress_pN=float(np.trapezoid(stilde * (x > 0), x)),
+                stokes_iterations=res.iterations, stokes_residual=res.residual,
+                converged=res.converged)
+
+
+def check_table(heights=(4.0, 6.0, 8.0, 10.0, 12.0), *, dx_um: float = 0.25, tol: float = 1e-7):
+    """The three comparisons of the issue: lambda = 2 um fixed, lambda = H (whole front height),
+    lambda / H = 0.5; one row per (case, H)."""
+    import pandas as pd
+
+    rows = []
+    for label, lam in (("band_2um", lambda h: 2.0), ("whole_front", lambda h: None),
+                       ("band_half_height", lambda h: 0.5 * h)):
+        for h in heights:
+            r = solve_case(RectangleCase(height_um=h, band_width_um=lam(h), dx_um=dx_um), tol=tol)
+            rows.append({"case": label, **r})
+    return pd.DataFrame(rows)
+
+
+def predict_from_run(run_dir) -> dict:
+    """Predict a simulation's speed from its final shape: the integrated front stress
+    ``lambda beta = -int_{x > x_c} sigma~_xx dx`` of the final phi and the measured H_eff give
+    ``v = lambda beta / (4 nu H_eff)`` (Eq. 6)."""
+    import json
+    from pathlib import Path
+
+    from cellwet import CellwetError
+    from cellwet.sim.geometry import build_geometry
+    from cellwet.sim.params import Numerics, PhysicalParams
+
+    run_dir = Path(run_dir)
+    try:
+        s = json.loads((run_dir / "summary.json").read_text())
+        f = np.load(run_dir / "fields.npz")
+    except (OSError, ValueError) as exc:
+        raise CellwetError(f"{run_dir}: not a cellwet simulate output ({exc})") from None
+    p = PhysicalParams(**s["params"])
+    n = Numerics(**s["numerics"])
+    g = Grid(n.nx, n.ny, n.domain_x_um, n.domain_y_um)
+    geo = build_geometry(p, n, g)
+    phi = f["phi"]
+    phx, phy = g.gradient(phi)
+    from cellwet.sim.observables import centre_of_mass_x
+
+    xc = centre_of_mass_x(phi, g)
+    rho = polarity_field(g, xc, p.polarity, p.interface_width_um)
+    sxx, _, _ = active_stress(phi, phx, phy, geo.band, rho, protrusion_coefficient=p.protrusion_coefficient,
+                              interface_width_um=p.interface_width_um)
+    lam_beta = -float(sxx.sum() * g.dx * g.dy)
+    v = lam_beta / (4 * p.viscosity_pN_s_per_um * s["effective_height_um"])
+    return dict(lambda_beta_pN=lam_beta, effective_height_um=s["effective_height_um"],
+                predicted_speed_um_per_s=p.polarity * v, simulated_speed_um_per_s=s["speed_um_per_s"],
+                ratio_simulated_over_predicted=s["speed_um_per_s"] / (p.polarity * v) if v else np.nan)
