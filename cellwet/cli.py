@@ -148,8 +148,14 @@ def _cmd_theory(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    raise CellwetError("bench: not implemented in this release (the speed-for-accuracy study "
-                       "is open work); see README, 'Convergence'")
+    if args.suite == "analysis":
+        from cellwet.analysis.bench import run_analysis_bench
+
+        res = run_analysis_bench(args.out, quick=args.quick, large=args.large, force=args.force)
+        print(res["table"])
+        return 0
+    raise CellwetError("bench --suite sim: the simulator's speed-for-accuracy benchmark is not in "
+                       "this release (open work); `cellwet validate` holds the convergence study")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -244,8 +250,10 @@ def build_parser() -> argparse.ArgumentParser:
     out_arg(sp)
     sp.set_defaults(func=_cmd_demo)
 
-    sp = sub.add_parser("bench", help="speed-for-accuracy benchmark of the simulator")
+    sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
+    sp.add_argument("--suite", choices=("sim", "analysis"), default="sim")
     sp.add_argument("--quick", action="store_true")
+    sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")
     out_arg(sp)
     sp.set_defaults(func=_cmd_bench)
     return p

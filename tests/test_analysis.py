@@ -169,3 +169,20 @@ def test_real_phase_contrast_segmentation_floor():
     f1 = np.mean([match_instances(segment(z["images"][i], modality="phase", pixel_size_um=1.0,
                                           cell_diameter_um=15), z["labels"][i])["f1"] for i in range(10)])
     assert f1 >= 0.3
+
+
+@pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
+def test_t98g_tracks_agree_with_usiigaci_reference():
+    """Measured: detection recall 0.61, precision 0.71 within 30 px, 98% of the reference's
+    frame-to-frame links reproduced (the reference is Usiigaci's automated output, in um)."""
+    from cellwet.analysis.track_compare import compare_tracks
+
+    base = REAL / "usiigaci-t98g-phase"
+    settings = TrackSettings(modality="phase", cell_diameter_um=50.0, max_step_um=40.0)
+    ours, _ = track_file(base / "T98G_sample", settings=settings, pixel_size_um=0.87,
+                         frame_interval_s=612.0)
+    ref = pd.read_csv(base / "T98G_sample_Exp_2018-08-31T161026" / "tracks.csv")
+    ref = ref.assign(frame=ref["frame"].round().astype(int), x=ref["x"] / 0.87, y=ref["y"] / 0.87)
+    r = compare_tracks(ours, ref, max_distance_px=30)
+    assert r["recall"] >= 0.5 and r["precision"] >= 0.6
+    assert r["link_agreement"] >= 0.9

@@ -1,0 +1,106 @@
+"""Benchmarks of the analysis (not timed tests): segmentation and linking throughput on a
+121-frame 512 x 512 DIC stack with about 20 cells, and the peak memory of tracking a large stack
+read lazily (measured in a child process, so the figure is that run's own peak RSS)."""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+def make_dic_stack(path: Path, *, n_frames: int = 121, size: int = 512, n_cells: int = 20,
+                   pixel_size_um: float = 0.8, seed: int = 0) -> None:
+    """A synthetic DIC stack written frame by frame (never whole in memory)."""
+    import tifffile
+
+    from cellwet.synth.experiment import render_dic, thickness_map
+
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(20, size * pixel_size_um - 20, (n_cells, 2))
+    vel = rng.normal(0, 0.1, (n_cells, 2)) + [0.15, 0]
+    angles = rng.uniform(0, np.pi, n_cells)
+    elong = rng.uniform(1.1, 1.4, n_cells)
+    bg = np.ones((size, size))
+    meta = {"axes": "TYX", "PhysicalSizeX": pixel_size_um, "PhysicalSizeY": pixel_size_um,
+            "TimeIncrement": 15.0}
+    def frames():
+        for t in range(n_frames):
+            p = pos + t * 15.0 * vel
+            cells = pd.DataFrame({"x_um": p[:, 0], "y_um": p[:, 1]})
+            opl = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
+                                diameter_um=10.0, angles=angles, elong=elong)
+            yield render_dic(opl, rng=rng, pixel_size_um=pixel_size_um, background=bg)
+
+    tifffile.imwrite(path, data=frames(), shape=(n_frames, size, size), dtype=np.uint16, ome=True,
+                     bigtiff=True, metadata=meta, photometric="minisblack")
+
+
+def throughput(path: Path) -> dict:
+    from cellwet.analysis import tracking
+    from cellwet.analysis.io import open_stack
+    from cellwet.analysis.segment import segment
+
+    st = open_stack(path, frame_interval_s=15.0)
+    t0 = time.perf_counter()
+    dets = [tracking.detect(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
+                                    cell_diameter_um=10.0), t) for t in range(st.n_frames)]
+    t_seg = time.perf_counter() - t0
+    det = pd.concat(dets, ignore_index=True)
+    t0 = time.perf_counter()
+    tracks = tracking.link(det, search_range_px=8.0 / st.pixel_size_um, memory=2)
+    t_link = time.perf_counter() - t0
+    return dict(frames=st.n_frames, frame_shape=list(st.frame_shape), detections=len(det),
+                tracks=int(tracks["particle"].nunique()), segmentation_s=t_seg, linking_s=t_link,
+                segmentation_fps=st.n_frames / t_seg, linking_fps=st.n_frames / t_link,
+                total_s=t_seg + t_link)
+
+
+def _child_peak(path: str) -> None:
+    r = throughput(Path(path))
+    r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps(r))
+
+
+def peak_memory(path: Path) -> dict:
+    out = subprocess.run([sys.executable, "-c",
+                          f"from cellwet.analysis.bench import _child_peak; _child_peak({str(path)!r})"],
+                         capture_output=True, text=True, check=True)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    r["file_mb"] = path.stat().st_size / 2 ** 20
+    return r
+
+
+def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: bool = False) -> dict:
+    """``cellwet bench --suite analysis``: throughput on 121 x 512^2 (quick: 31 frames), and with
+    ``large`` the peak memory of tracking a 121 x 2048^2 uint16 stack (1 GB) read lazily."""
+    import trackpy  # noqa: F401 (imported before timing: its import is not linking time)
+
+    from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_json
+
+    outp = prepare_out_dir(out, force=force)
+    res = {}
+    p = outp / "stack512.ome.tif"
+    make_dic_stack(p, n_frames=31 if quick else 121)
+    res["stack_512"] = peak_memory(p)
+    p.unlink()
+    if large:
+        p = outp / "stack2048.ome.tif"
+        make_dic_stack(p, n_frames=121, size=2048, n_cells=320)
+        res["stack_2048"] = peak_memory(p)
+        p.unlink()
+    lines = ["| stack | frames | detections | segmentation fps | linking fps | total s | peak RSS MB | file MB |",
+             "|---|---|---|---|---|---|---|---|"]
+    for k, r in res.items():
+        lines.append(f"| {k} | {r['frames']} | {r['detections']} | {r['segmentation_fps']:.1f} | "
+                     f"{r['linking_fps']:.1f} | {r['total_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['file_mb']:.0f} |")
+    table = "\n".join(lines)
+    atomic_write_text(outp / "bench_analysis.md", table + "\n")
+    write_json(outp / "bench_analysis.json", provenance(command="bench analysis", results=res))
+    return {"table": table}
