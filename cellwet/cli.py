@@ -35,6 +35,16 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from cellwet.sim.reproduce import reproduce
+
+    res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force)
+    for c in res["claims"]:
+        print(f"[{'holds' if c['holds'] else 'FAILS'}] {c['id']}: {c['claim']} -- {c['evidence'][:160]}")
+    print(f"wrote {args.out}/claims.json and per-figure CSV and PNG")
+    return 0
+
+
 def _cmd_validate(args) -> int:
     from cellwet.sim.validation import run_validation
 
@@ -179,6 +189,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     out_arg(sp)
     sp.set_defaults(func=_cmd_simulate)
+
+    sp = sub.add_parser("reproduce", help="reproduce the paper's simulation figures with checked claims")
+    sp.add_argument("figure", nargs="+", help="fig2 fig3 fig4 s2 s3 s4 s6 s7 s8 s12, or all")
+    sp.add_argument("--preset", default="standard")
+    sp.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
+    sp.add_argument("--force", action="store_true")
+    sp.set_defaults(func=_cmd_reproduce)
 
     sp = sub.add_parser("validate", help="the simulator's validation study (Young's law, Fig. 2, convergence)")
     sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))

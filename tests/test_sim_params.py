@@ -16,7 +16,7 @@ def test_table_s1_defaults():
     (dict(viscosity_pN_s_per_um=-1.0), "viscosity_pN_s_per_um"),
     (dict(tension_pN=0.0), "tension_pN"),
     (dict(adhesion_top_pN=30.0), "chamber_height_um"),
-    (dict(adhesion_top_pN=30.0, chamber_height_um=3.0), "chamber_height_um"),
+    (dict(adhesion_top_pN=30.0, chamber_height_um=2.5), "chamber_height_um"),
     (dict(friction_law="quadratic"), "friction_law"),
     (dict(polarity=2), "polarity"),
 ])

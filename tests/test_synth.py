@@ -65,3 +65,21 @@ def test_same_seed_same_bytes_different_seed_different(tmp_path):
     b = write_experiment(tmp_path / "b", cfg, seed=7)["checksums"]
     c = write_experiment(tmp_path / "c", cfg, seed=8)["checksums"]
     assert a == b and a != c
+
+
+def test_designed_null_is_not_found_over_seeds(tmp_path):
+    """Two conditions with the same true speed (PDMS and PEG at one height, null_condition=True):
+    the replicate-level tests find no difference in most seeds (measured: see below)."""
+    cfg = SynthConfig(heights_um=(7.0,), lengths_um=(220.0,), days=3, cells_per_chamber=10,
+                      n_frames=21, confocal_cells=2, confocal_time_points=1, null_condition=True)
+    positives_mixed = positives_days = 0
+    seeds = range(5)
+    for seed in seeds:
+        exp = tmp_path / f"e{seed}"
+        write_experiment(exp, cfg, seed=seed)
+        out = tmp_path / f"a{seed}"
+        analyze_manifest(exp / "manifest.csv", out=out)
+        s = pd.read_csv(out / "stats.csv").iloc[0]
+        positives_mixed += s.p_mixed_model_day < 0.05
+        positives_days += s.p_t_day_means < 0.05
+    assert positives_days <= 1 and positives_mixed <= 1

@@ -98,9 +98,9 @@ class PhysicalParams:
             )
         if self.chamber_height_um is not None:
             eps = self.interface_width_um
-            _require("chamber_height_um", self.chamber_height_um, lambda v: v > 2 * eps,
-                     f"a height above 2*interface_width_um = {2 * eps:g} um "
-                     "(the interface must fit between the substrates)")
+            _require("chamber_height_um", self.chamber_height_um, lambda v: v > 1.5 * eps,
+                     f"a height above 1.5*interface_width_um = {1.5 * eps:g} um "
+                     "(the cell needs a bulk between its two interfaces)")
         if self.polarity not in (1, -1):
             raise CellwetError(f"parameter polarity: expected +1 or -1, got {self.polarity!r}")
         if self.friction_law not in FRICTION_LAWS:

@@ -37,6 +37,13 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     if static:
         angle = obs.contact_angle(state.phi, g, geo.bottom_y_um, margin_um=p.interface_width_um)
     height = obs.effective_height(state.phi, g, geo.chi)
+    half1 = window_speed(record.samples, t - w, t - w / 2) if w > 0 else float("nan")
+    half2 = window_speed(record.samples, t - w / 2, t) if w > 0 else float("nan")
+    wsum = float(state.phi.sum())
+    flow_cf = float((state.phi * (state.ux - speed)).sum() / wsum) if wsum > 0 else float("nan")
+    prof = obs.vertical_flow_profile(state.phi, state.ux - speed, g, geo.chi)
+    rows = (np.where(geo.chi < 0.5, state.phi, 0).max(axis=1) > 0.5)
+    shear = float((prof[rows].max() - prof[rows].min()) / prof[rows].max()) if rows.any() and prof[rows].max() > 0 else float("nan")
     return {
         "scene": scene.name,
         "speed_um_per_s": speed,
@@ -53,6 +60,9 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "steady": bool(record.steady),
         "stop_reason": record.stop_reason,
         "speed_window_s": w,
+        "speed_scatter_um_per_s": abs(half2 - half1),
+        "mean_flow_in_cell_frame_um_per_s": flow_cf,
+        "shear_variation": shear,
         "sim_time_s": t,
         "steps": state.step,
         "wall_s": record.wall_s,

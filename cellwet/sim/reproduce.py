@@ -1,0 +1,107 @@
+"""``cellwet reproduce FIGURE|all``: each figure's runs through the sweep runner, then
+``<figure>.csv``, ``<figure>.png`` and the claims in ``claims.json``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cellwet import CellwetError
+from cellwet.outputs import prepare_out_dir, provenance, save_figure, write_csv, write_json
+from cellwet.sim.figures import FIGURES, Figure
+from cellwet.sim.sweep import run_sweep
+
+TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
+                 "contact_length_top_um", "contact_angle_deg", "speed_scatter_um_per_s",
+                 "mean_flow_in_cell_frame_um_per_s", "shear_variation", "steady", "sim_time_s", "wall_s", "error"]
+
+
+def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
+    rows = []
+    for r in results:
+        labels = {k: r[k] for k in r if k not in TABLE_COLUMNS and not isinstance(r[k], (list, dict))
+                  and k in _label_keys(fig)}
+        rows.append({**labels, **{c: r.get(c) for c in TABLE_COLUMNS}})
+    df = pd.DataFrame(rows)
+    for c in TABLE_COLUMNS[:-2]:
+        if c in df and c != "steady":
+            df[c] = pd.to_numeric(df[c], errors="coerce")
+    return df
+
+
+def _label_keys(fig: Figure) -> set[str]:
+    keys = set()
+    for s in fig.specs("standard"):
+        keys |= {k for k, _ in s.labels}
+    return keys
+
+
+def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f, axes = plt.subplots(1, 3, figsize=(15, 4))
+    groups = df.groupby(fig.series, sort=True) if fig.series and fig.series in df else [("", df)]
+    for i, (name, g) in enumerate(groups):
+        x = fig.x if fig.x in g and g[fig.x].notna().any() else next(
+            c for c in ("adhesion_pN", "chamber_height_um") if c in g and g[c].notna().any())
+        g = g.sort_values(x)
+        c = plt.cm.tab10(i % 10)
+        axes[0].plot(g[x], 60 * g.speed_um_per_s, "o-", color=c, label=f"{fig.series} {name}" if fig.series else None)
+        axes[1].plot(g[x], g.effective_height_um, "^-", color=c)
+        axes[0].set_xlabel(x.replace("_", " "))
+        axes[1].set_xlabel(x.replace("_", " "))
+    axes[0].set_ylabel("speed (um/min)")
+    axes[1].set_ylabel("H_eff (um)")
+    if fig.series:
+        axes[0].legend(fontsize=7)
+    # shapes to scale, stacked
+    off = 0.0
+    for r in results:
+        pts = np.asarray(r.get("outline_um") or [])
+        if len(pts) == 0:
+            continue
+        pts = pts - [pts[:, 0].mean(), pts[:, 1].min()]
+        axes[2].plot(pts[:, 0], pts[:, 1] + off, lw=1)
+        lab = ", ".join(f"{k}={r[k]}" for k in sorted(_label_keys(fig)) if k in r)
+        axes[2].text(pts[:, 0].max() + 1, off + 1, lab, fontsize=6)
+        off += pts[:, 1].max() + 2
+    axes[2].set_aspect("equal")
+    axes[2].set_xlabel("x (um)")
+    axes[2].set_title("outlines (phi = 1/2), to scale")
+    f.suptitle(fig.title)
+    f.tight_layout()
+    save_figure(f, path, dpi=100)
+    plt.close(f)
+
+
+def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jobs: int = 1,
+              force: bool = False, resume: bool = True) -> dict:
+    if names == ["all"]:
+        names = list(FIGURES)
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise CellwetError(f"figure {unknown[0]!r}: expected one of {', '.join(FIGURES)} or all")
+    outp = prepare_out_dir(out, force=force, resume=resume)
+    all_claims = []
+    for n in names:
+        fig = FIGURES[n]
+        specs = fig.specs(preset)
+        results = run_sweep(specs, outp / "cache", jobs=jobs)
+        df = figure_table(fig, results)
+        write_csv(outp / f"{n}.csv", df)
+        plot_figure(fig, df, results, outp / f"{n}.png")
+        ok = df[df["error"].fillna("") == ""]
+        claims = fig.claims(ok) if len(ok) == len(df) else [
+            {"id": f"{n}-runs", "claim": "all runs of the figure finished", "holds": False,
+             "evidence": "; ".join(df["error"].dropna().astype(str).unique())[:500]}]
+        for c in claims:
+            c["figure"] = n
+        all_claims += claims
+    write_json(outp / "claims.json", all_claims)
+    write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset))
+    return {"claims": all_claims}

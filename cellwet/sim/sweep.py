@@ -1,0 +1,111 @@
+"""Parameter sweeps: one runner for every figure.
+
+Runs go to a process pool (``jobs``); each finished run is cached as JSON under a hash of its
+resolved parameters, numerics and the cellwet version, so an interrupted sweep resumes without
+recomputing and a repeated one costs nothing. A failed run (a blow-up, a cell that spreads out of
+the box) is cached too, with its message: it is a result, not a crash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cellwet import __version__
+from cellwet.outputs import write_json
+from cellwet.sim.scene import build_scene
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One simulation of a sweep: a scene, overrides and a preset, plus labels for the table."""
+
+    scene: str
+    sets: tuple = ()
+    preset: str = "standard"
+    labels: tuple = field(default=(), compare=False)
+
+    def resolved(self):
+        return build_scene(self.scene, preset_name=self.preset, sets=dict(self.sets))
+
+    def key(self) -> str:
+        sc = self.resolved()
+        blob = json.dumps({"params": asdict(sc.params), "numerics": asdict(sc.numerics),
+                           "version": __version__}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def spec(scene: str, preset: str = "standard", labels: dict | None = None, **sets: Any) -> RunSpec:
+    return RunSpec(scene, tuple(sorted(sets.items())), preset, tuple(sorted((labels or {}).items())))
+
+
+def _execute(s: RunSpec) -> dict:
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.run import SimulationError
+
+    t0 = time.perf_counter()
+    try:
+        model, state, record, summary = run_scene(s.resolved())
+        from cellwet.sim import observables as obs
+
+        summary["vertical_flow_profile_um_per_s"] = obs.vertical_flow_profile(
+            state.phi, state.ux - summary["speed_um_per_s"], model.grid, model.geometry.chi).tolist()
+        summary["y_um"] = model.grid.y.tolist()
+        summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
+        summary["error"] = ""
+    except SimulationError as exc:
+        summary = {"error": str(exc), "steady": False}
+    summary["wall_s"] = time.perf_counter() - t0
+    return summary
+
+
+def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress: bool = True,
+              stream=None) -> list[dict]:
+    """Run (or fetch from the cache) every spec; results in the order of ``specs``."""
+    stream = stream or sys.stderr
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    keys = [s.key() for s in specs]
+    results: dict[str, dict] = {}
+    todo = []
+    for s, k in zip(specs, keys):
+        f = cache_dir / f"{k}.json"
+        if f.exists():
+            results[k] = json.loads(f.read_text())
+        elif k not in [t[1] for t in todo]:
+            todo.append((s, k))
+    n_total, n_done = len(set(keys)), len(results)
+    if progress:
+        print(f"sweep: {n_total} runs, {n_done} cached, {len(todo)} to run on {jobs} process(es)",
+              file=stream, flush=True)
+
+    def store(k, r):
+        nonlocal n_done
+        write_json(cache_dir / f"{k}.json", r)
+        results[k] = r
+        n_done += 1
+        if progress:
+            bar = "#" * int(30 * n_done / n_total)
+            print(f"[{bar:<30}] {n_done}/{n_total} runs ({r.get('wall_s', 0):.0f} s"
+                  f"{', ' + r['error'][:60] if r.get('error') else ''})", file=stream, flush=True)
+
+    if jobs > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            futs = {ex.submit(_execute, s): k for s, k in todo}
+            for fut in as_completed(futs):
+                store(futs[fut], fut.result())
+    else:
+        for s, k in todo:
+            store(k, _execute(s))
+    out = []
+    for s, k in zip(specs, keys):
+        r = dict(results[k])
+        r.update(dict(s.labels))
+        out.append(r)
+    return out

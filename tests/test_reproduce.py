@@ -1,0 +1,83 @@
+"""Claim logic on constructed data, and the sweep runner's cache and resume on tiny runs."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cellwet import CellwetError
+from cellwet.sim import figures as F
+from cellwet.sim.sweep import run_sweep, spec
+
+
+def test_monotonic_within_scatter():
+    assert F.monotonic([1, 2, 3], [0.1, 0.1, 0.1], increasing=True)[0]
+    # a wrong-way step inside the scatter is tolerated, the overall rise must exceed it
+    assert F.monotonic([1, 0.95, 3], [0.1, 0.1, 0.1], increasing=True)[0]
+    assert not F.monotonic([1, 0.5, 3], [0.1, 0.1, 0.1], increasing=True)[0]
+    assert not F.monotonic([1, 1.05, 1.1], [0.1, 0.1, 0.1], increasing=True)[0]  # flat within scatter
+    assert F.monotonic([3, 2, 1], [0, 0, 0], increasing=False)[0]
+    assert not F.monotonic([1, np.nan], [0, 0], increasing=True)[0]
+
+
+def test_extremum_and_constant():
+    assert F.extremum_at(np.array([10, 20, 30, 40]), [3, 2, 1, 2], 30, kind="min")[0]
+    assert not F.extremum_at(np.array([10, 20, 30, 40]), [3, 2, 1, 0], 30, kind="min")[0]
+    assert F.interior_max(np.array([1, 2, 3]), [1, 3, 2])[0]
+    assert not F.interior_max(np.array([1, 2, 3]), [1, 2, 3])[0]
+    assert F.nearly_constant([1.0, 1.05, 0.97], 0.15)[0]
+    assert not F.nearly_constant([1.0, 1.5], 0.15)[0]
+
+
+def test_fig3_claims_on_constructed_table():
+    df = pd.DataFrame({"panel": ["ab"] * 3 + ["cd"] * 4,
+                       "chamber_height_um": [4, 6, 8, 6, 6, 6, 6],
+                       "adhesion_pN": [30, 30, 30, 10, 20, 30, 40],
+                       "speed_um_per_s": [0.3, 0.2, 0.1, 0.3, 0.25, 0.2, 0.26],
+                       "effective_height_um": [3.5, 5.0, 6.5, 4.0, 4.5, 5.0, 4.6],
+                       "speed_scatter_um_per_s": [0.001] * 7})
+    res = {c["id"]: c["holds"] for c in F.fig3_claims(df)}
+    assert res == {"fig3ab-speed": True, "fig3ab-heff": True, "fig3cd-heff-peak": True, "fig3cd-speed-min": True}
+    df.loc[df.panel == "cd", "effective_height_um"] = [5.5, 4.5, 5.0, 4.6]
+    assert not {c["id"]: c["holds"] for c in F.fig3_claims(df)}["fig3cd-heff-peak"]
+
+
+def test_every_figure_has_specs_and_claims():
+    for name, fig in F.FIGURES.items():
+        specs = fig.specs("draft")
+        assert specs, name
+        assert all(len(s.key()) == 20 for s in specs)
+    # the same resolved run is one cache entry, however it was written
+    f3 = F.FIGURES["fig3"].specs("draft")
+    ab6 = next(s for s in f3 if dict(s.labels) == {"panel": "ab", "chamber_height_um": 6.0})
+    cd30 = next(s for s in f3 if dict(s.labels) == {"panel": "cd", "adhesion_pN": 30.0})
+    assert ab6.key() == cd30.key()
+
+
+def test_sweep_caches_and_resumes(tmp_path):
+    specs = [spec("single_substrate", "draft", {"adhesion_pN": a}, adhesion_pN=a, max_time_s=2.0)
+             for a in (10.0, 20.0)]
+    r1 = run_sweep(specs, tmp_path, jobs=1, progress=False)
+    assert [r["adhesion_pN"] for r in r1] == [10.0, 20.0]
+    assert len(list(tmp_path.glob("*.json"))) == 2
+    # a repeated sweep reads the cache: same numbers, no new files, no run
+    r2 = run_sweep(specs, tmp_path, jobs=1, progress=False)
+    assert [r["speed_um_per_s"] for r in r2] == [r["speed_um_per_s"] for r in r1]
+    assert [r["wall_s"] for r in r2] == [r["wall_s"] for r in r1]
+    # a different setting is a different run
+    other = spec("single_substrate", "draft", {}, adhesion_pN=10.0, max_time_s=3.0)
+    assert other.key() != specs[0].key()
+
+
+def test_failed_runs_are_results_not_crashes(tmp_path):
+    s = spec("single_substrate", "draft", {"case": "unstable"}, dt_s=2.0, max_time_s=50.0)
+    r = run_sweep([s], tmp_path, progress=False)[0]
+    assert "blew up" in r["error"] or "unstable" in r["error"]
+
+
+def test_reproduce_refuses_unknown_figure(tmp_path):
+    from cellwet.sim.reproduce import reproduce
+
+    with pytest.raises(CellwetError, match="fig9"):
+        reproduce(["fig9"], out=tmp_path / "x")
