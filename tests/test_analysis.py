@@ -186,3 +186,15 @@ def test_t98g_tracks_agree_with_usiigaci_reference():
     r = compare_tracks(ours, ref, max_distance_px=30)
     assert r["recall"] >= 0.5 and r["precision"] >= 0.6
     assert r["link_agreement"] >= 0.9
+
+
+def test_contact_outlines_enclose_the_measured_area(rng):
+    px = 0.25
+    top = ellipse_image((160, 160), [(20, 20, 6.0)], px, rng)
+    bot = ellipse_image((160, 160), [(20, 20, 4.0)], px, rng)
+    pairs, lines = contact_areas(top, bot, pixel_size_um=px, with_outlines=True)
+    for surface, r in (("top", 6.0), ("bottom", 4.0)):
+        o = lines[lines.surface == surface]
+        x, y = o.x_um.to_numpy(), o.y_um.to_numpy()
+        shoelace = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
+        assert shoelace == pytest.approx(np.pi * r * r, rel=0.08)

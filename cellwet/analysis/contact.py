@@ -123,14 +123,39 @@ def match_top_bottom(top_labels: np.ndarray, bottom_labels: np.ndarray, *,
     return pd.DataFrame(rows, columns=cols)
 
 
+def outlines(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame:
+    """The outline of each labelled object as ordered points (um): label, point, x_um, y_um."""
+    from skimage import measure
+
+    rows = []
+    for lab in np.unique(labels[labels > 0]):
+        cs = measure.find_contours((labels == lab).astype(float), 0.5)
+        if not cs:
+            continue
+        c = max(cs, key=len)
+        rows.append(pd.DataFrame({"label": int(lab), "point": np.arange(len(c)),
+                                  "x_um": c[:, 1] * pixel_size_um, "y_um": c[:, 0] * pixel_size_um}))
+    cols = ["label", "point", "x_um", "y_um"]
+    return pd.concat(rows, ignore_index=True)[cols] if rows else pd.DataFrame(columns=cols)
+
+
 def contact_areas(top: np.ndarray, bottom: np.ndarray, *, pixel_size_um: float,
-                  cell_diameter_um: float = 10.0, relative_threshold: float = 0.3) -> pd.DataFrame:
-    """Matched top/bottom contact areas and their ratios for one pair of confocal slices."""
+                  cell_diameter_um: float = 10.0, relative_threshold: float = 0.3,
+                  with_outlines: bool = False):
+    """Matched top/bottom contact areas and their ratios for one pair of confocal slices
+    (and, with ``with_outlines``, the outlines of the matched cells)."""
     lt = contact_labels(top, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
                         relative_threshold=relative_threshold)
     lb = contact_labels(bottom, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
                         relative_threshold=relative_threshold)
-    return match_top_bottom(lt, lb, pixel_size_um=pixel_size_um)
+    pairs = match_top_bottom(lt, lb, pixel_size_um=pixel_size_um)
+    if not with_outlines:
+        return pairs
+    ot = outlines(lt, pixel_size_um=pixel_size_um)
+    ob = outlines(lb, pixel_size_um=pixel_size_um)
+    ot = ot[ot.label.isin(pairs.label_top)].assign(surface="top")
+    ob = ob[ob.label.isin(pairs.label_bottom)].assign(surface="bottom")
+    return pairs, pd.concat([ot, ob], ignore_index=True)
 
 
 def z_profile(stack_zyx: np.ndarray, mask: np.ndarray | None = None) -> pd.DataFrame:

@@ -110,19 +110,23 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
 
 
 def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,
-                  cell_diameter_um: float = 10.0) -> pd.DataFrame:
-    """Matched contact areas for one top/bottom pair of files (2D images or T x Y x X)."""
+                  cell_diameter_um: float = 10.0, outlines_out: list | None = None) -> pd.DataFrame:
+    """Matched contact areas for one top/bottom pair of files (2D images or T x Y x X); the
+    outlines of the matched cells are appended to ``outlines_out`` when given."""
     st = open_stack(top_path, pixel_size_um=pixel_size_um)
     sb = open_stack(bottom_path, pixel_size_um=pixel_size_um)
     px = reconcile("pixel size (um)", st.pixel_size_um, sb.pixel_size_um, f"{top_path} vs {bottom_path}")
     if st.n_frames != sb.n_frames or st.frame_shape != sb.frame_shape:
         raise CellwetError(f"{top_path} and {bottom_path}: top and bottom must have the same frames "
                            f"and size ({st.n_frames}x{st.frame_shape} vs {sb.n_frames}x{sb.frame_shape})")
-    rows = []
+    rows, lines = [], []
     for t in range(st.n_frames):
-        df = contact_mod.contact_areas(st.frame(t), sb.frame(t), pixel_size_um=px,
-                                       cell_diameter_um=cell_diameter_um)
+        df, ol = contact_mod.contact_areas(st.frame(t), sb.frame(t), pixel_size_um=px,
+                                           cell_diameter_um=cell_diameter_um, with_outlines=True)
         rows.append(df.assign(time_point=t))
+        lines.append(ol.assign(time_point=t))
+    if outlines_out is not None:
+        outlines_out.append(pd.concat(lines, ignore_index=True))
     return pd.concat(rows, ignore_index=True)
 
 
@@ -161,10 +165,12 @@ def average_over_time_points(pairs: pd.DataFrame, *, max_distance_um: float = 8.
 def contact_pair(top: str, bottom: str, *, out: str, pixel_size_um: float | None = None,
                  force: bool = False) -> dict:
     """``cellwet contact``: contact.csv (per time point) and cells.csv (averaged per cell)."""
-    pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um)
+    lines: list = []
+    pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um, outlines_out=lines)
     cells = average_over_time_points(pairs)
     outp = prepare_out_dir(out, force=force)
     write_csv(outp / "contact.csv", pairs)
+    write_csv(outp / "outlines.csv", pd.concat(lines, ignore_index=True))
     write_csv(outp / "cells.csv", cells)
     write_json(outp / "run.json", provenance(command="contact", top=str(top), bottom=str(bottom)))
     return dict(n_cells=len(cells))
@@ -230,7 +236,7 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
     outp = prepare_out_dir(out, force=force)
     cond_cols = ["day", "chamber_height_um", "bottom_coating", "chamber_length_um"]
     dic_rows = m[m["kind"] == "dic"].to_dict("records")
-    all_tracks, all_cells, infos = [], [], []
+    all_tracks, all_cells, infos, all_outlines = [], [], [], []
     if jobs > 1 and len(dic_rows) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as ex:
             results = list(ex.map(_analyze_dic_row, dic_rows, [settings] * len(dic_rows)))
@@ -251,7 +257,10 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
             raise CellwetError(f"manifest {manifest}: day {day} sample {sample!r} needs exactly one "
                                f"confocal_top and one confocal_bottom row, found {len(tops)} and {len(bots)}")
         rt, rb = tops.iloc[0], bots.iloc[0]
-        pairs = contact_table(rt["path"], rb["path"], pixel_size_um=_opt(rt["pixel_size_um"]))
+        lines: list = []
+        pairs = contact_table(rt["path"], rb["path"], pixel_size_um=_opt(rt["pixel_size_um"]),
+                              outlines_out=lines)
+        all_outlines.append(lines[0].assign(day=day, sample=sample, file=Path(rt["path"]).name))
         cells = average_over_time_points(pairs)
         if len(cells):
             all_cells.append(cells.assign(file=Path(rt["path"]).name, source="confocal",
@@ -281,6 +290,8 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
     write_csv(outp / "stats.csv", comparisons)
     if zrows:
         write_csv(outp / "zprofiles.csv", pd.concat(zrows, ignore_index=True))
+    if all_outlines:
+        write_csv(outp / "outlines.csv", pd.concat(all_outlines, ignore_index=True))
     run_info = provenance(command="analyze", manifest=str(Path(manifest).resolve()),
                           settings=asdict(settings), inputs=infos)
     write_json(outp / "run.json", run_info)
