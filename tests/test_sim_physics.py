@@ -105,3 +105,26 @@ def test_chamber_scene_runs_and_has_top_contact():
     *_, s = run_scene(sc)
     assert s["contact_length_top_um"] is not None and s["contact_length_top_um"] > 0
     assert s["effective_height_um"] < 6.0 + 0.5
+
+
+def test_interrupted_run_resumes_to_the_same_state(tmp_path):
+    from cellwet.sim.run import Checkpoint, Observer, default_observers, load_checkpoint
+
+    class Interrupt(Observer):
+        def __call__(self, model, state, info, record):
+            if state.step == 120:
+                raise KeyboardInterrupt
+
+    n = preset("draft", max_time_s=4.0)
+    model = CellModel(PhysicalParams(adhesion_pN=20.0), n)
+    ref_state, ref_rec = run(model)
+    ck = tmp_path / "ck.npz"
+    obsv = default_observers(model, checkpoint=ck, checkpoint_every_s=1.0) + [Interrupt()]
+    with pytest.raises(KeyboardInterrupt):
+        run(model, observers=obsv)
+    state, rec = load_checkpoint(ck)
+    assert 0 < state.step <= 120
+    final, rec = run(model, state, default_observers(model), rec)
+    assert final.step == ref_state.step
+    np.testing.assert_allclose(final.phi, ref_state.phi, atol=1e-12)
+    assert [s.t_s for s in rec.samples] == pytest.approx([s.t_s for s in ref_rec.samples])

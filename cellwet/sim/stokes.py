@@ -145,13 +145,20 @@ def solve_cg(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPrecondition
 def solve_richardson(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPreconditioner, *,
                      tol: float, max_iter: int) -> StokesResult:
     """The paper's semi-implicit iteration ``L0 u_{k+1} = (L0 - L) u_k + F`` with its stopping rule
-    ``max|u_{k+1} - u_k| / max|u_k| < tol`` or ``max_iter`` iterations."""
+    ``max|u_{k+1} - u_k| / max|u_k| < tol`` or ``max_iter`` iterations.
+
+    The residual reported is that of the last iterate before its update (computed anyway by the
+    sweep), an upper estimate of the final one that costs no extra operator application."""
     ux, uy = ux0.copy(), uy0.copy()
     converged = False
     it = 0
+    fn = _norm(fx, fy)
+    res = 0.0
     for it in range(1, max_iter + 1):
         lx, ly = op.apply(ux, uy)
-        dx, dy = precond.apply(fx - lx, fy - ly)
+        rx, ry = fx - lx, fy - ly
+        res = _norm(rx, ry) / fn if fn > 0 else _norm(rx, ry)
+        dx, dy = precond.apply(rx, ry)
         ux += dx
         uy += dy
         change = max(np.abs(dx).max(), np.abs(dy).max())
@@ -159,5 +166,4 @@ def solve_richardson(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPrec
         if scale == 0.0 or change / scale < tol:
             converged = True
             break
-    res = relative_residual(op, ux, uy, fx, fy)
     return StokesResult(ux, uy, it, res, converged)
