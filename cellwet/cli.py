@@ -38,7 +38,8 @@ def _cmd_simulate(args) -> int:
 def _cmd_reproduce(args) -> int:
     from cellwet.sim.reproduce import reproduce
 
-    res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force)
+    res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,
+                    scheduler=args.scheduler)
     for c in res["claims"]:
         print(f"[{'holds' if c['holds'] else 'FAILS'}] {c['id']}: {c['claim']} -- {c['evidence'][:160]}")
     print(f"wrote {args.out}/claims.json and per-figure CSV and PNG")
@@ -49,7 +50,9 @@ def _cmd_validate(args) -> int:
     from cellwet.sim.validation import run_validation
 
     studies = tuple(args.study) if args.study else ("young", "fig2", "convergence")
-    res = run_validation(args.out, studies=studies, jobs=args.jobs, quick=args.quick, force=args.force)
+    res = run_validation(args.out, studies=studies, jobs=args.jobs, quick=args.quick, force=args.force,
+                         eps_list=args.eps, young_adhesions=args.young_adhesion,
+                         finest_nx=args.finest_nx, max_time_s=args.max_time_s)
     print(res["table"])
     print(f"wrote {args.out}/validation.md and CSV tables ({res['n_runs']} runs)")
     return 0
@@ -164,8 +167,20 @@ def _cmd_bench(args) -> int:
         res = run_analysis_bench(args.out, quick=args.quick, large=args.large, force=args.force)
         print(res["table"])
         return 0
-    raise CellwetError("bench --suite sim: the simulator's speed-for-accuracy benchmark is not in "
-                       "this release (open work); `cellwet validate` holds the convergence study")
+    if args.suite == "extremes":
+        from cellwet.sim.extremes import run_extremes
+
+        res = run_extremes(args.out, force=args.force)
+        print(res["table"])
+        return 0
+    from cellwet.sim.bench import run_sim_bench
+
+    if args.window_s is not None and not args.window_s > 0:
+        raise CellwetError(f"--window-s: expected a positive number of seconds, got {args.window_s:g}")
+    res = run_sim_bench(args.out, quick=args.quick, window_s=args.window_s, force=args.force)
+    print(res["table"])
+    print("\n".join(res["targets"]))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -194,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("figure", nargs="+", help="fig2 fig3 fig4 s2 s3 s4 s6 s7 s8 s12, or all")
     sp.add_argument("--preset", default="standard")
     sp.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    sp.add_argument("--scheduler", help="run the sweep on a Dask distributed cluster (tcp://HOST:PORT)")
     sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
     sp.add_argument("--force", action="store_true")
     sp.set_defaults(func=_cmd_reproduce)
@@ -202,6 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))
     sp.add_argument("--jobs", type=int, default=2)
     sp.add_argument("--quick", action="store_true", help="eps = 2 only, two grids, short runs")
+    sp.add_argument("--eps", type=float, action="append", help="Young study: interface width(s) in um")
+    sp.add_argument("--young-adhesion", type=float, action="append", help="Young study: A in pN")
+    sp.add_argument("--finest-nx", type=int, help="convergence: the finest grid (nx) to run")
+    sp.add_argument("--max-time-s", type=float, help="time limit of the crawling runs")
     out_arg(sp)
     sp.set_defaults(func=_cmd_validate)
 
@@ -269,8 +289,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_demo)
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
-    sp.add_argument("--suite", choices=("sim", "analysis"), default="sim")
+    sp.add_argument("--suite", choices=("sim", "extremes", "analysis"), default="sim",
+                    help="sim: speed for accuracy; extremes: stability at extreme parameters")
     sp.add_argument("--quick", action="store_true")
+    sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")
     out_arg(sp)
     sp.set_defaults(func=_cmd_bench)

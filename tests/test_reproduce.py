@@ -81,3 +81,43 @@ def test_reproduce_refuses_unknown_figure(tmp_path):
 
     with pytest.raises(CellwetError, match="fig9"):
         reproduce(["fig9"], out=tmp_path / "x")
+
+
+def test_sweep_on_a_dask_cluster_matches_the_local_run(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    specs = [spec("static_wetting", "draft", {"a": a}, adhesion_pN=a, max_time_s=2.0) for a in (15.0, 25.0)]
+    local = run_sweep(specs, tmp_path / "local", progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = run_sweep(specs, tmp_path / "dask", progress=False, scheduler=client)
+    for a, b in zip(local, remote):
+        assert a["contact_angle_deg"] == pytest.approx(b["contact_angle_deg"], rel=1e-12)
+    assert len(list((tmp_path / "dask").glob("*.json"))) == 2
+
+
+def test_unreachable_scheduler_is_one_clear_error(tmp_path):
+    pytest.importorskip("distributed")
+    specs = [spec("static_wetting", "draft", {}, max_time_s=1.0)]
+    with pytest.raises(CellwetError, match="--scheduler"):
+        run_sweep(specs, tmp_path / "c", progress=False, scheduler="tcp://127.0.0.1:1")
+
+
+def test_theory_table_pairs_each_run_with_its_prediction():
+    from cellwet.sim.reproduce import theory_table
+
+    fig2 = pd.DataFrame({"adhesion_pN": [10.0, 20.0], "effective_height_um": [4.0, 3.8],
+                         "lambda_beta_pN": [300.0, 320.0], "speed_um_per_s": [0.1, 0.2],
+                         "predicted_speed_um_per_s": [0.2, 0.2]})
+    fig3 = pd.DataFrame({"panel": ["ab"], "chamber_height_um": [6.0], "effective_height_um": [3.5],
+                         "lambda_beta_pN": [600.0], "speed_um_per_s": [0.3],
+                         "predicted_speed_um_per_s": [0.4]})
+    t = theory_table({"fig2": fig2, "fig3": fig3, "s2": fig2})
+    assert list(t.figure) == ["fig2", "fig2", "fig3ab"]
+    assert t.ratio_simulated_over_predicted.tolist() == pytest.approx([0.5, 1.0, 0.75])
+
+
+def test_sweep_result_carries_the_eq6_prediction_and_contact_ratio(tmp_path):
+    r = run_sweep([spec("chamber", "draft", {}, max_time_s=4.0)], tmp_path, progress=False)[0]
+    assert r["lambda_beta_pN"] > 0 and r["predicted_speed_um_per_s"] > 0
+    assert r["contact_ratio_bottom_over_top"] == pytest.approx(
+        r["contact_length_bottom_um"] / r["contact_length_top_um"])

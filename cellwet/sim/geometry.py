@@ -187,10 +187,10 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
         return grid.integrate(cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r,
                                           angle_rad=theta, eps=eps, top_y=top))
 
-    lo, hi = 0.5, 0.5 * min(grid.lx_um, 4 * grid.ly_um)
+    lo, hi = 0.5, 4.0 * max(grid.lx_um, grid.ly_um)
     if area(hi) < a0:
         raise CellwetError(f"parameter area_um2: a cell of {a0:g} um^2 does not fit the "
-                           f"{grid.lx_um:g} x {grid.ly_um:g} um domain; enlarge domain_um")
+                           f"{grid.lx_um:g} x {grid.ly_um:g} um domain; enlarge domain_x_um or domain_y_um")
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if area(mid) < a0 else (lo, mid)

@@ -157,7 +157,16 @@ def check_resolution(params: PhysicalParams, numerics: Numerics) -> None:
     if params.band_width_um < h and params.protrusion_mode == "band":
         raise CellwetError(f"parameter band_width_um = {params.band_width_um:g} um is narrower "
                            f"than a grid cell ({h:.3g} um)")
-    # the explicit advection limit (CFL at a generous 50 um/s bound is checked during the run)
+    if numerics.phase_field_scheme == "explicit":
+        # forward Euler on phi_t = Gamma eps d_nn phi: stable for dt Gamma eps k_max^2 <= 2
+        k2max = (np.pi / numerics.dx_um) ** 2 + (np.pi / numerics.dy_um) ** 2
+        dt_max = 2.0 / (params.relaxation_um_per_s * eps * k2max)
+        if numerics.dt_s > dt_max:
+            raise CellwetError(
+                f"numerics dt_s = {numerics.dt_s:g} s exceeds the explicit phase-field limit "
+                f"2/(Gamma eps k_max^2) = {dt_max:.3g} s; reduce dt_s or use phase_field_scheme "
+                "= semi_implicit")
+    # the advective CFL limit depends on the flow and is checked during the run (BlowUpGuard)
     if params.area_um2 > 0.6 * numerics.domain_x_um * numerics.domain_y_um:
         raise CellwetError(f"parameter area_um2 = {params.area_um2:g} um^2 does not fit the "
                            f"{numerics.domain_x_um:g} x {numerics.domain_y_um:g} um domain")

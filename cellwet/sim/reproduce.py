@@ -14,8 +14,9 @@ from cellwet.sim.figures import FIGURES, Figure
 from cellwet.sim.sweep import run_sweep
 
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
-                 "contact_length_top_um", "contact_angle_deg", "speed_scatter_um_per_s",
-                 "mean_flow_in_cell_frame_um_per_s", "shear_variation", "steady", "sim_time_s", "wall_s", "error"]
+                 "contact_length_top_um", "contact_ratio_bottom_over_top", "contact_angle_deg", "speed_scatter_um_per_s",
+                 "mean_flow_in_cell_frame_um_per_s", "shear_variation", "lambda_beta_pN",
+                 "predicted_speed_um_per_s", "steady", "sim_time_s", "wall_s", "error"]
 
 
 def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
@@ -80,7 +81,7 @@ def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) 
 
 
 def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jobs: int = 1,
-              force: bool = False, resume: bool = True) -> dict:
+              force: bool = False, resume: bool = True, scheduler=None) -> dict:
     if names == ["all"]:
         names = list(FIGURES)
     unknown = [n for n in names if n not in FIGURES]
@@ -88,11 +89,13 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         raise CellwetError(f"figure {unknown[0]!r}: expected one of {', '.join(FIGURES)} or all")
     outp = prepare_out_dir(out, force=force, resume=resume)
     all_claims = []
+    tables = {}
     for n in names:
         fig = FIGURES[n]
         specs = fig.specs(preset)
-        results = run_sweep(specs, outp / "cache", jobs=jobs)
+        results = run_sweep(specs, outp / "cache", jobs=jobs, scheduler=scheduler)
         df = figure_table(fig, results)
+        tables[n] = df
         write_csv(outp / f"{n}.csv", df)
         plot_figure(fig, df, results, outp / f"{n}.png")
         ok = df[df["error"].fillna("") == ""]
@@ -102,6 +105,52 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         for c in claims:
             c["figure"] = n
         all_claims += claims
+    pred = theory_table(tables)
+    if len(pred):
+        write_csv(outp / "theory_vs_simulation.csv", pred)
+        plot_theory_vs_simulation(pred, outp / "theory_vs_simulation.png")
     write_json(outp / "claims.json", all_claims)
-    write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset))
+    write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset,
+                                             scheduler=None if scheduler is None else str(scheduler)))
     return {"claims": all_claims}
+
+
+def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Simulated speeds of Figs. 2 and 3 beside Eq. 6 applied to each run's own shape
+    (``v = lambda beta / (4 nu H_eff)``, :func:`cellwet.theory.check2d.front_stress_prediction`)."""
+    parts = []
+    for name in ("fig2", "fig3"):
+        d = tables.get(name)
+        if d is None or "predicted_speed_um_per_s" not in d or d.predicted_speed_um_per_s.isna().all():
+            continue
+        d = d.copy()
+        d["figure"] = name if name == "fig2" else "fig3" + d.get("panel", pd.Series("", index=d.index)).astype(str)
+        d["ratio_simulated_over_predicted"] = d.speed_um_per_s / d.predicted_speed_um_per_s
+        parts.append(d)
+    if not parts:
+        return pd.DataFrame()
+    cols = ["figure", "adhesion_pN", "chamber_height_um", "effective_height_um", "lambda_beta_pN",
+            "speed_um_per_s", "predicted_speed_um_per_s", "ratio_simulated_over_predicted"]
+    out = pd.concat(parts, ignore_index=True)
+    return out[[c for c in cols if c in out]]
+
+
+def plot_theory_vs_simulation(df: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f, ax = plt.subplots(figsize=(5, 4.5))
+    for i, (name, g) in enumerate(df.groupby("figure")):
+        ax.scatter(60 * g.predicted_speed_um_per_s, 60 * g.speed_um_per_s, label=name, color=plt.cm.tab10(i))
+    hi = 60 * float(np.nanmax(df[["speed_um_per_s", "predicted_speed_um_per_s"]].to_numpy()))
+    lo = min(0.0, 60 * float(np.nanmin(df[["speed_um_per_s", "predicted_speed_um_per_s"]].to_numpy())))
+    ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="simulated = predicted")
+    ax.set_xlabel("Eq. 6 from the run's shape, lambda beta / (4 nu H_eff) (um/min)")
+    ax.set_ylabel("simulated speed (um/min)")
+    ax.set_title("analytical model vs simulation")
+    ax.legend(fontsize=8)
+    f.tight_layout()
+    save_figure(f, path, dpi=110)
+    plt.close(f)

@@ -44,6 +44,8 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     prof = obs.vertical_flow_profile(state.phi, state.ux - speed, g, geo.chi)
     rows = (np.where(geo.chi < 0.5, state.phi, 0).max(axis=1) > 0.5)
     shear = float((prof[rows].max() - prof[rows].min()) / prof[rows].max()) if rows.any() and prof[rows].max() > 0 else float("nan")
+    c_bot = obs.contact_length(state.phi, g, geo.bottom_y_um)
+    c_top = None if geo.top_y_um is None else obs.contact_length(state.phi, g, geo.top_y_um)
     return {
         "scene": scene.name,
         "speed_um_per_s": speed,
@@ -51,9 +53,10 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "effective_height_um": height,
         "cell_length_um": obs.cell_length(state.phi, g, geo.chi),
         "area_um2": g.integrate(state.phi),
-        "contact_length_bottom_um": obs.contact_length(state.phi, g, geo.bottom_y_um),
-        "contact_length_top_um": (None if geo.top_y_um is None
-                                  else obs.contact_length(state.phi, g, geo.top_y_um)),
+        "contact_length_bottom_um": c_bot,
+        "contact_length_top_um": c_top,
+        # the model's counterpart of the experiment's area_ratio_bottom_over_top
+        "contact_ratio_bottom_over_top": (None if not c_top else c_bot / c_top),
         "contact_angle_deg": angle.get("contact_angle_deg") if static else None,
         "cap_height_um": angle.get("height_um") if static else None,
         "cap_base_length_um": angle.get("base_length_um") if static else None,

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cellwet import __version__
+from cellwet import CellwetError, __version__
 from cellwet.outputs import write_json
 from cellwet.sim.scene import build_scene
 
@@ -58,6 +58,10 @@ def _execute(s: RunSpec) -> dict:
             state.phi, state.ux - summary["speed_um_per_s"], model.grid, model.geometry.chi).tolist()
         summary["y_um"] = model.grid.y.tolist()
         summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
+        from cellwet.theory.check2d import front_stress_prediction
+
+        summary.update(front_stress_prediction(state.phi, model.grid, model.params, model.geometry,
+                                               summary["effective_height_um"]))
         summary["error"] = ""
     except SimulationError as exc:
         summary = {"error": str(exc), "steady": False}
@@ -65,9 +69,28 @@ def _execute(s: RunSpec) -> dict:
     return summary
 
 
+def _dask_client(scheduler):
+    """A ``distributed.Client`` for an address (or an existing client/cluster, for tests)."""
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise CellwetError("--scheduler: running a sweep on a Dask cluster needs the `distributed` "
+                           "package (pip install 'cellwet[dask]')") from exc
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    try:
+        return Client(scheduler, timeout="10s"), True
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CellwetError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler ({exc})") from exc
+
+
 def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress: bool = True,
-              stream=None) -> list[dict]:
-    """Run (or fetch from the cache) every spec; results in the order of ``specs``."""
+              stream=None, scheduler=None) -> list[dict]:
+    """Run (or fetch from the cache) every spec; results in the order of ``specs``.
+
+    Runs go to a local process pool of ``jobs`` workers, or, with ``scheduler`` (an address such
+    as ``tcp://host:8786``), to a Dask distributed cluster; either way each result is cached here
+    as it arrives."""
     stream = stream or sys.stderr
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -95,7 +118,18 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
             print(f"[{bar:<30}] {n_done}/{n_total} runs ({r.get('wall_s', 0):.0f} s"
                   f"{', ' + r['error'][:60] if r.get('error') else ''})", file=stream, flush=True)
 
-    if jobs > 1 and len(todo) > 1:
+    if scheduler is not None and todo:
+        from distributed import as_completed as dask_completed
+
+        client, own = _dask_client(scheduler)
+        try:
+            futs = {client.submit(_execute, s, key=f"cellwet-run-{k}", pure=False): k for s, k in todo}
+            for fut in dask_completed(list(futs)):
+                store(futs[fut], fut.result())
+        finally:
+            if own:
+                client.close()
+    elif jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as ex:
             futs = {ex.submit(_execute, s): k for s, k in todo}
             for fut in as_completed(futs):

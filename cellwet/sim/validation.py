@@ -100,18 +100,26 @@ def young_table(df: pd.DataFrame) -> pd.DataFrame:
     return d
 
 
+CONVERGENCE_NX = (64, 96, 128, 192, 256)
+
+
 def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"), jobs: int = 2,
-                   quick: bool = False, force: bool = False) -> dict:
+                   quick: bool = False, force: bool = False, eps_list=None, young_adhesions=None,
+                   finest_nx: int | None = None, max_time_s: float | None = None) -> dict:
+    """Run the chosen studies. ``eps_list`` and ``young_adhesions`` narrow the Young study,
+    ``finest_nx`` caps the convergence ladder, ``max_time_s`` the crawling runs' time limit."""
     outp = prepare_out_dir(out, force=force)
+    t_max = max_time_s or (100.0 if quick else 400.0)
     todo = []
     if "young" in studies:
-        todo += young_jobs(eps_list=(2.0,) if quick else (2.0, 1.5, 1.0))
+        todo += young_jobs(eps_list=tuple(eps_list or ((2.0,) if quick else (2.0, 1.5, 1.0))),
+                           adhesions=tuple(young_adhesions or (10.0, 20.0, 30.0)))
     if "fig2" in studies:
-        todo += fig2_jobs(max_time_s=100.0 if quick else 400.0)
+        todo += fig2_jobs(max_time_s=t_max)
     if "convergence" in studies:
-        todo += convergence_jobs(dx_list=(50 / 64, 50 / 128) if quick else
-                                 (50 / 64, 50 / 96, 50 / 128, 50 / 192, 50 / 256),
-                                 max_time_s=100.0 if quick else 400.0)
+        ladder = (64, 128) if quick else CONVERGENCE_NX
+        ladder = [n for n in ladder if finest_nx is None or n <= finest_nx]
+        todo += convergence_jobs(dx_list=tuple(50.0 / n for n in ladder), max_time_s=t_max)
     # longest first, so the pool finishes together
     todo.sort(key=lambda j: -(j["sets"].get("nx", 128) ** 2 / j["sets"].get("dt_s", BASE_DT)))
     rows = []
@@ -145,5 +153,7 @@ def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"),
         parts.append("## Convergence (A = 20 pN)\n\n" + cv.to_string(index=False))
     atomic_write_text(outp / "validation.md", "# cellwet validation\n\n" + "\n\n".join(parts) + "\n")
     write_json(outp / "run.json", provenance(command="validate", studies=list(studies), quick=quick,
+                                             eps_list=eps_list, young_adhesions=young_adhesions,
+                                             finest_nx=finest_nx, max_time_s=t_max,
                                              standard=preset("standard").to_dict()))
     return {"table": "\n\n".join(parts), "n_runs": len(rows)}

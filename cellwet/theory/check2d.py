@@ -106,10 +106,27 @@ def check_table(heights=(4.0, 6.0, 8.0, 10.0, 12.0), *, dx_um: float = 0.25, tol
     return pd.DataFrame(rows)
 
 
+def front_stress_prediction(phi: np.ndarray, grid: Grid, params, geometry,
+                            effective_height_um: float) -> dict:
+    """Eq. 6 applied to a simulated shape: the integrated front stress
+    ``lambda beta = -int sigma~_xx dx = -int int sigma_xx dx dy`` of ``phi`` (the model's Eq. 3
+    stress, front half only through the polarity) and the shape's ``H_eff`` give
+    ``v = lambda beta / (4 nu H_eff)``, signed by the polarity."""
+    from cellwet.sim.observables import centre_of_mass_x
+
+    phx, phy = grid.gradient(phi)
+    xc = centre_of_mass_x(phi, grid)
+    rho = polarity_field(grid, xc, params.polarity, params.interface_width_um)
+    sxx, _, _ = active_stress(phi, phx, phy, geometry.band, rho,
+                              protrusion_coefficient=params.protrusion_coefficient,
+                              interface_width_um=params.interface_width_um)
+    lam_beta = -float(sxx.sum() * grid.dx * grid.dy)
+    v = lam_beta / (4 * params.viscosity_pN_s_per_um * effective_height_um)
+    return {"lambda_beta_pN": lam_beta, "predicted_speed_um_per_s": params.polarity * v}
+
+
 def predict_from_run(run_dir) -> dict:
-    """Predict a simulation's speed from its final shape: the integrated front stress
-    ``lambda beta = -int_{x > x_c} sigma~_xx dx`` of the final phi and the measured H_eff give
-    ``v = lambda beta / (4 nu H_eff)`` (Eq. 6)."""
+    """Predict a ``cellwet simulate`` run's speed from its final shape (:func:`front_stress_prediction`)."""
     import json
     from pathlib import Path
 
@@ -126,17 +143,8 @@ def predict_from_run(run_dir) -> dict:
     p = PhysicalParams(**s["params"])
     n = Numerics(**s["numerics"])
     g = Grid(n.nx, n.ny, n.domain_x_um, n.domain_y_um)
-    geo = build_geometry(p, n, g)
-    phi = f["phi"]
-    phx, phy = g.gradient(phi)
-    from cellwet.sim.observables import centre_of_mass_x
-
-    xc = centre_of_mass_x(phi, g)
-    rho = polarity_field(g, xc, p.polarity, p.interface_width_um)
-    sxx, _, _ = active_stress(phi, phx, phy, geo.band, rho, protrusion_coefficient=p.protrusion_coefficient,
-                              interface_width_um=p.interface_width_um)
-    lam_beta = -float(sxx.sum() * g.dx * g.dy)
-    v = lam_beta / (4 * p.viscosity_pN_s_per_um * s["effective_height_um"])
-    return dict(lambda_beta_pN=lam_beta, effective_height_um=s["effective_height_um"],
-                predicted_speed_um_per_s=p.polarity * v, simulated_speed_um_per_s=s["speed_um_per_s"],
-                ratio_simulated_over_predicted=s["speed_um_per_s"] / (p.polarity * v) if v else np.nan)
+    pred = front_stress_prediction(f["phi"], g, p, build_geometry(p, n, g), s["effective_height_um"])
+    v = pred["predicted_speed_um_per_s"]
+    return dict(lambda_beta_pN=pred["lambda_beta_pN"], effective_height_um=s["effective_height_um"],
+                predicted_speed_um_per_s=v, simulated_speed_um_per_s=s["speed_um_per_s"],
+                ratio_simulated_over_predicted=s["speed_um_per_s"] / v if v else np.nan)

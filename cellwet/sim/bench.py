@@ -1,0 +1,268 @@
+"""Speed for accuracy: ``cellwet bench --suite sim``.
+
+Every case integrates the same scene from the same initial condition over the same simulated
+window ``[0, T]`` and is compared with a reference run over that window:
+
+* error: relative difference of the mean centre-of-mass speed over ``[T/2, T]``, of ``H_eff`` and of
+  the bottom contact length at ``T``;
+* cost: wall time per simulated second (each case in its own fresh process, one at a time, so
+  the timings do not compete), steps, mean Stokes iterations per step, peak resident memory.
+
+Why a window and not the steady state: a steady state takes 100-300 s of simulated time, which
+costs the ``paper`` preset about an hour per run on this machine. The time to reach steady state
+is physical (the same for every case to within the stopping rule), so the ratio of wall time per
+simulated second is the ratio of time to steady state. The error over the window measures the
+discretisation of the dynamics; the error of the steady values themselves comes from the
+convergence study (``cellwet validate --study convergence``).
+
+The reference is the ``paper`` grid spacing (dx = 50/256 um) in a box sized to the scene, with the
+paper's dt and a Stokes tolerance ten times tighter than ``standard``; its own uncertainty is
+estimated by successive refinement: the ``reference-coarse`` case (dx = 50/192 um) is run too and
+the reference is trusted to about the difference between them.
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+
+SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
+          "chamber": ("chamber", {"chamber_height_um": 6.0})}
+
+# tight Stokes solve shared by the reference runs
+_TIGHT = {"stokes_method": "richardson", "stokes_tol": 1e-3, "stokes_max_iter": 100}
+
+
+@dataclass(frozen=True)
+class BenchCase:
+    """One benchmark run: a scene, a preset and numerics overrides; ``fft`` picks the backend."""
+
+    label: str
+    scene: str
+    preset: str
+    sets: dict = field(default_factory=dict)
+    fft: str = "numpy"
+    group: str = "variant"
+
+
+def _grid_sets(scene: str, nx: int, dt_s: float) -> dict:
+    """nx over 50 um with square cells; ny follows the scene's box (25 um, or h + 6 um)."""
+    dx = 50.0 / nx
+    ly = 25.0 if scene == "single" else SCENES["chamber"][1]["chamber_height_um"] + 6.0
+    ny = 2 * int(math.ceil(ly / dx / 2))
+    return {"nx": nx, "ny": ny, "domain_y_um": ny * dx, "dt_s": dt_s}
+
+
+def bench_cases(*, quick: bool) -> list[BenchCase]:
+    cases = []
+    for sc in (("single",) if quick else ("single", "chamber")):
+        paper_sets = {"domain_y_um": 50.0, "ny": 256} if sc == "chamber" else {}
+        cases += [
+            BenchCase("reference", sc, "standard", {**_grid_sets(sc, 256, 2e-3), **_TIGHT}, group="reference"),
+            BenchCase("reference-coarse", sc, "standard", {**_grid_sets(sc, 192, 3.5e-3), **_TIGHT},
+                      group="reference"),
+            BenchCase("paper", sc, "paper", paper_sets, group="preset"),
+            BenchCase("standard", sc, "standard", {}, group="preset"),
+            BenchCase("draft", sc, "draft", {}, group="preset"),
+        ]
+        if sc == "single":
+            variants = [
+                ("standard dt 5e-3", {"dt_s": 5e-3}),
+                ("standard dt 2e-2", {"dt_s": 2e-2}),
+                ("standard stokes tol 1e-3", {"stokes_tol": 1e-3, "stokes_max_iter": 100}),
+                ("standard stokes tol 1e-1", {"stokes_tol": 1e-1}),
+                ("standard float32", {"dtype": "float32"}),
+                ("standard explicit phi", {"phase_field_scheme": "explicit", "dt_s": 5e-3}),
+                ("standard 50x50 box", {"domain_y_um": 50.0, "ny": 128}),
+                ("standard paper preconditioner", {"precond_phitilde": 2.0, "precond_grad_div": 0.0}),
+            ]
+            if not quick:
+                variants += [
+                    ("grid 96 (eps/dx 3.8)", _grid_sets(sc, 96, 1e-2)),
+                    ("grid 192 (eps/dx 7.7)", _grid_sets(sc, 192, 5e-3)),
+                    ("standard stokes max_iter 3", {"stokes_max_iter": 3}),
+                    ("standard float32 dt 2e-2", {"dtype": "float32", "dt_s": 2e-2}),
+                    ("draft stokes tol 1e-2", {"stokes_tol": 1e-2, "stokes_max_iter": 10, "_preset": "draft"}),
+                ]
+            for label, sets in variants:
+                sets = dict(sets)
+                pre = sets.pop("_preset", "standard")
+                cases.append(BenchCase(label, sc, pre, sets))
+            cases.append(BenchCase("standard scipy.fft", sc, "standard", {}, fft="scipy"))
+    return cases
+
+
+def _run_case(job: tuple[BenchCase, float]) -> dict:
+    """Run one case in this (fresh) process and measure it."""
+    from cellwet.sim.grid import NumpyFFT, ScipyFFT
+    from cellwet.sim.model import CellModel
+    from cellwet.sim.run import SimulationError, default_observers, run, window_speed
+    from cellwet.sim.scene import build_scene
+
+    case, t_end = job
+    name, base = SCENES[case.scene]
+    # no steady-state stop: every case covers the same window
+    sets = {**base, **case.sets, "max_time_s": t_end, "steady_window_s": 10 * t_end}
+    row = {"scene": case.scene, "case": case.label, "group": case.group, "preset": case.preset,
+           "fft": case.fft}
+    try:
+        sc = build_scene(name, preset_name=case.preset, sets=sets)
+        n = sc.numerics
+        row.update(nx=n.nx, ny=n.ny, domain_x_um=n.domain_x_um, domain_y_um=n.domain_y_um,
+                   dt_s=n.dt_s, stokes_method=n.stokes_method, stokes_tol=n.stokes_tol,
+                   stokes_max_iter=n.stokes_max_iter, dtype=n.dtype,
+                   eps_over_dx=sc.params.interface_width_um / n.dx_um)
+        model = CellModel(sc.params, n, fft=ScipyFFT() if case.fft == "scipy" else NumpyFFT())
+        t0 = time.perf_counter()
+        state, rec = run(model, observers=default_observers(model, progress=False))
+        wall = time.perf_counter() - t0
+        last = rec.samples[-1]
+        row.update(
+            wall_s=wall, sim_time_s=state.t_s, steps=state.step,
+            wall_s_per_sim_s=wall / state.t_s,
+            speed_um_per_s=window_speed(rec.samples, 0.5 * t_end, t_end),
+            effective_height_um=last.effective_height_um,
+            contact_length_bottom_um=float(last.contact_length_bottom_um),
+            stokes_iterations_per_step=float(np.mean([s.stokes_iterations for s in rec.samples])),
+            stokes_residual=float(np.mean([s.stokes_residual for s in rec.samples[1:]] or [np.nan])),
+            max_area_drift=rec.max_area_drift, error="")
+    except SimulationError as exc:
+        row["error"] = str(exc)
+    except Exception as exc:  # a refused setting is a result of the bench too
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return row
+
+
+QUANTITIES = ("speed_um_per_s", "effective_height_um", "contact_length_bottom_um")
+
+
+def add_errors(df: pd.DataFrame) -> pd.DataFrame:
+    """Relative errors against each scene's ``reference`` and wall-time ratios against ``paper``.
+
+    ``error_max`` is the largest of the speed and H_eff errors (the issue's 1% / 5% targets);
+    ``speedup_vs_paper`` = paper's wall time per simulated second / the case's.
+    """
+    out = []
+    for scene, d in df.groupby("scene", sort=False):
+        d = d.copy()
+        ref = d[d.case == "reference"]
+        pap = d[d.case == "paper"]
+        for q in QUANTITIES:
+            r = float(ref[q].iloc[0]) if len(ref) and q in ref else np.nan
+            d[f"{q}_rel_error"] = (d[q] - r).abs() / abs(r) if q in d else np.nan
+        d["error_max"] = d[["speed_um_per_s_rel_error", "effective_height_um_rel_error"]].max(axis=1, skipna=False)
+        p = float(pap["wall_s_per_sim_s"].iloc[0]) if len(pap) and "wall_s_per_sim_s" in pap else np.nan
+        d["speedup_vs_paper"] = p / d["wall_s_per_sim_s"] if "wall_s_per_sim_s" in d else np.nan
+        out.append(d)
+    return pd.concat(out, ignore_index=True)
+
+
+TARGETS = {"standard": (0.01, 50.0), "draft": (0.05, 200.0)}
+
+
+def target_lines(df: pd.DataFrame) -> list[str]:
+    """The issue's targets, met or not, per scene."""
+    lines = []
+    for _, r in df[df.case.isin(list(TARGETS))].iterrows():
+        tol, ratio = TARGETS[r.case]
+        ok = bool(r.error_max <= tol and r.speedup_vs_paper >= ratio)
+        lines.append(f"{r.scene} {r.case}: error {100 * r.error_max:.2f}% (target {100 * tol:g}%), "
+                     f"{r.speedup_vs_paper:.1f}x faster than paper (target {ratio:g}x): "
+                     f"{'met' if ok else 'NOT met'}")
+    return lines
+
+
+def plot_pareto(df: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenes = list(dict.fromkeys(df.scene))
+    fig, axes = plt.subplots(1, len(scenes), figsize=(6.5 * len(scenes), 5), squeeze=False)
+    for ax, scene in zip(axes[0], scenes):
+        d = df[(df.scene == scene) & (df.error == "") & (df.case != "reference")]
+        floor = 1e-5
+        for grp, mk in (("preset", "s"), ("reference", "D"), ("variant", "o")):
+            g = d[d.group == grp]
+            ax.scatter(g.wall_s_per_sim_s, np.maximum(g.error_max, floor), marker=mk, label=grp)
+            for _, r in g.iterrows():
+                ax.annotate(r.case, (r.wall_s_per_sim_s, max(r.error_max, floor)), fontsize=7,
+                            xytext=(3, 3), textcoords="offset points")
+        pts = d.sort_values("wall_s_per_sim_s")
+        front, best = [], np.inf
+        for _, r in pts.iterrows():
+            if r.error_max < best:
+                best = r.error_max
+                front.append((r.wall_s_per_sim_s, max(r.error_max, floor)))
+        if front:
+            ax.plot(*zip(*front), "k--", lw=0.8, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.axhline(0.01, color="g", lw=0.6, ls=":")
+        ax.axhline(0.05, color="orange", lw=0.6, ls=":")
+        ax.set_xlabel("wall time per simulated second (s/s)")
+        ax.set_ylabel("max relative error of speed and H_eff vs reference")
+        ax.set_title(f"{scene}: error vs cost")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+TABLE_COLUMNS = ["scene", "case", "nx", "ny", "dt_s", "stokes_tol", "dtype", "wall_s_per_sim_s",
+                 "speedup_vs_paper", "steps", "stokes_iterations_per_step", "peak_rss_mb",
+                 "speed_um_per_s", "speed_um_per_s_rel_error", "effective_height_um_rel_error",
+                 "contact_length_bottom_um_rel_error", "error"]
+
+
+def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | None = None,
+                  force: bool = False, stream=None) -> dict:
+    """Run every case (one fresh process each, one at a time), then tabulate and plot."""
+    import sys
+
+    stream = stream or sys.stderr
+    outp = prepare_out_dir(out, force=force)
+    t_end = float(window_s or (10.0 if quick else 30.0))
+    cases = bench_cases(quick=quick)
+    rows = []
+    t0 = time.perf_counter()
+    for i, case in enumerate(cases):
+        with ProcessPoolExecutor(max_workers=1) as ex:  # fresh process: clean timing and peak RSS
+            row = ex.submit(_run_case, (case, t_end)).result()
+        rows.append(row)
+        msg = row["error"] or (f"{row['wall_s_per_sim_s']:.3g} s/s, v = {row['speed_um_per_s']:.5g} um/s")
+        print(f"[{i + 1}/{len(cases)}] {case.scene} {case.label}: {msg}", file=stream, flush=True)
+        write_csv(outp / "bench_sim_partial.csv", pd.DataFrame(rows))
+    (outp / "bench_sim_partial.csv").unlink()
+    df = add_errors(pd.DataFrame(rows))
+    write_csv(outp / "bench_sim.csv", df)
+    plot_pareto(df, outp / "bench_sim_pareto.png")
+    cols = [c for c in TABLE_COLUMNS if c in df]
+    table = df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}")
+    lines = target_lines(df)
+    ref_unc = []
+    for scene, d in df.groupby("scene", sort=False):
+        c = d[d.case == "reference-coarse"]
+        if len(c) and not c.error.iloc[0]:
+            ref_unc.append(f"{scene}: reference-coarse differs from the reference by "
+                           f"{100 * c.error_max.iloc[0]:.2f}% (the reference's own uncertainty is "
+                           "below this, by successive refinement)")
+    text = (f"# cellwet bench --suite sim\n\nwindow: 0-{t_end:g} s simulated; errors against the "
+            f"reference over that window; {time.perf_counter() - t0:.0f} s wall in all.\n\n```\n{table}\n```\n\n"
+            + "\n".join(f"- {s}" for s in lines + ref_unc) + "\n")
+    atomic_write_text(outp / "bench_sim.md", text)
+    write_json(outp / "run.json", provenance(command="bench --suite sim", quick=quick, window_s=t_end,
+                                             cases=[{"label": c.label, "scene": c.scene, "preset": c.preset,
+                                                     "sets": c.sets, "fft": c.fft} for c in cases]))
+    return {"table": table, "targets": lines + ref_unc, "frame": df}

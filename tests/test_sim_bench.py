@@ -1,0 +1,63 @@
+"""The simulator benchmark's bookkeeping and the stability-at-the-extremes classes."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cellwet import CellwetError
+from cellwet.sim.bench import add_errors, bench_cases, target_lines
+from cellwet.sim.extremes import run_case
+from cellwet.sim.model import CellModel
+from cellwet.sim.params import PhysicalParams, preset
+
+
+def _row(case, wall, v, h, lc=10.0):
+    return {"scene": "single", "case": case, "wall_s_per_sim_s": wall, "speed_um_per_s": v,
+            "effective_height_um": h, "contact_length_bottom_um": lc, "error": ""}
+
+
+def test_errors_and_ratios_are_against_reference_and_paper():
+    df = add_errors(pd.DataFrame([_row("reference", 100.0, 0.20, 4.0), _row("paper", 10.0, 0.21, 4.0),
+                                  _row("standard", 0.1, 0.201, 3.98), _row("draft", 0.04, 0.18, 4.0)]))
+    s = df.set_index("case")
+    assert s.loc["standard", "speed_um_per_s_rel_error"] == pytest.approx(0.005)
+    assert s.loc["standard", "effective_height_um_rel_error"] == pytest.approx(0.005)
+    assert s.loc["standard", "speedup_vs_paper"] == pytest.approx(100.0)
+    assert s.loc["draft", "error_max"] == pytest.approx(0.10)
+    lines = target_lines(df)
+    assert any("standard" in ln and ": met" in ln for ln in lines)
+    assert any("draft" in ln and "NOT met" in ln for ln in lines)  # 250x faster but 10% off
+
+
+def test_missing_speed_is_not_hidden_in_the_error():
+    df = add_errors(pd.DataFrame([_row("reference", 100.0, 0.2, 4.0), _row("standard", 1.0, np.nan, 4.0)]))
+    assert np.isnan(df.set_index("case").loc["standard", "error_max"])
+
+
+def test_bench_has_baseline_reference_and_presets_per_scene():
+    for quick in (True, False):
+        cases = bench_cases(quick=quick)
+        for scene in {c.scene for c in cases}:
+            labels = {c.label for c in cases if c.scene == scene}
+            assert {"reference", "reference-coarse", "paper", "standard", "draft"} <= labels
+    assert {c.scene for c in bench_cases(quick=False)} == {"single", "chamber"}
+
+
+def test_explicit_scheme_past_its_limit_is_refused_up_front():
+    with pytest.raises(CellwetError, match="dt_s .* explicit phase-field limit"):
+        CellModel(PhysicalParams(), preset("standard", phase_field_scheme="explicit", dt_s=5e-2))
+    CellModel(PhysicalParams(), preset("standard", phase_field_scheme="explicit", dt_s=5e-3))
+
+
+@pytest.mark.parametrize("scene, sets, outcome, word", [
+    ("chamber", {"chamber_height_um": 3.0}, "refused", "chamber_height_um"),
+    ("single_substrate", {"viscosity_pN_s_per_um": -1.0}, "refused", "viscosity"),
+    ("single_substrate", {"interface_width_um": 0.5}, "refused", "interface_width_um"),
+    ("single_substrate", {"dt_s": 0.5}, "stopped", "dt_s"),
+    ("single_substrate", {"adhesion_pN": 80.0, "domain_x_um": 40.0}, "stopped", "spread"),
+    ("single_substrate", {"adhesion_pN": 20.0}, "ran", ""),
+])
+def test_each_failure_class_ends_with_its_message(scene, sets, outcome, word):
+    r = run_case(scene, sets, preset="draft", max_time_s=20.0)
+    assert r["outcome"] == outcome, r
+    assert word in r["message"]
