@@ -52,7 +52,8 @@ def _cmd_validate(args) -> int:
     studies = tuple(args.study) if args.study else ("young", "fig2", "convergence")
     res = run_validation(args.out, studies=studies, jobs=args.jobs, quick=args.quick, force=args.force,
                          eps_list=args.eps, young_adhesions=args.young_adhesion,
-                         finest_nx=args.finest_nx, max_time_s=args.max_time_s)
+                         finest_nx=args.finest_nx, max_time_s=args.max_time_s,
+                         convergence_nx=args.convergence_nx)
     print(res["table"])
     print(f"wrote {args.out}/validation.md and CSV tables ({res['n_runs']} runs)")
     return 0
@@ -221,6 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--eps", type=float, action="append", help="Young study: interface width(s) in um")
     sp.add_argument("--young-adhesion", type=float, action="append", help="Young study: A in pN")
     sp.add_argument("--finest-nx", type=int, help="convergence: the finest grid (nx) to run")
+    sp.add_argument("--convergence-nx", type=int, action="append", help="convergence: run only these nx")
     sp.add_argument("--max-time-s", type=float, help="time limit of the crawling runs")
     out_arg(sp)
     sp.set_defaults(func=_cmd_validate)

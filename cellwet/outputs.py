@@ -53,6 +53,15 @@ def write_csv(path: str | os.PathLike, df) -> None:
     atomic_write_text(path, df.to_csv(index=False))
 
 
+def markdown_table(df, columns: dict[str, str]) -> str:
+    """A markdown table of ``df``: ``columns`` maps a header to a format string over a row's
+    fields, e.g. ``{"speed (um/s)": "{speed_um_per_s:.4g}"}``."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(f.format(**r.to_dict()) for f in columns.values()) + " |")
+    return "\n".join(lines)
+
+
 def save_figure(fig, path: str | os.PathLike, **kw) -> None:
     import io
 

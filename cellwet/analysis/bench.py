@@ -82,7 +82,7 @@ def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: 
     ``large`` the peak memory of tracking a 121 x 2048^2 uint16 stack (1 GB) read lazily."""
     import trackpy  # noqa: F401 (imported before timing: its import is not linking time)
 
-    from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_json
+    from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_json
 
     outp = prepare_out_dir(out, force=force)
     res = {}
@@ -95,12 +95,12 @@ def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: 
         make_dic_stack(p, n_frames=121, size=2048, n_cells=320)
         res["stack_2048"] = peak_memory(p)
         p.unlink()
-    lines = ["| stack | frames | detections | segmentation fps | linking fps | total s | peak RSS MB | file MB |",
-             "|---|---|---|---|---|---|---|---|"]
-    for k, r in res.items():
-        lines.append(f"| {k} | {r['frames']} | {r['detections']} | {r['segmentation_fps']:.1f} | "
-                     f"{r['linking_fps']:.1f} | {r['total_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['file_mb']:.0f} |")
-    table = "\n".join(lines)
+    import pandas as pd
+
+    table = markdown_table(pd.DataFrame([{"stack": k, **r} for k, r in res.items()]), {
+        "stack": "{stack}", "frames": "{frames}", "detections": "{detections}",
+        "segmentation fps": "{segmentation_fps:.1f}", "linking fps": "{linking_fps:.1f}",
+        "total s": "{total_s:.1f}", "peak RSS MB": "{peak_rss_mb:.0f}", "file MB": "{file_mb:.0f}"})
     atomic_write_text(outp / "bench_analysis.md", table + "\n")
     write_json(outp / "bench_analysis.json", provenance(command="bench analysis", results=res))
     return {"table": table}

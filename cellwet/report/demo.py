@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from cellwet.analysis.pipeline import analyze_manifest
-from cellwet.outputs import atomic_write_text, prepare_out_dir, write_csv, write_json
+from cellwet.outputs import atomic_write_text, prepare_out_dir, write_csv
 from cellwet.report.compare import compare
 from cellwet.report.predictions import chamber_predictions
 from cellwet.synth.experiment import SynthConfig, write_experiment
@@ -27,11 +27,10 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
     write_experiment(outp / "experiment", cfg, seed=BUNDLED_SEED, force=True)
     print("2/4 analysis and statistics ...", flush=True)
     res = analyze_manifest(outp / "experiment" / "manifest.csv", out=outp / "analysis", force=True)
-    print("3/4 model predictions (one draft simulation) ...", flush=True)
-    pred, summary = chamber_predictions(cfg.heights_um, cfg.coatings)
+    print("3/4 model predictions (one draft chamber simulation per height and coating) ...", flush=True)
     (outp / "model").mkdir(exist_ok=True)
+    pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, cache_dir=outp / "model" / "cache")
     write_csv(outp / "model" / "model_predictions.csv", pred)
-    write_json(outp / "model" / "single_substrate_summary.json", summary)
     print("4/4 model vs experiment ...", flush=True)
     cmp = compare(outp / "analysis", outp / "model", out=outp / "compare", force=True)
     report = outp / "REPORT.md"
@@ -47,8 +46,10 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
             "![compare](compare/compare.png)\n",
             table.drop(columns=["source"], errors="ignore").to_markdown(index=False)
             if hasattr(table, "to_markdown") and _has_tabulate() else table.to_string(index=False),
-            "\n\nModel: " + str(pred["source"].iloc[0]) + ". The coating effect is not modelled "
-            "in this demo (see cellwet/report/predictions.py).\n",
+            "\n\nModel: one chamber simulation per condition (`draft` preset; coating to adhesion: "
+            "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/report/predictions.py). The "
+            "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
+            "so model and experiment agree only as far as those two mappings do.\n",
             analysis_md]
     atomic_write_text(report, "\n".join(text))
     return dict(wall_s=time.perf_counter() - t0, report=str(report), n_cells=res["n_cells"])

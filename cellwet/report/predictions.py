@@ -1,27 +1,49 @@
-"""Model predictions for the chamber conditions of an experiment.
+"""Model predictions for the chamber conditions of an experiment, from chamber simulations.
 
-What is computed (stated in every output): one single-substrate simulation (Table S1, A = 20 pN)
-gives a steady speed v1 and effective height H1; the rectangle model (Eq. 6) says
-``v H_eff = lambda beta / (4 nu)`` is a constant, so a cell filling a chamber of height h
-(H_eff ~ h) moves at ``v1 H1 / h``. The coating effect needs confined, asymmetric-adhesion
-simulations (Fig. 3c,d) that this release does not run here, so both coatings get the same
-prediction and ``contact_ratio_bottom_over_top`` is left empty.
+For each chamber height h and bottom coating, one ``chamber`` scene is run (Table S1 otherwise)
+with the stated coating-to-adhesion mapping :data:`COATING_ADHESION_PN`: the top is PDMS
+(30 pN, the paper's symmetric chamber of Fig. 3a,b); a PDMS bottom is 30 pN too; a PEG bottom, to
+which cells barely adhere, is taken as 10 pN (the weak end of the paper's Fig. 3c,d sweep).
+The outputs are the steady speed, H_eff and the bottom/top contact-length ratio (the model's
+counterpart of the experiment's ``area_ratio_bottom_over_top``). Runs go through the cached sweep
+runner, so a repeated call with the same cache costs nothing.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 
-from cellwet.sim.results import run_scene
-from cellwet.sim.scene import build_scene
+from cellwet import CellwetError
+from cellwet.sim.sweep import run_sweep, spec
+
+COATING_ADHESION_PN = {"PDMS": 30.0, "PEG": 10.0}
+TOP_ADHESION_PN = 30.0
 
 
-def chamber_predictions(heights_um, coatings, *, preset: str = "draft") -> tuple[pd.DataFrame, dict]:
-    scene = build_scene("single_substrate", preset_name=preset)
-    _, _, _, s = run_scene(scene)
-    v1, h1 = s["speed_um_per_s"], s["effective_height_um"]
-    rows = [dict(chamber_height_um=h, bottom_coating=c, speed_um_per_s=v1 * h1 / h,
-                 effective_height_um=h, contact_ratio_bottom_over_top=float("nan"),
-                 source=f"v1*H1/h, v1={v1:.4g} um/s, H1={h1:.3g} um from single_substrate ({preset})")
-            for h in heights_um for c in coatings]
-    return pd.DataFrame(rows), s
+def chamber_predictions(heights_um, coatings, *, preset: str = "draft", cache_dir: str | Path,
+                        jobs: int = 1, max_time_s: float | None = None) -> tuple[pd.DataFrame, list[dict]]:
+    """One chamber simulation per (height, coating): speed, H_eff, contact ratio."""
+    unknown = [c for c in coatings if c not in COATING_ADHESION_PN]
+    if unknown:
+        raise CellwetError(f"bottom_coating {unknown[0]!r}: the model has an adhesion for "
+                           f"{sorted(COATING_ADHESION_PN)} only")
+    specs = [spec("chamber", preset, {"chamber_height_um": float(h), "bottom_coating": c},
+                  chamber_height_um=float(h), adhesion_pN=COATING_ADHESION_PN[c],
+                  adhesion_top_pN=TOP_ADHESION_PN,
+                  **({} if max_time_s is None else {"max_time_s": max_time_s}))
+             for h in heights_um for c in coatings]
+    results = run_sweep(specs, Path(cache_dir), jobs=jobs, progress=False)
+    rows = []
+    for r in results:
+        bad = r.get("error")
+        rows.append(dict(chamber_height_um=r["chamber_height_um"], bottom_coating=r["bottom_coating"],
+                         speed_um_per_s=float("nan") if bad else r["speed_um_per_s"],
+                         effective_height_um=float("nan") if bad else r["effective_height_um"],
+                         contact_ratio_bottom_over_top=(float("nan") if bad or r.get("contact_ratio_bottom_over_top") is None
+                                                        else r["contact_ratio_bottom_over_top"]),
+                         steady=bool(r.get("steady")), error=bad or "",
+                         source=(f"chamber simulation ({preset}), bottom {COATING_ADHESION_PN[r['bottom_coating']]:g} pN"
+                                 f" / top {TOP_ADHESION_PN:g} pN")))
+    return pd.DataFrame(rows), results

@@ -14,7 +14,8 @@ from pathlib import Path
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv,
+                             write_json)
 
 T_CASE_S = 60.0
 
@@ -80,12 +81,9 @@ def run_extremes(out: str | Path, *, force: bool = False, max_time_s: float = T_
         print(f"{case}: {r['outcome']} ({r['wall_s']:.1f} s) {r['message'][:120]}", flush=True)
     df = pd.DataFrame(rows)
     write_csv(outp / "extremes.csv", df)
-    lines = ["| case | outcome | message | speed (um/s) | H_eff (um) | simulated (s) | wall (s) |",
-             "|---|---|---|---|---|---|---|"]
-    for _, r in df.iterrows():
-        lines.append(f"| {r.case} | {r.outcome} | {r.message} | {r.speed_um_per_s:.4g} | "
-                     f"{r.effective_height_um:.3g} | {r.sim_time_s:.0f} | {r.wall_s:.1f} |")
-    table = "\n".join(lines)
+    table = markdown_table(df, {"case": "{case}", "outcome": "{outcome}", "message": "{message}",
+                                "speed (um/s)": "{speed_um_per_s:.4g}", "H_eff (um)": "{effective_height_um:.3g}",
+                                "simulated (s)": "{sim_time_s:.0f}", "wall (s)": "{wall_s:.1f}"})
     atomic_write_text(outp / "extremes.md", f"# Stability at the extremes (standard preset, up to "
                       f"{max_time_s:g} s simulated)\n\n{table}\n")
     write_json(outp / "run.json", provenance(command="bench --suite extremes", max_time_s=max_time_s))

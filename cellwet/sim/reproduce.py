@@ -98,6 +98,8 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         tables[n] = df
         write_csv(outp / f"{n}.csv", df)
         plot_figure(fig, df, results, outp / f"{n}.png")
+        if any(r.get("flow_field") for r in results) and n == "s4":
+            plot_flow_fields(results, outp / f"{n}_flow.png", label_keys=sorted(_label_keys(fig)))
         ok = df[df["error"].fillna("") == ""]
         claims = fig.claims(ok) if len(ok) == len(df) else [
             {"id": f"{n}-runs", "claim": "all runs of the figure finished", "holds": False,
@@ -113,6 +115,36 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset,
                                              scheduler=None if scheduler is None else str(scheduler)))
     return {"claims": all_claims}
+
+
+def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) -> None:
+    """One panel per run: the cell (phi = 1/2), the substrates and the flow in the cell's frame."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in results if r.get("flow_field")]
+    f, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), squeeze=False)
+    for ax, r in zip(axes[:, 0], runs):
+        ff = r["flow_field"]
+        x, y = np.asarray(ff["x_um"]), np.asarray(ff["y_um"])
+        phi = np.asarray(ff["phi"])
+        ax.contourf(x, y, np.asarray(ff["substrate"]), levels=[0.5, 2], colors=["0.8"])
+        ax.contour(x, y, phi, levels=[0.5], colors="k", linewidths=1)
+        m = phi > 0.1
+        ux, uy = np.asarray(ff["ux_cell_frame_um_per_s"]), np.asarray(ff["uy_um_per_s"])
+        X, Y = np.meshgrid(x, y)
+        ax.quiver(X[m], Y[m], ux[m], uy[m], color="tab:blue", scale_units="xy", angles="xy",
+                  scale=max(float(np.hypot(ux[m], uy[m]).max()), 1e-9) / 2.0, width=0.002)
+        ax.set_aspect("equal")
+        ax.set_ylabel("y (um)")
+        lab = ", ".join(f"{k}={r[k]}" for k in label_keys if k in r)
+        ax.set_title(f"{lab}: v = {60 * r['speed_um_per_s']:.3g} um/min; arrows: flow in the cell frame", fontsize=8)
+    axes[-1, 0].set_xlabel("x (um)")
+    f.tight_layout()
+    save_figure(f, path, dpi=110)
+    plt.close(f)
 
 
 def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:

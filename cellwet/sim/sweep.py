@@ -12,6 +12,8 @@ import hashlib
 import json
 import sys
 import time
+
+import numpy as np
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -45,6 +47,19 @@ def spec(scene: str, preset: str = "standard", labels: dict | None = None, **set
     return RunSpec(scene, tuple(sorted(sets.items())), preset, tuple(sorted((labels or {}).items())))
 
 
+def coarse_flow_field(model, state, speed_um_per_s: float, *, max_points: int = 48) -> dict:
+    """phi and the flow in the cell's frame (u_x - v, u_y) on a coarse sub-grid, for pictures
+    of the flow (Fig. S4) without storing the full fields."""
+    g = model.grid
+    sx = max(1, g.nx // max_points)
+    sy = max(1, g.ny // max(8, max_points * g.ny // g.nx))
+    sl = (slice(None, None, sy), slice(None, None, sx))
+    r = lambda a: np.round(a[sl], 4).tolist()  # noqa: E731
+    return {"x_um": g.x[::sx].round(3).tolist(), "y_um": g.y[::sy].round(3).tolist(),
+            "phi": r(state.phi), "ux_cell_frame_um_per_s": r(state.ux - speed_um_per_s),
+            "uy_um_per_s": r(state.uy), "substrate": r(model.geometry.chi)}
+
+
 def _execute(s: RunSpec) -> dict:
     from cellwet.sim.results import run_scene
     from cellwet.sim.run import SimulationError
@@ -58,6 +73,7 @@ def _execute(s: RunSpec) -> dict:
             state.phi, state.ux - summary["speed_um_per_s"], model.grid, model.geometry.chi).tolist()
         summary["y_um"] = model.grid.y.tolist()
         summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
+        summary["flow_field"] = coarse_flow_field(model, state, summary["speed_um_per_s"])
         from cellwet.theory.check2d import front_stress_prediction
 
         summary.update(front_stress_prediction(state.phi, model.grid, model.params, model.geometry,

@@ -105,9 +105,10 @@ CONVERGENCE_NX = (64, 96, 128, 192, 256)
 
 def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"), jobs: int = 2,
                    quick: bool = False, force: bool = False, eps_list=None, young_adhesions=None,
-                   finest_nx: int | None = None, max_time_s: float | None = None) -> dict:
+                   finest_nx: int | None = None, max_time_s: float | None = None,
+                   convergence_nx=None) -> dict:
     """Run the chosen studies. ``eps_list`` and ``young_adhesions`` narrow the Young study,
-    ``finest_nx`` caps the convergence ladder, ``max_time_s`` the crawling runs' time limit."""
+    ``finest_nx`` caps the convergence ladder (``convergence_nx`` picks its levels), ``max_time_s`` the crawling runs' time limit."""
     outp = prepare_out_dir(out, force=force)
     t_max = max_time_s or (100.0 if quick else 400.0)
     todo = []
@@ -117,7 +118,7 @@ def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"),
     if "fig2" in studies:
         todo += fig2_jobs(max_time_s=t_max)
     if "convergence" in studies:
-        ladder = (64, 128) if quick else CONVERGENCE_NX
+        ladder = tuple(convergence_nx or ((64, 128) if quick else CONVERGENCE_NX))
         ladder = [n for n in ladder if finest_nx is None or n <= finest_nx]
         todo += convergence_jobs(dx_list=tuple(50.0 / n for n in ladder), max_time_s=t_max)
     # longest first, so the pool finishes together
