@@ -71,6 +71,7 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
             BenchCase("reference-coarse", sc, "standard", {**_grid_sets(sc, 192, 3.5e-3), **_TIGHT},
                       group="reference"),
             BenchCase("paper", sc, "paper", paper_sets, group="preset"),
+            BenchCase("accurate", sc, "accurate", {}, group="preset"),
             BenchCase("standard", sc, "standard", {}, group="preset"),
             BenchCase("draft", sc, "draft", {}, group="preset"),
         ]
@@ -98,6 +99,8 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 pre = sets.pop("_preset", "standard")
                 cases.append(BenchCase(label, sc, pre, sets))
             cases.append(BenchCase("standard scipy.fft", sc, "standard", {}, fft="scipy"))
+            cases.append(BenchCase("standard scipy.fft float32", sc, "standard", {"dtype": "float32"}, fft="scipy"))
+            cases.append(BenchCase("accurate dt 2e-2", sc, "accurate", {"dt_s": 2e-2}))
     return cases
 
 
@@ -167,7 +170,7 @@ def add_errors(df: pd.DataFrame) -> pd.DataFrame:
     return pd.concat(out, ignore_index=True)
 
 
-TARGETS = {"standard": (0.01, 50.0), "draft": (0.05, 200.0)}
+TARGETS = {"accurate": (0.01, 50.0), "standard": (0.01, 50.0), "draft": (0.05, 200.0)}
 
 
 def target_lines(df: pd.DataFrame) -> list[str]:
@@ -266,3 +269,37 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
                                              cases=[{"label": c.label, "scene": c.scene, "preset": c.preset,
                                                      "sets": c.sets, "fft": c.fft} for c in cases]))
     return {"table": table, "targets": lines + ref_unc, "frame": df}
+
+
+def run_continuation_study(out: str | Path, *, preset: str = "standard", force: bool = False,
+                           neighbours=((30.0, 20.0), (20.0, 30.0), (20.0, 10.0))) -> dict:
+    """Continuation: is starting a sweep point from its neighbour's steady state faster at equal
+    accuracy? For each (A_from, A_to): A_to from the initial cap, and from A_from's steady state;
+    the steady values and the simulated and wall time each took to reach steady state."""
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.scene import build_scene
+
+    outp = prepare_out_dir(out, force=force)
+    finals, rows = {}, []
+
+    def one(a, start=None):
+        sc = build_scene("single_substrate", preset_name=preset, sets={"adhesion_pN": a})
+        _, state, rec, s = run_scene(sc, start)
+        return state, s
+
+    for a_from, a_to in neighbours:
+        for a in (a_from, a_to):
+            if a not in finals:
+                finals[a] = one(a)
+        st, cold = finals[a_to]
+        _, warm = one(a_to, finals[a_from][0])
+        for how, s in (("from the initial cap", cold), (f"from A = {a_from:g} steady state", warm)):
+            rows.append({"adhesion_pN": a_to, "start": how, "speed_um_per_s": s["speed_um_per_s"],
+                         "effective_height_um": s["effective_height_um"], "steady": s["steady"],
+                         "sim_time_to_steady_s": s["sim_time_s"], "wall_s": s["wall_s"]})
+    df = pd.DataFrame(rows)
+    write_csv(outp / "continuation.csv", df)
+    table = df.to_string(index=False, float_format=lambda v: f"{v:.4g}")
+    atomic_write_text(outp / "continuation.md", f"# Continuation ({preset})\n\n```\n{table}\n```\n")
+    write_json(outp / "run.json", provenance(command="bench --suite continuation", preset=preset))
+    return {"table": table, "frame": df}

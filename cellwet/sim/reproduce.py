@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import prepare_out_dir, provenance, save_figure, write_csv, write_json
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, save_figure, write_csv, write_json
 from cellwet.sim.figures import FIGURES, Figure
 from cellwet.sim.sweep import run_sweep
 
@@ -47,15 +47,19 @@ def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) 
 
     f, axes = plt.subplots(1, 3, figsize=(15, 4))
     groups = df.groupby(fig.series, sort=True) if fig.series and fig.series in df else [("", df)]
+    xnames: list[str] = []
     for i, (name, g) in enumerate(groups):
         x = fig.x if fig.x in g and g[fig.x].notna().any() else next(
             c for c in ("adhesion_pN", "chamber_height_um") if c in g and g[c].notna().any())
         g = g.sort_values(x)
         c = plt.cm.tab10(i % 10)
-        axes[0].plot(g[x], 60 * g.speed_um_per_s, "o-", color=c, label=f"{fig.series} {name}" if fig.series else None)
+        xname = x.replace("_um", " (um)").replace("_pN", " (pN)").replace("_", " ")
+        xnames.append(xname)
+        lab = f"{fig.series} {name}" + (f" (x: {xname})" if x != fig.x else "") if fig.series else None
+        axes[0].plot(g[x], 60 * g.speed_um_per_s, "o-", color=c, label=lab)
         axes[1].plot(g[x], g.effective_height_um, "^-", color=c)
-        axes[0].set_xlabel(x.replace("_", " "))
-        axes[1].set_xlabel(x.replace("_", " "))
+    for ax in axes[:2]:
+        ax.set_xlabel(" / ".join(dict.fromkeys(xnames)))
     axes[0].set_ylabel("speed (um/min)")
     axes[1].set_ylabel("H_eff (um)")
     if fig.series:
@@ -112,6 +116,7 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         write_csv(outp / "theory_vs_simulation.csv", pred)
         plot_theory_vs_simulation(pred, outp / "theory_vs_simulation.png")
     write_json(outp / "claims.json", all_claims)
+    atomic_write_text(outp / "claims.md", claims_markdown(all_claims, preset=preset))
     write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset,
                                              scheduler=None if scheduler is None else str(scheduler)))
     return {"claims": all_claims}
@@ -145,6 +150,15 @@ def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) 
     f.tight_layout()
     save_figure(f, path, dpi=110)
     plt.close(f)
+
+
+def claims_markdown(claims: list[dict], *, preset: str) -> str:
+    """The claims as a markdown table (figure, claim, holds, evidence)."""
+    rows = [f"| {c['figure']} | {c['claim']} | {'holds' if c['holds'] else '**fails**'} | "
+            f"{str(c['evidence']).replace('|', '/')} |" for c in claims]
+    n_ok = sum(bool(c["holds"]) for c in claims)
+    return (f"# Paper claims, preset `{preset}`: {n_ok} of {len(claims)} hold\n\n"
+            "| figure | claim | result | evidence |\n|---|---|---|---|\n" + "\n".join(rows) + "\n")
 
 
 def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:

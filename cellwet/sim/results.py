@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from cellwet import CellwetError
 from cellwet.outputs import (atomic_write_bytes, prepare_out_dir, provenance, save_figure,
                              write_csv, write_json)
 from cellwet.sim import observables as obs
@@ -149,10 +150,15 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     return summary
 
 
-def run_scene(scene: Scene) -> tuple[CellModel, State, RunRecord, dict[str, Any]]:
-    """Run a scene in memory (no files): for tests, sweeps and benchmarks."""
+def run_scene(scene: Scene, start: State | None = None) -> tuple[CellModel, State, RunRecord, dict[str, Any]]:
+    """Run a scene in memory (no files): for tests, sweeps and benchmarks. ``start`` continues
+    from another run's final state (continuation; its clock is reset to 0)."""
     model = CellModel(scene.params, scene.numerics)
     t0 = time.perf_counter()
-    state, record = run(model)
+    if start is not None:
+        if start.phi.shape != model.grid.shape:
+            raise CellwetError(f"continuation: the start state is {start.phi.shape}, the grid {model.grid.shape}")
+        start = State(start.phi.copy(), start.ux.copy(), start.uy.copy())
+    state, record = run(model, start)
     record.wall_s = time.perf_counter() - t0
     return model, state, record, summarise(model, state, record, scene)
