@@ -15,28 +15,43 @@ import numpy as np
 import pandas as pd
 
 
-def make_dic_stack(path: Path, *, n_frames: int = 121, size: int = 512, n_cells: int = 20,
-                   pixel_size_um: float = 0.8, seed: int = 0) -> None:
-    """A synthetic DIC stack written frame by frame (never whole in memory)."""
-    import tifffile
-
+def _dic_frames(*, n_frames: int, size: int, n_cells: int, pixel_size_um: float, rng):
+    """Frames of ``size``^2 with ``n_cells`` cells drifting up +x at 0.15 um/s."""
     from cellwet.synth.experiment import render_dic, thickness_map
 
-    rng = np.random.default_rng(seed)
     pos = rng.uniform(20, size * pixel_size_um - 20, (n_cells, 2))
     vel = rng.normal(0, 0.1, (n_cells, 2)) + [0.15, 0]
     angles = rng.uniform(0, np.pi, n_cells)
     elong = rng.uniform(1.1, 1.4, n_cells)
     bg = np.ones((size, size))
+    for t in range(n_frames):
+        p = pos + t * 15.0 * vel
+        cells = pd.DataFrame({"x_um": p[:, 0], "y_um": p[:, 1]})
+        opl = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
+                            diameter_um=10.0, angles=angles, elong=elong)
+        yield render_dic(opl, rng=rng, pixel_size_um=pixel_size_um, background=bg)
+
+
+def make_dic_stack(path: Path, *, n_frames: int = 121, size: int = 512, n_cells: int = 20,
+                   pixel_size_um: float = 0.8, seed: int = 0, tile: int = 512) -> None:
+    """A synthetic DIC stack written frame by frame (never whole in memory). A frame larger than
+    ``tile`` is a mosaic of independently rendered tiles (rendering cost grows with cells x
+    pixels, so a 2048^2 frame with 320 cells is rendered as 16 tiles of 512^2 with 20 each)."""
+    import tifffile
+
+    rng = np.random.default_rng(seed)
     meta = {"axes": "TYX", "PhysicalSizeX": pixel_size_um, "PhysicalSizeY": pixel_size_um,
             "TimeIncrement": 15.0}
+    k = max(1, size // tile) if size % tile == 0 else 1
+    ts = size // k
+    gens = [_dic_frames(n_frames=n_frames, size=ts, n_cells=max(1, n_cells // (k * k)),
+                        pixel_size_um=pixel_size_um, rng=np.random.default_rng(rng.integers(2**32)))
+            for _ in range(k * k)]
+
     def frames():
-        for t in range(n_frames):
-            p = pos + t * 15.0 * vel
-            cells = pd.DataFrame({"x_um": p[:, 0], "y_um": p[:, 1]})
-            opl = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
-                                diameter_um=10.0, angles=angles, elong=elong)
-            yield render_dic(opl, rng=rng, pixel_size_um=pixel_size_um, background=bg)
+        for _ in range(n_frames):
+            tiles = [next(g) for g in gens]
+            yield np.block([[tiles[i * k + j] for j in range(k)] for i in range(k)])
 
     tifffile.imwrite(path, data=frames(), shape=(n_frames, size, size), dtype=np.uint16, ome=True,
                      bigtiff=True, metadata=meta, photometric="minisblack")

@@ -57,12 +57,18 @@ class Substrate:
     thickness_um: float
 
     def chi(self, y: np.ndarray, width: float, period: float, shift: float = 0.0) -> np.ndarray:
-        """The substrate field chi(y + side*shift): 1 inside the substrate, 0 in the cell's space."""
+        """The substrate field chi: 1 inside the substrate, 0 in the cell's space. With ``shift``,
+        the paper's chi(y + side*shift): the face moves ``shift`` into the substrate.
+
+        Only the face moves; the far side of the slab stays where it is. (Shifting the whole
+        slab moved its far side through the periodic wrap towards the other substrate's face in a
+        chamber: the repulsion then reached 1 um below the bottom face but 1.8 um above the top
+        one, and a symmetric cell left the bottom substrate.)"""
         if self.side > 0:
-            lo, hi = self.face_y_um - self.thickness_um, self.face_y_um
+            lo, hi = self.face_y_um - self.thickness_um, self.face_y_um - shift
         else:
-            lo, hi = self.face_y_um, self.face_y_um + self.thickness_um
-        return periodic_slab(y + self.side * shift, lo, hi, width, period)
+            lo, hi = self.face_y_um + shift, self.face_y_um + self.thickness_um
+        return periodic_slab(y, lo, hi, width, period)
 
     def face_profile(self, y: np.ndarray, width: float, period: float) -> np.ndarray:
         """chi of the adhesive face alone, ``1/2 - side/2 tanh(3 (y - y_face)/delta)``, wrapped
@@ -92,11 +98,28 @@ class SceneGeometry:
     top_y_um: float | None
 
 
+def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um: float) -> np.ndarray:
+    """The adhesive part of W for one face, ``-2 A G(chi)/delta``, normalised on the grid.
+
+    In the continuum ``int -2A G(chi)/delta dy = -A`` (G = chi^2 (1-chi)^2, chi a tanh of width
+    delta/3). The well is narrower than the grid at coarse spacing, so its rectangle-rule integral
+    depends on where the face falls between grid rows: -40 and -11 pN instead of -30 for the two
+    faces of a 6 um chamber on the 64-row draft grid, -29.2 and -31.8 at standard. That breaks the
+    symmetry of a symmetric chamber (the cell left the bottom face for the top one). The well is
+    therefore scaled so that its discrete integral is exactly ``-A``, i.e. ``-A G / (sum_y G dy)``.
+    """
+    g = double_well(face_chi)
+    col = g.reshape(g.shape[0], -1)[:, 0] if g.ndim == 2 else g
+    norm = float(col.sum() * dy_um)
+    return -adhesion_pN * g / norm if norm > 0 else np.zeros_like(g)
+
+
 def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> SceneGeometry:
     """Place the substrates, the adhesion potential and the protrusion band of a scene.
 
     ``W(chi) = -2 A G(chi)/delta + (g/2) chi(y + eps)`` for the bottom substrate (the top: eps ->
-    -eps), so ``int -2A G(chi)/delta dy = -A``: an adhesion energy ``-A`` per contact length.
+    -eps), so ``int -2A G(chi)/delta dy = -A``: an adhesion energy ``-A`` per contact length (held
+    exactly on the grid by :func:`adhesion_well`).
     """
     eps = params.interface_width_um
     delta = params.substrate_width_um
@@ -129,7 +152,7 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
         c = s.chi(y, delta, ly)
         chi += c
         friction += s.friction_Pa_s_per_um * c
-        w += (-2.0 * s.adhesion_pN * double_well(s.face_profile(y, delta, ly)) / delta
+        w += (adhesion_well(s.face_profile(y, delta, ly), adhesion_pN=s.adhesion_pN, dy_um=grid.dy)
               + 0.5 * params.repulsion_pN_per_um * s.chi(y, delta, ly, shift=eps))
         if params.protrusion_mode in ("band", "band_fraction"):
             band += double_well(s.band_profile(y, eps, lam, ly))
@@ -151,6 +174,17 @@ def polarity_field(grid: Grid, x_c: float, direction: int, width: float) -> np.n
     return 0.5 * (1.0 + np.tanh(3.0 * direction * d / width))
 
 
+def bridge_profile(grid: Grid, *, x_c: float, base_y: float, top_y: float, half_length: float,
+                   eps: float) -> np.ndarray:
+    """A cell bridging a chamber, mirror-symmetric about its mid-plane: a stadium whose straight
+    sides lie on the two faces (contact length ``2 half_length`` on each) and whose ends are
+    half-disks of diameter ``top_y - base_y``, smoothed like :func:`cap_profile`."""
+    mid, r = 0.5 * (base_y + top_y), 0.5 * (top_y - base_y)
+    ax = np.abs(wrap(grid.X - x_c, grid.lx_um)) - half_length
+    d = np.where(ax <= 0, np.abs(grid.Y - mid) - r, np.hypot(np.maximum(ax, 0), grid.Y - mid) - r)
+    return 0.5 * (1.0 - np.tanh(3.0 * d / eps))
+
+
 def cap_profile(grid: Grid, *, x_c: float, base_y: float, radius: float, angle_rad: float,
                 eps: float, top_y: float | None = None) -> np.ndarray:
     """A circular cap of contact angle ``angle_rad`` on the line ``y = base_y``, smoothed with the
@@ -168,7 +202,8 @@ def cap_profile(grid: Grid, *, x_c: float, base_y: float, radius: float, angle_r
 
 
 def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
-    """A truncated disk near the wetting shape, scaled so that int phi = A0.
+    """A truncated disk near the wetting shape (one substrate) or a symmetric bridge (a chamber),
+    scaled so that int phi = A0.
 
     The angle is Young's ``cos(theta) = A/gamma - 1`` clipped to [40, 140] deg: a start close to
     the final shape avoids the large transient flows of a far start (NOTES.md).
@@ -183,9 +218,13 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
     top = None if geometry.top_y_um is None else geometry.top_y_um + 0.25 * eps
     a0 = params.area_um2
 
+    def shape(r: float) -> np.ndarray:
+        if top is not None:  # a chamber: a symmetric bridge, so neither face is favoured
+            return bridge_profile(grid, x_c=grid.lx_um / 2, base_y=base, top_y=top, half_length=r, eps=eps)
+        return cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r, angle_rad=theta, eps=eps)
+
     def area(r: float) -> float:
-        return grid.integrate(cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r,
-                                          angle_rad=theta, eps=eps, top_y=top))
+        return grid.integrate(shape(r))
 
     lo, hi = 0.5, 4.0 * max(grid.lx_um, grid.ly_um)
     if area(hi) < a0:
@@ -195,8 +234,7 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if area(mid) < a0 else (lo, mid)
     r = 0.5 * (lo + hi)
-    phi = cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r, angle_rad=theta,
-                      eps=eps, top_y=top)
+    phi = shape(r)
     # the cell must not reach the domain edges (periodic images would touch)
     half = phi > 0.5
     cols = np.flatnonzero(half.any(axis=0))

@@ -24,6 +24,12 @@ from cellwet.outputs import write_json
 from cellwet.sim.scene import build_scene
 
 
+# bumped whenever a change alters simulation results without changing a parameter (so that
+# cached runs made by the older discretisation are not reused); 2: grid-normalised adhesion wells
+# and the repulsion slab's far side kept in place (chamber symmetry)
+MODEL_REVISION = 2
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One simulation of a sweep: a scene, overrides and a preset, plus labels for the table."""
@@ -39,7 +45,7 @@ class RunSpec:
     def key(self) -> str:
         sc = self.resolved()
         blob = json.dumps({"params": asdict(sc.params), "numerics": asdict(sc.numerics),
-                           "version": __version__}, sort_keys=True)
+                           "version": __version__, "model_revision": MODEL_REVISION}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
