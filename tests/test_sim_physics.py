@@ -128,3 +128,32 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path):
     assert final.step == ref_state.step
     np.testing.assert_allclose(final.phi, ref_state.phi, atol=1e-12)
     assert [s.t_s for s in rec.samples] == pytest.approx([s.t_s for s in ref_rec.samples])
+
+
+@pytest.mark.parametrize("protrusion", [0.0, 1000.0])
+def test_symmetric_chamber_stays_mirror_symmetric(protrusion):
+    # y -> 12 - y maps grid rows onto grid rows (dy = 0.8 um, faces at 3 and 9 um); before the
+    # repulsion slab fix the cell left the bottom face (max |phi - mirror| = 0.86 after 12 s)
+    sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 8.0, "domain_y_um": 12.8, "ny": 16,
+                                                           "protrusion_coefficient": protrusion})
+    model = CellModel(sc.params, sc.numerics)
+    mirror = (15 - np.arange(16)) % 16
+    s0 = model.initial_state()
+    assert np.abs(s0.phi - s0.phi[mirror]).max() < 1e-12
+    final, rec = run(model)
+    assert np.abs(final.phi - final.phi[mirror]).max() < 1e-6
+    last = rec.samples[-1]
+    assert last.contact_length_bottom_um == pytest.approx(last.contact_length_top_um, abs=1e-6)
+    assert last.contact_length_bottom_um > 5.0
+
+
+def test_adhesion_wells_integrate_to_minus_a_on_any_grid():
+    from cellwet.sim.geometry import adhesion_well
+
+    for preset_name in ("draft", "standard"):
+        sc = build_scene("chamber", preset_name=preset_name, sets={"adhesion_pN": 30.0, "adhesion_top_pN": 10.0})
+        model = CellModel(sc.params, sc.numerics)
+        g = model.grid
+        for s, a in zip(model.geometry.substrates, (30.0, 10.0)):
+            w = adhesion_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um), adhesion_pN=a, dy_um=g.dy)
+            assert w.sum() * g.dy == pytest.approx(-a, rel=1e-12)
