@@ -1,6 +1,6 @@
 """Reading microscopy: TIFF, OME-TIFF, ImageJ hyperstacks and folders of per-frame TIFFs.
 
-Frames are read lazily (one page at a time, or memory-mapped where the file allows it), so a
+Frames are read lazily (one page at a time, or by a positioned read of one plane where the data are contiguous), so a
 stack larger than memory is processed with a peak of a few frames. The axes are worked out from
 the OME or ImageJ metadata (or assumed ``TYX`` for a plain 3D TIFF, ``YX`` for 2D) and stated in
 :attr:`Stack.axes`. Pixel size and frame interval come from the metadata or explicit arguments;
@@ -36,7 +36,7 @@ class Stack:
     frame_interval_s: float | None
     z_step_um: float | None
     _files: list[Path] | None = None
-    _memmap: np.ndarray | None = None
+    _data_offset: int | None = None  # contiguous uncompressed data: byte offset of plane 0
 
     @property
     def n_frames(self) -> int:
@@ -66,10 +66,16 @@ class Stack:
         """One 2D plane, as a new array (never a view into the file)."""
         if self._files is not None:
             return _read_plain(self._files[t])
-        if self._memmap is not None:
+        if self._data_offset is not None:
+            # a positioned read of one plane into private memory: unlike a memory map, it leaves
+            # no file pages resident in this process (peak memory stays about one frame)
             i = self._page_index(t, z, c)
-            flat = self._memmap.reshape((-1,) + self.frame_shape)
-            return np.array(flat[i])
+            n = int(np.prod(self.frame_shape))
+            plane = np.fromfile(self.path, dtype=self.dtype, count=n,
+                                offset=self._data_offset + i * n * self.dtype.itemsize)
+            if plane.size != n:
+                raise CellwetError(f"{self.path}: file is truncated (plane {i})")
+            return plane.reshape(self.frame_shape).astype(self.dtype.newbyteorder("="), copy=False)
         import tifffile
 
         with tifffile.TiffFile(self.path) as tf:
@@ -183,13 +189,10 @@ def open_stack(path: str | Path, *, pixel_size_um: float | None = None,
             shape = tuple(series.shape)
             axes = meta.get("axes") or _series_axes(series.axes, shape)
             dtype = series.dtype
-            try:
-                mm = tifffile.memmap(path, mode="r") if series.dataoffset is not None else None
-            except Exception:
-                mm = None
+            offset = series.dataoffset  # None unless the planes are contiguous and uncompressed
         axes = axes if len(axes) == len(shape) else _series_axes(series.axes, shape)
         stack = Stack(path, axes, shape, np.dtype(dtype), meta.get("pixel_size_um"),
-                      meta.get("frame_interval_s"), meta.get("z_step_um"), _memmap=mm)
+                      meta.get("frame_interval_s"), meta.get("z_step_um"), _data_offset=offset)
     stack.pixel_size_um = reconcile("pixel size (um)", stack.pixel_size_um, pixel_size_um, str(path))
     stack.frame_interval_s = reconcile("frame interval (s)", stack.frame_interval_s,
                                        frame_interval_s, str(path))
