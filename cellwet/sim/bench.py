@@ -259,8 +259,8 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
         c = d[d.case == "reference-coarse"]
         if len(c) and not c.error.iloc[0]:
             ref_unc.append(f"{scene}: reference-coarse differs from the reference by "
-                           f"{100 * c.error_max.iloc[0]:.2f}% (the reference's own uncertainty is "
-                           "below this, by successive refinement)")
+                           f"{100 * c.error_max.iloc[0]:.2f}% (successive refinement: the reference's "
+                           "own error is of this order or below if the convergence is monotone)")
     text = (f"# cellwet bench --suite sim\n\nwindow: 0-{t_end:g} s simulated; errors against the "
             f"reference over that window; {time.perf_counter() - t0:.0f} s wall in all.\n\n```\n{table}\n```\n\n"
             + "\n".join(f"- {s}" for s in lines + ref_unc) + "\n")
