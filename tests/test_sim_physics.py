@@ -157,3 +157,17 @@ def test_adhesion_wells_integrate_to_minus_a_on_any_grid():
         for s, a in zip(model.geometry.substrates, (30.0, 10.0)):
             w = adhesion_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um), adhesion_pN=a, dy_um=g.dy)
             assert w.sum() * g.dy == pytest.approx(-a, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_young_error_at_a10_is_smaller_at_eps_1_than_at_eps_2():
+    """Opt-in (about 8 min): measured 5.5 deg at eps = 2, 4.3 deg at eps = 1 (5.6 at 1.5)."""
+    from cellwet.sim.validation import refined_sets, BASE_DX
+
+    errors = {}
+    for eps in (2.0, 1.0):
+        sets = {**refined_sets(BASE_DX * eps / 2.0), "adhesion_pN": 10.0, "interface_width_um": eps,
+                "substrate_width_um": eps / 2}
+        *_, s = run_scene(build_scene("static_wetting", sets=sets))
+        errors[eps] = abs(s["contact_angle_deg"] - 120.0)
+    assert errors[1.0] < errors[2.0]
