@@ -27,9 +27,10 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
     write_experiment(outp / "experiment", cfg, seed=BUNDLED_SEED, force=True)
     print("2/4 analysis and statistics ...", flush=True)
     res = analyze_manifest(outp / "experiment" / "manifest.csv", out=outp / "analysis", force=True)
-    print("3/4 model predictions (one draft chamber simulation per height and coating) ...", flush=True)
+    print("3/4 model predictions (one standard chamber simulation per height and coating, 2 processes) ...", flush=True)
     (outp / "model").mkdir(exist_ok=True)
-    pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, cache_dir=outp / "model" / "cache")
+    pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, preset="standard", jobs=2,
+                                     cache_dir=outp / "model" / "cache")
     write_csv(outp / "model" / "model_predictions.csv", pred)
     print("4/4 model vs experiment ...", flush=True)
     cmp = compare(outp / "analysis", outp / "model", out=outp / "compare", force=True)
@@ -46,7 +47,7 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
             "![compare](compare/compare.png)\n",
             table.drop(columns=["source"], errors="ignore").to_markdown(index=False)
             if hasattr(table, "to_markdown") and _has_tabulate() else table.to_string(index=False),
-            "\n\nModel: one chamber simulation per condition (`draft` preset; coating to adhesion: "
+            "\n\nModel: one chamber simulation per condition (`standard` preset; coating to adhesion: "
             "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/report/predictions.py). The "
             "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
             "so model and experiment agree only as far as those two mappings do.\n",
