@@ -97,3 +97,20 @@ def test_chamber_predictions_give_coating_and_height_effects(tmp_path):
     assert p.loc[(5.0, "PEG"), "contact_ratio_bottom_over_top"] < p.loc[(5.0, "PDMS"), "contact_ratio_bottom_over_top"]
     with pytest.raises(CellwetError, match="bottom_coating"):
         chamber_predictions([5.0], ["glass"], cache_dir=tmp_path)
+
+
+def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
+    """Measured: all 2628 true links whose two ends are in the filtered tracks are linked
+    correctly (the filters keep about a third of the true links, by design)."""
+    from cellwet.analysis.track_compare import compare_tracks
+
+    ours = pd.read_csv(analysed / "tracks.csv")
+    truth = pd.read_csv(bundled / "truth" / "tracks.csv")
+    n = agree = 0
+    for f, o in ours.groupby("file"):
+        t = truth[truth.file == f]
+        r = compare_tracks(o.assign(x=o.x_um, y=o.y_um), t.assign(x=t.x_image_um, y=t.y_um, particle=t.cell),
+                           max_distance_px=5.0)
+        n += r["reference_links_compared"]
+        agree += r["link_agreement"] * r["reference_links_compared"]
+    assert n > 1000 and agree / n >= 0.95
