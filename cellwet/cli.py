@@ -191,7 +191,8 @@ def _cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cellwet", description="cellwet: phase-field model of crawling cells and analysis of confined-migration experiments")
+    p = argparse.ArgumentParser(prog="cellwet", description="cellwet: phase-field model of crawling "
+                                "cells and analysis of confined-migration experiments")
     p.add_argument("--version", action="version", version=f"cellwet {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 

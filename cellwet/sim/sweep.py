@@ -12,12 +12,12 @@ import hashlib
 import json
 import sys
 import time
-
-import numpy as np
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from cellwet import CellwetError, __version__
 from cellwet.outputs import write_json
