@@ -102,6 +102,8 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         tables[n] = df
         write_csv(outp / f"{n}.csv", df)
         plot_figure(fig, df, results, outp / f"{n}.png")
+        if n == "fig4" and "friction_Pa_s_per_um" in df and (df.get("panel") == "a").any():
+            plot_speed_map(df[df.panel == "a"], outp / "fig4_map.png")
         if any(r.get("flow_field") for r in results) and n == "s4":
             plot_flow_fields(results, outp / f"{n}_flow.png", label_keys=sorted(_label_keys(fig)))
         ok = df[df["error"].fillna("") == ""]
@@ -120,6 +122,30 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset,
                                              scheduler=None if scheduler is None else str(scheduler)))
     return {"claims": all_claims}
+
+
+def plot_speed_map(df: pd.DataFrame, path: Path) -> None:
+    """Fig. 4a: steady speed over adhesion x substrate friction (log-spaced), as a colour map."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m = df.pivot_table(index="adhesion_pN", columns="friction_Pa_s_per_um", values="speed_um_per_s")
+    f, ax = plt.subplots(figsize=(6, 4.5))
+    im = ax.imshow(60 * m.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(m.shape[1]), [f"{v:g}" for v in m.columns])
+    ax.set_yticks(range(m.shape[0]), [f"{v:g}" for v in m.index])
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            ax.text(j, i, f"{60 * m.iat[i, j]:.1f}", ha="center", va="center", fontsize=7, color="w")
+    ax.set_xlabel("substrate friction xi_s (Pa s/um)")
+    ax.set_ylabel("adhesion A (pN)")
+    f.colorbar(im, ax=ax, label="speed (um/min)")
+    ax.set_title("Fig. 4a: speed map")
+    f.tight_layout()
+    save_figure(f, path, dpi=110)
+    plt.close(f)
 
 
 def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) -> None:
