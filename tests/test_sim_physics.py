@@ -108,7 +108,7 @@ def test_chamber_scene_runs_and_has_top_contact():
 
 
 def test_interrupted_run_resumes_to_the_same_state(tmp_path):
-    from cellwet.sim.run import Checkpoint, Observer, default_observers, load_checkpoint
+    from cellwet.sim.run import Observer, default_observers, load_checkpoint
 
     class Interrupt(Observer):
         def __call__(self, model, state, info, record):

@@ -106,9 +106,10 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
 
 def _run_case(job: tuple[BenchCase, float]) -> dict:
     """Run one case in this (fresh) process and measure it."""
+    from cellwet import CellwetError
     from cellwet.sim.grid import NumpyFFT, ScipyFFT
-    from cellwet.sim.model import CellModel
-    from cellwet.sim.run import SimulationError, default_observers, run, window_speed
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.run import window_speed
     from cellwet.sim.scene import build_scene
 
     case, t_end = job
@@ -124,24 +125,19 @@ def _run_case(job: tuple[BenchCase, float]) -> dict:
                    dt_s=n.dt_s, stokes_method=n.stokes_method, stokes_tol=n.stokes_tol,
                    stokes_max_iter=n.stokes_max_iter, dtype=n.dtype,
                    eps_over_dx=sc.params.interface_width_um / n.dx_um)
-        model = CellModel(sc.params, n, fft=ScipyFFT() if case.fft == "scipy" else NumpyFFT())
-        t0 = time.perf_counter()
-        state, rec = run(model, observers=default_observers(model, progress=False))
-        wall = time.perf_counter() - t0
+        _, state, rec, _ = run_scene(sc, fft=ScipyFFT() if case.fft == "scipy" else NumpyFFT())
         last = rec.samples[-1]
         row.update(
-            wall_s=wall, sim_time_s=state.t_s, steps=state.step,
-            wall_s_per_sim_s=wall / state.t_s,
+            wall_s=rec.wall_s, sim_time_s=state.t_s, steps=state.step,
+            wall_s_per_sim_s=rec.wall_s / state.t_s,
             speed_um_per_s=window_speed(rec.samples, 0.5 * t_end, t_end),
             effective_height_um=last.effective_height_um,
             contact_length_bottom_um=float(last.contact_length_bottom_um),
             stokes_iterations_per_step=float(np.mean([s.stokes_iterations for s in rec.samples])),
             stokes_residual=float(np.mean([s.stokes_residual for s in rec.samples[1:]] or [np.nan])),
             max_area_drift=rec.max_area_drift, error="")
-    except SimulationError as exc:
+    except CellwetError as exc:  # a refused setting or a stopped run is a result of the bench too
         row["error"] = str(exc)
-    except Exception as exc:  # a refused setting is a result of the bench too
-        row["error"] = f"{type(exc).__name__}: {exc}"
     row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return row
 

@@ -109,7 +109,7 @@ def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um: float) -> 
     therefore scaled so that its discrete integral is exactly ``-A``, i.e. ``-A G / (sum_y G dy)``.
     """
     g = double_well(face_chi)
-    col = g.reshape(g.shape[0], -1)[:, 0] if g.ndim == 2 else g
+    col = g[:, 0] if g.ndim == 2 else g  # W depends on y only
     norm = float(col.sum() * dy_um)
     return -adhesion_pN * g / norm if norm > 0 else np.zeros_like(g)
 

@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, save_figure, write_csv, write_json
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, save_figure,
+                             write_csv, write_json)
 from cellwet.sim.figures import FIGURES, Figure
 from cellwet.sim.sweep import run_sweep
 
@@ -180,11 +181,13 @@ def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) 
 
 def claims_markdown(claims: list[dict], *, preset: str) -> str:
     """The claims as a markdown table (figure, claim, holds, evidence)."""
-    rows = [f"| {c['figure']} | {c['claim']} | {'holds' if c['holds'] else '**fails**'} | "
-            f"{str(c['evidence']).replace('|', '/')} |" for c in claims]
+    df = pd.DataFrame([{"figure": c["figure"], "claim": c["claim"],
+                        "result": "holds" if c["holds"] else "**fails**",
+                        "evidence": str(c["evidence"]).replace("|", "/")} for c in claims],
+                      columns=["figure", "claim", "result", "evidence"])
     n_ok = sum(bool(c["holds"]) for c in claims)
-    return (f"# Paper claims, preset `{preset}`: {n_ok} of {len(claims)} hold\n\n"
-            "| figure | claim | result | evidence |\n|---|---|---|---|\n" + "\n".join(rows) + "\n")
+    table = markdown_table(df, {k: "{" + k + "}" for k in df.columns})
+    return f"# Paper claims, preset `{preset}`: {n_ok} of {len(claims)} hold\n\n{table}\n"
 
 
 def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:

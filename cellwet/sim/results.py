@@ -150,10 +150,12 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     return summary
 
 
-def run_scene(scene: Scene, start: State | None = None) -> tuple[CellModel, State, RunRecord, dict[str, Any]]:
+def run_scene(scene: Scene, start: State | None = None, *, fft=None
+              ) -> tuple[CellModel, State, RunRecord, dict[str, Any]]:
     """Run a scene in memory (no files): for tests, sweeps and benchmarks. ``start`` continues
-    from another run's final state (continuation; its clock is reset to 0)."""
-    model = CellModel(scene.params, scene.numerics)
+    from another run's final state (continuation; its clock is reset to 0); ``fft`` is the FFT
+    backend (default numpy). ``record.wall_s`` times the run loop alone."""
+    model = CellModel(scene.params, scene.numerics, fft=fft)
     t0 = time.perf_counter()
     if start is not None:
         if start.phi.shape != model.grid.shape:

@@ -123,6 +123,10 @@ def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"),
         todo += convergence_jobs(dx_list=tuple(50.0 / n for n in ladder), max_time_s=t_max)
     # longest first, so the pool finishes together
     todo.sort(key=lambda j: -(j["sets"].get("nx", 128) ** 2 / j["sets"].get("dt_s", BASE_DT)))
+    big = todo[0]["sets"] if todo else {}
+    print(f"validate: {len(todo)} runs on {jobs} process(es); the largest grid is "
+          f"{big.get('nx', 128)} x {big.get('ny', 64)} with dt_s = {big.get('dt_s', BASE_DT):g} "
+          "(a line per finished run follows)", flush=True)
     rows = []
     with ProcessPoolExecutor(max_workers=jobs) as ex:
         for i, r in enumerate(ex.map(_run, todo)):
