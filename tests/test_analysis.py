@@ -107,6 +107,37 @@ def test_empty_frame_has_no_cells():
     assert segment(np.zeros((50, 50)), modality="dic", pixel_size_um=1.0).max() == 0
 
 
+def _dic_frame(rng, cells):
+    """A synthetic DIC frame (0.8 um/px, uneven background) with cells at (x_um, y_um)."""
+    from cellwet.synth.experiment import thickness_map
+
+    shape = (90, 200)
+    c = pd.DataFrame({"cell": range(len(cells)), "x_um": [p[0] for p in cells],
+                      "y_um": [p[1] for p in cells]})
+    opl, _ = thickness_map(shape, c, pixel_size_um=0.8, origin_um=(0.0, 0.0), diameter_um=10.0,
+                           angles=np.zeros(len(cells)), elong=np.ones(len(cells)))
+    bg = 1 + 0.15 * np.sin(np.linspace(0, 6, shape[1]))[None, :] + np.zeros(shape)
+    return render_dic(opl, rng=rng, pixel_size_um=0.8, background=bg)
+
+
+def test_noise_alone_is_not_segmented_into_cells(rng):
+    """Otsu splits any histogram: on background and noise alone it used to return ~150 objects."""
+    assert segment(_dic_frame(rng, []), modality="dic", pixel_size_um=0.8).max() == 0
+    assert segment(_dic_frame(rng, [(80.0, 36.0)]), modality="dic", pixel_size_um=0.8).max() == 1
+
+
+def test_stack_whose_cells_leave_is_tracked(tmp_path, rng):
+    """Frames with no cells give empty, typed detections (they once turned the table to objects)."""
+    frames = [_dic_frame(rng, [(60.0 + 30 * t, 36.0)]) for t in range(3)] + \
+        [_dic_frame(rng, []) for _ in range(3)]
+    path = tmp_path / "leave.ome.tif"
+    write_ome_tiff(path, np.stack(frames), axes="TYX", pixel_size_um=0.8, frame_interval_s=15.0)
+    tracks, info = track_file(path, settings=TrackSettings(max_step_um=40.0))
+    assert info["empty_frames"] == 3 and tracks["frame"].max() == 2
+    assert tracks["particle"].nunique() == 1 and tracks["x_um"].dtype == float
+    np.testing.assert_allclose(np.diff(tracks["x_um"]), 30.0, atol=1.0)
+
+
 def test_metadata_conflict_and_missing_values_are_errors(tmp_path, rng):
     path = tmp_path / "s.ome.tif"
     write_ome_tiff(path, rng.integers(0, 100, (3, 20, 20), dtype=np.uint16), axes="TYX",

@@ -36,18 +36,58 @@ def analysed(bundled, tmp_path_factory):
 
 
 def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
-    """Measured on this bundle: V_x within 9% of the truth in every condition (the 5% target of
-    the issue is met in 4 of 6; see the README), area ratio within 0.04."""
+    """Measured on this bundle (cellwet demo prints the table): the image analysis is within 0.9%
+    of the true V_x of the segments it kept in every condition (the issue's 5%); against every
+    cell in the chamber the condition means are 1.2-9.1% off, because the paper's filters drop
+    fast cells more often (selection, present with perfect images too). Area ratio within 0.04."""
+    from cellwet.synth.evaluate import evaluate_recovery
+
+    rec = evaluate_recovery(bundled, analysed)
+    m = rec["conditions"]
+    assert len(m) == 6 and (m.n_segments >= 30).all()
+    assert m.error_vs_same_segments.abs().max() < 0.05
+    assert m.error_vs_all_cells.abs().max() < 0.10
     cond = pd.read_csv(analysed / "conditions.csv")
-    truth = pd.read_csv(bundled / "truth" / "conditions.csv")
-    m = cond.merge(truth, on=["chamber_height_um", "bottom_coating", "chamber_length_um"])
-    assert len(m) == 6
-    rel = (m.mean_vx_um_per_s / m.true_mean_vx_um_per_s - 1).abs()
-    assert rel.max() < 0.10
     tc = pd.read_csv(bundled / "truth" / "contact.csv").groupby(
         ["chamber_height_um", "bottom_coating"]).area_ratio_bottom_over_top.median().rename("t").reset_index()
-    m = m.merge(tc, on=["chamber_height_um", "bottom_coating"])
+    m = cond.merge(tc, on=["chamber_height_um", "bottom_coating"])
+    assert len(m) == 6
     assert (m.median_area_ratio_bottom_over_top - m.t).abs().max() < 0.05
+
+
+def test_filters_select_against_fast_cells_even_on_true_tracks(bundled):
+    """The paper's filters applied to the true tracks keep cells whose designed speed is lower
+    than that of the cells they drop (measured 1-6% lower over seeds 1-4 and the bundle)."""
+    from cellwet.analysis.pipeline import TrackSettings
+    from cellwet.synth.evaluate import _truth_tracks, filtered_truth
+
+    kept = filtered_truth(_truth_tracks(bundled), pd.read_csv(bundled / "manifest.csv"),
+                          settings=TrackSettings(), frame_interval_s=15.0)
+    cells = pd.read_csv(bundled / "truth" / "cells.csv")
+    ids = set(zip(kept.file, kept.particle))
+    is_kept = np.array([(f, c) in ids for f, c in zip(cells.file, cells.cell)])
+    assert 0.3 < is_kept.mean() < 0.9
+    assert cells.speed_um_per_s[is_kept].mean() < cells.speed_um_per_s[~is_kept].mean()
+
+
+def test_synthetic_dic_segmentation_floor(bundled):
+    """Measured on every 8th frame of the bundle: F1 at IoU 0.5 = 0.62, mean IoU 0.45 (masks a
+    pixel or two wider than the cells; some elongated cells split, some touching ones merged)."""
+    import tifffile
+
+    from cellwet.analysis.io import open_stack
+    from cellwet.analysis.segment import match_instances, segment
+
+    f1, iou = [], []
+    for f in sorted((bundled / "images").glob("day1_*_dic.ome.tif")):
+        st = open_stack(f, require_time=True)
+        truth = tifffile.imread(bundled / "truth" / "masks" / f.name.replace("_dic.", "_dic_labels."))
+        for t in range(0, st.n_frames, 8):
+            r = match_instances(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
+                                        cell_diameter_um=10.0), truth[t])
+            f1.append(r["f1"])
+            iou.append(r["mean_iou"])
+    assert np.mean(f1) >= 0.55 and np.mean(iou) >= 0.4
 
 
 def test_statistics_find_the_designed_height_effect(analysed):
@@ -100,17 +140,12 @@ def test_chamber_predictions_give_coating_and_height_effects(tmp_path):
 
 
 def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
-    """Measured: all 2628 true links whose two ends are in the filtered tracks are linked
-    correctly (the filters keep about a third of the true links, by design)."""
-    from cellwet.analysis.track_compare import compare_tracks
+    """Measured: all 4338 true links inside the filtered tracks are linked correctly; of all
+    9344 true links with both ends detected in the raw (unfiltered) tracks, 93.7% (the misses
+    are at encounters and where one cell was segmented as two)."""
+    from cellwet.synth.evaluate import evaluate_recovery, raw_link_agreement
 
-    ours = pd.read_csv(analysed / "tracks.csv")
-    truth = pd.read_csv(bundled / "truth" / "tracks.csv")
-    n = agree = 0
-    for f, o in ours.groupby("file"):
-        t = truth[truth.file == f]
-        r = compare_tracks(o.assign(x=o.x_um, y=o.y_um), t.assign(x=t.x_image_um, y=t.y_um, particle=t.cell),
-                           max_distance_px=5.0)
-        n += r["reference_links_compared"]
-        agree += r["link_agreement"] * r["reference_links_compared"]
-    assert n > 1000 and agree / n >= 0.95
+    links = evaluate_recovery(bundled, analysed)["links"]
+    assert links["true_links_in_filtered_tracks"] > 3000 and links["link_agreement_filtered"] >= 0.95
+    raw = raw_link_agreement(bundled, max_files=6)
+    assert raw["true_links_with_both_ends_detected"] > 3000 and raw["link_agreement_raw"] >= 0.9

@@ -59,8 +59,11 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
         empty_frames += d.empty
         dets.append(d)
     det = pd.concat(dets, ignore_index=True)
-    tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
-                           memory=settings.gap_frames)
+    try:
+        tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
+                               memory=settings.gap_frames)
+    except CellwetError as e:
+        raise CellwetError(f"{path}: {e}") from None
     tracks = tracking.add_physical(tracks, pixel_size_um=px, frame_interval_s=stack.frame_interval_s)
     info = dict(path=str(path), axes=stack.axes, n_frames=stack.n_frames, pixel_size_um=px,
                 frame_interval_s=stack.frame_interval_s, n_detections=len(det),

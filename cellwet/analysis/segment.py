@@ -76,17 +76,37 @@ def _otsu(values: np.ndarray) -> float:
     return float(threshold_otsu(v))
 
 
+def texture_threshold(texture: np.ndarray, *, threshold_scale: float = 1.0,
+                      n_mad: float = 6.0) -> float:
+    """Otsu's threshold of the texture, unless the histogram has no second mode.
+
+    Otsu splits any histogram in two, so on a frame of background alone (no cells, or one small
+    cell) it splits the noise into hundreds of objects. Such a split lands at the median
+    (within half a MAD of it: measured 0.2 MAD on noise, 1-1.6 on the dense real phase-contrast
+    sets, 8-37 on frames with cells); there the threshold is raised to the level the background
+    reaches, ``median + n_mad * 1.4826 MAD``.
+    """
+    v = texture[np.isfinite(texture)]
+    thr = _otsu(v) * threshold_scale
+    med = float(np.median(v))
+    mad = 1.4826 * float(np.median(np.abs(v - med)))
+    if np.isfinite(thr) and abs(_otsu(v) - med) < 0.5 * mad:
+        thr = max(thr, med + n_mad * mad)
+    return thr
+
+
 def texture_mask(image: np.ndarray, *, pixel_size_um: float, texture_um: float,
                  min_area_um2: float, threshold_scale: float = 1.0) -> np.ndarray:
-    """Foreground by local texture: flatten, local std, Otsu (times ``threshold_scale``),
-    fill holes, open, remove small objects."""
+    """Foreground by local texture: flatten, local std, Otsu (times ``threshold_scale``) but
+    raised on a frame of background alone (:func:`texture_threshold`), fill holes, open, remove
+    small objects."""
     from skimage import morphology
 
     flat = flatten_background(image, pixel_size_um=pixel_size_um)
     tex = local_std(flat, sigma_px=max(texture_um / pixel_size_um, 0.7))
     import cv2
 
-    thr = _otsu(tex) * threshold_scale
+    thr = texture_threshold(tex, threshold_scale=threshold_scale)
     mask = fill_holes(tex > thr)
     r = max(1, int(round(0.5 * texture_um / pixel_size_um)))
     se = morphology.disk(r).astype(np.uint8)

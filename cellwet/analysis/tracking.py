@@ -22,14 +22,25 @@ def detect(labels: np.ndarray, frame: int) -> pd.DataFrame:
     """Centroids (pixels) and areas of a labelled frame."""
     from skimage import measure
 
-    rows = [(frame, r.centroid[1], r.centroid[0], r.area, r.label)
-            for r in measure.regionprops(labels)]
-    return pd.DataFrame(rows, columns=DETECTION_COLUMNS)
+    props = measure.regionprops(labels)
+    # typed columns, so that a frame with no cells does not turn the concatenation into objects
+    return pd.DataFrame({"frame": np.full(len(props), frame, dtype=np.int64),
+                         "x": np.array([r.centroid[1] for r in props], dtype=float),
+                         "y": np.array([r.centroid[0] for r in props], dtype=float),
+                         "area_px": np.array([r.area for r in props], dtype=float),
+                         "label": np.array([r.label for r in props], dtype=np.int64)},
+                        columns=DETECTION_COLUMNS)
 
 
 def link(detections: pd.DataFrame, *, search_range_px: float, memory: int = 2) -> pd.DataFrame:
-    """Link detections into tracks with trackpy; deterministic ids by first appearance."""
+    """Link detections into tracks with trackpy; deterministic ids by first appearance.
+
+    Where a crowded subnetwork is too large to solve exactly, trackpy's adaptive search shrinks
+    the search range for that subnetwork (down to 0.2 of it) rather than give up; if even that
+    fails the error names the range to lower.
+    """
     import trackpy
+    from trackpy.linking.utils import SubnetOversizeException
 
     trackpy.quiet()
     if detections.empty:
@@ -39,7 +50,13 @@ def link(detections: pd.DataFrame, *, search_range_px: float, memory: int = 2) -
         # trackpy 0.7 sorts in place, which pandas >= 3.1 deprecates; that is trackpy's affair
         warnings.filterwarnings("ignore", message=".*inplace keyword.*", module="trackpy")
         warnings.filterwarnings("ignore", message=".*inplace keyword.*")
-        linked = trackpy.link(det, search_range=search_range_px, memory=memory)
+        try:
+            linked = trackpy.link(det, search_range=search_range_px, memory=memory,
+                                  adaptive_stop=0.2 * search_range_px, adaptive_step=0.9)
+        except SubnetOversizeException as e:
+            raise CellwetError(f"linking: too many candidate links ({e}); the search range "
+                               f"{search_range_px:.1f} px is too large for this density of "
+                               f"detections (lower the maximum step)") from None
     first = linked.sort_values(["frame", "y", "x"]).drop_duplicates("particle")
     remap = {p: i for i, p in enumerate(first["particle"])}
     linked = linked.assign(particle=linked["particle"].map(remap).astype(int))

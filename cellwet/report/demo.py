@@ -14,6 +14,7 @@ from cellwet.analysis.pipeline import analyze_manifest
 from cellwet.outputs import atomic_write_text, prepare_out_dir, write_csv
 from cellwet.report.compare import compare
 from cellwet.report.predictions import chamber_predictions
+from cellwet.synth.evaluate import evaluate_recovery, recovery_section
 from cellwet.synth.experiment import SynthConfig, write_experiment
 
 BUNDLED_SEED = 2019
@@ -32,8 +33,10 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
     pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, preset="standard", jobs=2,
                                      cache_dir=outp / "model" / "cache")
     write_csv(outp / "model" / "model_predictions.csv", pred)
-    print("4/4 model vs experiment ...", flush=True)
+    print("4/4 model vs experiment, analysis vs truth ...", flush=True)
     cmp = compare(outp / "analysis", outp / "model", out=outp / "compare", force=True)
+    rec = evaluate_recovery(outp / "experiment", outp / "analysis")
+    write_csv(outp / "analysis_vs_truth.csv", rec["conditions"])
     report = outp / "REPORT.md"
     analysis_md = (outp / "analysis" / "report.md").read_text().replace("](", "](analysis/")
     table = cmp["table"].copy()
@@ -51,6 +54,8 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
             "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/report/predictions.py). The "
             "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
             "so model and experiment agree only as far as those two mappings do.\n",
+            "## Analysis vs ground truth\n",
+            recovery_section(rec),
             analysis_md]
     atomic_write_text(report, "\n".join(text))
     return dict(wall_s=time.perf_counter() - t0, report=str(report), n_cells=res["n_cells"])

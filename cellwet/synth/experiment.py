@@ -57,8 +57,9 @@ class SynthConfig:
 
     @staticmethod
     def small() -> "SynthConfig":
-        """The bundled experiment: one chamber length, 3 heights x 2 coatings x 3 days."""
-        return SynthConfig(lengths_um=(220.0,), days=3, cells_per_chamber=10, n_frames=41,
+        """The bundled experiment: one chamber length, 3 heights x 2 coatings x 3 days, 20 cells
+        per chamber, 41 frames (10 min)."""
+        return SynthConfig(lengths_um=(220.0,), days=3, cells_per_chamber=20, n_frames=41,
                            confocal_cells=5)
 
 
@@ -98,22 +99,30 @@ def simulate_tracks(cfg: SynthConfig, *, speed_um_per_s: float, length_um: float
 
 def thickness_map(shape: tuple[int, int], cells: pd.DataFrame, *, pixel_size_um: float,
                   origin_um: tuple[float, float], diameter_um: float, angles: np.ndarray,
-                  elong: np.ndarray) -> np.ndarray:
-    """Optical thickness: an elliptical dome ``sqrt(1 - r^2)`` per cell (um of path)."""
+                  elong: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Optical thickness: an elliptical dome ``sqrt(1 - r^2)`` per cell (um of path), and the
+    true label image (cell id + 1 where its dome is the thickest, 0 outside every cell)."""
     ny, nx = shape
     yy, xx = np.mgrid[0:ny, 0:nx].astype(float)
     xx = xx * pixel_size_um + origin_um[0]
     yy = yy * pixel_size_um + origin_um[1]
     opl = np.zeros(shape)
+    top = np.zeros(shape)
+    labels = np.zeros(shape, dtype=np.uint8 if len(cells) < 255 else np.uint16)
     a0 = 0.5 * diameter_um
-    for (cx, cy), ang, e in zip(cells[["x_um", "y_um"]].to_numpy(), angles, elong):
+    for cid, (cx, cy), ang, e in zip(cells["cell"].to_numpy(), cells[["x_um", "y_um"]].to_numpy(),
+                                     angles, elong):
         ca, sa = np.cos(ang), np.sin(ang)
         dx, dy = xx - cx, yy - cy
         u = (dx * ca + dy * sa) / (a0 * e)
         v = (-dx * sa + dy * ca) / (a0 / e)
         r2 = u * u + v * v
-        opl += np.sqrt(np.clip(1 - r2, 0, None))
-    return opl
+        dome = np.sqrt(np.clip(1 - r2, 0, None))
+        opl += dome
+        mine = dome > top
+        labels[mine] = cid + 1
+        top = np.maximum(top, dome)
+    return opl, labels
 
 
 def render_dic(opl: np.ndarray, *, rng: np.random.Generator, pixel_size_um: float,
@@ -161,6 +170,7 @@ def write_experiment(out: str | Path, cfg: SynthConfig | None = None, *, seed: i
     (outp / "images").mkdir(exist_ok=True)
     truth_dir = outp / "truth"
     truth_dir.mkdir(exist_ok=True)
+    (truth_dir / "masks").mkdir(exist_ok=True)
     px = cfg.pixel_size_um
     manifest, truth_tracks, truth_cells, truth_cond, truth_contact = [], [], [], [], []
     day_factors = np.clip(1 + cfg.day_cv * rng.standard_normal(cfg.days), 0.5, None)
@@ -179,14 +189,18 @@ def write_experiment(out: str | Path, cfg: SynthConfig | None = None, *, seed: i
                           + 0.1 * yy / ny)
                     angles = rng.uniform(-0.3, 0.3, cfg.cells_per_chamber)
                     elong = rng.uniform(1.1, 1.4, cfg.cells_per_chamber)
-                    frames = []
+                    frames, masks = [], []
                     for t in range(cfg.n_frames):
                         c = tr[tr.frame == t]
-                        opl = thickness_map((ny, nx), c, pixel_size_um=px, origin_um=origin,
+                        opl, lab = thickness_map((ny, nx), c, pixel_size_um=px, origin_um=origin,
                                             diameter_um=cfg.cell_diameter_um, angles=angles,
                                             elong=elong)
                         frames.append(render_dic(opl, rng=rng, pixel_size_um=px, background=bg))
+                        masks.append(lab)
                     name = f"day{day}_L{L:g}_h{h:g}_{coat}_dic.ome.tif"
+                    write_ome_tiff(truth_dir / "masks" / name.replace("_dic.", "_dic_labels."),
+                                   np.stack(masks), axes="TYX", pixel_size_um=px,
+                                   frame_interval_s=cfg.frame_interval_s)
                     write_ome_tiff(outp / "images" / name, np.stack(frames), axes="TYX",
                                    pixel_size_um=px, frame_interval_s=cfg.frame_interval_s)
                     manifest.append(dict(path=f"images/{name}", kind="dic", day=day,
