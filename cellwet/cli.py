@@ -174,6 +174,14 @@ def _cmd_bench(args) -> int:
         res = run_continuation_study(args.out, force=args.force)
         print(res["table"])
         return 0
+    if args.suite == "placement":
+        from cellwet.sim.bench import run_placement_study
+
+        res = run_placement_study(args.out, force=args.force, jobs=args.jobs,
+                                  presets=("draft", "standard") if args.quick else
+                                  ("draft", "standard", "accurate"))
+        print(res["text"])
+        return 0
     if args.suite == "extremes":
         from cellwet.sim.extremes import run_extremes
 
@@ -298,9 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_demo)
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
-    sp.add_argument("--suite", choices=("sim", "extremes", "continuation", "analysis"),
-                    default="sim", help="sim: speed for accuracy; extremes: stability at extreme "
+    sp.add_argument("--suite", choices=("sim", "placement", "extremes", "continuation", "analysis"),
+                    default="sim", help="sim: speed for accuracy; placement: steady values as the "
+                    "substrate face moves between grid rows; extremes: stability at extreme "
                     "parameters; continuation: sweep points started from a neighbour's steady state")
+    sp.add_argument("--jobs", type=int, default=2, help="placement: processes (default 2)")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")

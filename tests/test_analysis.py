@@ -188,7 +188,7 @@ def test_instance_matching_scores():
 
 @pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
 def test_real_phase_contrast_segmentation_floor():
-    """Measured: T98G set2 F1 0.32 / mean IoU 0.40 (d = 50 um); C2C12 F1 0.35 (d = 15 um)."""
+    """Measured: T98G set2 F1 0.32 / mean IoU 0.40 (d = 50 um); C2C12 F1 0.34 (d = 15 um)."""
     from PIL import Image
 
     base = REAL / "usiigaci-t98g-phase" / "train" / "set2"
@@ -204,7 +204,7 @@ def test_real_phase_contrast_segmentation_floor():
 
 @pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
 def test_t98g_tracks_agree_with_usiigaci_reference():
-    """Measured: detection recall 0.61, precision 0.71 within 30 px, 98% of the reference's
+    """Measured: detection recall 0.58, precision 0.76 within 30 px, 97% of the reference's
     frame-to-frame links reproduced (the reference is Usiigaci's automated output, in um)."""
     from cellwet.analysis.track_compare import compare_tracks
 

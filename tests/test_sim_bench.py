@@ -78,3 +78,18 @@ def test_continuation_starts_from_the_given_state_and_checks_the_grid():
     wrong = build_scene("single_substrate", preset_name="standard", sets={"max_time_s": 0.1})
     with pytest.raises(CellwetError, match="continuation"):
         run_scene(wrong, sa)
+
+
+def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
+    from cellwet.sim.bench import run_placement_study
+
+    res = run_placement_study(tmp_path / "p", presets=("draft",), offsets=2, max_time_s=2.0, jobs=1)
+    df = res["frame"]
+    dy = preset("draft").dy_um
+    assert list(df.offset_rows) == [0.0, 0.5]
+    assert df.face_y_um.diff().iloc[1] == pytest.approx(0.5 * dy)
+    s = res["summary"].iloc[0]
+    assert s.speed_um_per_s_mean_vs_finest_mean == pytest.approx(0.0)  # draft is its own finest here
+    assert (tmp_path / "p" / "placement.md").exists()
+    with pytest.raises(CellwetError, match="--jobs"):
+        run_placement_study(tmp_path / "q", presets=("draft",), jobs=0)

@@ -171,3 +171,38 @@ def test_young_error_at_a10_is_smaller_at_eps_1_than_at_eps_2():
         *_, s = run_scene(build_scene("static_wetting", sets=sets))
         errors[eps] = abs(s["contact_angle_deg"] - 120.0)
     assert errors[1.0] < errors[2.0]
+
+
+def test_effective_height_moves_with_a_face_between_grid_rows():
+    """A flat layer of cell (phi = 1 from the face up to y = 7 um, diffuse top) on a face moved by
+    fractions of a row: H(x) must fall by the shift. The old chi < 1/2 row mask jumped by a whole
+    row (0.39 um at standard); the cell-averaged accessible space follows the face to 2%."""
+    from cellwet.sim.geometry import build_geometry
+    from cellwet.sim.grid import Grid
+
+    n = preset("standard")
+    g = Grid(n.nx, n.ny, n.domain_x_um, n.domain_y_um)
+    phi = 0.5 * (1 - np.tanh(3 * (g.Y - 7.0) / 2.0))
+    heights, masked = [], []
+    shifts = np.linspace(0.0, g.dy, 9)
+    for s in shifts:
+        geo = build_geometry(PhysicalParams(), preset("standard", substrate_thickness_um=3.0 + s), g)
+        heights.append(obs.height_profile(phi, g, geo.chi_cells)[0])
+        masked.append(float(np.where(geo.chi < 0.5, phi, 0).sum(axis=0)[0] * g.dy))
+    steps = -np.diff(heights)
+    np.testing.assert_allclose(steps, np.diff(shifts), rtol=0.02)
+    assert np.max(np.abs(np.diff(masked))) > 0.5 * g.dy  # what the mask did
+
+
+def test_cell_averaged_substrate_keeps_the_integral_and_moves_continuously():
+    from cellwet.sim.geometry import row_profile
+    from cellwet.sim.grid import Grid
+
+    g = Grid(16, 64, 4.0, 25.0)
+    step = lambda y0: (lambda y: 0.5 - 0.5 * np.tanh(3 * (y - y0) / 1.0))  # noqa: E731
+    ints = [row_profile(step(3.0 + s), g, sampling="cell_average")[:, 0].sum() * g.dy
+            for s in np.linspace(0, g.dy, 5)]
+    # the integral of the slab grows exactly with the face position (midpoint rule, 32 per row)
+    np.testing.assert_allclose(np.diff(ints), g.dy / 4, rtol=1e-3)
+    pts = row_profile(step(3.0), g, sampling="point")
+    np.testing.assert_array_equal(pts, pts[:, :1] * np.ones((1, g.nx)))

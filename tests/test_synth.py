@@ -36,9 +36,9 @@ def analysed(bundled, tmp_path_factory):
 
 
 def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
-    """Measured on this bundle (cellwet demo prints the table): the image analysis is within 0.9%
+    """Measured on this bundle (cellwet demo prints the table): the image analysis is within 1.5%
     of the true V_x of the segments it kept in every condition (the issue's 5%); against every
-    cell in the chamber the condition means are 1.2-9.1% off, because the paper's filters drop
+    cell in the chamber the condition means are 1.0-9.0% off, because the paper's filters drop
     fast cells more often (selection, present with perfect images too). Area ratio within 0.04."""
     from cellwet.synth.evaluate import evaluate_recovery
 
@@ -140,12 +140,12 @@ def test_chamber_predictions_give_coating_and_height_effects(tmp_path):
 
 
 def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
-    """Measured: all 4338 true links inside the filtered tracks are linked correctly; of all
-    9344 true links with both ends detected in the raw (unfiltered) tracks, 93.7% (the misses
-    are at encounters and where one cell was segmented as two)."""
+    """Measured: all 4731 true links inside the filtered tracks are linked correctly; of the 8977
+    true links with both ends detected in the raw (unfiltered) tracks, 96.1% (the misses are where
+    segmentation merged or split cells)."""
     from cellwet.synth.evaluate import evaluate_recovery, raw_link_agreement
 
     links = evaluate_recovery(bundled, analysed)["links"]
     assert links["true_links_in_filtered_tracks"] > 3000 and links["link_agreement_filtered"] >= 0.95
-    raw = raw_link_agreement(bundled, max_files=6)
-    assert raw["true_links_with_both_ends_detected"] > 3000 and raw["link_agreement_raw"] >= 0.9
+    raw = raw_link_agreement(bundled)
+    assert raw["true_links_with_both_ends_detected"] > 8000 and raw["link_agreement_raw"] >= 0.95

@@ -116,19 +116,27 @@ def texture_mask(image: np.ndarray, *, pixel_size_um: float, texture_um: float,
     return morphology.remove_small_objects(mask, max_size=min_px - 1) if min_px > 1 else mask
 
 
+# Watershed markers at least this many cell diameters apart. Two cells' centres are rarely closer
+# than 0.7 d; at 0.5 d an elongated cell (aspect 1.4) often got two markers and was cut in two.
+# Measured on the bundled synthetic DIC (README): raw-track link agreement 93.7% -> 96.1%, F1 the
+# same; on the real phase-contrast sets F1 0.24/0.32/0.16 -> 0.23/0.32/0.20 (T98G), 0.35 -> 0.34.
+MARKER_SPACING = 0.7
+
+
 def split_touching(mask: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float) -> np.ndarray:
     """Label a mask, splitting touching cells by a watershed on the distance transform with
-    markers at least ``cell_diameter_um / 2`` apart."""
+    markers at least ``MARKER_SPACING * cell_diameter_um`` apart."""
     from skimage.feature import peak_local_max
     from skimage.segmentation import watershed
 
     import cv2
 
     dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
-    min_dist = max(1, int(0.5 * cell_diameter_um / pixel_size_um))
+    radius_px = 0.5 * cell_diameter_um / pixel_size_um
+    min_dist = max(1, int(MARKER_SPACING * cell_diameter_um / pixel_size_um))
     lab0, _ = ndi.label(mask)
     peaks = peak_local_max(dist, min_distance=min_dist, labels=lab0, exclude_border=False,
-                           threshold_abs=0.2 * min_dist)
+                           threshold_abs=0.2 * radius_px)
     markers = np.zeros(mask.shape, dtype=np.int32)
     markers[tuple(peaks.T)] = np.arange(1, len(peaks) + 1)
     # objects without a peak keep a label of their own

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import (atomic_write_text, prepare_out_dir, provenance, save_figure, write_csv,
+                             write_json)
 
 SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
           "chamber": ("chamber", {"chamber_height_um": 6.0})}
@@ -50,7 +51,7 @@ class BenchCase:
     scene: str
     preset: str
     sets: dict = field(default_factory=dict)
-    fft: str = "numpy"
+    fft: str = "scipy"
     group: str = "variant"
 
 
@@ -60,6 +61,12 @@ def _grid_sets(scene: str, nx: int, dt_s: float) -> dict:
     ly = 25.0 if scene == "single" else SCENES["chamber"][1]["chamber_height_um"] + 6.0
     ny = 2 * int(math.ceil(ly / dx / 2))
     return {"nx": nx, "ny": ny, "domain_y_um": ny * dx, "dt_s": dt_s}
+
+
+def preset_dy(name: str) -> float:
+    from cellwet.sim.params import preset
+
+    return preset(name).dy_um
 
 
 def bench_cases(*, quick: bool) -> list[BenchCase]:
@@ -98,8 +105,20 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 sets = dict(sets)
                 pre = sets.pop("_preset", "standard")
                 cases.append(BenchCase(label, sc, pre, sets))
-            cases.append(BenchCase("standard scipy.fft", sc, "standard", {}, fft="scipy"))
-            cases.append(BenchCase("standard scipy.fft float32", sc, "standard", {"dtype": "float32"}, fft="scipy"))
+            cases.append(BenchCase("standard numpy.fft", sc, "standard", {}, fft="numpy"))
+            cases.append(BenchCase("standard numpy.fft float32", sc, "standard", {"dtype": "float32"}, fft="numpy"))
+            # where the substrate face falls between grid rows (the face moved by a fraction of dy)
+            for shift in (0.1, 0.2, 0.3):
+                cases.append(BenchCase(f"standard face +{shift:g} um", sc, "standard",
+                                       {"substrate_thickness_um": 3.0 + shift}))
+            cases.append(BenchCase("standard face +1 row", sc, "standard",
+                                   {"substrate_thickness_um": 3.0 + preset_dy("standard")}))
+            cases.append(BenchCase("standard cell-averaged substrate", sc, "standard",
+                                   {"substrate_sampling": "cell_average"}))
+            for shift in (0.1, 0.2):
+                cases.append(BenchCase(f"standard cell-averaged face +{shift:g} um", sc, "standard",
+                                       {"substrate_sampling": "cell_average",
+                                        "substrate_thickness_um": 3.0 + shift}))
             cases.append(BenchCase("accurate dt 2e-2", sc, "accurate", {"dt_s": 2e-2}))
     return cases
 
@@ -125,7 +144,7 @@ def _run_case(job: tuple[BenchCase, float]) -> dict:
                    dt_s=n.dt_s, stokes_method=n.stokes_method, stokes_tol=n.stokes_tol,
                    stokes_max_iter=n.stokes_max_iter, dtype=n.dtype,
                    eps_over_dx=sc.params.interface_width_um / n.dx_um)
-        _, state, rec, _ = run_scene(sc, fft=ScipyFFT() if case.fft == "scipy" else NumpyFFT())
+        _, state, rec, _ = run_scene(sc, fft=NumpyFFT() if case.fft == "numpy" else ScipyFFT())
         last = rec.samples[-1]
         row.update(
             wall_s=rec.wall_s, sim_time_s=state.t_s, steps=state.step,
@@ -299,3 +318,103 @@ def run_continuation_study(out: str | Path, *, preset: str = "standard", force: 
     atomic_write_text(outp / "continuation.md", f"# Continuation ({preset})\n\n```\n{table}\n```\n")
     write_json(outp / "run.json", provenance(command="bench --suite continuation", preset=preset))
     return {"table": table, "frame": df}
+
+
+def _run_placement(job: tuple[str, str, float, float]) -> dict:
+    """One steady run of ``preset`` with the substrate face moved by ``offset_rows`` grid rows."""
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.scene import build_scene
+
+    scene, preset, offset_rows, max_time_s = job
+    name, base = SCENES[scene]
+    probe = build_scene(name, preset_name=preset, sets=dict(base))
+    thick = probe.numerics.substrate_thickness_um + offset_rows * probe.numerics.dy_um
+    sc = build_scene(name, preset_name=preset,
+                     sets={**base, "substrate_thickness_um": thick, "max_time_s": max_time_s})
+    _, state, rec, s = run_scene(sc)
+    return {"scene": scene, "preset": preset, "offset_rows": offset_rows,
+            "face_y_um": thick, "speed_um_per_s": s["speed_um_per_s"],
+            "effective_height_um": s["effective_height_um"],
+            "contact_length_bottom_um": s["contact_length_bottom_um"], "steady": s["steady"],
+            "sim_time_s": state.t_s, "wall_s": rec.wall_s}
+
+
+def plot_placement(df: pd.DataFrame, path: Path) -> None:
+    """Steady speed and H_eff against the face's offset within a grid row, one line per preset."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, q, label in zip(axes, ("speed_um_per_s", "effective_height_um"),
+                            ("steady speed (um/s)", "H_eff (um)")):
+        for p, d in df.groupby("preset", sort=False):
+            ax.plot(d.offset_rows, d[q], "o-", label=p)
+            ax.plot(d.offset_rows[~d.steady], d[q][~d.steady], "kx", ms=9)
+        ax.set_xlabel("substrate face offset (fraction of a grid row)")
+        ax.set_ylabel(label)
+    axes[0].legend(title="preset (x: not steady)")
+    fig.suptitle("Where the substrate face falls between grid rows")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=120)
+    plt.close(fig)
+
+
+def run_placement_study(out: str | Path, *, scene: str = "single",
+                        presets: tuple[str, ...] = ("draft", "standard", "accurate"),
+                        offsets: int = 4, max_time_s: float = 300.0, jobs: int = 2,
+                        force: bool = False, stream=None) -> dict:
+    """Where the substrate face falls between grid rows: each preset run to its steady state with
+    the face moved by ``k / offsets`` of a row (k = 0 .. offsets - 1).
+
+    The continuum problem is the same for every offset (it is translation invariant in y), so the
+    spread of the steady values over the offsets is a discretisation error that a window
+    benchmark at one placement does not see. Per preset: mean, spread (max - min) / mean, the
+    default placement's (k = 0) and the offset-mean's difference from the finest preset's
+    offset-mean.
+    """
+    import sys
+
+    from cellwet import CellwetError
+
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise CellwetError(f"--jobs: expected an integer >= 1, got {jobs!r}")
+    stream = stream or sys.stderr
+    outp = prepare_out_dir(out, force=force)
+    jobs_list = [(scene, p, k / offsets, max_time_s) for p in presets for k in range(offsets)]
+    t0 = time.perf_counter()
+    rows = []
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as ex:
+        for i, row in enumerate(ex.map(_run_placement, jobs_list)):
+            rows.append(row)
+            print(f"[{i + 1}/{len(jobs_list)}] {row['preset']} face +{row['offset_rows']:.2f} row: "
+                  f"v = {row['speed_um_per_s']:.5g} um/s, H_eff = {row['effective_height_um']:.4g} um, "
+                  f"steady {row['steady']} at {row['sim_time_s']:.0f} s", file=stream, flush=True)
+    df = pd.DataFrame(rows)
+    ref = df[df.preset == presets[-1]]
+    summary = []
+    for p, d in df.groupby("preset", sort=False):
+        r = {"preset": p, "n_offsets": len(d), "all_steady": bool(d.steady.all()),
+             "mean_wall_s": d.wall_s.mean()}
+        for q in ("speed_um_per_s", "effective_height_um"):
+            m = d[q].mean()
+            r[f"{q}_mean"] = m
+            r[f"{q}_spread"] = (d[q].max() - d[q].min()) / m
+            r[f"{q}_default_vs_finest_mean"] = d[d.offset_rows == 0][q].iloc[0] / ref[q].mean() - 1
+            r[f"{q}_mean_vs_finest_mean"] = m / ref[q].mean() - 1
+        summary.append(r)
+    sm = pd.DataFrame(summary)
+    write_csv(outp / "placement.csv", df)
+    write_csv(outp / "placement_summary.csv", sm)
+    plot_placement(df, outp / "placement.png")
+    fmt = lambda v: f"{v:.4g}"  # noqa: E731
+    text = (f"# cellwet bench --suite placement ({scene})\n\nEach preset to its steady state "
+            f"(at most {max_time_s:g} s) with the substrate face moved by k/{offsets} of a grid row; "
+            f"{time.perf_counter() - t0:.0f} s wall.\n\n```\n{df.to_string(index=False, float_format=fmt)}\n```\n\n"
+            f"```\n{sm.to_string(index=False, float_format=fmt)}\n```\n")
+    atomic_write_text(outp / "placement.md", text)
+    write_json(outp / "run.json", provenance(command="bench --suite placement", scene=scene,
+                                             presets=list(presets), offsets=offsets,
+                                             max_time_s=max_time_s))
+    return {"frame": df, "summary": sm, "text": text}

@@ -29,6 +29,31 @@ def double_well_derivative(a: np.ndarray) -> np.ndarray:
     return 36.0 * a * (1.0 - a) * (1.0 - 2.0 * a)
 
 
+CELL_AVERAGE_SUBSAMPLES = 32
+
+
+def row_profile(profile, grid: Grid, *, sampling: str) -> np.ndarray:
+    """A profile ``f(y)`` on the grid, as point values or as cell averages.
+
+    ``cell_average``: ``(1/dy) int_{y_j - dy/2}^{y_j + dy/2} f dy`` by the midpoint rule on
+    ``CELL_AVERAGE_SUBSAMPLES`` points per row. A substrate face is sharper than the grid at the
+    standard spacing (``tanh(3 d/delta)`` with delta = 1 um spans 0.33 um, dy = 0.39 um); cell
+    averages move continuously with the face and keep the profile's integral. They are also what
+    the observables use for the accessible space (``SceneGeometry.chi_cells``). For the model's
+    own fields they are an option (``Numerics.substrate_sampling``), not the default: the steady
+    speed still moves by several percent as the face moves between rows (README, "Performance"),
+    because the contact line the face shapes is itself under-resolved.
+    """
+    y = grid.y
+    if sampling == "point":
+        col = profile(y)
+    else:
+        k = CELL_AVERAGE_SUBSAMPLES
+        sub = y[:, None] + grid.dy * ((np.arange(k) + 0.5) / k - 0.5)[None, :]
+        col = profile(sub).mean(axis=1)
+    return np.broadcast_to(col[:, None], grid.shape).copy()
+
+
 def wrap(d: np.ndarray, period: float) -> np.ndarray:
     """Map a coordinate difference into [-period/2, period/2)."""
     return (d + 0.5 * period) % period - 0.5 * period
@@ -91,6 +116,7 @@ class SceneGeometry:
     grid: Grid
     substrates: tuple[Substrate, ...]
     chi: np.ndarray  # total substrate field (friction)
+    chi_cells: np.ndarray  # chi averaged over each grid cell (the observables' accessible space)
     friction: np.ndarray  # xi_s chi summed over substrates, pN s / um^3
     adhesion_potential: np.ndarray  # W(y) summed over substrates, pN / um
     band: np.ndarray  # G(psi) summed over substrates (protrusion band), or (1 - chi)
@@ -108,7 +134,11 @@ def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um: float) -> 
     symmetry of a symmetric chamber (the cell left the bottom face for the top one). The well is
     therefore scaled so that its discrete integral is exactly ``-A``, i.e. ``-A G / (sum_y G dy)``.
     """
-    g = double_well(face_chi)
+    return adhesion_well_from_double_well(double_well(face_chi), adhesion_pN=adhesion_pN, dy_um=dy_um)
+
+
+def adhesion_well_from_double_well(g: np.ndarray, *, adhesion_pN: float, dy_um: float) -> np.ndarray:
+    """``-A G / (sum_y G dy)`` for G(chi) already on the grid (see :func:`adhesion_well`)."""
     col = g[:, 0] if g.ndim == 2 else g  # W depends on y only
     norm = float(col.sum() * dy_um)
     return -adhesion_pN * g / norm if norm > 0 else np.zeros_like(g)
@@ -142,25 +172,30 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
         subs.append(Substrate(y_t, -1, params.adhesion_top_pN,
                               params.substrate_friction_Pa_s_per_um(params.adhesion_top_pN),
                               ly - y_t))  # the top slab fills the box up to the wrap
-    y = grid.Y
+    def on_grid(profile):
+        return row_profile(profile, grid, sampling=numerics.substrate_sampling)
+
     chi = np.zeros(grid.shape)
+    chi_cells = np.zeros(grid.shape)
     friction = np.zeros(grid.shape)
     w = np.zeros(grid.shape)
     band = np.zeros(grid.shape)
     lam = params.effective_band_width_um
     for s in subs:
-        c = s.chi(y, delta, ly)
+        c = on_grid(lambda y, s=s: s.chi(y, delta, ly))
         chi += c
+        chi_cells += row_profile(lambda y, s=s: s.chi(y, delta, ly), grid, sampling="cell_average")
         friction += s.friction_Pa_s_per_um * c
-        w += (adhesion_well(s.face_profile(y, delta, ly), adhesion_pN=s.adhesion_pN, dy_um=grid.dy)
-              + 0.5 * params.repulsion_pN_per_um * s.chi(y, delta, ly, shift=eps))
+        well = on_grid(lambda y, s=s: double_well(s.face_profile(y, delta, ly)))
+        w += (adhesion_well_from_double_well(well, adhesion_pN=s.adhesion_pN, dy_um=grid.dy)
+              + 0.5 * params.repulsion_pN_per_um * on_grid(lambda y, s=s: s.chi(y, delta, ly, shift=eps)))
         if params.protrusion_mode in ("band", "band_fraction"):
-            band += double_well(s.band_profile(y, eps, lam, ly))
+            band += on_grid(lambda y, s=s: double_well(s.band_profile(y, eps, lam, ly)))
     if params.protrusion_mode == "whole_front":
         band = np.clip(1.0 - chi, 0.0, 1.0)
     dt = grid.dtype
-    return SceneGeometry(grid, tuple(subs), chi.astype(dt), friction.astype(dt), w.astype(dt),
-                         band.astype(dt), y_b, y_t)
+    return SceneGeometry(grid, tuple(subs), chi.astype(dt), chi_cells, friction.astype(dt),
+                         w.astype(dt), band.astype(dt), y_b, y_t)
 
 
 def polarity_field(grid: Grid, x_c: float, direction: int, width: float) -> np.ndarray:

@@ -1,8 +1,10 @@
 """Periodic grid, wavenumbers and spectral operators.
 
 Arrays are indexed ``[iy, ix]`` (shape ``(ny, nx)``): y is the vertical (substrate-normal) axis.
-Transforms go through one backend object (:class:`NumpyFFT`, a drop-in over :mod:`numpy.fft`) so a
-faster one (pyFFTW, scipy.fft with workers) can be swapped in and tested against it.
+Transforms go through one backend object: :class:`NumpyFFT` (a drop-in over :mod:`numpy.fft`, the
+reference) or :class:`ScipyFFT` (the default: the same transforms to 1e-12 in a test, about 1.1x
+faster per step at the standard grid, and it keeps float32 as float32 where numpy.fft computes in
+float64; README, "Performance").
 
 First derivatives zero the Nyquist mode (the derivative of a real field must be real); the
 Laplacian keeps it. With that choice the discrete first derivative is skew-symmetric and the
@@ -55,7 +57,7 @@ class Grid:
     lx_um: float
     ly_um: float
     dtype: type = np.float64
-    fft: object = field(default_factory=NumpyFFT)
+    fft: object = field(default_factory=ScipyFFT)
 
     def __post_init__(self) -> None:
         self.dx = self.lx_um / self.nx

@@ -15,7 +15,7 @@ import numpy as np
 from cellwet import CellwetError
 from cellwet.sim import observables
 from cellwet.sim.geometry import build_geometry, initial_cell, polarity_field
-from cellwet.sim.grid import Grid, NumpyFFT
+from cellwet.sim.grid import Grid, ScipyFFT
 from cellwet.sim.params import Numerics, PhysicalParams
 from cellwet.sim.phasefield import PhiStepper, phi_derivatives, phi_rate
 from cellwet.sim.stokes import (SpectralPreconditioner, StokesOperator, solve_cg,
@@ -62,7 +62,7 @@ class CellModel:
         self.numerics = numerics
         dtype = np.float32 if numerics.dtype == "float32" else np.float64
         self.grid = Grid(numerics.nx, numerics.ny, numerics.domain_x_um, numerics.domain_y_um,
-                         dtype=dtype, fft=fft or NumpyFFT())
+                         dtype=dtype, fft=fft or ScipyFFT())
         check_resolution(params, numerics)
         self.geometry = build_geometry(params, numerics, self.grid)
         self.drag = drag_coefficient(self.geometry.friction,

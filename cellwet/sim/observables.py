@@ -3,8 +3,14 @@ contact angle, flow profiles.
 
 Definitions (paper and NOTES.md): ``x_c = int x phi / int phi``; the cell outline is phi = 1/2;
 ``H_eff = (1/L) int H(x) dx`` with ``H(x) = int phi dy`` over the space accessible to the cell
-(chi < 1/2) and L the length of the phi = 1/2 outline along x; a contact length is the length of
-the substrate face (y = y_face) where phi > 1/2.
+and L the length of the phi = 1/2 outline along x; a contact length is the length of the substrate
+face (y = y_face) where phi > 1/2.
+
+The accessible space is weighted by ``1 - chi`` with chi the substrate field averaged over each
+grid cell (``SceneGeometry.chi_cells``), not masked by ``chi < 1/2``: a face sharper than a grid
+row made the mask jump by a whole row as the face moved by a fraction of one, and H_eff with it
+(4% at the standard spacing between faces 0.2 um apart; README, "Performance"). Passed a
+point-sampled chi, the functions still work and agree where the substrate is resolved.
 """
 
 from __future__ import annotations
@@ -59,19 +65,26 @@ def _length_above_half(profile: np.ndarray, spacing: float) -> float:
     return min(left + right, n * spacing)
 
 
-def accessible_mask(chi: np.ndarray) -> np.ndarray:
-    return chi < 0.5
+def accessible_weight(chi: np.ndarray) -> np.ndarray:
+    """The fraction of each grid cell open to the cell, ``clip(1 - chi, 0, 1)``."""
+    return np.clip(1.0 - np.asarray(chi, dtype=np.float64), 0.0, 1.0)
 
 
 def cell_length(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:
-    """L: the x-extent of the phi = 1/2 outline within the accessible space."""
-    prof = np.where(accessible_mask(chi), phi, 0.0).max(axis=0)
+    """L: the x-extent where ``max_y phi (1 - chi) > 1/2`` (the phi = 1/2 outline within the
+    accessible space).
+
+    The row that holds the face counts with its open fraction, so for a cell that wets the face
+    at a small angle L is about the extent one row above the face (short of the contact length
+    by up to ``2 dy / tan(theta)``); :func:`contact_length` measures the face itself.
+    """
+    prof = (phi * accessible_weight(chi)).max(axis=0)
     return _length_above_half(prof, grid.dx)
 
 
 def height_profile(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> np.ndarray:
-    """H(x) = int phi dy over the accessible space (um)."""
-    return np.where(accessible_mask(chi), phi, 0.0).sum(axis=0, dtype=np.float64) * grid.dy
+    """H(x) = int phi (1 - chi) dy, the cell's thickness in the accessible space (um)."""
+    return (phi * accessible_weight(chi)).sum(axis=0, dtype=np.float64) * grid.dy
 
 
 def effective_height(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:

@@ -146,6 +146,9 @@ class PhysicalParams:
         return dataclasses.asdict(self)
 
 
+SUBSTRATE_SAMPLING = ("point", "cell_average")
+
+
 @dataclass(frozen=True)
 class Numerics:
     """Numerical settings: grid, domain, time step, Stokes solver, stopping rules.
@@ -157,7 +160,10 @@ class Numerics:
     max|u_{k+1}-u_k|/max|u_k|, for cg the relative residual); ``stokes_max_iter`` the cap;
     ``max_time_s`` the time limit; ``steady_tol`` and ``steady_window_s`` the steady-state rule
     (relative change of speed and effective height over the window); ``sample_every_s`` the
-    observable sampling interval; ``dtype`` "float64" or "float32".
+    observable sampling interval; ``dtype`` "float64" or "float32"; ``substrate_sampling``
+    how the substrate's y-profiles (chi, the adhesion well, the repulsion slab, the band) are put on
+    the grid: "point" (the value at each row) or "cell_average" (the mean over each row's cell,
+    so that a face moving by a fraction of a cell moves the discrete field continuously).
     """
 
     nx: int = 128
@@ -180,6 +186,7 @@ class Numerics:
     grad_floor: float = 1e-6
     # substrate thickness below y_B (single substrate) in um
     substrate_thickness_um: float = 3.0
+    substrate_sampling: str = "point"
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -204,6 +211,9 @@ class Numerics:
                  "a positive number", prefix="")
         _require("numerics precond_grad_div", self.precond_grad_div, lambda v: 0 <= v <= 1,
                  "a number in [0, 1]", prefix="")
+        if self.substrate_sampling not in SUBSTRATE_SAMPLING:
+            raise CellwetError(f"numerics substrate_sampling: expected one of {SUBSTRATE_SAMPLING}, "
+                               f"got {self.substrate_sampling!r}")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
 

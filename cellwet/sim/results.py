@@ -37,12 +37,12 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     angle: dict[str, Any] = {}
     if static:
         angle = obs.contact_angle(state.phi, g, geo.bottom_y_um, margin_um=p.interface_width_um)
-    height = obs.effective_height(state.phi, g, geo.chi)
+    height = obs.effective_height(state.phi, g, geo.chi_cells)
     half1 = window_speed(record.samples, t - w, t - w / 2) if w > 0 else float("nan")
     half2 = window_speed(record.samples, t - w / 2, t) if w > 0 else float("nan")
     wsum = float(state.phi.sum())
     flow_cf = float((state.phi * (state.ux - speed)).sum() / wsum) if wsum > 0 else float("nan")
-    prof = obs.vertical_flow_profile(state.phi, state.ux - speed, g, geo.chi)
+    prof = obs.vertical_flow_profile(state.phi, state.ux - speed, g, geo.chi_cells)
     rows = (np.where(geo.chi < 0.5, state.phi, 0).max(axis=1) > 0.5)
     shear = float((prof[rows].max() - prof[rows].min()) / prof[rows].max()) if rows.any() and prof[rows].max() > 0 else float("nan")
     c_bot = obs.contact_length(state.phi, g, geo.bottom_y_um)
@@ -52,7 +52,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "speed_um_per_s": speed,
         "speed_um_per_min": speed * 60.0,
         "effective_height_um": height,
-        "cell_length_um": obs.cell_length(state.phi, g, geo.chi),
+        "cell_length_um": obs.cell_length(state.phi, g, geo.chi_cells),
         "area_um2": g.integrate(state.phi),
         "contact_length_bottom_um": c_bot,
         "contact_length_top_um": c_top,
@@ -154,7 +154,7 @@ def run_scene(scene: Scene, start: State | None = None, *, fft=None
               ) -> tuple[CellModel, State, RunRecord, dict[str, Any]]:
     """Run a scene in memory (no files): for tests, sweeps and benchmarks. ``start`` continues
     from another run's final state (continuation; its clock is reset to 0); ``fft`` is the FFT
-    backend (default numpy). ``record.wall_s`` times the run loop alone."""
+    backend (default scipy.fft). ``record.wall_s`` times the run loop alone."""
     model = CellModel(scene.params, scene.numerics, fft=fft)
     t0 = time.perf_counter()
     if start is not None:

@@ -124,7 +124,11 @@ class DomainGuard(Observer):
 
     def __call__(self, model, state, info, record):
         g, p = model.grid, model.params
-        length = obs.cell_length(state.phi, g, model.geometry.chi)
+        geo = model.geometry
+        # the contact lengths too: a completely wetting cell spreads along the face first
+        faces = [geo.bottom_y_um] + ([] if geo.top_y_um is None else [geo.top_y_um])
+        length = max([obs.cell_length(state.phi, g, geo.chi_cells)]
+                     + [obs.contact_length(state.phi, g, y) for y in faces])
         limit = g.lx_um - 4 * p.interface_width_um
         if length > limit:
             raise SimulationError(
@@ -174,8 +178,8 @@ def take_sample(model: CellModel, state: State, info: StepInfo, iterations: floa
         t_s=state.t_s,
         x_c_um=obs.centre_of_mass_x(phi, g) + state.frame_offset_um,
         area_um2=g.integrate(phi),
-        effective_height_um=obs.effective_height(phi, g, geo.chi),
-        cell_length_um=obs.cell_length(phi, g, geo.chi),
+        effective_height_um=obs.effective_height(phi, g, geo.chi_cells),
+        cell_length_um=obs.cell_length(phi, g, geo.chi_cells),
         contact_length_bottom_um=obs.contact_length(phi, g, geo.bottom_y_um),
         contact_length_top_um=None if top is None else obs.contact_length(phi, g, top),
         stokes_iterations=iterations,

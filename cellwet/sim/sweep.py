@@ -26,8 +26,9 @@ from cellwet.sim.scene import build_scene
 
 # bumped whenever a change alters simulation results without changing a parameter (so that
 # cached runs made by the older discretisation are not reused); 2: grid-normalised adhesion wells
-# and the repulsion slab's far side kept in place (chamber symmetry)
-MODEL_REVISION = 2
+# and the repulsion slab's far side kept in place (chamber symmetry); 3: H_eff and L over the
+# cell-averaged accessible space, not a chi < 1/2 row mask
+MODEL_REVISION = 3
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ def _execute(s: RunSpec) -> dict:
         from cellwet.sim import observables as obs
 
         summary["vertical_flow_profile_um_per_s"] = obs.vertical_flow_profile(
-            state.phi, state.ux - summary["speed_um_per_s"], model.grid, model.geometry.chi).tolist()
+            state.phi, state.ux - summary["speed_um_per_s"], model.grid, model.geometry.chi_cells).tolist()
         summary["y_um"] = model.grid.y.tolist()
         summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
         summary["flow_field"] = coarse_flow_field(model, state, summary["speed_um_per_s"])
