@@ -229,3 +229,13 @@ def test_contact_outlines_enclose_the_measured_area(rng):
         x, y = o.x_um.to_numpy(), o.y_um.to_numpy()
         shoelace = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
         assert shoelace == pytest.approx(np.pi * r * r, rel=0.08)
+
+
+def test_benchmark_stack_is_rendered_and_tracked(tmp_path):
+    """The analysis benchmark's synthetic stack (small here): written frame by frame, tracked."""
+    from cellwet.analysis.bench import make_dic_stack, throughput
+
+    path = tmp_path / "b.ome.tif"
+    make_dic_stack(path, n_frames=4, size=128, n_cells=3, seed=1)
+    r = throughput(path)
+    assert r["frames"] == 4 and r["detections"] >= 8

@@ -1,7 +1,5 @@
 """Claim logic on constructed data, and the sweep runner's cache and resume on tiny runs."""
 
-import json
-
 import numpy as np
 import pandas as pd
 import pytest

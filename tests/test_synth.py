@@ -149,3 +149,17 @@ def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
     assert links["true_links_in_filtered_tracks"] > 3000 and links["link_agreement_filtered"] >= 0.95
     raw = raw_link_agreement(bundled)
     assert raw["true_links_with_both_ends_detected"] > 8000 and raw["link_agreement_raw"] >= 0.95
+
+
+def test_demo_writes_one_report_with_the_truth_check(tmp_path):
+    """The demo's chain with a short model side (draft, 5 s per chamber run)."""
+    from cellwet.report.demo import run_demo
+
+    res = run_demo(tmp_path / "demo", preset="draft", prediction_max_time_s=5.0)
+    text = Path(res["report"]).read_text()
+    assert "## Model vs experiment" in text and "## Analysis vs ground truth" in text
+    assert "| 5 | PDMS |" in text and "`draft` preset" in text
+    rec = pd.read_csv(tmp_path / "demo" / "analysis_vs_truth.csv")
+    assert len(rec) == 6 and rec.error_vs_same_segments.abs().max() < 0.05
+    with pytest.raises(CellwetError, match="not empty"):
+        run_demo(tmp_path / "demo")

@@ -27,8 +27,8 @@ def _dic_frames(*, n_frames: int, size: int, n_cells: int, pixel_size_um: float,
     for t in range(n_frames):
         p = pos + t * 15.0 * vel
         cells = pd.DataFrame({"x_um": p[:, 0], "y_um": p[:, 1]})
-        opl = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
-                            diameter_um=10.0, angles=angles, elong=elong)
+        opl, _ = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
+                               diameter_um=10.0, angles=angles, elong=elong)
         yield render_dic(opl, rng=rng, pixel_size_um=pixel_size_um, background=bg)
 
 

@@ -144,7 +144,6 @@ def average_over_time_points(pairs: pd.DataFrame, *, max_distance_um: float = 8.
     pairs = pairs[pairs["time_point"] < pairs["time_point"].min() + n_time_points]
     first_t = pairs["time_point"].min()
     base = pairs[pairs["time_point"] == first_t].reset_index(drop=True)
-    ids = {}
     assigned = []
     for t, g in pairs.groupby("time_point"):
         for i, r in g.iterrows():

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from cellwet.analysis.pipeline import analyze_manifest
-from cellwet.outputs import atomic_write_text, prepare_out_dir, write_csv
+from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, write_csv
 from cellwet.report.compare import compare
 from cellwet.report.predictions import chamber_predictions
 from cellwet.synth.evaluate import evaluate_recovery, recovery_section
@@ -20,7 +20,9 @@ from cellwet.synth.experiment import SynthConfig, write_experiment
 BUNDLED_SEED = 2019
 
 
-def run_demo(out: str | Path, *, force: bool = False) -> dict:
+def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
+             prediction_max_time_s: float | None = None) -> dict:
+    """The whole chain; ``preset`` and ``prediction_max_time_s`` shorten the model side (tests)."""
     t0 = time.perf_counter()
     outp = prepare_out_dir(out, force=force)
     cfg = SynthConfig.small()
@@ -28,10 +30,12 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
     write_experiment(outp / "experiment", cfg, seed=BUNDLED_SEED, force=True)
     print("2/4 analysis and statistics ...", flush=True)
     res = analyze_manifest(outp / "experiment" / "manifest.csv", out=outp / "analysis", force=True)
-    print("3/4 model predictions (one standard chamber simulation per height and coating, 2 processes) ...", flush=True)
+    print(f"3/4 model predictions (one {preset} chamber simulation per height and coating, "
+          "2 processes) ...", flush=True)
     (outp / "model").mkdir(exist_ok=True)
-    pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, preset="standard", jobs=2,
-                                     cache_dir=outp / "model" / "cache")
+    pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, preset=preset, jobs=2,
+                                     cache_dir=outp / "model" / "cache",
+                                     max_time_s=prediction_max_time_s)
     write_csv(outp / "model" / "model_predictions.csv", pred)
     print("4/4 model vs experiment, analysis vs truth ...", flush=True)
     cmp = compare(outp / "analysis", outp / "model", out=outp / "compare", force=True)
@@ -39,31 +43,29 @@ def run_demo(out: str | Path, *, force: bool = False) -> dict:
     write_csv(outp / "analysis_vs_truth.csv", rec["conditions"])
     report = outp / "REPORT.md"
     analysis_md = (outp / "analysis" / "report.md").read_text().replace("](", "](analysis/")
-    table = cmp["table"].copy()
-    for c in [c for c in table.columns if c.endswith("_um_per_s")]:
-        table[c.replace("_um_per_s", "_um_per_min")] = (60 * table.pop(c)).round(3)
+    t = cmp["table"]
+    table = markdown_table(t.assign(**{c: 60 * t[c] for c in ("exp_mean_vx_um_per_s", "exp_sem_vx_um_per_s",
+                                                             "speed_um_per_s")}), {
+        "height (um)": "{chamber_height_um:g}", "bottom": "{bottom_coating}",
+        "experiment V_x (um/min, mean +/- SEM)": "{exp_mean_vx_um_per_s:.2f} +/- {exp_sem_vx_um_per_s:.2f}",
+        "cells": "{n_cells:.0f}", "model speed (um/min)": "{speed_um_per_s:.2f}",
+        "model H_eff (um)": "{effective_height_um:.2f}",
+        "model bottom/top contact": "{contact_ratio_bottom_over_top:.2f}", "model steady": "{steady}"})
     text = ["# cellwet demo report\n",
             "Synthetic experiment (`cellwet synth --small --seed 2019`: ground truth in "
             "`experiment/truth/`, never read by the analysis) analysed with `cellwet analyze`, "
             "then compared with the model.\n",
             "## Model vs experiment\n",
             "![compare](compare/compare.png)\n",
-            table.drop(columns=["source"], errors="ignore").to_markdown(index=False)
-            if hasattr(table, "to_markdown") and _has_tabulate() else table.to_string(index=False),
-            "\n\nModel: one chamber simulation per condition (`standard` preset; coating to adhesion: "
+            table,
+            f"\n\nModel: one chamber simulation per condition (`{preset}` preset; coating to adhesion: "
             "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/report/predictions.py). The "
             "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
-            "so model and experiment agree only as far as those two mappings do.\n",
+            "so model and experiment agree only as far as those two mappings do. A model bottom/top contact "
+            "of 0 means the simulated cell left the bottom and crawls on the top face alone.\n",
             "## Analysis vs ground truth\n",
             recovery_section(rec),
             analysis_md]
     atomic_write_text(report, "\n".join(text))
     return dict(wall_s=time.perf_counter() - t0, report=str(report), n_cells=res["n_cells"])
 
-
-def _has_tabulate() -> bool:
-    try:
-        import tabulate  # noqa: F401
-        return True
-    except ImportError:
-        return False

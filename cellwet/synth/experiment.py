@@ -20,7 +20,7 @@ separate folder that the analysis never reads.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -101,7 +101,8 @@ def thickness_map(shape: tuple[int, int], cells: pd.DataFrame, *, pixel_size_um:
                   origin_um: tuple[float, float], diameter_um: float, angles: np.ndarray,
                   elong: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Optical thickness: an elliptical dome ``sqrt(1 - r^2)`` per cell (um of path), and the
-    true label image (cell id + 1 where its dome is the thickest, 0 outside every cell)."""
+    true label image (cell id + 1 where its dome is the thickest, 0 outside every cell; the id is
+    the ``cell`` column, or the row number without one)."""
     ny, nx = shape
     yy, xx = np.mgrid[0:ny, 0:nx].astype(float)
     xx = xx * pixel_size_um + origin_um[0]
@@ -110,8 +111,8 @@ def thickness_map(shape: tuple[int, int], cells: pd.DataFrame, *, pixel_size_um:
     top = np.zeros(shape)
     labels = np.zeros(shape, dtype=np.uint8 if len(cells) < 255 else np.uint16)
     a0 = 0.5 * diameter_um
-    for cid, (cx, cy), ang, e in zip(cells["cell"].to_numpy(), cells[["x_um", "y_um"]].to_numpy(),
-                                     angles, elong):
+    ids = cells["cell"].to_numpy() if "cell" in cells else np.arange(len(cells))
+    for cid, (cx, cy), ang, e in zip(ids, cells[["x_um", "y_um"]].to_numpy(), angles, elong):
         ca, sa = np.cos(ang), np.sin(ang)
         dx, dy = xx - cx, yy - cy
         u = (dx * ca + dy * sa) / (a0 * e)
