@@ -177,7 +177,7 @@ def _cmd_bench(args) -> int:
     if args.suite == "placement":
         from cellwet.sim.bench import run_placement_study
 
-        res = run_placement_study(args.out, force=args.force, jobs=args.jobs,
+        res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene=args.scene,
                                   presets=("draft", "standard") if args.quick else
                                   ("draft", "standard", "accurate"))
         print(res["text"])
@@ -311,6 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "substrate face moves between grid rows; extremes: stability at extreme "
                     "parameters; continuation: sweep points started from a neighbour's steady state")
     sp.add_argument("--jobs", type=int, default=2, help="placement: processes (default 2)")
+    sp.add_argument("--scene", choices=("single", "chamber"), default="single",
+                    help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")

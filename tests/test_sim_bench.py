@@ -93,3 +93,6 @@ def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
     assert (tmp_path / "p" / "placement.md").exists()
     with pytest.raises(CellwetError, match="--jobs"):
         run_placement_study(tmp_path / "q", presets=("draft",), jobs=0)
+    ch = run_placement_study(tmp_path / "c", scene="chamber", presets=("draft",), offsets=1,
+                             max_time_s=1.0, jobs=1)["frame"]
+    assert ch.scene.iloc[0] == "chamber" and ch.contact_length_bottom_um.iloc[0] > 0
