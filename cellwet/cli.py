@@ -31,6 +31,9 @@ def _cmd_simulate(args) -> int:
           f"{s['stop_reason']}")
     if s["contact_angle_deg"] is not None:
         print(f"contact angle {s['contact_angle_deg']:.1f} deg")
+    if s["cell_pieces"] != 1:
+        print(f"warning: the cell ends in {s['cell_pieces']} pieces; speed and H_eff describe no "
+              "single cell")
     print(f"wrote {args.out}/summary.json, timeseries.csv, fields.npz, shape.png")
     return 0
 

@@ -206,3 +206,13 @@ def test_cell_averaged_substrate_keeps_the_integral_and_moves_continuously():
     np.testing.assert_allclose(np.diff(ints), g.dy / 4, rtol=1e-3)
     pts = row_profile(step(3.0), g, sampling="point")
     np.testing.assert_array_equal(pts, pts[:, :1] * np.ones((1, g.nx)))
+
+
+def test_pieces_of_a_cell_are_counted_across_the_periodic_wrap():
+    phi = np.zeros((20, 40))
+    phi[5:10, 0:4] = 1.0
+    phi[5:10, 36:40] = 1.0  # the same cell, across the x wrap
+    assert obs.count_pieces(phi) == 1
+    phi[14:18, 15:20] = 1.0
+    assert obs.count_pieces(phi) == 2
+    assert obs.count_pieces(np.zeros((8, 8))) == 0

@@ -65,6 +65,33 @@ def _length_above_half(profile: np.ndarray, spacing: float) -> float:
     return min(left + right, n * spacing)
 
 
+def count_pieces(phi: np.ndarray) -> int:
+    """Connected regions of ``phi > 1/2`` (periodic in x and y): 1 for one cell.
+
+    The observables here assume one connected cell; a cell that has split (it happens in a
+    symmetric chamber at the paper's spacing, README "Performance") gives a centre-of-mass speed
+    and an H_eff that describe no cell.
+    """
+    from scipy import ndimage as ndi
+
+    lab, n = ndi.label(np.asarray(phi) > 0.5)
+    if n < 2:
+        return int(n)
+    parent = list(range(n + 1))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for a, b in ((lab[:, 0], lab[:, -1]), (lab[0, :], lab[-1, :])):  # periodic wrap
+        for u, v in zip(a, b):
+            if u and v:
+                parent[find(u)] = find(v)
+    return len({find(k) for k in range(1, n + 1)})
+
+
 def accessible_weight(chi: np.ndarray) -> np.ndarray:
     """The fraction of each grid cell open to the cell, ``clip(1 - chi, 0, 1)``."""
     return np.clip(1.0 - np.asarray(chi, dtype=np.float64), 0.0, 1.0)

@@ -54,6 +54,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "effective_height_um": height,
         "cell_length_um": obs.cell_length(state.phi, g, geo.chi_cells),
         "area_um2": g.integrate(state.phi),
+        "cell_pieces": obs.count_pieces(state.phi),
         "contact_length_bottom_um": c_bot,
         "contact_length_top_um": c_top,
         # the model's counterpart of the experiment's area_ratio_bottom_over_top
