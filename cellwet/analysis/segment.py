@@ -87,10 +87,11 @@ def texture_threshold(texture: np.ndarray, *, threshold_scale: float = 1.0,
     reaches, ``median + n_mad * 1.4826 MAD``.
     """
     v = texture[np.isfinite(texture)]
-    thr = _otsu(v) * threshold_scale
+    otsu = _otsu(v)
+    thr = otsu * threshold_scale
     med = float(np.median(v))
     mad = 1.4826 * float(np.median(np.abs(v - med)))
-    if np.isfinite(thr) and abs(_otsu(v) - med) < 0.5 * mad:
+    if np.isfinite(thr) and abs(otsu - med) < 0.5 * mad:
         thr = max(thr, med + n_mad * mad)
     return thr
 

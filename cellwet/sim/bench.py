@@ -63,10 +63,12 @@ def _grid_sets(scene: str, nx: int, dt_s: float) -> dict:
     return {"nx": nx, "ny": ny, "domain_y_um": ny * dx, "dt_s": dt_s}
 
 
-def preset_dy(name: str) -> float:
-    from cellwet.sim.params import preset
+def scene_numerics(scene: str, preset: str):
+    """The numerics a bench scene gets under ``preset`` (its grid spacing, its substrate)."""
+    from cellwet.sim.scene import build_scene
 
-    return preset(name).dy_um
+    name, base = SCENES[scene]
+    return build_scene(name, preset_name=preset, sets=dict(base)).numerics
 
 
 def bench_cases(*, quick: bool) -> list[BenchCase]:
@@ -112,7 +114,7 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 cases.append(BenchCase(f"standard face +{shift:g} um", sc, "standard",
                                        {"substrate_thickness_um": 3.0 + shift}))
             cases.append(BenchCase("standard face +1 row", sc, "standard",
-                                   {"substrate_thickness_um": 3.0 + preset_dy("standard")}))
+                                   {"substrate_thickness_um": 3.0 + scene_numerics(sc, "standard").dy_um}))
             cases.append(BenchCase("standard cell-averaged substrate", sc, "standard",
                                    {"substrate_sampling": "cell_average"}))
             for shift in (0.1, 0.2):
@@ -327,8 +329,8 @@ def _run_placement(job: tuple[str, str, float, float]) -> dict:
 
     scene, preset, offset_rows, max_time_s = job
     name, base = SCENES[scene]
-    probe = build_scene(name, preset_name=preset, sets=dict(base))
-    thick = probe.numerics.substrate_thickness_um + offset_rows * probe.numerics.dy_um
+    n = scene_numerics(scene, preset)
+    thick = n.substrate_thickness_um + offset_rows * n.dy_um
     sc = build_scene(name, preset_name=preset,
                      sets={**base, "substrate_thickness_um": thick, "max_time_s": max_time_s})
     _, state, rec, s = run_scene(sc)
@@ -385,7 +387,7 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
     jobs_list = [(scene, p, k / offsets, max_time_s) for p in presets for k in range(offsets)]
     t0 = time.perf_counter()
     rows = []
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as ex:
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
         for i, row in enumerate(ex.map(_run_placement, jobs_list)):
             rows.append(row)
             print(f"[{i + 1}/{len(jobs_list)}] {row['preset']} face +{row['offset_rows']:.2f} row: "

@@ -239,8 +239,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # a domain sized to the scene (25 um tall), eps/dx = 5, CG Stokes solve
     "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
-    # the paper's spacing (eps/dx = 10) in the scene-sized box with the semi-implicit dt: the
-    # cheapest setting measured within 1% of the reference (README, "Performance")
+    # the paper's spacing (eps/dx = 10) in the scene-sized box with the semi-implicit dt: 0.8% off
+    # the reference in the window bench, +/-1.8% in steady speed over face placements (README,
+    # "Performance")
     "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
     # quick looks: eps/dx = 2.6, looser tolerances

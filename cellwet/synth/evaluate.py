@@ -116,16 +116,23 @@ def evaluate_recovery(experiment: str | Path, analysis: str | Path, *,
                    on=CONDITION, how="left"))
     for t in ("same_segments", "filtered", "all_cells"):
         cond[f"error_vs_{t}"] = cond["mean_vx_um_per_s"] / cond[f"true_{t}_vx_um_per_s"] - 1
+    n, agreement = pooled_link_agreement((o, truth[truth["file"] == f]) for f, o in tracks.groupby("file"))
+    return dict(conditions=cond, links=dict(true_links_in_filtered_tracks=n,
+                                            link_agreement_filtered=agreement))
+
+
+def pooled_link_agreement(pairs) -> tuple[int, float]:
+    """Over (our tracks, true tracks) pairs, both in um: the number of true frame-to-frame links
+    with both ends paired, and the fraction of them our tracks also link
+    (:func:`cellwet.analysis.track_compare.compare_tracks` per pair, pooled by link count)."""
     n = agree = 0
-    for f, o in tracks.groupby("file"):
-        t = truth[truth["file"] == f]
-        r = compare_tracks(o.assign(x=o["x_um"], y=o["y_um"]), t.assign(x=t["x_um"], y=t["y_um"]),
-                           max_distance_px=PAIRING_UM)
-        n += r["reference_links_compared"]
-        agree += r["link_agreement"] * r["reference_links_compared"]
-    links = dict(true_links_in_filtered_tracks=int(n),
-                 link_agreement_filtered=agree / n if n else np.nan)
-    return dict(conditions=cond, links=links)
+    for ours, true in pairs:
+        r = compare_tracks(ours.assign(x=ours["x_um"], y=ours["y_um"]),
+                           true.assign(x=true["x_um"], y=true["y_um"]), max_distance_px=PAIRING_UM)
+        if r["reference_links_compared"]:
+            n += r["reference_links_compared"]
+            agree += r["link_agreement"] * r["reference_links_compared"]
+    return int(n), (agree / n if n else np.nan)
 
 
 def raw_link_agreement(experiment: str | Path, *, settings: TrackSettings | None = None,
@@ -141,16 +148,10 @@ def raw_link_agreement(experiment: str | Path, *, settings: TrackSettings | None
     rows = manifest[manifest["kind"] == "dic"]
     if max_files is not None:
         rows = rows.iloc[:max_files]
-    n = agree = 0
-    for _, r in rows.iterrows():
-        tr, info = track_file(experiment / r["path"], settings=settings)
-        t = truth[truth["file"] == Path(r["path"]).name]
-        res = compare_tracks(tr.assign(x=tr["x_um"], y=tr["y_um"]), t.assign(x=t["x_um"], y=t["y_um"]),
-                             max_distance_px=PAIRING_UM)
-        n += res["reference_links_compared"]
-        agree += res["link_agreement"] * res["reference_links_compared"]
-    return dict(true_links_with_both_ends_detected=int(n),
-                link_agreement_raw=agree / n if n else np.nan)
+    n, agreement = pooled_link_agreement(
+        (track_file(experiment / path, settings=settings)[0], truth[truth["file"] == Path(path).name])
+        for path in rows["path"])
+    return dict(true_links_with_both_ends_detected=n, link_agreement_raw=agreement)
 
 
 def recovery_section(recovery: dict) -> str:
