@@ -116,6 +116,17 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    """argparse type of --jobs: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
+
+
 def _cmd_theory(args) -> int:
     if args.theory == "point":
         from cellwet.theory.rectangle import point_stress_speed
@@ -129,6 +140,9 @@ def _cmd_theory(args) -> int:
         from cellwet.theory import two_rectangles as tr
         from cellwet.theory.rectangle import decay_rate
 
+        tr.require_positive(h1_um=args.h1_um, h2_um=args.h2_um, beta=args.beta,
+                            length_um=args.length_um, band_width_um=args.band_width_um,
+                            friction_Pa_s_per_um=args.friction_Pa_s_per_um)
         k = decay_rate(viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
                        friction_Pa_s_per_um=args.friction_Pa_s_per_um)
         alpha = 1 / np.tanh(k * args.length_um / 2)
@@ -227,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("reproduce", help="reproduce the paper's simulation figures with checked claims")
     sp.add_argument("figure", nargs="+", help="fig2 fig3 fig4 s2 s3 s4 s6 s7 s8 s12, or all")
     sp.add_argument("--preset", default="standard")
-    sp.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    sp.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel (processes)")
     sp.add_argument("--scheduler", help="run the sweep on a Dask distributed cluster (tcp://HOST:PORT)")
     sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
     sp.add_argument("--force", action="store_true")
@@ -235,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("validate", help="the simulator's validation study (Young's law, Fig. 2, convergence)")
     sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))
-    sp.add_argument("--jobs", type=int, default=2)
+    sp.add_argument("--jobs", type=_positive_int, default=2)
     sp.add_argument("--quick", action="store_true", help="eps = 2 only, two grids, short runs")
     sp.add_argument("--eps", type=float, action="append", help="Young study: interface width(s) in um")
     sp.add_argument("--young-adhesion", type=float, action="append", help="Young study: A in pN")
@@ -288,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("analyze", help="analyse a whole experiment from its manifest")
     sp.add_argument("manifest")
-    sp.add_argument("--jobs", type=int, default=1)
+    sp.add_argument("--jobs", type=_positive_int, default=1)
     out_arg(sp)
     sp.set_defaults(func=_cmd_analyze)
 
@@ -313,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                     default="sim", help="sim: speed for accuracy; placement: steady values as the "
                     "substrate face moves between grid rows; extremes: stability at extreme "
                     "parameters; continuation: sweep points started from a neighbour's steady state")
-    sp.add_argument("--jobs", type=int, default=2, help="placement: processes (default 2)")
+    sp.add_argument("--jobs", type=_positive_int, default=2, help="placement: processes (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
     sp.add_argument("--quick", action="store_true")

@@ -96,3 +96,13 @@ def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
     ch = run_placement_study(tmp_path / "c", scene="chamber", presets=("draft",), offsets=1,
                              max_time_s=1.0, jobs=1)["frame"]
     assert ch.scene.iloc[0] == "chamber" and ch.contact_length_bottom_um.iloc[0] > 0
+
+
+@pytest.mark.parametrize("cmd", [["analyze", "m.csv"], ["reproduce", "fig2"], ["validate"],
+                                 ["bench", "--suite", "placement"]])
+def test_jobs_below_one_is_refused_by_every_command(cmd, capsys, tmp_path):
+    from cellwet.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(cmd + ["--jobs", "0", "--out", str(tmp_path / "o")])
+    assert e.value.code == 2 and "--jobs: expected an integer >= 1" in capsys.readouterr().err

@@ -81,3 +81,21 @@ def test_2d_solver_agrees_with_rectangle_theory_coarse():
     assert r8["ratio_2d_over_theory"] == pytest.approx(1.0, abs=0.12)
     # v ~ 1/H at fixed band width
     assert r4["v_2d_um_per_s"] / r8["v_2d_um_per_s"] == pytest.approx(2.0, rel=0.12)
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["theory", "two-rect", "--h1-um", "-4", "--h2-um", "8", "--beta", "0.5"], "h1_um"),
+    (["theory", "two-rect", "--h1-um", "4", "--h2-um", "8", "--beta", "-1"], "beta"),
+    (["theory", "two-rect", "--h1-um", "4", "--h2-um", "8", "--beta", "0.5",
+      "--friction-Pa-s-per-um", "0"], "friction"),
+    (["theory", "point", "--height-um", "4", "--viscosity-pN-s-per-um", "0"], "viscosity"),
+    (["theory", "check", "--dx-um", "-1", "--out", "OUT"], "dx_um"),
+    (["synth", "--seed", "-1", "--out", "OUT"], "--seed"),
+])
+def test_bad_model_input_is_one_line_not_a_nan(argv, word, capsys, tmp_path):
+    """These once printed NaN or a speed for a negative height, or a raw exception name."""
+    from cellwet.cli import main
+
+    rc = main([str(tmp_path / "o") if a == "OUT" else a for a in argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and word in err[0]

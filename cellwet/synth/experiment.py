@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cellwet import CellwetError
 from cellwet.analysis.io import write_ome_tiff
 from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
 
@@ -166,6 +167,8 @@ def write_experiment(out: str | Path, cfg: SynthConfig | None = None, *, seed: i
                      force: bool = False) -> dict:
     """Render the whole experiment: images + manifest.csv in ``out``, truth in ``out/truth``."""
     cfg = cfg or SynthConfig()
+    if not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise CellwetError(f"--seed: expected an integer >= 0, got {seed!r}")
     rng = np.random.default_rng(seed)
     outp = prepare_out_dir(out, force=force)
     (outp / "images").mkdir(exist_ok=True)

@@ -39,6 +39,14 @@ class RectangleCase:
     dx_um: float = 0.25
     outside_damping: float = 1e-3  # xi_out, as a fraction of xi
 
+    def __post_init__(self) -> None:
+        from cellwet.theory.two_rectangles import require_positive
+
+        require_positive(**{k: v for k, v in vars(self).items()
+                            if k not in ("band_width_um", "outside_damping") and v is not None})
+        if self.band_width_um is not None:
+            require_positive(band_width_um=self.band_width_um)
+
 
 def rectangle_phi(grid: Grid, *, x_c: float, y0: float, length: float, height: float, eps: float):
     sx = 0.5 * (1 + np.tanh(3 * (0.5 * length - np.abs(grid.X - x_c)) / eps))

@@ -60,6 +60,8 @@ def point_stress_speed(*, band_width_um: float, stress_pN_per_um: float,
     """Eq. 6: v_c = lambda beta / (4 nu H)."""
     if height_um <= 0:
         raise CellwetError(f"theory: height_um must be > 0, got {height_um!r}")
+    if viscosity_pN_s_per_um <= 0:
+        raise CellwetError(f"theory: viscosity_pN_s_per_um must be > 0, got {viscosity_pN_s_per_um!r}")
     return band_width_um * stress_pN_per_um / (4 * viscosity_pN_s_per_um * height_um)
 
 

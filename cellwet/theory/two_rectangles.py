@@ -29,7 +29,15 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import spsolve
 
+from cellwet import CellwetError
 from cellwet.theory.rectangle import decay_rate
+
+
+def require_positive(**values: float) -> None:
+    """Refuse a geometry the two-rectangle model has no meaning for (one line naming the value)."""
+    for name, v in values.items():
+        if not (np.isfinite(v) and v > 0):
+            raise CellwetError(f"theory: {name} must be > 0, got {v!r}")
 
 
 def front_boundary_terms(x_um, stress_pN, *, length_um: float, viscosity_pN_s_per_um: float,
@@ -40,6 +48,8 @@ def front_boundary_terms(x_um, stress_pN, *, length_um: float, viscosity_pN_s_pe
     ``v_a = -int sigma sinh(kappa s) ds / (4 nu sinh(kappa a))``,
     ``pi_a = kappa int sigma cosh(kappa s) ds / (4 nu sinh(kappa a))``.
     """
+    # the boundary terms and alpha = coth(kappa L/2) need friction (kappa > 0) and a length
+    require_positive(length_um=length_um, friction_Pa_s_per_um=friction_Pa_s_per_um)
     nu = viscosity_pN_s_per_um
     k = decay_rate(viscosity_pN_s_per_um=nu, friction_Pa_s_per_um=friction_Pa_s_per_um)
     a = 0.5 * length_um
@@ -54,6 +64,7 @@ def front_boundary_terms(x_um, stress_pN, *, length_um: float, viscosity_pN_s_pe
 def speed_closed_form(v_a: float, pi_a: float, *, h1_um: float, h2_um: float, beta: float,
                       kappa: float, alpha: float, as_printed: bool = False) -> float:
     """Eq. S14, corrected (``as_printed=True``: the paper's sign of the kappa v_a (1-beta) term)."""
+    require_positive(h1_um=h1_um, h2_um=h2_um, beta=beta)
     sign = 1.0 if as_printed else -1.0
     num = kappa * v_a * alpha ** 2 * (1 + beta) + sign * kappa * v_a * (1 - beta) - 2 * alpha * pi_a
     den = kappa * (alpha ** 2 * (1 + beta) * (h1_um + h2_um) + (beta - 1) * (h1_um - h2_um))
@@ -63,6 +74,7 @@ def speed_closed_form(v_a: float, pi_a: float, *, h1_um: float, h2_um: float, be
 def speed_large_alpha(v_a: float, pi_a: float, *, h1_um: float, h2_um: float, beta: float,
                       kappa: float, alpha: float) -> float:
     """Eq. S15: v_c ~ v_a/(H1+H2) - 2 pi_a / (kappa alpha (1+beta)(H1+H2))."""
+    require_positive(h1_um=h1_um, h2_um=h2_um, beta=beta)
     hs = h1_um + h2_um
     return float(v_a / hs - 2 * pi_a / (kappa * alpha * (1 + beta) * hs))
 
@@ -71,6 +83,7 @@ def speed_from_linear_system(v_a: float, pi_a: float, *, h1_um: float, h2_um: fl
                              kappa: float, alpha: float) -> tuple[float, float, float]:
     """Solve S12 and the closure ``u1'(0) = beta u2'(0)`` (with S13) for (v_c, C, F) directly,
     an algebra check of S14."""
+    require_positive(h1_um=h1_um, h2_um=h2_um, beta=beta)
     a = np.array([[h1_um, 0.5, alpha / (2 * kappa)],
                   [h2_um, 0.5, -alpha / (2 * kappa)],
                   [0.0, -alpha * kappa / 2 * (1 + beta), 0.5 * (1 - beta)]])
