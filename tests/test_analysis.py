@@ -188,33 +188,22 @@ def test_instance_matching_scores():
 
 @pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
 def test_real_phase_contrast_segmentation_floor():
-    """Measured: T98G set2 F1 0.32 / mean IoU 0.40 (d = 50 um); C2C12 F1 0.34 (d = 15 um)."""
-    from PIL import Image
+    """Measured (python3 -m cellwet.analysis.quality): T98G set2 F1 0.32 / mean IoU 0.40
+    (d = 50 um); C2C12 F1 0.34 (d = 15 um)."""
+    from cellwet.analysis.quality import real_phase_quality
 
-    base = REAL / "usiigaci-t98g-phase" / "train" / "set2"
-    img = tifffile.imread(base / "raw.tif")
-    truth = np.array(Image.open(base / "instances_ids.png"))
-    r = match_instances(segment(img, modality="phase", pixel_size_um=0.87, cell_diameter_um=50), truth)
-    assert r["f1"] >= 0.25 and r["mean_iou"] >= 0.3
-    z = np.load(REAL / "laptrack-c2c12-phase" / "data_small.npz")
-    f1 = np.mean([match_instances(segment(z["images"][i], modality="phase", pixel_size_um=1.0,
-                                          cell_diameter_um=15), z["labels"][i])["f1"] for i in range(10)])
-    assert f1 >= 0.3
+    r = {q["set"]: q for q in real_phase_quality(REAL)}
+    assert r["T98G set2"]["f1"] >= 0.25 and r["T98G set2"]["mean_iou"] >= 0.3
+    assert r["C2C12 (10 frames)"]["f1"] >= 0.3
 
 
 @pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
 def test_t98g_tracks_agree_with_usiigaci_reference():
     """Measured: detection recall 0.58, precision 0.76 within 30 px, 97% of the reference's
     frame-to-frame links reproduced (the reference is Usiigaci's automated output, in um)."""
-    from cellwet.analysis.track_compare import compare_tracks
+    from cellwet.analysis.quality import t98g_track_agreement
 
-    base = REAL / "usiigaci-t98g-phase"
-    settings = TrackSettings(modality="phase", cell_diameter_um=50.0, max_step_um=40.0)
-    ours, _ = track_file(base / "T98G_sample", settings=settings, pixel_size_um=0.87,
-                         frame_interval_s=612.0)
-    ref = pd.read_csv(base / "T98G_sample_Exp_2018-08-31T161026" / "tracks.csv")
-    ref = ref.assign(frame=ref["frame"].round().astype(int), x=ref["x"] / 0.87, y=ref["y"] / 0.87)
-    r = compare_tracks(ours, ref, max_distance_px=30)
+    r = t98g_track_agreement(REAL)
     assert r["recall"] >= 0.5 and r["precision"] >= 0.6
     assert r["link_agreement"] >= 0.9
 

@@ -3,7 +3,6 @@
 import hashlib
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -55,39 +54,24 @@ def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     assert (m.median_area_ratio_bottom_over_top - m.t).abs().max() < 0.05
 
 
-def test_filters_select_against_fast_cells_even_on_true_tracks(bundled):
+def test_filters_select_against_fast_cells_even_on_true_tracks(bundled, analysed):
     """The paper's filters applied to the true tracks keep cells whose designed speed is lower
-    than that of the cells they drop (measured 1-6% lower over seeds 1-4 and the bundle)."""
-    from cellwet.analysis.pipeline import TrackSettings
-    from cellwet.synth.evaluate import _truth_tracks, filtered_truth
+    than that of the cells they drop (measured on the bundle: 66% kept, dropped 6.2% faster)."""
+    from cellwet.synth.evaluate import evaluate_recovery
 
-    kept = filtered_truth(_truth_tracks(bundled), pd.read_csv(bundled / "manifest.csv"),
-                          settings=TrackSettings(), frame_interval_s=15.0)
-    cells = pd.read_csv(bundled / "truth" / "cells.csv")
-    ids = set(zip(kept.file, kept.particle))
-    is_kept = np.array([(f, c) in ids for f, c in zip(cells.file, cells.cell)])
-    assert 0.3 < is_kept.mean() < 0.9
-    assert cells.speed_um_per_s[is_kept].mean() < cells.speed_um_per_s[~is_kept].mean()
+    sel = evaluate_recovery(bundled, analysed)["selection"]
+    assert 0.3 < sel["fraction_of_cells_kept"] < 0.9
+    assert sel["dropped_over_kept_speed"] > 1.0
 
 
 def test_synthetic_dic_segmentation_floor(bundled):
-    """Measured on every 8th frame of the bundle: F1 at IoU 0.5 = 0.62, mean IoU 0.45 (masks a
-    pixel or two wider than the cells; some elongated cells split, some touching ones merged)."""
-    import tifffile
+    """Measured on every 8th frame of the bundle (python3 -m cellwet.analysis.quality
+    --synthetic DIR): F1 at IoU 0.5 = 0.62, mean IoU 0.44 (masks a pixel or two wider than the
+    cells; some touching pairs merged)."""
+    from cellwet.analysis.quality import synthetic_dic_quality
 
-    from cellwet.analysis.io import open_stack
-    from cellwet.analysis.segment import match_instances, segment
-
-    f1, iou = [], []
-    for f in sorted((bundled / "images").glob("day1_*_dic.ome.tif")):
-        st = open_stack(f, require_time=True)
-        truth = tifffile.imread(bundled / "truth" / "masks" / f.name.replace("_dic.", "_dic_labels."))
-        for t in range(0, st.n_frames, 8):
-            r = match_instances(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
-                                        cell_diameter_um=10.0), truth[t])
-            f1.append(r["f1"])
-            iou.append(r["mean_iou"])
-    assert np.mean(f1) >= 0.55 and np.mean(iou) >= 0.4
+    q = synthetic_dic_quality(bundled)
+    assert q["frames"] > 100 and q["f1"] >= 0.55 and q["mean_iou"] >= 0.4
 
 
 def test_statistics_find_the_designed_height_effect(analysed):

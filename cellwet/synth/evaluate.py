@@ -118,7 +118,20 @@ def evaluate_recovery(experiment: str | Path, analysis: str | Path, *,
         cond[f"error_vs_{t}"] = cond["mean_vx_um_per_s"] / cond[f"true_{t}_vx_um_per_s"] - 1
     n, agreement = pooled_link_agreement((o, truth[truth["file"] == f]) for f, o in tracks.groupby("file"))
     return dict(conditions=cond, links=dict(true_links_in_filtered_tracks=n,
-                                            link_agreement_filtered=agreement))
+                                            link_agreement_filtered=agreement),
+                selection=filter_selection(filt, pd.read_csv(experiment / "truth" / "cells.csv")))
+
+
+def filter_selection(filtered: pd.DataFrame, cells: pd.DataFrame) -> dict:
+    """Which true cells the paper's filters keep (``filtered``: :func:`filtered_truth`; ``cells``:
+    ``truth/cells.csv``): the fraction kept, and the designed speed of the dropped cells over
+    that of the kept ones."""
+    ids = set(zip(filtered["file"], filtered["particle"]))
+    kept = np.array([(f, c) in ids for f, c in zip(cells["file"], cells["cell"])])
+    v = cells["speed_um_per_s"]
+    return dict(fraction_of_cells_kept=float(kept.mean()),
+                dropped_over_kept_speed=float(v[~kept].mean() / v[kept].mean()) if kept.any() and
+                (~kept).any() else np.nan)
 
 
 def pooled_link_agreement(pairs) -> tuple[int, float]:
@@ -168,7 +181,7 @@ def recovery_section(recovery: dict) -> str:
         "same segments": "{true_same_segments_vx_um_per_s:.3f} ({error_vs_same_segments:+.1%})",
         "filters on true tracks": "{true_filtered_vx_um_per_s:.3f} ({error_vs_filtered:+.1%})",
         "all cells": "{true_all_cells_vx_um_per_s:.3f} ({error_vs_all_cells:+.1%})"})
-    links = recovery["links"]
+    links, sel = recovery["links"], recovery["selection"]
     return "\n".join([
         table, "",
         "Truth columns (measured / true - 1 in brackets): *same segments* = the true positions of "
@@ -179,4 +192,7 @@ def recovery_section(recovery: dict) -> str:
         "sooner and meet more cells).",
         "",
         f"Links: {links['link_agreement_filtered']:.1%} of the {links['true_links_in_filtered_tracks']} "
-        f"true frame-to-frame links inside the filtered tracks are linked correctly.", ""])
+        f"true frame-to-frame links inside the filtered tracks are linked correctly.", "",
+        f"Selection: on the true tracks the filters keep {sel['fraction_of_cells_kept']:.0%} of the "
+        f"cells; the dropped cells' designed speed is {sel['dropped_over_kept_speed'] - 1:+.1%} "
+        "relative to the kept ones.", ""])

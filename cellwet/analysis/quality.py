@@ -1,0 +1,92 @@
+"""Segmentation and tracking quality on the real sets and on a synthetic experiment.
+
+``python3 -m cellwet.analysis.quality [--real DIR] [--synthetic EXPERIMENT]`` prints the numbers the
+README quotes: per-object F1 at IoU 0.5 and mean IoU on the real phase-contrast sets with manual
+masks, the T98G tracks against Usiigaci's, and F1 / mean IoU of synthetic DIC (every 8th frame)
+against the experiment's true masks (``truth/masks``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cellwet.analysis.segment import match_instances, segment
+
+
+def real_phase_quality(real: Path) -> list[dict]:
+    """F1 / mean IoU of ``segment(modality="phase")`` on T98G train sets 1-3 and C2C12."""
+    import tifffile
+    from PIL import Image
+
+    rows = []
+    for s in ("set1", "set2", "set3"):
+        base = real / "usiigaci-t98g-phase" / "train" / s
+        r = match_instances(segment(tifffile.imread(base / "raw.tif"), modality="phase",
+                                    pixel_size_um=0.87, cell_diameter_um=50),
+                            np.array(Image.open(base / "instances_ids.png")))
+        rows.append(dict(set=f"T98G {s}", f1=r["f1"], mean_iou=r["mean_iou"]))
+    z = np.load(real / "laptrack-c2c12-phase" / "data_small.npz")
+    rr = [match_instances(segment(z["images"][i], modality="phase", pixel_size_um=1.0,
+                                  cell_diameter_um=15), z["labels"][i]) for i in range(10)]
+    rows.append(dict(set="C2C12 (10 frames)", f1=float(np.mean([r["f1"] for r in rr])),
+                     mean_iou=float(np.mean([r["mean_iou"] for r in rr]))))
+    return rows
+
+
+def t98g_track_agreement(real: Path) -> dict:
+    """Our T98G tracks against Usiigaci's automated ones (30 px pairing)."""
+    from cellwet.analysis.pipeline import TrackSettings, track_file
+    from cellwet.analysis.track_compare import compare_tracks
+
+    base = real / "usiigaci-t98g-phase"
+    ours, _ = track_file(base / "T98G_sample", pixel_size_um=0.87, frame_interval_s=612.0,
+                         settings=TrackSettings(modality="phase", cell_diameter_um=50.0, max_step_um=40.0))
+    ref = pd.read_csv(base / "T98G_sample_Exp_2018-08-31T161026" / "tracks.csv")
+    ref = ref.assign(frame=ref["frame"].round().astype(int), x=ref["x"] / 0.87, y=ref["y"] / 0.87)
+    return compare_tracks(ours, ref, max_distance_px=30)
+
+
+def synthetic_dic_quality(experiment: Path, *, every: int = 8) -> dict:
+    """Mean F1 / mean IoU of ``segment(modality="dic")`` against ``truth/masks`` over every
+    ``every``-th frame of every DIC stack."""
+    import tifffile
+
+    from cellwet.analysis.io import open_stack
+
+    f1, iou = [], []
+    for f in sorted((experiment / "images").glob("*_dic.ome.tif")):
+        st = open_stack(f, require_time=True)
+        truth = tifffile.imread(experiment / "truth" / "masks" / f.name.replace("_dic.", "_dic_labels."))
+        for t in range(0, st.n_frames, every):
+            r = match_instances(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
+                                        cell_diameter_um=10.0), truth[t])
+            f1.append(r["f1"])
+            iou.append(r["mean_iou"])
+    return dict(frames=len(f1), f1=float(np.mean(f1)), mean_iou=float(np.mean(iou)))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python3 -m cellwet.analysis.quality", description=__doc__)
+    ap.add_argument("--real", type=Path, default=Path("../shared/data/real"))
+    ap.add_argument("--synthetic", type=Path, help="a cellwet synth output folder")
+    args = ap.parse_args(argv)
+    if args.real.exists():
+        for r in real_phase_quality(args.real):
+            print(f"{r['set']}: F1 {r['f1']:.3f}, mean IoU {r['mean_iou']:.3f}")
+        t = t98g_track_agreement(args.real)
+        print(f"T98G tracks vs Usiigaci: recall {t['recall']:.3f}, precision {t['precision']:.3f}, "
+              f"links {t['link_agreement']:.3f} of {t['reference_links_compared']}")
+    else:
+        print(f"{args.real}: not found; real sets skipped")
+    if args.synthetic is not None:
+        s = synthetic_dic_quality(args.synthetic)
+        print(f"synthetic DIC ({s['frames']} frames): F1 {s['f1']:.3f}, mean IoU {s['mean_iou']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
