@@ -194,9 +194,19 @@ def _cmd_bench(args) -> int:
     if args.suite == "placement":
         from cellwet.sim.bench import run_placement_study
 
+        if args.presets:
+            presets = tuple(x.strip() for x in args.presets.split(",") if x.strip())
+        else:
+            presets = ("draft", "standard") if args.quick else ("draft", "standard", "accurate")
         res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene=args.scene,
-                                  presets=("draft", "standard") if args.quick else
-                                  ("draft", "standard", "accurate"))
+                                  presets=presets)
+        print(res["text"])
+        return 0
+    if args.suite == "rows":
+        from cellwet.sim.bench import ROWS_STUDY, run_placement_study
+
+        res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene="single",
+                                  presets=ROWS_STUDY, offsets=1, title="rows")
         print(res["text"])
         return 0
     if args.suite == "extremes":
@@ -323,13 +333,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_demo)
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
-    sp.add_argument("--suite", choices=("sim", "placement", "extremes", "continuation", "analysis"),
+    sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis"),
                     default="sim", help="sim: speed for accuracy; placement: steady values as the "
-                    "substrate face moves between grid rows; extremes: stability at extreme "
+                    "substrate face moves between grid rows; rows: steady values against a "
+                    "reference on rows refined at the faces; extremes: stability at extreme "
                     "parameters; continuation: sweep points started from a neighbour's steady state")
-    sp.add_argument("--jobs", type=_positive_int, default=2, help="placement: processes (default 2)")
+    sp.add_argument("--jobs", type=_positive_int, default=2, help="placement, rows: processes (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
+    sp.add_argument("--presets", help="placement: comma-separated presets or steady-state variants "
+                    "(cellwet.sim.bench.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is the reference")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")

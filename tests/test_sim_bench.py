@@ -98,6 +98,22 @@ def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
     assert ch.scene.iloc[0] == "chamber" and ch.contact_length_bottom_um.iloc[0] > 0
 
 
+def test_steady_study_takes_variants_and_records_a_stopped_case(tmp_path, monkeypatch):
+    from cellwet.sim import bench
+
+    monkeypatch.setitem(bench.PLACEMENT_VARIANTS, "draft-rows",
+                        ("draft", {"ny": 48, "face_refinement": 2.0}))
+    monkeypatch.setitem(bench.PLACEMENT_VARIANTS, "draft-dt-1", ("draft", {"dt_s": 1.0}))
+    res = bench.run_placement_study(tmp_path / "r", presets=("draft-dt-1", "draft", "draft-rows"),
+                                    offsets=1, max_time_s=2.0, jobs=1, title="rows")
+    df = res["frame"].set_index("preset")
+    assert "reduce dt_s" in df.loc["draft-dt-1", "error"]  # recorded, the study went on
+    assert np.isnan(df.loc["draft-dt-1", "speed_um_per_s"])
+    assert df.loc["draft-rows", "error"] == "" and df.loc["draft-rows", "contact_length_bottom_um"] > 0
+    assert res["summary"].iloc[-1].speed_um_per_s_mean_vs_finest_mean == pytest.approx(0.0)
+    assert (tmp_path / "r" / "rows.md").exists() and (tmp_path / "r" / "rows.png").exists()
+
+
 @pytest.mark.parametrize("cmd", [["analyze", "m.csv"], ["reproduce", "fig2"], ["validate"],
                                  ["bench", "--suite", "placement"]])
 def test_jobs_below_one_is_refused_by_every_command(cmd, capsys, tmp_path):
@@ -106,3 +122,13 @@ def test_jobs_below_one_is_refused_by_every_command(cmd, capsys, tmp_path):
     with pytest.raises(SystemExit) as e:
         main(cmd + ["--jobs", "0", "--out", str(tmp_path / "o")])
     assert e.value.code == 2 and "--jobs: expected an integer >= 1" in capsys.readouterr().err
+
+
+def test_placement_refuses_an_unknown_preset_in_one_line(capsys, tmp_path):
+    from cellwet.cli import main
+
+    assert main(["bench", "--suite", "placement", "--presets", "standard,nonsense",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'nonsense' is neither a preset nor a variant" in err[0]
+    assert not (tmp_path / "o").exists()

@@ -216,3 +216,24 @@ def test_pieces_of_a_cell_are_counted_across_the_periodic_wrap():
     phi[14:18, 15:20] = 1.0
     assert obs.count_pieces(phi) == 2
     assert obs.count_pieces(np.zeros((8, 8))) == 0
+    phi[0, 30] = 1.0  # one point: a droplet, not a piece (under 2% of the points above 1/2)
+    assert obs.count_pieces(phi) == 2
+    assert obs.count_pieces(phi, min_fraction=0.0) == 3
+
+
+def test_a_cell_that_splits_stops_the_run_with_a_message():
+    from cellwet.sim.model import CellModel
+    from cellwet.sim.run import DomainGuard, RunRecord, SimulationError
+
+    sc = build_scene("single_substrate", preset_name="draft")
+    model = CellModel(sc.params, sc.numerics)
+    st = model.initial_state()
+    guard = DomainGuard(every_steps=1)
+    assert guard(model, st, None, RunRecord()) is None
+    g = model.grid
+    st.phi = st.phi * (np.abs(g.X - 0.5 * g.lx_um) > 0.6)  # cut the cell in two (one column)
+    with pytest.raises(SimulationError, match="split into 2 pieces at t = "):
+        guard(model, st, None, RunRecord())
+    st.phi = np.zeros_like(st.phi)
+    with pytest.raises(SimulationError, match="vanished"):
+        guard(model, st, None, RunRecord())

@@ -63,12 +63,47 @@ def _grid_sets(scene: str, nx: int, dt_s: float) -> dict:
     return {"nx": nx, "ny": ny, "domain_y_um": ny * dx, "dt_s": dt_s}
 
 
-def scene_numerics(scene: str, preset: str):
+def scene_numerics(scene: str, preset: str, sets: dict | None = None):
     """The numerics a bench scene gets under ``preset`` (its grid spacing, its substrate)."""
     from cellwet.sim.scene import build_scene
 
     name, base = SCENES[scene]
-    return build_scene(name, preset_name=preset, sets=dict(base)).numerics
+    return build_scene(name, preset_name=preset, sets={**base, **(sets or {})}).numerics
+
+
+def _rows(ny: int, face: float, repulsion: float, **more) -> tuple[str, dict]:
+    return "standard", {"ny": ny, "face_refinement": face, "repulsion_refinement": repulsion, **more}
+
+
+# steady-state variants beyond the presets: label -> (preset, numerics overrides). "rows<r>" maps
+# the rows to crowd r-fold at the adhesive face and the repulsion face (Numerics.face_refinement,
+# repulsion_refinement), "rows<r>a" at the adhesive face only; nx = 128 unless named.
+PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
+    "uniform-ny128": ("standard", {"ny": 128}),
+    "uniform-ny256": ("standard", {"ny": 256}),
+    "rows4-ny128": _rows(128, 4.0, 4.0),
+    "rows8-ny128": _rows(128, 8.0, 8.0),
+    "rows8-ny192": _rows(192, 8.0, 8.0),
+    "rows8-ny256": _rows(256, 8.0, 8.0),
+    "rows8-ny256-nx256": _rows(256, 8.0, 8.0, nx=256),
+    "rows8a-ny96": _rows(96, 8.0, 1.0),
+    "rows8a-ny128": _rows(128, 8.0, 1.0),
+    "reference-rows": _rows(384, 8.0, 8.0),
+}
+
+# `cellwet bench --suite rows`: each at the default placement, to its steady state, against the
+# last (the finest)
+ROWS_STUDY = ("standard", "uniform-ny128", "uniform-ny256", "accurate", "rows4-ny128", "rows8-ny128",
+              "rows8-ny192", "rows8-ny256", "rows8-ny256-nx256", "rows8a-ny96", "rows8a-ny128",
+              "reference-rows")
+
+
+def placement_variant(label: str) -> tuple[str, str, dict]:
+    """(label, preset, overrides) of a preset name or a :data:`PLACEMENT_VARIANTS` label."""
+    if label in PLACEMENT_VARIANTS:
+        p, sets = PLACEMENT_VARIANTS[label]
+        return label, p, dict(sets)
+    return label, label, {}
 
 
 def bench_cases(*, quick: bool) -> list[BenchCase]:
@@ -323,22 +358,32 @@ def run_continuation_study(out: str | Path, *, preset: str = "standard", force: 
 
 
 def _run_placement(job: tuple[str, str, float, float]) -> dict:
-    """One steady run of ``preset`` with the substrate face moved by ``offset_rows`` grid rows."""
+    """One steady run of ``preset`` with the substrate face moved by ``offset_rows`` grid rows; a
+    refused setting or a stopped run is recorded with its message (``error``), not raised."""
+    from cellwet import CellwetError
     from cellwet.sim.results import run_scene
     from cellwet.sim.scene import build_scene
 
     scene, preset, offset_rows, max_time_s = job
     name, base = SCENES[scene]
-    n = scene_numerics(scene, preset)
+    label, preset_name, sets = placement_variant(preset)
+    n = scene_numerics(scene, preset_name, sets)
     thick = n.substrate_thickness_um + offset_rows * n.dy_um
-    sc = build_scene(name, preset_name=preset,
-                     sets={**base, "substrate_thickness_um": thick, "max_time_s": max_time_s})
-    _, state, rec, s = run_scene(sc)
-    return {"scene": scene, "preset": preset, "offset_rows": offset_rows,
-            "face_y_um": thick, "speed_um_per_s": s["speed_um_per_s"],
-            "effective_height_um": s["effective_height_um"],
-            "contact_length_bottom_um": s["contact_length_bottom_um"], "steady": s["steady"],
-            "sim_time_s": state.t_s, "wall_s": rec.wall_s}
+    row = {"scene": scene, "preset": label, "offset_rows": offset_rows, "face_y_um": thick,
+           "speed_um_per_s": np.nan, "effective_height_um": np.nan,
+           "contact_length_bottom_um": np.nan, "steady": False, "sim_time_s": np.nan,
+           "wall_s": np.nan, "error": ""}
+    try:
+        sc = build_scene(name, preset_name=preset_name,
+                         sets={**base, **sets, "substrate_thickness_um": thick, "max_time_s": max_time_s})
+        _, state, rec, s = run_scene(sc)
+    except CellwetError as exc:
+        row["error"] = str(exc)
+        return row
+    row.update(speed_um_per_s=s["speed_um_per_s"], effective_height_um=s["effective_height_um"],
+               contact_length_bottom_um=s["contact_length_bottom_um"], steady=s["steady"],
+               sim_time_s=state.t_s, wall_s=rec.wall_s)
+    return row
 
 
 def plot_placement(df: pd.DataFrame, path: Path) -> None:
@@ -363,10 +408,38 @@ def plot_placement(df: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
+def plot_steady_pareto(sm: pd.DataFrame, path: Path) -> None:
+    """|steady speed error| and |H_eff error| against the reference, vs wall time per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    d = sm.iloc[:-1]  # the reference itself has no error
+    d = d[np.isfinite(d.mean_wall_s) & (d.mean_wall_s > 0)]
+    for q, mk in (("speed_um_per_s", "o"), ("effective_height_um", "s")):
+        err = 100 * d[f"{q}_mean_vs_finest_mean"].abs()
+        ax.scatter(d.mean_wall_s, err.clip(lower=1e-3), marker=mk, label=q.replace("_", " "))
+    for _, r in d.iterrows():
+        ax.annotate(r.preset, (r.mean_wall_s, max(100 * abs(r.speed_um_per_s_mean_vs_finest_mean), 1e-3)),
+                    fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+    if len(d):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel("wall time per steady run (s)")
+    ax.set_ylabel(f"|error| vs {sm.preset.iloc[-1]} (%)")
+    ax.legend()
+    fig.tight_layout()
+    save_figure(fig, path, dpi=120)
+    plt.close(fig)
+
+
 def run_placement_study(out: str | Path, *, scene: str = "single",
                         presets: tuple[str, ...] = ("draft", "standard", "accurate"),
                         offsets: int = 4, max_time_s: float = 300.0, jobs: int = 2,
-                        force: bool = False, stream=None) -> dict:
+                        force: bool = False, stream=None, title: str = "placement") -> dict:
     """Where the substrate face falls between grid rows: each preset run to its steady state with
     the face moved by ``k / offsets`` of a row (k = 0 .. offsets - 1).
 
@@ -374,25 +447,47 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
     spread of the steady values over the offsets is a discretisation error that a window
     benchmark at one placement does not see. Per preset: mean, spread (max - min) / mean, the
     default placement's (k = 0) and the offset-mean's difference from the finest preset's
-    offset-mean.
+    offset-mean (the last of ``presets``). A preset may also be a :data:`PLACEMENT_VARIANTS`
+    label. With ``offsets = 1`` it is a steady-state resolution study at the default placement
+    (``cellwet bench --suite rows``, ``title="rows"``).
     """
     import sys
 
     from cellwet import CellwetError
 
+    from cellwet.sim.params import PRESETS
+
     if not (isinstance(jobs, int) and jobs >= 1):
         raise CellwetError(f"--jobs: expected an integer >= 1, got {jobs!r}")
+    known = sorted(PRESETS) + sorted(PLACEMENT_VARIANTS)
+    for p in presets:
+        if p not in PRESETS and p not in PLACEMENT_VARIANTS:
+            raise CellwetError(f"--presets: {p!r} is neither a preset nor a variant; expected one of "
+                               f"{', '.join(known)}")
+    if not presets:
+        raise CellwetError("--presets: expected at least one preset or variant")
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)
     jobs_list = [(scene, p, k / offsets, max_time_s) for p in presets for k in range(offsets)]
     t0 = time.perf_counter()
     rows = []
+    def cost(job):  # grid points per simulated second: the costliest runs are started first
+        _, p, sets = placement_variant(job[1])
+        n = scene_numerics(scene, p, sets)
+        return n.nx * n.ny / n.dt_s
+
     with ProcessPoolExecutor(max_workers=jobs) as ex:
-        for i, row in enumerate(ex.map(_run_placement, jobs_list)):
+        futures = {}
+        for j in sorted(range(len(jobs_list)), key=lambda j: -cost(jobs_list[j])):
+            futures[j] = ex.submit(_run_placement, jobs_list[j])
+        for i in range(len(jobs_list)):
+            row = futures[i].result()
             rows.append(row)
-            print(f"[{i + 1}/{len(jobs_list)}] {row['preset']} face +{row['offset_rows']:.2f} row: "
-                  f"v = {row['speed_um_per_s']:.5g} um/s, H_eff = {row['effective_height_um']:.4g} um, "
-                  f"steady {row['steady']} at {row['sim_time_s']:.0f} s", file=stream, flush=True)
+            what = (f"stopped: {row['error']}" if row["error"] else
+                    f"v = {row['speed_um_per_s']:.5g} um/s, H_eff = {row['effective_height_um']:.4g} um, "
+                    f"steady {row['steady']} at {row['sim_time_s']:.0f} s")
+            print(f"[{i + 1}/{len(jobs_list)}] {row['preset']} face +{row['offset_rows']:.2f} row: {what}",
+                  file=stream, flush=True)
     df = pd.DataFrame(rows)
     ref = df[df.preset == presets[-1]]
     summary = []
@@ -407,16 +502,19 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
             r[f"{q}_mean_vs_finest_mean"] = m / ref[q].mean() - 1
         summary.append(r)
     sm = pd.DataFrame(summary)
-    write_csv(outp / "placement.csv", df)
-    write_csv(outp / "placement_summary.csv", sm)
-    plot_placement(df, outp / "placement.png")
+    write_csv(outp / f"{title}.csv", df)
+    write_csv(outp / f"{title}_summary.csv", sm)
+    if offsets > 1:
+        plot_placement(df, outp / f"{title}.png")
+    else:
+        plot_steady_pareto(sm, outp / f"{title}.png")
     fmt = lambda v: f"{v:.4g}"  # noqa: E731
-    text = (f"# cellwet bench --suite placement ({scene})\n\nEach preset to its steady state "
+    text = (f"# cellwet bench --suite {title} ({scene})\n\nEach preset to its steady state "
             f"(at most {max_time_s:g} s) with the substrate face moved by k/{offsets} of a grid row; "
             f"{time.perf_counter() - t0:.0f} s wall.\n\n```\n{df.to_string(index=False, float_format=fmt)}\n```\n\n"
             f"```\n{sm.to_string(index=False, float_format=fmt)}\n```\n")
-    atomic_write_text(outp / "placement.md", text)
-    write_json(outp / "run.json", provenance(command="bench --suite placement", scene=scene,
+    atomic_write_text(outp / f"{title}.md", text)
+    write_json(outp / "run.json", provenance(command=f"bench --suite {title}", scene=scene,
                                              presets=list(presets), offsets=offsets,
                                              max_time_s=max_time_s))
     return {"frame": df, "summary": sm, "text": text}

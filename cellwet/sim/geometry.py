@@ -49,8 +49,14 @@ def row_profile(profile, grid: Grid, *, sampling: str) -> np.ndarray:
         col = profile(y)
     else:
         k = CELL_AVERAGE_SUBSAMPLES
-        sub = y[:, None] + grid.dy * ((np.arange(k) + 0.5) / k - 0.5)[None, :]
-        col = profile(sub).mean(axis=1)
+        frac = ((np.arange(k) + 0.5) / k - 0.5)[None, :]
+        ax = grid.y_axis
+        if ax is None:
+            col = profile(y[:, None] + grid.dy * frac).mean(axis=1)
+        else:  # mapped rows: a row's cell is [Y(s - ds/2), Y(s + ds/2)], weighted by dy = Y' ds
+            sub = ax.y_of_s((np.arange(grid.ny) * grid.dy)[:, None] + grid.dy * frac)
+            wts = 1.0 / ax.density(sub)
+            col = (profile(sub) * wts).sum(axis=1) / wts.sum(axis=1)
     return np.broadcast_to(col[:, None], grid.shape).copy()
 
 
@@ -124,7 +130,7 @@ class SceneGeometry:
     top_y_um: float | None
 
 
-def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um: float) -> np.ndarray:
+def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
     """The adhesive part of W for one face, ``-2 A G(chi)/delta``, normalised on the grid.
 
     In the continuum ``int -2A G(chi)/delta dy = -A`` (G = chi^2 (1-chi)^2, chi a tanh of width
@@ -133,15 +139,23 @@ def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um: float) -> 
     faces of a 6 um chamber on the 64-row draft grid, -29.2 and -31.8 at standard. That breaks the
     symmetry of a symmetric chamber (the cell left the bottom face for the top one). The well is
     therefore scaled so that its discrete integral is exactly ``-A``, i.e. ``-A G / (sum_y G dy)``.
+    ``dy_um`` is the row width, a number or one per row (mapped rows).
     """
     return adhesion_well_from_double_well(double_well(face_chi), adhesion_pN=adhesion_pN, dy_um=dy_um)
 
 
-def adhesion_well_from_double_well(g: np.ndarray, *, adhesion_pN: float, dy_um: float) -> np.ndarray:
+def adhesion_well_from_double_well(g: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
     """``-A G / (sum_y G dy)`` for G(chi) already on the grid (see :func:`adhesion_well`)."""
     col = g[:, 0] if g.ndim == 2 else g  # W depends on y only
-    norm = float(col.sum() * dy_um)
+    norm = float((col * dy_um).sum())
     return -adhesion_pN * g / norm if norm > 0 else np.zeros_like(g)
+
+
+def face_positions(params: PhysicalParams, numerics: Numerics) -> list[float]:
+    """Heights of the adhesive faces: ``y_B`` (the bottom slab's thickness) and, in a chamber,
+    ``y_B + h``."""
+    y_b = numerics.substrate_thickness_um
+    return [y_b] if params.chamber_height_um is None else [y_b, y_b + params.chamber_height_um]
 
 
 def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> SceneGeometry:
@@ -158,7 +172,7 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
     if thick < 3 * delta:
         raise CellwetError(f"numerics substrate_thickness_um: expected >= 3*substrate_width_um = "
                            f"{3 * delta:g} um, got {thick:g}")
-    y_b = thick
+    y_b = face_positions(params, numerics)[0]
     subs = [Substrate(y_b, +1, params.adhesion_pN,
                       params.substrate_friction_Pa_s_per_um(params.adhesion_pN), thick)]
     y_t = None
@@ -187,7 +201,7 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
         chi_cells += row_profile(lambda y, s=s: s.chi(y, delta, ly), grid, sampling="cell_average")
         friction += s.friction_Pa_s_per_um * c
         well = on_grid(lambda y, s=s: double_well(s.face_profile(y, delta, ly)))
-        w += (adhesion_well_from_double_well(well, adhesion_pN=s.adhesion_pN, dy_um=grid.dy)
+        w += (adhesion_well_from_double_well(well, adhesion_pN=s.adhesion_pN, dy_um=grid.row_width)
               + 0.5 * params.repulsion_pN_per_um * on_grid(lambda y, s=s: s.chi(y, delta, ly, shift=eps)))
         if params.protrusion_mode in ("band", "band_fraction"):
             band += on_grid(lambda y, s=s: double_well(s.band_profile(y, eps, lam, ly)))
@@ -277,8 +291,8 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
         raise CellwetError(f"numerics domain_x_um: the initial cell ({cols.size * grid.dx:.1f} um "
                            f"long) does not fit {grid.lx_um:g} um with a margin of 2*eps")
     rows = np.flatnonzero(half.any(axis=1))
-    if top is None and rows.size and (grid.ny - 1 - rows.max()) * grid.dy < 2 * eps:
-        raise CellwetError(f"numerics domain_y_um: the initial cell ({(rows.max() + 1) * grid.dy:.1f} "
+    if top is None and rows.size and grid.ly_um - grid.y[rows.max()] < 2 * eps:
+        raise CellwetError(f"numerics domain_y_um: the initial cell ({grid.y[rows.max()]:.1f} "
                            f"um tall with the substrate) does not fit {grid.ly_um:g} um with a "
                            "margin of 2*eps")
     return phi.astype(grid.dtype)

@@ -14,8 +14,8 @@ import numpy as np
 
 from cellwet import CellwetError
 from cellwet.sim import observables
-from cellwet.sim.geometry import build_geometry, initial_cell, polarity_field
-from cellwet.sim.grid import Grid, ScipyFFT
+from cellwet.sim.geometry import build_geometry, face_positions, initial_cell, polarity_field
+from cellwet.sim.grid import FaceRefinedAxis, Grid, ScipyFFT
 from cellwet.sim.params import Numerics, PhysicalParams
 from cellwet.sim.phasefield import PhiStepper, phi_derivatives, phi_rate
 from cellwet.sim.stokes import (SpectralPreconditioner, StokesOperator, solve_cg,
@@ -62,8 +62,8 @@ class CellModel:
         self.numerics = numerics
         dtype = np.float32 if numerics.dtype == "float32" else np.float64
         self.grid = Grid(numerics.nx, numerics.ny, numerics.domain_x_um, numerics.domain_y_um,
-                         dtype=dtype, fft=fft or ScipyFFT())
-        check_resolution(params, numerics)
+                         dtype=dtype, fft=fft or ScipyFFT(), y_axis=row_map(params, numerics))
+        check_resolution(params, numerics, self.grid)
         self.geometry = build_geometry(params, numerics, self.grid)
         self.drag = drag_coefficient(self.geometry.friction,
                                      damping_Pa_s_per_um=params.damping_Pa_s_per_um).astype(dtype)
@@ -103,9 +103,9 @@ class CellModel:
                                               protrusion_coefficient=p.protrusion_coefficient,
                                               interface_width_um=p.interface_width_um,
                                               amplitude=amp)
-                sxx_h, sxy_h, syy_h = g.hat(sxx), g.hat(sxy), g.hat(syy)
-                fx = fx + g.real(g.ikx * sxx_h + g.iky * sxy_h)
-                fy = fy + g.real(g.ikx * sxy_h + g.iky * syy_h)
+                ax, ay = g.tensor_divergence(sxx, sxy, syy)
+                fx = fx + ax
+                fy = fy + ay
         return fx, fy, area
 
     def operator(self, phi: np.ndarray) -> StokesOperator:
@@ -146,20 +146,41 @@ class CellModel:
             state.frame_offset_um += shift * g.dx
 
 
-def check_resolution(params: PhysicalParams, numerics: Numerics) -> None:
-    """Limits computable before a run: refuse settings the model cannot represent."""
+def row_map(params: PhysicalParams, numerics: Numerics) -> FaceRefinedAxis | None:
+    """Rows crowded where a substrate profile is sharper than the grid (None: uniform rows):
+    ``numerics.face_refinement`` at each adhesive face (chi and the adhesion well, width delta)
+    and ``numerics.repulsion_refinement`` at the face of its repulsion slab, eps inside the
+    substrate (``chi(y + eps)``, the same width)."""
+    r_a, r_r = numerics.face_refinement, numerics.repulsion_refinement
+    if r_a == 1.0 and r_r == 1.0:
+        return None
     eps = params.interface_width_um
-    h = min(numerics.dx_um, numerics.dy_um)
-    if eps < 2 * max(numerics.dx_um, numerics.dy_um):
+    sharp, ratio = [], []
+    for face, side in zip(face_positions(params, numerics), (+1, -1)):
+        for y, r in ((face, r_a), (face - side * eps, r_r)):
+            if r != 1.0:
+                sharp.append(y)
+                ratio.append(r)
+    return FaceRefinedAxis(numerics.domain_y_um, numerics.ny, sharp, refinement=ratio,
+                           width_um=numerics.face_refinement_width_um)
+
+
+def check_resolution(params: PhysicalParams, numerics: Numerics, grid: Grid) -> None:
+    """Limits computable before a run: refuse settings the model cannot represent (on mapped
+    rows: the widest row for resolution, the narrowest for stability)."""
+    eps = params.interface_width_um
+    dy_max, dy_min = float(grid.row_width.max()), grid.min_row_width
+    h = min(numerics.dx_um, dy_min)
+    if eps < 2 * max(numerics.dx_um, dy_max):
         raise CellwetError(
             f"parameter interface_width_um = {eps:g} um is narrower than two grid cells "
-            f"({2 * max(numerics.dx_um, numerics.dy_um):.3g} um); refine the grid or widen eps")
+            f"({2 * max(numerics.dx_um, dy_max):.3g} um); refine the grid or widen eps")
     if params.band_width_um < h and params.protrusion_mode == "band":
         raise CellwetError(f"parameter band_width_um = {params.band_width_um:g} um is narrower "
                            f"than a grid cell ({h:.3g} um)")
     if numerics.phase_field_scheme == "explicit":
         # forward Euler on phi_t = Gamma eps d_nn phi: stable for dt Gamma eps k_max^2 <= 2
-        k2max = (np.pi / numerics.dx_um) ** 2 + (np.pi / numerics.dy_um) ** 2
+        k2max = (np.pi / numerics.dx_um) ** 2 + (np.pi / dy_min) ** 2
         dt_max = 2.0 / (params.relaxation_um_per_s * eps * k2max)
         if numerics.dt_s > dt_max:
             raise CellwetError(

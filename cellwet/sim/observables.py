@@ -23,7 +23,7 @@ from cellwet.sim.grid import Grid
 
 def centre_of_mass_x(phi: np.ndarray, grid: Grid) -> float:
     """x_c = int x phi / int phi, periodic-safe (distances are taken from the box centre)."""
-    col = phi.sum(axis=0, dtype=np.float64)
+    col = grid.row_sums(phi)
     xc0 = 0.5 * grid.lx_um
     d = wrap(grid.x.astype(np.float64) - xc0, grid.lx_um)
     total = col.sum()
@@ -33,7 +33,7 @@ def centre_of_mass_x(phi: np.ndarray, grid: Grid) -> float:
 
 
 def centre_of_mass_y(phi: np.ndarray, grid: Grid) -> float:
-    row = phi.sum(axis=1, dtype=np.float64)
+    row = phi.sum(axis=1, dtype=np.float64) * grid.row_width
     return float((grid.y * row).sum() / row.sum())
 
 
@@ -65,18 +65,22 @@ def _length_above_half(profile: np.ndarray, spacing: float) -> float:
     return min(left + right, n * spacing)
 
 
-def count_pieces(phi: np.ndarray) -> int:
+PIECE_MIN_FRACTION = 0.02  # the smallest region counted as a piece of the cell
+
+
+def count_pieces(phi: np.ndarray, *, min_fraction: float = PIECE_MIN_FRACTION) -> int:
     """Connected regions of ``phi > 1/2`` (periodic in x and y): 1 for one cell.
 
-    The observables here assume one connected cell; a cell that has split (it happens in a
-    symmetric chamber at the paper's spacing, README "Performance") gives a centre-of-mass speed
-    and an H_eff that describe no cell.
+    Regions holding less than ``min_fraction`` of the grid points above 1/2 are not counted (a
+    droplet of a few points is not a second cell). The observables here assume one connected
+    cell; a cell that has split (it happens in a symmetric chamber at the paper's spacing,
+    README "Performance") gives a centre-of-mass speed and an H_eff that describe no cell.
     """
     from scipy import ndimage as ndi
 
     lab, n = ndi.label(np.asarray(phi) > 0.5)
-    if n < 2:
-        return int(n)
+    if n == 0:
+        return 0
     parent = list(range(n + 1))
 
     def find(a):
@@ -89,7 +93,13 @@ def count_pieces(phi: np.ndarray) -> int:
         for u, v in zip(a, b):
             if u and v:
                 parent[find(u)] = find(v)
-    return len({find(k) for k in range(1, n + 1)})
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    merged: dict[int, int] = {}
+    for k in range(1, n + 1):
+        root = find(k)
+        merged[root] = merged.get(root, 0) + int(sizes[k])
+    total = sum(merged.values())
+    return sum(1 for v in merged.values() if v >= min_fraction * total)
 
 
 def accessible_weight(chi: np.ndarray) -> np.ndarray:
@@ -111,7 +121,7 @@ def cell_length(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:
 
 def height_profile(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> np.ndarray:
     """H(x) = int phi (1 - chi) dy, the cell's thickness in the accessible space (um)."""
-    return (phi * accessible_weight(chi)).sum(axis=0, dtype=np.float64) * grid.dy
+    return grid.row_sums(phi * accessible_weight(chi))
 
 
 def effective_height(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:
@@ -124,7 +134,7 @@ def effective_height(phi: np.ndarray, grid: Grid, chi: np.ndarray) -> float:
 
 def contact_length(phi: np.ndarray, grid: Grid, face_y_um: float) -> float:
     """Length along the face y = face_y_um where phi > 1/2 (phi interpolated linearly in y)."""
-    fy = face_y_um / grid.dy
+    fy = grid.y_index(face_y_um)
     j = int(np.floor(fy)) % grid.ny
     w = fy - np.floor(fy)
     row = (1 - w) * phi[j] + w * phi[(j + 1) % grid.ny]
@@ -139,7 +149,7 @@ def outline(phi: np.ndarray, grid: Grid) -> np.ndarray:
     if not contours:
         return np.zeros((0, 2))
     c = max(contours, key=len)
-    return np.column_stack([c[:, 1] * grid.dx, c[:, 0] * grid.dy])
+    return np.column_stack([c[:, 1] * grid.dx, np.interp(c[:, 0], np.arange(grid.ny), grid.y)])
 
 
 def fit_circle(points: np.ndarray) -> tuple[float, float, float]:

@@ -163,7 +163,11 @@ class Numerics:
     observable sampling interval; ``dtype`` "float64" or "float32"; ``substrate_sampling``
     how the substrate's y-profiles (chi, the adhesion well, the repulsion slab, the band) are put on
     the grid: "point" (the value at each row) or "cell_average" (the mean over each row's cell,
-    so that a face moving by a fraction of a cell moves the discrete field continuously).
+    so that a face moving by a fraction of a cell moves the discrete field continuously);
+    ``face_refinement`` the row density at each substrate face relative to far from it (1: uniform
+    rows; r > 1 maps the rows, :class:`cellwet.sim.grid.FaceRefinedAxis`),
+    ``repulsion_refinement`` the same at the face of each repulsion slab (eps inside the
+    substrate) and ``face_refinement_width_um`` the half-width of a refined band.
     """
 
     nx: int = 128
@@ -187,6 +191,9 @@ class Numerics:
     # substrate thickness below y_B (single substrate) in um
     substrate_thickness_um: float = 3.0
     substrate_sampling: str = "point"
+    face_refinement: float = 1.0
+    repulsion_refinement: float = 1.0
+    face_refinement_width_um: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -216,6 +223,12 @@ class Numerics:
                                f"got {self.substrate_sampling!r}")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
+        for name in ("face_refinement", "repulsion_refinement"):
+            _require(f"numerics {name}", getattr(self, name), lambda v: 1.0 <= v <= 20.0,
+                     "a number in [1, 20] (1: no refinement)", prefix="")
+        _require("numerics face_refinement_width_um", self.face_refinement_width_um,
+                 lambda v: 0 < v <= 0.1 * self.domain_y_um, "a positive number <= domain_y_um / 10",
+                 prefix="")
 
     @property
     def dx_um(self) -> float:

@@ -43,15 +43,16 @@ class PhiDerivatives:
 
 
 def phi_derivatives(grid: Grid, phi: np.ndarray) -> PhiDerivatives:
+    """First and second derivatives of phi from one transform (five inverse ones)."""
     h = grid.hat(phi)
-    ikx, iky = grid.ikx, grid.iky
     # second derivatives use the full wavenumbers (Nyquist kept), first ones drop it
+    phi_s = grid.real(grid.iky * h)
     return PhiDerivatives(
-        phi_x=grid.real(ikx * h),
-        phi_y=grid.real(iky * h),
+        phi_x=grid.dx_of_hat(h),
+        phi_y=phi_s if grid.metric is None else grid.metric * phi_s,
         phi_xx=grid.real(-grid.kx2 * h),
-        phi_xy=grid.real(ikx * iky * h),
-        phi_yy=grid.real(-grid.ky2 * h),
+        phi_xy=grid.dxy_of_hat(h),
+        phi_yy=grid.dyy_of_hat(h, phi_s),
     )
 
 
@@ -71,17 +72,39 @@ def phi_rate(phi: np.ndarray, d: PhiDerivatives, ux: np.ndarray, uy: np.ndarray,
 
 
 class PhiStepper:
-    """Advance phi by one step of the chosen scheme."""
+    """Advance phi by one step of the chosen scheme.
+
+    ``semi_implicit`` solves ``(1 - dt Gamma eps lap) (phi^{n+1} - phi^n) = dt R^n``. On uniform
+    rows ``lap`` is diagonal in Fourier space. On mapped rows it is the mapped Laplacian
+    ``d_xx + d_yy`` itself, diagonal in k_x and a dense ``ny x ny`` matrix in y per k_x (inverted
+    once, applied once per step): a constant-coefficient bound in s would damp the cell's own
+    interface wherever the rows are wider than the finest, and the travelling cell with it (the
+    steady speed fell by 11% with the bound ``k_x^2 + max(m)^2 k_s^2``).
+    """
 
     def __init__(self, grid: Grid, *, scheme: str, dt_s: float, relaxation_um_per_s: float,
                  interface_width_um: float):
         self.grid = grid
         self.scheme = scheme
         self.dt = dt_s
-        self.filter = 1.0 / (1.0 + dt_s * relaxation_um_per_s * interface_width_um * grid.k2)
+        c = dt_s * relaxation_um_per_s * interface_width_um
+        self.filter = 1.0 / (1.0 + c * grid.k2)
+        self._solves = None
+        if grid.metric is not None and scheme == "semi_implicit":
+            kx2 = grid.kx2[0]
+            a = np.eye(grid.ny)[None, :, :] * (1.0 + c * kx2)[:, None, None] \
+                - c * grid.y_second_derivative_matrix()[None, :, :]
+            self._solves = np.linalg.inv(a)  # (nkx, ny, ny)
 
     def step(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
         if self.scheme == "explicit":
             return phi + self.dt * rate
         g = self.grid
-        return phi + g.real(self.filter * g.hat(self.dt * rate))
+        if self._solves is None:
+            return phi + g.real(self.filter * g.hat(self.dt * rate))
+        r_hat = np.fft.rfft(self.dt * rate, axis=1).T  # (nkx, ny)
+        # the solves are real: real and imaginary parts as two right-hand sides
+        rhs = np.stack([r_hat.real, r_hat.imag], axis=2)  # (nkx, ny, 2)
+        sol = np.matmul(self._solves, rhs)
+        d_hat = (sol[:, :, 0] + 1j * sol[:, :, 1]).T
+        return phi + np.fft.irfft(d_hat, n=g.nx, axis=1).astype(g.dtype, copy=False)

@@ -71,7 +71,12 @@ class Observer:
 
 class BlowUpGuard(Observer):
     """Stops at the first step where a field is not finite, phi leaves [-0.5, 1.5], the flow
-    exceeds ``max_flow_um_per_s`` or the advective CFL number exceeds ``max_cfl``."""
+    exceeds ``max_flow_um_per_s`` or the advective CFL number exceeds ``max_cfl``.
+
+    The CFL number is ``max|u| dt / min(dx, dy)``, the fastest flow against the
+    narrowest row: on uniform rows that bound is cheap and close; on rows mapped to the faces the
+    fastest flow is rarely in the narrowest rows, so there it is the local
+    ``max (|u_x| dt/dx + |u_y| dt/dy_j)``, computed only when the cheap bound exceeds the limit."""
 
     def __init__(self, max_flow_um_per_s: float = 50.0, max_cfl: float = 0.5):
         self.max_flow = max_flow_um_per_s
@@ -90,7 +95,10 @@ class BlowUpGuard(Observer):
         if info.max_speed_um_per_s > self.max_flow:
             raise SimulationError(f"simulation blew up {where}: max flow {info.max_speed_um_per_s:.3g}"
                                   f" um/s exceeds the {self.max_flow:g} um/s limit; reduce dt_s")
-        cfl = info.max_speed_um_per_s * n.dt_s / min(n.dx_um, n.dy_um)
+        g = model.grid
+        cfl = info.max_speed_um_per_s * n.dt_s / min(n.dx_um, g.min_row_width)
+        if cfl > self.max_cfl and g.y_axis is not None:
+            cfl = float((np.abs(state.ux) / g.dx + np.abs(state.uy) / g.row_width[:, None]).max()) * n.dt_s
         if cfl > self.max_cfl:
             raise SimulationError(f"simulation unstable {where}: advective CFL number {cfl:.3g} "
                                   f"exceeds {self.max_cfl:g}; reduce dt_s")
@@ -117,7 +125,10 @@ class AreaWatch(Observer):
 
 class DomainGuard(Observer):
     """Stops when the cell spreads over nearly the whole periodic box (its front would meet its
-    own rear): length > domain_x_um - 4 eps, or the cell reaches the top of a one-substrate box."""
+    own rear): length > domain_x_um - 4 eps, or the cell reaches the top of a one-substrate box;
+    and when the cell is no longer one cell: ``phi > 1/2`` falls into two or more regions (each
+    holding at least ``observables.PIECE_MIN_FRACTION`` of it) or none. The observables
+    (centre-of-mass speed, H_eff, L) then describe no cell."""
 
     def __init__(self, every_steps: int):
         self.every = every_steps
@@ -135,8 +146,15 @@ class DomainGuard(Observer):
                 f"the cell spread to {length:.1f} um at t = {state.t_s:.4g} s, beyond "
                 f"domain_x_um - 4*eps = {limit:.1f} um (complete wetting or a box too small); "
                 "enlarge domain_x_um")
+        pieces = obs.count_pieces(state.phi)
+        if pieces != 1:
+            what = "vanished (no phi > 1/2 left)" if pieces == 0 else f"split into {pieces} pieces"
+            raise SimulationError(
+                f"the cell {what} at t = {state.t_s:.4g} s (step {state.step}); its speed and "
+                "H_eff would describe no cell. A symmetric chamber can split at fine spacing "
+                "(README, \"Performance\"); try another preset or an asymmetric chamber")
         if model.geometry.top_y_um is None:
-            top_rows = state.phi[-max(2, int(p.interface_width_um / g.dy)):, :]
+            top_rows = state.phi[g.y > min(g.ly_um - p.interface_width_um, g.y[-2]), :]
             if top_rows.max() > 0.5:
                 raise SimulationError(f"the cell reached the top of the box at t = {state.t_s:.4g} s; "
                                       "enlarge domain_y_um")

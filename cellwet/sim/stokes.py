@@ -47,16 +47,12 @@ class StokesOperator:
     def apply(self, ux: np.ndarray, uy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g = self.grid
         ux_hat, uy_hat = g.hat(ux), g.hat(uy)
-        dxux = g.real(g.ikx * ux_hat)
-        dyux = g.real(g.iky * ux_hat)
-        dxuy = g.real(g.ikx * uy_hat)
-        dyuy = g.real(g.iky * uy_hat)
+        dxux = g.dx_of_hat(ux_hat)
+        dyux = g.dy_of_hat(ux_hat)
+        dxuy = g.dx_of_hat(uy_hat)
+        dyuy = g.dy_of_hat(uy_hat)
         eta = self.viscosity
-        txx_hat = g.hat(2.0 * eta * dxux)
-        tyy_hat = g.hat(2.0 * eta * dyuy)
-        txy_hat = g.hat(eta * (dyux + dxuy))
-        div_x = g.real(g.ikx * txx_hat + g.iky * txy_hat)
-        div_y = g.real(g.ikx * txy_hat + g.iky * tyy_hat)
+        div_x, div_y = g.tensor_divergence(2.0 * eta * dxux, eta * (dyux + dxuy), 2.0 * eta * dyuy)
         return self.drag * ux - div_x, self.drag * uy - div_y
 
 
@@ -64,21 +60,23 @@ class SpectralPreconditioner:
     """Inverse of ``L0 = xi0 - nu phitilde (lap + a grad div)`` in Fourier space.
 
     Per wavevector k: transverse modes get ``1/(xi0 + nu phitilde k^2)``, longitudinal ones
-    ``1/(xi0 + (1 + a) nu phitilde k^2)``.
+    ``1/(xi0 + (1 + a) nu phitilde k^2)``. On rows mapped to the faces ``k^2`` is the bound
+    ``k_x^2 + max(m)^2 k_s^2`` (:attr:`Grid.k2_bound`), so the fixed-point iteration still
+    contracts where the rows are finest.
     """
 
     def __init__(self, grid: Grid, *, xi0: float, nu_phitilde: float, grad_div: float):
         self.grid = grid
         kx = (grid.ikx / 1j).real
-        ky = (grid.iky / 1j).real
+        ky = (grid.iky / 1j).real * grid.metric_max
         kx, ky = np.broadcast_arrays(kx, ky)
         k2 = kx ** 2 + ky ** 2
         with np.errstate(divide="ignore", invalid="ignore"):
             self.lxx = np.where(k2 > 0, kx * kx / k2, 0.0)
             self.lxy = np.where(k2 > 0, kx * ky / k2, 0.0)
             self.lyy = np.where(k2 > 0, ky * ky / k2, 0.0)
-        # the Laplacian includes the Nyquist modes the derivatives drop
-        k2_full = grid.k2
+        # the Laplacian includes the Nyquist modes the derivatives drop; on mapped rows its bound
+        k2_full = grid.k2_bound
         self.t = 1.0 / (xi0 + nu_phitilde * k2_full)
         self.l = 1.0 / (xi0 + (1.0 + grad_div) * nu_phitilde * k2_full)
 
@@ -108,12 +106,24 @@ def relative_residual(op: StokesOperator, ux, uy, fx, fy) -> float:
 
 def solve_cg(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPreconditioner, *,
              tol: float, max_iter: int) -> StokesResult:
-    """Preconditioned conjugate gradients for ``L u = F``, warm-started from u0."""
+    """Preconditioned conjugate gradients for ``L u = F``, warm-started from u0.
+
+    On mapped rows L is self-adjoint in the inner product weighted by the row Jacobian ``Y'``,
+    so CG runs on ``Y' L u = Y' F`` (symmetric in the plain inner product); the stopping test
+    is then on the weighted residual."""
+    jac = op.grid.jacobian
+
+    def apply(ax, ay):
+        lx_, ly_ = op.apply(ax, ay)
+        return (lx_, ly_) if jac is None else (jac * lx_, jac * ly_)
+
+    if jac is not None:
+        fx, fy = jac * fx, jac * fy
     fn = _norm(fx, fy)
     ux, uy = ux0.copy(), uy0.copy()
     if fn == 0.0:
         return StokesResult(np.zeros_like(fx), np.zeros_like(fy), 0, 0.0, True)
-    lx, ly = op.apply(ux, uy)
+    lx, ly = apply(ux, uy)
     rx, ry = fx - lx, fy - ly
     res = _norm(rx, ry) / fn
     if res < tol:
@@ -123,7 +133,7 @@ def solve_cg(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPrecondition
     rz = float(np.vdot(rx, zx).real + np.vdot(ry, zy).real)
     it = 0
     for it in range(1, max_iter + 1):
-        qx, qy = op.apply(px, py)
+        qx, qy = apply(px, py)
         pq = float(np.vdot(px, qx).real + np.vdot(py, qy).real)
         alpha = rz / pq
         ux += alpha * px
