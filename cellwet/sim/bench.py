@@ -454,23 +454,22 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
     import sys
 
     from cellwet import CellwetError
-
     from cellwet.sim.params import PRESETS
 
     if not (isinstance(jobs, int) and jobs >= 1):
         raise CellwetError(f"--jobs: expected an integer >= 1, got {jobs!r}")
-    known = sorted(PRESETS) + sorted(PLACEMENT_VARIANTS)
+    if not presets:
+        raise CellwetError("--presets: expected at least one preset or variant")
     for p in presets:
         if p not in PRESETS and p not in PLACEMENT_VARIANTS:
             raise CellwetError(f"--presets: {p!r} is neither a preset nor a variant; expected one of "
-                               f"{', '.join(known)}")
-    if not presets:
-        raise CellwetError("--presets: expected at least one preset or variant")
+                               f"{', '.join(sorted(PRESETS) + sorted(PLACEMENT_VARIANTS))}")
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)
     jobs_list = [(scene, p, k / offsets, max_time_s) for p in presets for k in range(offsets)]
     t0 = time.perf_counter()
     rows = []
+
     def cost(job):  # grid points per simulated second: the costliest runs are started first
         _, p, sets = placement_variant(job[1])
         n = scene_numerics(scene, p, sets)
@@ -514,7 +513,9 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
             f"{time.perf_counter() - t0:.0f} s wall.\n\n```\n{df.to_string(index=False, float_format=fmt)}\n```\n\n"
             f"```\n{sm.to_string(index=False, float_format=fmt)}\n```\n")
     atomic_write_text(outp / f"{title}.md", text)
+    variants = {p: {"preset": PLACEMENT_VARIANTS[p][0], "numerics": PLACEMENT_VARIANTS[p][1]}
+                for p in presets if p in PLACEMENT_VARIANTS}
     write_json(outp / "run.json", provenance(command=f"bench --suite {title}", scene=scene,
-                                             presets=list(presets), offsets=offsets,
-                                             max_time_s=max_time_s))
+                                             presets=list(presets), variants=variants,
+                                             offsets=offsets, max_time_s=max_time_s))
     return {"frame": df, "summary": sm, "text": text}
