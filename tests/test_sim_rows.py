@@ -144,3 +144,8 @@ def test_rows_crowd_at_the_adhesive_and_repulsion_faces_asked_for():
     np.testing.assert_allclose(ax.faces, [3.0, 3.0 - eps, 9.0, 9.0 + eps])
     # the density at each face is its refinement, plus the tail of the bump eps away (0.4%/1%)
     np.testing.assert_allclose(ax.density(ax.faces), [4.0, 2.0, 4.0, 2.0], rtol=0.01)
+
+
+def test_rows_too_crowded_for_the_interface_are_refused_naming_the_refinement():
+    with pytest.raises(CellwetError, match="interface_width_um.*face_refinement / repulsion_refinement"):
+        CellModel(PhysicalParams(), preset("draft", face_refinement=20.0, repulsion_refinement=20.0))

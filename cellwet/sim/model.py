@@ -172,9 +172,11 @@ def check_resolution(params: PhysicalParams, numerics: Numerics, grid: Grid) -> 
     dy_max, dy_min = float(grid.row_width.max()), grid.min_row_width
     h = min(numerics.dx_um, dy_min)
     if eps < 2 * max(numerics.dx_um, dy_max):
+        why = "" if grid.y_axis is None else (
+            ", the widest rows left by face_refinement / repulsion_refinement; raise ny or lower them")
         raise CellwetError(
             f"parameter interface_width_um = {eps:g} um is narrower than two grid cells "
-            f"({2 * max(numerics.dx_um, dy_max):.3g} um); refine the grid or widen eps")
+            f"({2 * max(numerics.dx_um, dy_max):.3g} um{why}); refine the grid or widen eps")
     if params.band_width_um < h and params.protrusion_mode == "band":
         raise CellwetError(f"parameter band_width_um = {params.band_width_um:g} um is narrower "
                            f"than a grid cell ({h:.3g} um)")
