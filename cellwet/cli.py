@@ -191,12 +191,14 @@ def _cmd_bench(args) -> int:
         res = run_continuation_study(args.out, force=args.force)
         print(res["table"])
         return 0
+    if args.presets is not None and args.suite not in ("placement", "rows"):
+        raise CellwetError(f"--presets: only for --suite placement or rows, not {args.suite}")
+    presets = (None if args.presets is None else
+               tuple(x.strip() for x in args.presets.split(",") if x.strip()))
     if args.suite == "placement":
         from cellwet.sim.bench import run_placement_study
 
-        if args.presets:
-            presets = tuple(x.strip() for x in args.presets.split(",") if x.strip())
-        else:
+        if presets is None:
             presets = ("draft", "standard") if args.quick else ("draft", "standard", "accurate")
         res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene=args.scene,
                                   presets=presets)
@@ -205,8 +207,11 @@ def _cmd_bench(args) -> int:
     if args.suite == "rows":
         from cellwet.sim.bench import ROWS_STUDY, run_placement_study
 
+        if args.scene != "single":
+            raise CellwetError("--scene: the rows study is of the one-substrate scene only")
         res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene="single",
-                                  presets=ROWS_STUDY, offsets=1, title="rows")
+                                  presets=ROWS_STUDY if presets is None else presets, offsets=1,
+                                  title="rows")
         print(res["text"])
         return 0
     if args.suite == "extremes":
@@ -341,8 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--jobs", type=_positive_int, default=2, help="placement, rows: processes (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
-    sp.add_argument("--presets", help="placement: comma-separated presets or steady-state variants "
-                    "(cellwet.sim.bench.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is the reference")
+    sp.add_argument("--presets", help="placement, rows: comma-separated presets or steady-state "
+                    "variants (cellwet.sim.bench.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is "
+                    "the reference (rows: default the whole study)")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")

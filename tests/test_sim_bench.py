@@ -132,3 +132,12 @@ def test_placement_refuses_an_unknown_preset_in_one_line(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'nonsense' is neither a preset nor a variant" in err[0]
     assert not (tmp_path / "o").exists()
+    # an empty list is not the default study; --presets where it means nothing is refused
+    for argv, word in ((["--suite", "placement", "--presets", ""], "at least one"),
+                       (["--suite", "rows", "--presets", ",,"], "at least one"),
+                       (["--suite", "extremes", "--presets", "standard"], "only for --suite"),
+                       (["--suite", "rows", "--scene", "chamber"], "one-substrate")):
+        assert main(["bench", *argv, "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and word in err[0]
+        assert not (tmp_path / "o").exists()
