@@ -237,3 +237,38 @@ def test_a_cell_that_splits_stops_the_run_with_a_message():
     st.phi = np.zeros_like(st.phi)
     with pytest.raises(SimulationError, match="vanished"):
         guard(model, st, None, RunRecord())
+
+
+def _record_of(speed_um_per_s, height_um, *, t_end_s=40.0, dt_s=0.5):
+    from cellwet.sim.run import RunRecord, Sample
+
+    rec = RunRecord()
+    for t in np.arange(0.0, t_end_s + 1e-9, dt_s):
+        rec.samples.append(Sample(t_s=float(t), x_c_um=speed_um_per_s * t, area_um2=100.0,
+                                  effective_height_um=height_um(t), cell_length_um=26.0,
+                                  contact_length_bottom_um=22.0, contact_length_top_um=None,
+                                  stokes_iterations=1.0, stokes_residual=0.0,
+                                  max_flow_um_per_s=1.0))
+    return rec
+
+
+def test_steady_rule_waits_for_a_shape_still_relaxing():
+    """A constant speed with H_eff still drifting 0.1% per window is not steady under the shape
+    tolerance (the refined-rows run that stopped so moved 1.3% afterwards), but is under the
+    old single tolerance; a settled shape is steady under both."""
+    from types import SimpleNamespace
+
+    from cellwet.sim.run import SteadyState
+
+    state = SimpleNamespace(t_s=40.0)
+    drifting = lambda t: 4.0 * (1.0 - 5e-5 * t)  # noqa: E731  (0.1% over the 20 s window)
+    settled = lambda t: 4.0  # noqa: E731
+    for shape_tol, height, steady in ((5e-4, drifting, False), (None, drifting, True),
+                                      (5e-4, settled, True)):
+        rule = SteadyState(20.0, 2e-3, 1, shape_tol=shape_tol)
+        rec = _record_of(0.19, height)
+        said = rule(None, state, None, rec)
+        assert rec.steady is steady and (said is not None) is steady
+    assert preset("standard").steady_shape_tol < preset("standard").steady_tol
+    with pytest.raises(Exception, match="steady_shape_tol"):
+        preset("standard", steady_shape_tol=0.0)

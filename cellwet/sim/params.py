@@ -158,8 +158,12 @@ class Numerics:
     (preconditioned conjugate gradients with the same spectral preconditioner);
     ``stokes_tol`` the relative stopping tolerance (for richardson the paper's
     max|u_{k+1}-u_k|/max|u_k|, for cg the relative residual); ``stokes_max_iter`` the cap;
-    ``max_time_s`` the time limit; ``steady_tol`` and ``steady_window_s`` the steady-state rule
-    (relative change of speed and effective height over the window); ``sample_every_s`` the
+    ``max_time_s`` the time limit; ``steady_tol``, ``steady_shape_tol`` and ``steady_window_s``
+    the steady-state rule (relative change of the speed between the window's halves, and of the
+    effective height and cell length over the window; the shape's tolerance is tighter because
+    the shape is smooth in time while the speed carries grid-crossing noise, and a shape still
+    relaxing at 2e-3 per 20 s moved the steady speed of refined rows by 1.3% after a stop:
+    README, "Performance"); ``sample_every_s`` the
     observable sampling interval; ``dtype`` "float64" or "float32"; ``substrate_sampling``
     how the substrate's y-profiles (chi, the adhesion well, the repulsion slab, the band) are put on
     the grid: "point" (the value at each row) or "cell_average" (the mean over each row's cell,
@@ -180,6 +184,7 @@ class Numerics:
     stokes_max_iter: int = 50
     max_time_s: float = 300.0
     steady_tol: float = 2e-3
+    steady_shape_tol: float = 5e-4
     steady_window_s: float = 20.0
     sample_every_s: float = 0.5
     dtype: str = "float64"
@@ -201,7 +206,7 @@ class Numerics:
             if not isinstance(v, int) or v < 8 or v % 2:
                 raise CellwetError(f"numerics {name}: expected an even integer >= 8, got {v!r}")
         for name in ("domain_x_um", "domain_y_um", "dt_s", "stokes_tol", "max_time_s",
-                     "steady_tol", "steady_window_s", "sample_every_s", "grad_floor",
+                     "steady_tol", "steady_shape_tol", "steady_window_s", "sample_every_s", "grad_floor",
                      "substrate_thickness_um"):
             _require(f"numerics {name}", getattr(self, name), lambda v: v > 0, "a positive number",
                      prefix="")
@@ -261,7 +266,8 @@ PRESETS: dict[str, dict[str, Any]] = {
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
     # quick looks: eps/dx = 2.6, looser tolerances
     "draft": dict(nx=64, ny=32, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
-                  stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=5, steady_tol=5e-3),
+                  stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=5, steady_tol=5e-3,
+                  steady_shape_tol=1.25e-3),
 }
 
 

@@ -219,12 +219,14 @@ def window_speed(samples: list[Sample], t0: float, t1: float) -> float:
 class SteadyState(Observer):
     """Stops when speed and shape are steady: over the last window W, the mean speed of the two
     halves differs by less than ``tol |v| + v_floor`` and H_eff and L change by less than
-    ``tol`` relative. For an oscillating protrusion the halves are whole periods."""
+    ``shape_tol`` relative (default ``tol``). For an oscillating protrusion the halves are whole
+    periods."""
 
     def __init__(self, window_s: float, tol: float, every_steps: int,
-                 speed_floor_um_per_s: float = 2e-4):
+                 speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None):
         self.window = window_s
         self.tol = tol
+        self.shape_tol = tol if shape_tol is None else shape_tol
         self.every = every_steps
         self.floor = speed_floor_um_per_s
 
@@ -246,10 +248,11 @@ class SteadyState(Observer):
         dv = abs(v2 - v1)
         dh = abs(now.effective_height_um - past.effective_height_um) / max(now.effective_height_um, 1e-9)
         dl = abs(now.cell_length_um - past.cell_length_um) / max(now.cell_length_um, 1e-9)
-        if dv <= self.tol * abs(v2) + self.floor and dh <= self.tol and dl <= self.tol:
+        st = self.shape_tol
+        if dv <= self.tol * abs(v2) + self.floor and dh <= st and dl <= st:
             record.steady = True
             return (f"steady: over the last {w:g} s speed changed {dv:.2e} um/s, H_eff "
-                    f"{100 * dh:.3f}%, length {100 * dl:.3f}% (tol {self.tol:g})")
+                    f"{100 * dh:.3f}%, length {100 * dl:.3f}% (tol {self.tol:g}, shape {st:g})")
         return None
 
 
@@ -332,7 +335,8 @@ def default_observers(model: CellModel, *, progress: bool = False, checkpoint: P
     n = model.numerics
     every = max(1, int(round(n.sample_every_s / n.dt_s)))
     obsv: list[Observer] = [BlowUpGuard(), AreaWatch(), Sampler(every), DomainGuard(every),
-                            SteadyState(n.steady_window_s, n.steady_tol, every)]
+                            SteadyState(n.steady_window_s, n.steady_tol, every,
+                                        shape_tol=n.steady_shape_tol)]
     if progress:
         obsv.append(Progress(label=label))
     if checkpoint is not None:
