@@ -119,3 +119,16 @@ def test_sweep_result_carries_the_eq6_prediction_and_contact_ratio(tmp_path):
     assert r["lambda_beta_pN"] > 0 and r["predicted_speed_um_per_s"] > 0
     assert r["contact_ratio_bottom_over_top"] == pytest.approx(
         r["contact_length_bottom_um"] / r["contact_length_top_um"])
+
+
+def test_stopped_runs_evidence_names_each_stopped_run():
+    """The "all runs finished" claim lists which runs stopped and why, not empty messages."""
+    import pandas as pd
+
+    from cellwet.sim.reproduce import stopped_runs_evidence
+
+    df = pd.DataFrame({"chamber_height_um": [4.0, 6.0, float("nan")], "adhesion_pN": [float("nan")] * 2 + [20.0],
+                       "error": ["", "the cell split into 2 pieces at t = 231.5 s (step 23150); more", float("nan")]})
+    text = stopped_runs_evidence(df, ["adhesion_pN", "chamber_height_um"])
+    assert text == "1 of 3 runs stopped: chamber_height_um = 6: the cell split into 2 pieces at t = 231.5 s"
+    assert len(stopped_runs_evidence(pd.concat([df] * 50), ["chamber_height_um"], max_chars=100)) == 100

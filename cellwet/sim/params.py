@@ -255,13 +255,13 @@ PRESETS: dict[str, dict[str, Any]] = {
                   stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=20,
                   phase_field_scheme="explicit", precond_phitilde=2.0, precond_grad_div=0.0),
     # a domain sized to the scene (25 um tall), eps/dx = 5, the warm-started fixed-point Stokes
-    # iteration: steady speed +1.3% off the refined-rows reference at the default placement, 12.6%
+    # iteration: steady speed +0.5% off the refined-rows reference at the default placement, 11.3%
     # spread over placements (README, "Performance")
     "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
     # the paper's spacing (eps/dx = 10) in the scene-sized box with the semi-implicit dt: 0.8% off
     # the uniform reference in the window bench, +/-1.8% in steady speed over face placements, but
-    # 4.2% below the refined-rows steady reference (README, "Performance")
+    # 4.9% below the refined-rows steady reference (README, "Performance")
     "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
     # quick looks: eps/dx = 2.6, looser tolerances

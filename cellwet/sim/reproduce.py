@@ -40,6 +40,21 @@ def _label_keys(fig: Figure) -> set[str]:
     return keys
 
 
+def stopped_runs_evidence(df: pd.DataFrame, label_keys: list[str], max_chars: int = 800) -> str:
+    """"k of n runs stopped: <run's labels>: <first clause of its message>; ..." for a figure table
+    with an ``error`` column (empty for a run that finished)."""
+    err = df["error"].fillna("").astype(str)
+    bad = df[err != ""]
+    keys = [k for k in label_keys if k in df]
+    parts = []
+    for _, r in bad.iterrows():
+        label = ", ".join(f"{k} = {r[k]:g}" if isinstance(r[k], float) else f"{k} = {r[k]}"
+                          for k in keys if not pd.isna(r[k]))
+        parts.append(f"{label}: {str(r['error']).split(';')[0].split(' (step')[0]}")
+    text = f"{len(bad)} of {len(df)} runs stopped: " + "; ".join(parts)
+    return text if len(text) <= max_chars else text[:max_chars - 3] + "..."
+
+
 def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -110,7 +125,7 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         ok = df[df["error"].fillna("") == ""]
         claims = fig.claims(ok) if len(ok) == len(df) else [
             {"id": f"{n}-runs", "claim": "all runs of the figure finished", "holds": False,
-             "evidence": "; ".join(df["error"].dropna().astype(str).unique())[:500]}]
+             "evidence": stopped_runs_evidence(df, sorted(_label_keys(fig)))}]
         for c in claims:
             c["figure"] = n
         all_claims += claims
