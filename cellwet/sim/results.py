@@ -19,7 +19,8 @@ from cellwet.outputs import (atomic_write_bytes, prepare_out_dir, provenance, sa
                              write_csv, write_json)
 from cellwet.sim import observables as obs
 from cellwet.sim.model import CellModel, State
-from cellwet.sim.run import RunRecord, default_observers, load_checkpoint, run, window_speed
+from cellwet.sim.run import (RunRecord, SimulationError, default_observers, load_checkpoint, run,
+                             window_speed)
 from cellwet.sim.scene import Scene
 
 
@@ -133,14 +134,14 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
             raise CellwetError(f"checkpoint {ckpt}: grid {state.phi.shape} does not match the scene's "
                                f"{model.grid.shape}")
     observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
-    state, record = run(model, state, observers, record)
+    try:
+        state, record = run(model, state, observers, record)
+    except SimulationError as exc:
+        written = write_stopped_run(out, model, exc)
+        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {out})") from None
     summary = summarise(model, state, record, scene)
     write_csv(out / "timeseries.csv", timeseries_frame(record))
-    buf = io.BytesIO()
-    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy, chi=model.geometry.chi,
-                        x_um=model.grid.x, y_um=model.grid.y,
-                        frame_offset_um=state.frame_offset_um)
-    atomic_write_bytes(out / "fields.npz", buf.getvalue())
+    atomic_write_bytes(out / "fields.npz", _fields_npz(model, state))
     fig = plot_shape(model, state, f"{scene.name}: v = {summary['speed_um_per_s']:.4g} um/s, "
                                    f"H_eff = {summary['effective_height_um']:.3g} um")
     save_figure(fig, out / "shape.png", dpi=110)
@@ -149,6 +150,34 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     if ckpt.exists() and record.stop_reason:
         ckpt.unlink()
     return summary
+
+
+def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list[str]:
+    """What a stopped run leaves for diagnosis: its samples up to the stop (``timeseries.csv``),
+    the fields at the step that stopped it (``fields_at_stop.npz``) and, when they are finite, their
+    picture (``shape_at_stop.png``). No ``summary.json``: there is no result to summarise."""
+    import matplotlib.pyplot as plt
+
+    state, record = exc.state, exc.record
+    if state is None or record is None:
+        return []
+    write_csv(out / "timeseries.csv", timeseries_frame(record))
+    atomic_write_bytes(out / "fields_at_stop.npz", _fields_npz(model, state))
+    written = ["timeseries.csv", "fields_at_stop.npz"]
+    if np.isfinite(state.phi).all() and np.isfinite(state.ux).all() and np.isfinite(state.uy).all():
+        fig = plot_shape(model, state, f"stopped: {str(exc).split(';')[0]}"[:90])
+        save_figure(fig, out / "shape_at_stop.png", dpi=110)
+        plt.close(fig)
+        written.append("shape_at_stop.png")
+    return written
+
+
+def _fields_npz(model: CellModel, state: State) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy, chi=model.geometry.chi,
+                        x_um=model.grid.x, y_um=model.grid.y,
+                        frame_offset_um=state.frame_offset_um, t_s=state.t_s)
+    return buf.getvalue()
 
 
 def run_scene(scene: Scene, start: State | None = None, *, fft=None

@@ -22,7 +22,11 @@ from cellwet.sim.model import CellModel, State, StepInfo
 
 
 class SimulationError(CellwetError):
-    """A run went unstable or left the model's domain; the message says what, when and which limit."""
+    """A run went unstable or left the model's domain; the message says what, when and which limit.
+    Raised from :func:`run`, it carries the ``state`` and ``record`` at the stop (else None)."""
+
+    state: "State | None" = None
+    record: "RunRecord | None" = None
 
 
 @dataclass
@@ -360,12 +364,19 @@ def run(model: CellModel, state: State | None = None, observers: list[Observer] 
         if state.t_s + 0.5 * dt > tmax:
             reason = f"time limit max_time_s = {tmax:g} s reached before steady state"
             break
-        state, info = model.step(state)
-        for o in observers:
-            if state.step % o.every == 0:
-                r = o(model, state, info, record)
-                if r and not reason:
-                    reason = r
+        try:
+            state, info = model.step(state)
+            for o in observers:
+                if state.step % o.every == 0:
+                    r = o(model, state, info, record)
+                    if r and not reason:
+                        reason = r
+        except SimulationError as exc:
+            record.stop_reason = str(exc)
+            record.steps = state.step
+            record.wall_s += time.perf_counter() - t0
+            exc.state, exc.record = state, record
+            raise
     record.stop_reason = reason
     record.steps = state.step
     record.wall_s += time.perf_counter() - t0
