@@ -154,7 +154,8 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
 
 def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list[str]:
     """What a stopped run leaves for diagnosis: its samples up to the stop (``timeseries.csv``),
-    the fields at the step that stopped it (``fields_at_stop.npz``) and, when they are finite, their
+    the fields the guards saw last (``fields_at_stop.npz``: the step that stopped it, or the one
+    before when the step itself raised) and, when they are finite, their
     picture (``shape_at_stop.png``). No ``summary.json``: there is no result to summarise."""
     import matplotlib.pyplot as plt
 
