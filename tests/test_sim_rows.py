@@ -106,7 +106,7 @@ def test_bad_refinement_is_refused(kw, word):
 
 def test_mapped_chamber_keeps_its_wells_area_and_symmetry():
     sc = build_scene("chamber", preset_name="standard",
-                     sets={"chamber_height_um": 6.0, "face_refinement": 3.0, "max_time_s": 2.0})
+                     sets={"chamber_height_um": 6.0, "face_refinement": 3.0, "ny": 40, "max_time_s": 2.0})
     model = CellModel(sc.params, sc.numerics)
     g, geo = model.grid, model.geometry
     faces = [geo.bottom_y_um, geo.top_y_um]
@@ -149,3 +149,17 @@ def test_rows_crowd_at_the_adhesive_and_repulsion_faces_asked_for():
 def test_rows_too_crowded_for_the_interface_are_refused_naming_the_refinement():
     with pytest.raises(CellwetError, match="interface_width_um.*face_refinement / repulsion_refinement"):
         CellModel(PhysicalParams(), preset("draft", face_refinement=20.0, repulsion_refinement=20.0))
+
+
+def test_rows_that_change_width_too_fast_are_refused():
+    """16x at 192 rows (neighbouring rows 43% apart in width) put the steady speed 6-38% off the
+    reference; it is refused before a run, naming the settings. 8x at 192 rows (23%) runs."""
+    sets = {"adhesion_pN": 20.0, "ny": 192}
+    bad = build_scene("single_substrate", preset_name="standard",
+                      sets={**sets, "face_refinement": 16.0, "repulsion_refinement": 16.0})
+    with pytest.raises(CellwetError, match=r"face_refinement = 16.*ny = 192.*43%.*raise ny"):
+        CellModel(bad.params, bad.numerics)
+    good = build_scene("single_substrate", preset_name="standard",
+                       sets={**sets, "face_refinement": 8.0, "repulsion_refinement": 8.0})
+    assert 0.2 < CellModel(good.params, good.numerics).grid.row_stretch < 0.25
+    assert CellModel(PhysicalParams(), preset("standard")).grid.row_stretch == 0.0

@@ -184,6 +184,13 @@ class Grid:
     def min_row_width(self) -> float:
         return float(self.row_width.min())
 
+    @property
+    def row_stretch(self) -> float:
+        """The largest relative change of width from one row to the next (periodic),
+        ``max_j |dy_{j+1} / dy_j - 1|``: 0 on uniform rows."""
+        w = self.row_width
+        return float(np.abs(np.roll(w, -1) / w - 1.0).max())
+
     # transforms -------------------------------------------------------------------------------
     def hat(self, a: np.ndarray) -> np.ndarray:
         return self.fft.rfft2(a)

@@ -165,9 +165,16 @@ def row_map(params: PhysicalParams, numerics: Numerics) -> FaceRefinedAxis | Non
                            width_um=numerics.face_refinement_width_um)
 
 
+# the largest row-to-row change of width mapped rows may have: at 0.43 (face_refinement = 16 at
+# 192 rows) the steady speed came out 6-38% above the reference, at 0.37 and below within 7%
+# (README, "Performance")
+MAX_ROW_STRETCH = 0.4
+
+
 def check_resolution(params: PhysicalParams, numerics: Numerics, grid: Grid) -> None:
     """Limits computable before a run: refuse settings the model cannot represent (on mapped
-    rows: the widest row for resolution, the narrowest for stability)."""
+    rows: the widest row for resolution, the narrowest for stability, and the change of width
+    from row to row, :data:`MAX_ROW_STRETCH`)."""
     eps = params.interface_width_um
     dy_max, dy_min = float(grid.row_width.max()), grid.min_row_width
     h = min(numerics.dx_um, dy_min)
@@ -177,6 +184,12 @@ def check_resolution(params: PhysicalParams, numerics: Numerics, grid: Grid) -> 
         raise CellwetError(
             f"parameter interface_width_um = {eps:g} um is narrower than two grid cells "
             f"({2 * max(numerics.dx_um, dy_max):.3g} um{why}); refine the grid or widen eps")
+    if grid.y_axis is not None and grid.row_stretch > MAX_ROW_STRETCH:
+        raise CellwetError(
+            f"numerics face_refinement = {numerics.face_refinement:g}, repulsion_refinement = "
+            f"{numerics.repulsion_refinement:g} with ny = {numerics.ny}: neighbouring rows differ in "
+            f"width by up to {100 * grid.row_stretch:.0f}%, above the {100 * MAX_ROW_STRETCH:.0f}% "
+            "mapped rows are measured to tolerate; raise ny or lower the refinement")
     if params.band_width_um < h and params.protrusion_mode == "band":
         raise CellwetError(f"parameter band_width_um = {params.band_width_um:g} um is narrower "
                            f"than a grid cell ({h:.3g} um)")
