@@ -163,3 +163,17 @@ def test_rows_that_change_width_too_fast_are_refused():
                        sets={**sets, "face_refinement": 8.0, "repulsion_refinement": 8.0})
     assert 0.2 < CellModel(good.params, good.numerics).grid.row_stretch < 0.25
     assert CellModel(PhysicalParams(), preset("standard")).grid.row_stretch == 0.0
+
+
+def test_eq6_front_stress_is_the_same_on_mapped_and_uniform_rows():
+    """lambda beta = -int sigma_xx of the same initial cell on uniform and on mapped rows agree
+    (it used the mean row width, wrong on mapped rows)."""
+    from cellwet.theory.check2d import front_stress_prediction
+
+    out = []
+    for sets in ({"ny": 128}, {"ny": 128, "face_refinement": 8.0, "repulsion_refinement": 8.0}):
+        sc = build_scene("single_substrate", preset_name="standard", sets={"adhesion_pN": 20.0, **sets})
+        model = CellModel(sc.params, sc.numerics)
+        phi = model.initial_state().phi
+        out.append(front_stress_prediction(phi, model.grid, sc.params, model.geometry, 4.0)["lambda_beta_pN"])
+    assert out[0] > 0 and out[1] == pytest.approx(out[0], rel=0.02)

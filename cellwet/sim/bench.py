@@ -88,6 +88,7 @@ PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
     # neighbouring rows 43% apart: refused since MAX_ROW_STRETCH (cellwet.sim.model), which its
     # measured speeds (6-38% off, README) set
     "rows16-ny192": _rows(192, 16.0, 16.0),
+    "rows4-ny256": _rows(256, 4.0, 4.0),
     "rows8-ny256": _rows(256, 8.0, 8.0),
     "rows8-ny256-nx256": _rows(256, 8.0, 8.0, nx=256),
     "rows8a-ny96": _rows(96, 8.0, 1.0),

@@ -128,7 +128,7 @@ def front_stress_prediction(phi: np.ndarray, grid: Grid, params, geometry,
     sxx, _, _ = active_stress(phi, phx, phy, geometry.band, rho,
                               protrusion_coefficient=params.protrusion_coefficient,
                               interface_width_um=params.interface_width_um)
-    lam_beta = -float(sxx.sum() * grid.dx * grid.dy)
+    lam_beta = -grid.integrate(sxx)  # on mapped rows too (row widths, not the mean dy)
     v = lam_beta / (4 * params.viscosity_pN_s_per_um * effective_height_um)
     return {"lambda_beta_pN": lam_beta, "predicted_speed_um_per_s": params.polarity * v}
 

@@ -17,6 +17,6 @@ def adhesion_potential(phi: np.ndarray, w: np.ndarray) -> np.ndarray:
     return 4.0 * phi * (phi - 1.0) * (phi - 2.0) * w
 
 
-def adhesion_energy(phi: np.ndarray, w: np.ndarray, cell_area: float) -> float:
-    """H = int phi^2 (phi-2)^2 W dr (pN um)."""
-    return float((phi * phi * (phi - 2.0) ** 2 * w).sum() * cell_area)
+def adhesion_energy(phi: np.ndarray, w: np.ndarray, grid) -> float:
+    """H = int phi^2 (phi-2)^2 W dr (pN um), integrated on ``grid`` (uniform or mapped rows)."""
+    return grid.integrate(phi * phi * (phi - 2.0) ** 2 * w)
