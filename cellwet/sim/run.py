@@ -360,26 +360,25 @@ def run(model: CellModel, state: State | None = None, observers: list[Observer] 
     tmax = model.numerics.max_time_s
     dt = model.numerics.dt_s
     reason = ""
-    while not reason:
-        if state.t_s + 0.5 * dt > tmax:
-            reason = f"time limit max_time_s = {tmax:g} s reached before steady state"
-            break
-        try:
+    try:
+        while not reason:
+            if state.t_s + 0.5 * dt > tmax:
+                reason = f"time limit max_time_s = {tmax:g} s reached before steady state"
+                break
             state, info = model.step(state)
             for o in observers:
                 if state.step % o.every == 0:
                     r = o(model, state, info, record)
                     if r and not reason:
                         reason = r
-        except SimulationError as exc:
-            record.stop_reason = str(exc)
-            record.steps = state.step
-            record.wall_s += time.perf_counter() - t0
-            exc.state, exc.record = state, record
-            raise
-    record.stop_reason = reason
-    record.steps = state.step
-    record.wall_s += time.perf_counter() - t0
+    except SimulationError as exc:
+        reason = str(exc)
+        exc.state, exc.record = state, record
+        raise
+    finally:
+        record.stop_reason = reason
+        record.steps = state.step
+        record.wall_s += time.perf_counter() - t0
     for o in observers:
         o.finish(model, state, record)
     return state, record
