@@ -49,6 +49,8 @@ def test_numerics_validation():
         Numerics(dt_s=-1.0)
     with pytest.raises(CellwetError, match="preset"):
         preset("fast")
+    with pytest.raises(CellwetError, match="numerics frame: expected one of"):
+        Numerics(frame="moving")
 
 
 def test_scene_overrides_and_box_sizing():

@@ -122,7 +122,8 @@ def test_chamber_scene_runs_and_has_top_contact():
     assert s["effective_height_um"] < 6.0 + 0.5
 
 
-def test_interrupted_run_resumes_to_the_same_state(tmp_path):
+@pytest.mark.parametrize("frame", ["lab", "comoving"])
+def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
     from cellwet.sim.run import Observer, default_observers, load_checkpoint
 
     class Interrupt(Observer):
@@ -130,7 +131,7 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path):
             if state.step == 120:
                 raise KeyboardInterrupt
 
-    n = preset("draft", max_time_s=4.0)
+    n = preset("draft", max_time_s=4.0, frame=frame)
     model = CellModel(PhysicalParams(adhesion_pN=20.0), n)
     ref_state, ref_rec = run(model)
     ck = tmp_path / "ck.npz"
@@ -142,7 +143,35 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path):
     final, rec = run(model, state, default_observers(model), rec)
     assert final.step == ref_state.step
     np.testing.assert_allclose(final.phi, ref_state.phi, atol=1e-12)
+    assert final.frame_offset_um == pytest.approx(ref_state.frame_offset_um, abs=1e-12)
     assert [s.t_s for s in rec.samples] == pytest.approx([s.t_s for s in ref_rec.samples])
+    assert [s.x_c_um for s in rec.samples] == pytest.approx([s.x_c_um for s in ref_rec.samples])
+
+
+def test_comoving_frame_holds_the_cell_on_the_grid_and_converges_to_the_lab_trajectory():
+    """The same crawl in both frames. In the co-moving one the cell stands (nearly) still on the
+    grid and its lab position is carried by the frame's offset; the two lab trajectories differ
+    by the lab frame's O(dt^(1/2)) time-step error (measured 0.048 / 0.031 / 0.021 um at dt 0.01 /
+    0.005 / 0.0025 s over 20 s) while the co-moving one hardly depends on dt."""
+    runs = {}
+    for dt in (0.02, 0.01):
+        for frame in ("lab", "comoving"):
+            model = CellModel(PhysicalParams(adhesion_pN=20.0),
+                              preset("standard", max_time_s=20.0, frame=frame, dt_s=dt))
+            state, rec = run(model)
+            runs[dt, frame] = (state, np.array([s.x_c_um for s in rec.samples]), model.grid)
+    state, x, grid = runs[0.01, "comoving"]
+    travelled = x[-1] - x[0]
+    assert travelled > 1.5
+    # lab frame: the fields are rolled by whole cells; the co-moving grid drifts by under one cell
+    lab_offset = runs[0.01, "lab"][0].frame_offset_um
+    assert lab_offset == pytest.approx(round(lab_offset / grid.dx) * grid.dx)
+    assert abs(obs.centre_of_mass_x(state.phi, grid) - x[0]) < grid.dx
+    assert state.frame_offset_um == pytest.approx(travelled, abs=grid.dx)
+    gap = {dt: np.abs(runs[dt, "lab"][1] - runs[dt, "comoving"][1]).max() for dt in (0.02, 0.01)}
+    assert gap[0.01] < 0.8 * gap[0.02]
+    co_change = np.abs(runs[0.02, "comoving"][1] - x).max()
+    assert co_change < 0.5 * gap[0.01]
 
 
 @pytest.mark.parametrize("protrusion", [0.0, 1000.0])

@@ -72,15 +72,25 @@ def scene_numerics(scene: str, preset: str, sets: dict | None = None):
 
 
 def _rows(ny: int, face: float, repulsion: float, **more) -> tuple[str, dict]:
-    return "standard", {"ny": ny, "face_refinement": face, "repulsion_refinement": repulsion, **more}
+    return "standard", {"ny": ny, "face_refinement": face, "repulsion_refinement": repulsion,
+                        "dt_s": 1e-2, **more}
 
 
 # steady-state variants beyond the presets: label -> (preset, numerics overrides). "rows<r>" maps
 # the rows to crowd r-fold at the adhesive face and the repulsion face (Numerics.face_refinement,
-# repulsion_refinement), "rows<r>a" at the adhesive face only; nx = 128 unless named.
+# repulsion_refinement), "rows<r>a" at the adhesive face only; nx = 128 and dt = 1e-2 s unless
+# named; all in the co-moving frame unless "-lab".
 PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
-    "uniform-ny128": ("standard", {"ny": 128}),
-    "uniform-ny256": ("standard", {"ny": 256}),
+    # phi advanced in the lab frame at dt 1e-2: the standard preset and the rows of earlier releases
+    "standard-lab": ("standard", {"frame": "lab", "dt_s": 1e-2}),
+    "rows8-ny192-lab": _rows(192, 8.0, 8.0, frame="lab"),
+    "reference-rows-lab": _rows(384, 8.0, 8.0, frame="lab"),
+    "standard-dt1e-2": ("standard", {"dt_s": 1e-2}),
+    "standard-dt5e-2": ("standard", {"dt_s": 5e-2}),
+    "uniform-ny128": ("standard", {"ny": 128, "dt_s": 1e-2}),
+    "uniform-ny256": ("standard", {"ny": 256, "dt_s": 1e-2}),
+    # dt halved for the advective CFL limit of 0.049 um rows
+    "uniform-ny512": ("standard", {"ny": 512, "dt_s": 5e-3}),
     "rows4-ny128": _rows(128, 4.0, 4.0),
     "rows8-ny128": _rows(128, 8.0, 8.0),
     "rows4-ny192": _rows(192, 4.0, 4.0),
@@ -94,11 +104,16 @@ PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
     "rows8a-ny96": _rows(96, 8.0, 1.0),
     "rows8a-ny128": _rows(128, 8.0, 1.0),
     "reference-rows": _rows(384, 8.0, 8.0),
+    # larger steps on refined rows (at 3e-2 the 8x rows oscillate unless the Stokes tolerance is
+    # tightened: README, "Performance")
+    "rows4-ny192-dt4e-2": _rows(192, 4.0, 4.0, dt_s=4e-2),
+    "rows8-ny192-dt2e-2": _rows(192, 8.0, 8.0, dt_s=2e-2),
 }
 
 # `cellwet bench --suite rows`: each at the default placement, to its steady state, against the
 # last (the finest)
-ROWS_STUDY = ("standard", "uniform-ny128", "uniform-ny256", "accurate", "rows4-ny128", "rows8-ny128",
+ROWS_STUDY = ("standard-lab", "standard", "uniform-ny128", "uniform-ny256", "uniform-ny512", "accurate",
+              "rows4-ny128", "rows8-ny128", "rows4-ny192", "rows4-ny192-dt4e-2",
               "rows8-ny192", "rows8-ny256", "rows8-ny256-nx256", "rows8a-ny96", "rows8a-ny128",
               "reference-rows")
 
@@ -126,8 +141,9 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
         ]
         if sc == "single":
             variants = [
-                ("standard dt 5e-3", {"dt_s": 5e-3}),
-                ("standard dt 2e-2", {"dt_s": 2e-2}),
+                ("standard dt 1e-2", {"dt_s": 1e-2}),
+                ("standard dt 5e-2", {"dt_s": 5e-2}),
+                ("standard lab frame dt 1e-2", {"frame": "lab", "dt_s": 1e-2}),
                 ("standard stokes tol 1e-3", {"stokes_tol": 1e-3, "stokes_max_iter": 100}),
                 ("standard stokes tol 1e-1", {"stokes_tol": 1e-1}),
                 ("standard float32", {"dtype": "float32"}),
@@ -140,15 +156,16 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                     ("grid 96 (eps/dx 3.8)", _grid_sets(sc, 96, 1e-2)),
                     ("grid 192 (eps/dx 7.7)", _grid_sets(sc, 192, 5e-3)),
                     ("standard stokes max_iter 3", {"stokes_max_iter": 3}),
-                    ("standard float32 dt 2e-2", {"dtype": "float32", "dt_s": 2e-2}),
-                    ("draft stokes tol 1e-2", {"stokes_tol": 1e-2, "stokes_max_iter": 10, "_preset": "draft"}),
+                    ("standard float32 dt 5e-2", {"dtype": "float32", "dt_s": 5e-2}),
+                    ("draft stokes tol 1e-1", {"stokes_tol": 1e-1, "stokes_max_iter": 5, "_preset": "draft"}),
                 ]
             for label, sets in variants:
                 sets = dict(sets)
                 pre = sets.pop("_preset", "standard")
                 cases.append(BenchCase(label, sc, pre, sets))
             cases.append(BenchCase("standard numpy.fft", sc, "standard", {}, fft="numpy"))
-            cases.append(BenchCase("standard numpy.fft float32", sc, "standard", {"dtype": "float32"}, fft="numpy"))
+            cases.append(BenchCase("standard numpy.fft float32", sc, "standard", {"dtype": "float32"},
+                                   fft="numpy"))
             # where the substrate face falls between grid rows (the face moved by a fraction of dy)
             for shift in (0.1, 0.2, 0.3):
                 cases.append(BenchCase(f"standard face +{shift:g} um", sc, "standard",
@@ -161,7 +178,7 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 cases.append(BenchCase(f"standard cell-averaged face +{shift:g} um", sc, "standard",
                                        {"substrate_sampling": "cell_average",
                                         "substrate_thickness_um": 3.0 + shift}))
-            cases.append(BenchCase("accurate dt 2e-2", sc, "accurate", {"dt_s": 2e-2}))
+            cases.append(BenchCase("accurate dt 1e-2", sc, "accurate", {"dt_s": 1e-2}))
     return cases
 
 

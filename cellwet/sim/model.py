@@ -2,8 +2,10 @@
 
 A step (paper, Numerical Methods) takes phi^n and the previous velocity, computes the forces of
 the terms the scene switches on, solves the Stokes equation for u^n (warm-started from u^{n-1}),
-and advances phi. The cell is kept near the box centre by exact whole-cell rolls of the periodic
-fields (a co-moving frame in grid steps); the rolled distance is added back to the lab position.
+and advances phi, in the lab frame or in the frame moving with the cell
+(:meth:`CellModel.frame_velocity`). The cell is kept near the box centre by exact whole-cell rolls
+of the periodic fields; the rolled distance and the frame's travel are added back to the lab
+position.
 """
 
 from __future__ import annotations
@@ -36,11 +38,14 @@ class State:
     uy: np.ndarray
     t_s: float = 0.0
     step: int = 0
-    frame_offset_um: float = 0.0  # distance the fields were rolled (co-moving frame)
+    frame_offset_um: float = 0.0  # lab position of the grid's origin (rolls and frame motion)
+    # the lab centre of mass at the last step (None before the first), from which the co-moving
+    # frame's velocity is taken
+    x_c_lab_um: float | None = None
 
     def copy(self) -> "State":
         return State(self.phi.copy(), self.ux.copy(), self.uy.copy(), self.t_s, self.step,
-                     self.frame_offset_um)
+                     self.frame_offset_um, self.x_c_lab_um)
 
 
 @dataclass
@@ -125,15 +130,34 @@ class CellModel:
         n = self.numerics
         p = self.params
         res, d, area, x_c = self.solve_velocity(state)
-        rate = phi_rate(state.phi, d, res.ux, res.uy, relaxation_um_per_s=p.relaxation_um_per_s,
+        x_lab = x_c + state.frame_offset_um
+        frame_u = self.frame_velocity(state, x_lab)
+        rate = phi_rate(state.phi, d, res.ux - frame_u, res.uy,
+                        relaxation_um_per_s=p.relaxation_um_per_s,
                         interface_width_um=p.interface_width_um, floor=n.grad_floor)
         phi = self.stepper.step(state.phi, rate)
-        new = State(phi, res.ux, res.uy, state.t_s + n.dt_s, state.step + 1, state.frame_offset_um)
+        new = State(phi, res.ux, res.uy, state.t_s + n.dt_s, state.step + 1,
+                    state.frame_offset_um + frame_u * n.dt_s, x_lab)
         self._recentre(new, x_c)
         umax = float(np.sqrt((res.ux ** 2 + res.uy ** 2).max()))
-        info = StepInfo(res.iterations, res.residual, res.converged, area,
-                        x_c + state.frame_offset_um, umax)
+        info = StepInfo(res.iterations, res.residual, res.converged, area, x_lab, umax)
         return new, info
+
+    def frame_velocity(self, state: State, x_lab_um: float) -> float:
+        """Velocity U of the grid in the lab (``Numerics.frame``).
+
+        "lab": U = 0. "comoving": U is the cell's centre-of-mass velocity over the last step, and
+        phi is advanced in the frame moving with it, ``dphi'/dt = -(u - U e_x).grad(phi') +
+        relaxation`` with ``phi(x, t) = phi'(x - X(t), t)``, ``dX/dt = U``: the same physics (the
+        substrates are uniform in x and u is the lab velocity), but a cell travelling steadily
+        stands still on the grid, so a steady state of the scheme is an exact zero of the rate
+        and its speed does not depend on dt (in the lab frame the semi-implicit filter acts on
+        the travelling profile's ``-V phi_x`` and shifts the steady speed by a time-step error
+        measured to fall only as about dt^(1/2); README, "Performance").
+        """
+        if self.numerics.frame == "lab" or state.x_c_lab_um is None:
+            return 0.0
+        return (x_lab_um - state.x_c_lab_um) / self.numerics.dt_s
 
     def _recentre(self, state: State, x_c: float) -> None:
         """Roll the fields by whole cells so that the cell stays at the box centre."""

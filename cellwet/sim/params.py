@@ -147,6 +147,7 @@ class PhysicalParams:
 
 
 SUBSTRATE_SAMPLING = ("point", "cell_average")
+FRAMES = ("lab", "comoving")
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,9 @@ class Numerics:
     ``face_refinement`` the row density at each substrate face relative to far from it (1: uniform
     rows; r > 1 maps the rows, :class:`cellwet.sim.grid.FaceRefinedAxis`),
     ``repulsion_refinement`` the same at the face of each repulsion slab (eps inside the
-    substrate) and ``face_refinement_width_um`` the half-width of a refined band.
+    substrate) and ``face_refinement_width_um`` the half-width of a refined band; ``frame`` the
+    frame phi is advanced in: "lab" or "comoving" (the grid moves with the cell's centre of mass,
+    :meth:`cellwet.sim.model.CellModel.frame_velocity`).
     """
 
     nx: int = 128
@@ -199,6 +202,7 @@ class Numerics:
     face_refinement: float = 1.0
     repulsion_refinement: float = 1.0
     face_refinement_width_um: float = 0.6
+    frame: str = "lab"
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -226,6 +230,8 @@ class Numerics:
         if self.substrate_sampling not in SUBSTRATE_SAMPLING:
             raise CellwetError(f"numerics substrate_sampling: expected one of {SUBSTRATE_SAMPLING}, "
                                f"got {self.substrate_sampling!r}")
+        if self.frame not in FRAMES:
+            raise CellwetError(f"numerics frame: expected one of {FRAMES}, got {self.frame!r}")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
         for name in ("face_refinement", "repulsion_refinement"):
@@ -255,19 +261,22 @@ PRESETS: dict[str, dict[str, Any]] = {
                   stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=20,
                   phase_field_scheme="explicit", precond_phitilde=2.0, precond_grad_div=0.0),
     # a domain sized to the scene (25 um tall), eps/dx = 5, the warm-started fixed-point Stokes
-    # iteration: steady speed +0.5% off the refined-rows reference at the default placement, 11.3%
-    # spread over placements (README, "Performance")
-    "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
-                     stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
-    # the paper's spacing (eps/dx = 10) in the scene-sized box with the semi-implicit dt: 0.8% off
-    # the uniform reference in the window bench, +/-1.8% in steady speed over face placements, but
-    # 4.9% below the refined-rows steady reference (README, "Performance")
-    "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=1e-2,
-                     stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10),
-    # quick looks: eps/dx = 2.6, looser tolerances
-    "draft": dict(nx=64, ny=32, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
-                  stokes_method="richardson", stokes_tol=0.1, stokes_max_iter=5, steady_tol=5e-3,
-                  steady_shape_tol=1.25e-3),
+    # iteration, phi advanced in the co-moving frame (its steady state does not depend on dt:
+    # dt 1e-2 / 2e-2 / 5e-2 s give 0.1921 / 0.1924 / 0.1933 um/s), dt 2e-2 (README, "Performance")
+    "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
+                     stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
+                     frame="comoving"),
+    # the paper's spacing (eps/dx = 10) in the scene-sized box, co-moving, dt 2e-2
+    "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
+                     stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
+                     frame="comoving"),
+    # quick looks: standard's grid at dt 4e-2 (its steady states within 0.6% of standard's at
+    # half the steps; the 64 x 32 grid of earlier releases was 38-83% off and never steady; at
+    # 5e-2 the 6 um chamber's first step exceeds the advective CFL limit, 0.58), a looser
+    # steady-state rule
+    "draft": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
+                  stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10, steady_tol=5e-3,
+                  steady_shape_tol=1.25e-3, frame="comoving"),
 }
 
 

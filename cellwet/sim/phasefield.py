@@ -14,7 +14,11 @@ which is stable where the spectral ``div(grad phi/|grad phi|)`` is noise.
 Schemes: ``explicit`` is forward Euler (the paper); ``semi_implicit`` adds and subtracts
 ``Gamma eps lap(phi)``, treating it implicitly:
 ``phi_hat^{n+1} = phi_hat^n + dt R_hat^n / (1 + dt Gamma eps k^2)``, which has the same steady
-states and damps the stiff diffusive modes.
+states and damps the stiff diffusive modes. "Same steady states" holds for a cell at rest on the
+grid: a cell travelling through it at V has ``phi^{n+1} - phi^n = -V dt phi_x``, which the filter
+changes, so in the lab frame the travelling state carries a time-step error in the modes with
+``dt Gamma eps k^2 >~ 1`` (the fine rows at a face); advanced in the co-moving frame
+(:meth:`cellwet.sim.model.CellModel.frame_velocity`) the travelling state is at rest and exact.
 """
 
 from __future__ import annotations

@@ -318,6 +318,7 @@ def save_checkpoint(path: Path, state: State, record: RunRecord) -> None:
     np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy,
                         meta=json.dumps({"t_s": state.t_s, "step": state.step,
                                          "frame_offset_um": state.frame_offset_um,
+                                         "x_c_lab_um": state.x_c_lab_um,
                                          "samples": [asdict(s) for s in record.samples],
                                          "max_area_drift": record.max_area_drift}))
     atomic_write_bytes(path, buf.getvalue())
@@ -328,7 +329,8 @@ def load_checkpoint(path: Path) -> tuple[State, RunRecord]:
 
     with np.load(path) as z:
         meta = json.loads(str(z["meta"]))
-        state = State(z["phi"], z["ux"], z["uy"], meta["t_s"], meta["step"], meta["frame_offset_um"])
+        state = State(z["phi"], z["ux"], z["uy"], meta["t_s"], meta["step"], meta["frame_offset_um"],
+                      meta.get("x_c_lab_um"))
     rec = RunRecord(samples=[Sample(**s) for s in meta["samples"]],
                     max_area_drift=meta["max_area_drift"])
     return state, rec
