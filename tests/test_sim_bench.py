@@ -71,11 +71,11 @@ def test_continuation_starts_from_the_given_state_and_checks_the_grid():
     _, sa, _, _ = run_scene(a)
     b = build_scene("single_substrate", preset_name="draft", sets={"adhesion_pN": 20.0, "max_time_s": 0.5})
     m, sb, rec, s = run_scene(b, sa)
-    assert sb.t_s == pytest.approx(0.5) and rec.samples[0].t_s == 0.0
+    assert sb.t_s == pytest.approx(0.5, abs=b.numerics.dt_s) and rec.samples[0].t_s == 0.0
     assert rec.samples[0].cell_length_um == pytest.approx(
         run_scene(build_scene("single_substrate", preset_name="draft",
                               sets={"adhesion_pN": 30.0, "max_time_s": 4.0}))[2].samples[-1].cell_length_um, rel=0.05)
-    wrong = build_scene("single_substrate", preset_name="standard", sets={"max_time_s": 0.1})
+    wrong = build_scene("single_substrate", preset_name="accurate", sets={"max_time_s": 0.1})
     with pytest.raises(CellwetError, match="continuation"):
         run_scene(wrong, sa)
 

@@ -128,7 +128,7 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
 
     class Interrupt(Observer):
         def __call__(self, model, state, info, record):
-            if state.step == 120:
+            if state.step == 60:
                 raise KeyboardInterrupt
 
     n = preset("draft", max_time_s=4.0, frame=frame)
@@ -139,7 +139,7 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
     with pytest.raises(KeyboardInterrupt):
         run(model, observers=obsv)
     state, rec = load_checkpoint(ck)
-    assert 0 < state.step <= 120
+    assert 0 < state.step <= 60
     final, rec = run(model, state, default_observers(model), rec)
     assert final.step == ref_state.step
     np.testing.assert_allclose(final.phi, ref_state.phi, atol=1e-12)

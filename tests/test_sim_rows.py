@@ -177,3 +177,36 @@ def test_eq6_front_stress_is_the_same_on_mapped_and_uniform_rows():
         phi = model.initial_state().phi
         out.append(front_stress_prediction(phi, model.grid, sc.params, model.geometry, 4.0)["lambda_beta_pN"])
     assert out[0] > 0 and out[1] == pytest.approx(out[0], rel=0.02)
+
+
+def test_helmholtz_solver_inverts_the_mapped_operator(rng):
+    g = Grid(16, 32, 8.0, 10.0, y_axis=_axis(32, 10.0, (3.0,), r=4.0))
+    r1, r2 = rng.standard_normal((2, 32, 16))
+    solver = g.helmholtz_solver(2.5, 0.7)
+    z1, z2 = solver.solve(r1, r2)
+    for r, z in ((r1, z1), (r2, z2)):
+        np.testing.assert_allclose(2.5 * z - 0.7 * g.laplacian(z), r, atol=1e-9)
+    np.testing.assert_allclose(solver.solve(r1), z1, atol=1e-12)  # one in, one out
+
+
+def test_rows_preconditioner_converges_where_the_spectral_bound_stalls():
+    """From the initial state's forces, cold start: the spectral bound ``max(m)^2 k_s^2`` makes
+    the steps too short in the cell body (residual 0.38 after 10 sweeps at 4x, 0.64 at 8x); the
+    rows-exact preconditioner does not depend on the refinement (0.086 / 0.094)."""
+    from cellwet.sim.phasefield import phi_derivatives
+    from cellwet.sim.stokes import relative_residual, solve_richardson
+
+    out = {}
+    for pc in ("spectral", "rows"):
+        m = CellModel(PhysicalParams(adhesion_pN=20.0),
+                      preset("standard", ny=128, face_refinement=4.0, repulsion_refinement=4.0,
+                             stokes_preconditioner=pc))
+        st = m.initial_state()
+        fx, fy, _ = m.forces(st.phi, phi_derivatives(m.grid, st.phi), 0.0, 25.0)
+        op = m.operator(st.phi)
+        res = solve_richardson(op, fx, fy, st.ux, st.uy, m.precond, tol=1e-14, max_iter=10)
+        out[pc] = relative_residual(op, res.ux, res.uy, fx, fy)
+    assert out["rows"] < 0.3 * out["spectral"]
+    assert out["rows"] < 0.15
+    with pytest.raises(CellwetError, match="stokes_preconditioner"):
+        preset("standard", stokes_preconditioner="multigrid")

@@ -261,6 +261,10 @@ class Grid:
         m, m_s = self.metric[:, 0].astype(float), self.metric_s[:, 0].astype(float)
         return (m * m)[:, None] * d_ss + (m * m_s)[:, None] * d_s
 
+    def helmholtz_solver(self, shift: float, coefficient: float) -> "HelmholtzSolver":
+        """``(shift - coefficient (d_xx + d_yy))^{-1}`` on these rows (:class:`HelmholtzSolver`)."""
+        return HelmholtzSolver(self, shift, coefficient)
+
     def row_sums(self, a: np.ndarray) -> np.ndarray:
         """int a dy at each x (column integrals), float64."""
         return (a * self.row_width[:, None]).sum(axis=0, dtype=np.float64)
@@ -277,3 +281,31 @@ class Grid:
         if self.y_axis is None:
             return y / self.dy
         return float(self.y_axis.s_of_y(np.array([y]))[0] / self.dy)
+
+
+class HelmholtzSolver:
+    """Solve ``(a - c (d_xx + d_yy)) z = r`` on mapped rows, exactly.
+
+    Diagonal in k_x; in y the operator is the rows' own second derivative
+    (:meth:`Grid.y_second_derivative_matrix`), a dense ``ny x ny`` matrix per k_x, inverted once
+    and applied per call (two real right-hand sides for the real and imaginary parts). Used where
+    a constant-coefficient bound in s would be wrong by the square of the refinement factor
+    somewhere on the rows: the semi-implicit phi step and the Stokes preconditioner.
+    """
+
+    def __init__(self, grid: Grid, shift: float, coefficient: float):
+        self.grid = grid
+        kx2 = grid.kx2[0]
+        a = np.eye(grid.ny)[None, :, :] * (shift + coefficient * kx2)[:, None, None] \
+            - coefficient * grid.y_second_derivative_matrix()[None, :, :]
+        self._inverse = np.linalg.inv(a)  # (nkx, ny, ny)
+
+    def solve(self, *rs: np.ndarray) -> tuple[np.ndarray, ...] | np.ndarray:
+        """z for each right-hand side r (one array in, one out; several solved in one product)."""
+        g = self.grid
+        r_hat = np.fft.rfft(np.stack(rs), axis=2).transpose(2, 1, 0)  # (nkx, ny, m)
+        sol = np.matmul(self._inverse, np.concatenate([r_hat.real, r_hat.imag], axis=2))
+        m = len(rs)
+        z_hat = (sol[:, :, :m] + 1j * sol[:, :, m:]).transpose(2, 1, 0)  # (m, ny, nkx)
+        z = np.fft.irfft(z_hat, n=g.nx, axis=2).astype(g.dtype, copy=False)
+        return z[0] if m == 1 else tuple(z)

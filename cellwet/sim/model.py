@@ -20,8 +20,8 @@ from cellwet.sim.geometry import build_geometry, face_positions, initial_cell, p
 from cellwet.sim.grid import FaceRefinedAxis, Grid, ScipyFFT
 from cellwet.sim.params import Numerics, PhysicalParams
 from cellwet.sim.phasefield import PhiStepper, phi_derivatives, phi_rate
-from cellwet.sim.stokes import (SpectralPreconditioner, StokesOperator, solve_cg,
-                                solve_richardson)
+from cellwet.sim.stokes import (MAPPED_ROWS_PHITILDE, MappedRowsPreconditioner,
+                                SpectralPreconditioner, StokesOperator, solve_cg, solve_richardson)
 from cellwet.sim.terms.active import active_stress, oscillation_amplitude
 from cellwet.sim.terms.adhesion import adhesion_potential
 from cellwet.sim.terms.area import area_potential
@@ -73,9 +73,7 @@ class CellModel:
         self.drag = drag_coefficient(self.geometry.friction,
                                      damping_Pa_s_per_um=params.damping_Pa_s_per_um).astype(dtype)
         xi0 = float(self.drag.max())
-        self.precond = SpectralPreconditioner(
-            self.grid, xi0=xi0, nu_phitilde=params.viscosity_pN_s_per_um * numerics.precond_phitilde,
-            grad_div=numerics.precond_grad_div)
+        self.precond = stokes_preconditioner(self.grid, params, numerics, xi0=xi0)
         self.stepper = PhiStepper(self.grid, scheme=numerics.phase_field_scheme, dt_s=numerics.dt_s,
                                   relaxation_um_per_s=params.relaxation_um_per_s,
                                   interface_width_um=params.interface_width_um)
@@ -168,6 +166,18 @@ class CellModel:
             state.ux = np.roll(state.ux, -shift, axis=1)
             state.uy = np.roll(state.uy, -shift, axis=1)
             state.frame_offset_um += shift * g.dx
+
+
+def stokes_preconditioner(grid: Grid, params: PhysicalParams, numerics: Numerics, *, xi0: float):
+    """The Stokes iteration's preconditioner (``Numerics.stokes_preconditioner``); "rows" on mapped
+    rows is exact in y, with ``phitilde`` at least :data:`MAPPED_ROWS_PHITILDE` (it has no grad-div
+    term); on uniform rows both choices are the spectral one."""
+    nu = params.viscosity_pN_s_per_um
+    if numerics.stokes_preconditioner == "rows" and grid.metric is not None:
+        return MappedRowsPreconditioner(
+            grid, xi0=xi0, nu_phitilde=nu * max(numerics.precond_phitilde, MAPPED_ROWS_PHITILDE))
+    return SpectralPreconditioner(grid, xi0=xi0, nu_phitilde=nu * numerics.precond_phitilde,
+                                  grad_div=numerics.precond_grad_div)
 
 
 def row_map(params: PhysicalParams, numerics: Numerics) -> FaceRefinedAxis | None:

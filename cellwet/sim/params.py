@@ -148,6 +148,7 @@ class PhysicalParams:
 
 SUBSTRATE_SAMPLING = ("point", "cell_average")
 FRAMES = ("lab", "comoving")
+PRECONDITIONERS = ("spectral", "rows")
 
 
 @dataclass(frozen=True)
@@ -174,7 +175,10 @@ class Numerics:
     ``repulsion_refinement`` the same at the face of each repulsion slab (eps inside the
     substrate) and ``face_refinement_width_um`` the half-width of a refined band; ``frame`` the
     frame phi is advanced in: "lab" or "comoving" (the grid moves with the cell's centre of mass,
-    :meth:`cellwet.sim.model.CellModel.frame_velocity`).
+    :meth:`cellwet.sim.model.CellModel.frame_velocity`); ``stokes_preconditioner`` "spectral"
+    (constant coefficients, :class:`cellwet.sim.stokes.SpectralPreconditioner`) or "rows" (on
+    mapped rows, exact in y: :class:`cellwet.sim.stokes.MappedRowsPreconditioner`; the same as
+    "spectral" on uniform rows).
     """
 
     nx: int = 128
@@ -203,6 +207,7 @@ class Numerics:
     repulsion_refinement: float = 1.0
     face_refinement_width_um: float = 0.6
     frame: str = "lab"
+    stokes_preconditioner: str = "spectral"
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -230,6 +235,9 @@ class Numerics:
         if self.substrate_sampling not in SUBSTRATE_SAMPLING:
             raise CellwetError(f"numerics substrate_sampling: expected one of {SUBSTRATE_SAMPLING}, "
                                f"got {self.substrate_sampling!r}")
+        if self.stokes_preconditioner not in PRECONDITIONERS:
+            raise CellwetError(f"numerics stokes_preconditioner: expected one of {PRECONDITIONERS}, "
+                               f"got {self.stokes_preconditioner!r}")
         if self.frame not in FRAMES:
             raise CellwetError(f"numerics frame: expected one of {FRAMES}, got {self.frame!r}")
         if self.dtype not in ("float64", "float32"):

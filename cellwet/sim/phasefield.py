@@ -93,22 +93,14 @@ class PhiStepper:
         self.dt = dt_s
         c = dt_s * relaxation_um_per_s * interface_width_um
         self.filter = 1.0 / (1.0 + c * grid.k2)
-        self._solves = None
+        self._solver = None
         if grid.metric is not None and scheme == "semi_implicit":
-            kx2 = grid.kx2[0]
-            a = np.eye(grid.ny)[None, :, :] * (1.0 + c * kx2)[:, None, None] \
-                - c * grid.y_second_derivative_matrix()[None, :, :]
-            self._solves = np.linalg.inv(a)  # (nkx, ny, ny)
+            self._solver = grid.helmholtz_solver(1.0, c)
 
     def step(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
         if self.scheme == "explicit":
             return phi + self.dt * rate
         g = self.grid
-        if self._solves is None:
+        if self._solver is None:
             return phi + g.real(self.filter * g.hat(self.dt * rate))
-        r_hat = np.fft.rfft(self.dt * rate, axis=1).T  # (nkx, ny)
-        # the solves are real: real and imaginary parts as two right-hand sides
-        rhs = np.stack([r_hat.real, r_hat.imag], axis=2)  # (nkx, ny, 2)
-        sol = np.matmul(self._solves, rhs)
-        d_hat = (sol[:, :, 0] + 1j * sol[:, :, 1]).T
-        return phi + np.fft.irfft(d_hat, n=g.nx, axis=1).astype(g.dtype, copy=False)
+        return phi + self._solver.solve(self.dt * rate)

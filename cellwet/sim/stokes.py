@@ -93,6 +93,27 @@ class SpectralPreconditioner:
         return g.real(zx), g.real(zy)
 
 
+# without a grad-div term the longitudinal modes need phitilde >= 2 (1 and 1.5 diverge on 8x rows)
+MAPPED_ROWS_PHITILDE = 2.0
+
+
+class MappedRowsPreconditioner:
+    """Inverse of ``L0 = xi0 - nu phitilde lap`` on mapped rows, component by component, with the
+    rows' own Laplacian (:class:`cellwet.sim.grid.HelmholtzSolver`).
+
+    The spectral preconditioner's bound ``k_x^2 + max(m)^2 k_s^2`` keeps the iteration contracting
+    where the rows are finest but makes its steps up to ``max(m)^2`` times too short where they
+    are wide, so the fixed-point iteration's relative change passes its tolerance after one sweep
+    with the residual still large (11% on 384 rows refined 8x; README, "Performance").
+    """
+
+    def __init__(self, grid: Grid, *, xi0: float, nu_phitilde: float):
+        self._solver = grid.helmholtz_solver(xi0, nu_phitilde)
+
+    def apply(self, rx: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._solver.solve(rx, ry)
+
+
 def _norm(ax: np.ndarray, ay: np.ndarray) -> float:
     return float(np.sqrt(np.vdot(ax, ax).real + np.vdot(ay, ay).real))
 
