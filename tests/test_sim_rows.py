@@ -210,3 +210,5 @@ def test_rows_preconditioner_converges_where_the_spectral_bound_stalls():
     assert out["rows"] < 0.15
     with pytest.raises(CellwetError, match="stokes_preconditioner"):
         preset("standard", stokes_preconditioner="multigrid")
+    with pytest.raises(CellwetError, match="stokes_preconditioner = rows: expected stokes_method"):
+        preset("standard", stokes_preconditioner="rows", stokes_method="cg")

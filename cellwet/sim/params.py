@@ -238,6 +238,10 @@ class Numerics:
         if self.stokes_preconditioner not in PRECONDITIONERS:
             raise CellwetError(f"numerics stokes_preconditioner: expected one of {PRECONDITIONERS}, "
                                f"got {self.stokes_preconditioner!r}")
+        if self.stokes_preconditioner == "rows" and self.stokes_method != "richardson":
+            raise CellwetError("numerics stokes_preconditioner = rows: expected stokes_method = "
+                               "richardson (CG needs a preconditioner symmetric in the rows' weighted "
+                               f"product), got {self.stokes_method!r}")
         if self.frame not in FRAMES:
             raise CellwetError(f"numerics frame: expected one of {FRAMES}, got {self.frame!r}")
         if self.dtype not in ("float64", "float32"):
