@@ -282,8 +282,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
                      frame="comoving"),
-    # quick looks: standard's grid at dt 4e-2 (its steady states within 0.6% of standard's at
-    # half the steps; the 64 x 32 grid of earlier releases was 38-83% off and never steady; at
+    # quick looks: standard's grid at dt 4e-2 (its steady states within 0.7% of standard's at
+    # four placements, at half the steps; the 64 x 32 grid of earlier releases was 38-83% off and never steady; at
     # 5e-2 the 6 um chamber's first step exceeds the advective CFL limit, 0.58), a looser
     # steady-state rule
     "draft": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
