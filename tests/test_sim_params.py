@@ -51,6 +51,9 @@ def test_numerics_validation():
         preset("fast")
     with pytest.raises(CellwetError, match="numerics frame: expected one of"):
         Numerics(frame="moving")
+    with pytest.raises(CellwetError, match="frame_velocity_um_per_s = 0.2: expected 0 unless frame = constant"):
+        Numerics(frame_velocity_um_per_s=0.2)
+    assert Numerics(frame="constant", frame_velocity_um_per_s=0.2).frame_velocity_um_per_s == 0.2
 
 
 def test_scene_overrides_and_box_sizing():

@@ -144,8 +144,8 @@ class CellModel:
     def frame_velocity(self, state: State, x_lab_um: float) -> float:
         """Velocity U of the grid in the lab (``Numerics.frame``).
 
-        "lab": U = 0. "comoving": U is the cell's centre-of-mass velocity over the last step, and
-        phi is advanced in the frame moving with it, ``dphi'/dt = -(u - U e_x).grad(phi') +
+        "lab": U = 0; "constant": U = ``frame_velocity_um_per_s``; "comoving": U is the cell's
+        centre-of-mass velocity over the last step. phi is advanced in the frame moving at U, ``dphi'/dt = -(u - U e_x).grad(phi') +
         relaxation`` with ``phi(x, t) = phi'(x - X(t), t)``, ``dX/dt = U``: the same physics (the
         substrates are uniform in x and u is the lab velocity), but a cell travelling steadily
         stands still on the grid, so a steady state of the scheme is an exact zero of the rate
@@ -153,9 +153,12 @@ class CellModel:
         the travelling profile's ``-V phi_x`` and shifts the steady speed by a time-step error
         measured to fall only as about dt^(1/2); README, "Performance").
         """
-        if self.numerics.frame == "lab" or state.x_c_lab_um is None:
+        n = self.numerics
+        if n.frame == "constant":
+            return n.frame_velocity_um_per_s
+        if n.frame == "lab" or state.x_c_lab_um is None:
             return 0.0
-        return (x_lab_um - state.x_c_lab_um) / self.numerics.dt_s
+        return (x_lab_um - state.x_c_lab_um) / n.dt_s
 
     def _recentre(self, state: State, x_c: float) -> None:
         """Roll the fields by whole cells so that the cell stays at the box centre."""

@@ -147,7 +147,7 @@ class PhysicalParams:
 
 
 SUBSTRATE_SAMPLING = ("point", "cell_average")
-FRAMES = ("lab", "comoving")
+FRAMES = ("lab", "comoving", "constant")
 PRECONDITIONERS = ("spectral", "rows")
 
 
@@ -174,8 +174,9 @@ class Numerics:
     rows; r > 1 maps the rows, :class:`cellwet.sim.grid.FaceRefinedAxis`),
     ``repulsion_refinement`` the same at the face of each repulsion slab (eps inside the
     substrate) and ``face_refinement_width_um`` the half-width of a refined band; ``frame`` the
-    frame phi is advanced in: "lab" or "comoving" (the grid moves with the cell's centre of mass,
-    :meth:`cellwet.sim.model.CellModel.frame_velocity`); ``stokes_preconditioner`` "spectral"
+    frame phi is advanced in: "lab", "comoving" (the grid moves with the cell's centre of mass,
+    :meth:`cellwet.sim.model.CellModel.frame_velocity`) or "constant" (the grid moves at
+    ``frame_velocity_um_per_s``, for checking that a result does not depend on the frame); ``stokes_preconditioner`` "spectral"
     (constant coefficients, :class:`cellwet.sim.stokes.SpectralPreconditioner`) or "rows" (on
     mapped rows, exact in y: :class:`cellwet.sim.stokes.MappedRowsPreconditioner`; the same as
     "spectral" on uniform rows).
@@ -207,6 +208,7 @@ class Numerics:
     repulsion_refinement: float = 1.0
     face_refinement_width_um: float = 0.6
     frame: str = "lab"
+    frame_velocity_um_per_s: float = 0.0
     stokes_preconditioner: str = "spectral"
 
     def __post_init__(self) -> None:
@@ -244,6 +246,9 @@ class Numerics:
                                f"product), got {self.stokes_method!r}")
         if self.frame not in FRAMES:
             raise CellwetError(f"numerics frame: expected one of {FRAMES}, got {self.frame!r}")
+        if self.frame_velocity_um_per_s != 0.0 and self.frame != "constant":
+            raise CellwetError(f"numerics frame_velocity_um_per_s = {self.frame_velocity_um_per_s:g}: "
+                               f"expected 0 unless frame = constant (frame is {self.frame!r})")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
         for name in ("face_refinement", "repulsion_refinement"):
