@@ -151,8 +151,8 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
 def test_comoving_frame_holds_the_cell_on_the_grid_and_converges_to_the_lab_trajectory():
     """The same crawl in both frames. In the co-moving one the cell stands (nearly) still on the
     grid and its lab position is carried by the frame's offset; the two lab trajectories differ
-    by the lab frame's O(dt^(1/2)) time-step error (measured 0.048 / 0.031 / 0.021 um at dt 0.01 /
-    0.005 / 0.0025 s over 20 s) while the co-moving one hardly depends on dt."""
+    by the lab frame's O(dt^(1/2)) time-step error (measured 0.078 / 0.048 / 0.031 / 0.021 um at dt
+    0.02 / 0.01 / 0.005 / 0.0025 s over 20 s) while the co-moving one hardly depends on dt."""
     runs = {}
     for dt in (0.02, 0.01):
         for frame in ("lab", "comoving"):

@@ -176,10 +176,10 @@ class Numerics:
     substrate) and ``face_refinement_width_um`` the half-width of a refined band; ``frame`` the
     frame phi is advanced in: "lab", "comoving" (the grid moves with the cell's centre of mass,
     :meth:`cellwet.sim.model.CellModel.frame_velocity`) or "constant" (the grid moves at
-    ``frame_velocity_um_per_s``, for checking that a result does not depend on the frame); ``stokes_preconditioner`` "spectral"
-    (constant coefficients, :class:`cellwet.sim.stokes.SpectralPreconditioner`) or "rows" (on
-    mapped rows, exact in y: :class:`cellwet.sim.stokes.MappedRowsPreconditioner`; the same as
-    "spectral" on uniform rows).
+    ``frame_velocity_um_per_s``, for checking that a result does not depend on the frame);
+    ``stokes_preconditioner`` "spectral" (constant coefficients,
+    :class:`cellwet.sim.stokes.SpectralPreconditioner`) or "rows" (on mapped rows, exact in y:
+    :class:`cellwet.sim.stokes.MappedRowsPreconditioner`; the same as "spectral" on uniform rows).
     """
 
     nx: int = 128
@@ -288,9 +288,9 @@ PRESETS: dict[str, dict[str, Any]] = {
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
                      frame="comoving"),
     # quick looks: standard's grid at dt 4e-2 (its steady states within 0.7% of standard's at
-    # four placements, at half the steps; the 64 x 32 grid of earlier releases was 38-83% off and never steady; at
-    # 5e-2 the 6 um chamber's first step exceeds the advective CFL limit, 0.58), a looser
-    # steady-state rule
+    # four placements, at half the steps; the 64 x 32 grid of earlier releases was 38-83% off
+    # and never steady; at 5e-2 the 6 um chamber's first step exceeds the advective CFL limit,
+    # 0.58), a looser steady-state rule
     "draft": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
                   stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10, steady_tol=5e-3,
                   steady_shape_tol=1.25e-3, frame="comoving"),
