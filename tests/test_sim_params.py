@@ -54,6 +54,8 @@ def test_numerics_validation():
     with pytest.raises(CellwetError, match="frame_velocity_um_per_s = 0.2: expected 0 unless frame = constant"):
         Numerics(frame_velocity_um_per_s=0.2)
     assert Numerics(frame="constant", frame_velocity_um_per_s=0.2).frame_velocity_um_per_s == 0.2
+    with pytest.raises(CellwetError, match="frame_velocity_um_per_s: expected a number"):
+        Numerics(frame="constant", frame_velocity_um_per_s="abc")
 
 
 def test_scene_overrides_and_box_sizing():

@@ -246,6 +246,8 @@ class Numerics:
                                f"product), got {self.stokes_method!r}")
         if self.frame not in FRAMES:
             raise CellwetError(f"numerics frame: expected one of {FRAMES}, got {self.frame!r}")
+        _require("numerics frame_velocity_um_per_s", self.frame_velocity_um_per_s, lambda v: True,
+                 "a number (um/s)", prefix="")
         if self.frame_velocity_um_per_s != 0.0 and self.frame != "constant":
             raise CellwetError(f"numerics frame_velocity_um_per_s = {self.frame_velocity_um_per_s:g}: "
                                f"expected 0 unless frame = constant (frame is {self.frame!r})")
