@@ -150,8 +150,7 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 ("standard explicit phi", {"phase_field_scheme": "explicit", "dt_s": 5e-3}),
                 ("standard 50x50 box", {"domain_y_um": 50.0, "ny": 128}),
                 ("standard paper preconditioner", {"precond_phitilde": 2.0, "precond_grad_div": 0.0}),
-                ("rows4-ny192 dt 4e-2", {"ny": 192, "face_refinement": 4.0, "repulsion_refinement": 4.0,
-                                         "dt_s": 4e-2}),
+                ("rows4-ny192 dt 4e-2", PLACEMENT_VARIANTS["rows4-ny192-dt4e-2"][1]),
             ]
             if not quick:
                 variants += [
