@@ -145,9 +145,10 @@ class CellModel:
         """Velocity U of the grid in the lab (``Numerics.frame``).
 
         "lab": U = 0; "constant": U = ``frame_velocity_um_per_s``; "comoving": U is the cell's
-        centre-of-mass velocity over the last step. phi is advanced in the frame moving at U, ``dphi'/dt = -(u - U e_x).grad(phi') +
-        relaxation`` with ``phi(x, t) = phi'(x - X(t), t)``, ``dX/dt = U``: the same physics (the
-        substrates are uniform in x and u is the lab velocity), but a cell travelling steadily
+        centre-of-mass velocity over the last step. phi is advanced in the frame moving at U,
+        ``dphi'/dt = -(u - U e_x).grad(phi') + relaxation`` with ``phi(x, t) = phi'(x - X(t), t)``,
+        ``dX/dt = U``: the same physics (the substrates are uniform in x and u is the lab
+        velocity), but a cell travelling steadily
         stands still on the grid, so a steady state of the scheme is an exact zero of the rate
         and its speed does not depend on dt (in the lab frame the semi-implicit filter acts on
         the travelling profile's ``-V phi_x`` and shifts the steady speed by a time-step error
