@@ -41,6 +41,7 @@ SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
 
 # tight Stokes solve shared by the reference runs
 _TIGHT = {"stokes_method": "richardson", "stokes_tol": 1e-3, "stokes_max_iter": 100}
+_FIXED = {"face_sweep_period_s": 0.0}  # one placement: the faces stay where they are
 
 
 @dataclass(frozen=True)
@@ -73,24 +74,36 @@ def scene_numerics(scene: str, preset: str, sets: dict | None = None):
 
 def _rows(ny: int, face: float, repulsion: float, **more) -> tuple[str, dict]:
     return "standard", {"ny": ny, "face_refinement": face, "repulsion_refinement": repulsion,
-                        "dt_s": 1e-2, **more}
+                        "dt_s": 1e-2, **_FIXED, **more}
 
 
 # steady-state variants beyond the presets: label -> (preset, numerics overrides). "rows<r>" maps
 # the rows to crowd r-fold at the adhesive face and the repulsion face (Numerics.face_refinement,
 # repulsion_refinement), "rows<r>a" at the adhesive face only; nx = 128 and dt = 1e-2 s unless
-# named; all in the co-moving frame unless "-lab".
+# named; all in the co-moving frame unless "-lab"; the faces fixed (no face sweep) unless named
+# "sweep" or taken from a preset that sweeps (draft, standard, accurate without "-fixed").
 PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
+    # the presets with the faces fixed at one placement (earlier releases)
+    "draft-fixed": ("draft", _FIXED),
+    "standard-fixed": ("standard", _FIXED),
+    "accurate-fixed": ("accurate", _FIXED),
+    # the sweep's period (halves of the steady window hold whole periods)
+    "standard-sweep5": ("standard", {"face_sweep_period_s": 5.0}),
+    "standard-sweep20": ("standard", {"face_sweep_period_s": 20.0, "steady_window_s": 40.0}),
+    "standard-sweep40": ("standard", {"face_sweep_period_s": 40.0, "steady_window_s": 80.0}),
+    # coarser columns for draft (swept)
+    "draft-80x64": ("draft", {"nx": 80}),
+    "draft-96x64": ("draft", {"nx": 96}),
     # phi advanced in the lab frame at dt 1e-2: the standard preset and the rows of earlier releases
-    "standard-lab": ("standard", {"frame": "lab", "dt_s": 1e-2}),
+    "standard-lab": ("standard", {"frame": "lab", "dt_s": 1e-2, **_FIXED}),
     "rows8-ny192-lab": _rows(192, 8.0, 8.0, frame="lab"),
     "reference-rows-lab": _rows(384, 8.0, 8.0, frame="lab"),
-    "standard-dt1e-2": ("standard", {"dt_s": 1e-2}),
-    "standard-dt5e-2": ("standard", {"dt_s": 5e-2}),
-    "uniform-ny128": ("standard", {"ny": 128, "dt_s": 1e-2}),
-    "uniform-ny256": ("standard", {"ny": 256, "dt_s": 1e-2}),
+    "standard-dt1e-2": ("standard", {"dt_s": 1e-2, **_FIXED}),
+    "standard-dt5e-2": ("standard", {"dt_s": 5e-2, **_FIXED}),
+    "uniform-ny128": ("standard", {"ny": 128, "dt_s": 1e-2, **_FIXED}),
+    "uniform-ny256": ("standard", {"ny": 256, "dt_s": 1e-2, **_FIXED}),
     # dt halved for the advective CFL limit of 0.049 um rows
-    "uniform-ny512": ("standard", {"ny": 512, "dt_s": 5e-3}),
+    "uniform-ny512": ("standard", {"ny": 512, "dt_s": 5e-3, **_FIXED}),
     "rows4-ny128": _rows(128, 4.0, 4.0),
     "rows8-ny128": _rows(128, 8.0, 8.0),
     "rows4-ny192": _rows(192, 4.0, 4.0),
@@ -144,6 +157,9 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 ("standard dt 1e-2", {"dt_s": 1e-2}),
                 ("standard dt 5e-2", {"dt_s": 5e-2}),
                 ("standard lab frame dt 1e-2", {"frame": "lab", "dt_s": 1e-2}),
+                ("standard no face sweep", _FIXED),
+                ("draft 80x64", {"nx": 80, "_preset": "draft"}),
+                ("draft 96x64", {"nx": 96, "_preset": "draft"}),
                 ("standard stokes tol 1e-3", {"stokes_tol": 1e-3, "stokes_max_iter": 100}),
                 ("standard stokes tol 1e-1", {"stokes_tol": 1e-1}),
                 ("standard float32", {"dtype": "float32"}),

@@ -158,12 +158,15 @@ def face_positions(params: PhysicalParams, numerics: Numerics) -> list[float]:
     return [y_b] if params.chamber_height_um is None else [y_b, y_b + params.chamber_height_um]
 
 
-def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> SceneGeometry:
+def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
+                   face_offset_um: float = 0.0) -> SceneGeometry:
     """Place the substrates, the adhesion potential and the protrusion band of a scene.
 
     ``W(chi) = -2 A G(chi)/delta + (g/2) chi(y + eps)`` for the bottom substrate (the top: eps ->
     -eps), so ``int -2A G(chi)/delta dy = -A``: an adhesion energy ``-A`` per contact length (held
-    exactly on the grid by :func:`adhesion_well`).
+    exactly on the grid by :func:`adhesion_well`). ``face_offset_um`` translates the whole
+    arrangement upward (every profile ``f(y)`` becomes ``f(y - offset)``): the face sweep
+    (``Numerics.face_sweep_period_s``).
     """
     eps = params.interface_width_um
     delta = params.substrate_width_um
@@ -186,8 +189,8 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
         subs.append(Substrate(y_t, -1, params.adhesion_top_pN,
                               params.substrate_friction_Pa_s_per_um(params.adhesion_top_pN),
                               ly - y_t))  # the top slab fills the box up to the wrap
-    def on_grid(profile):
-        return row_profile(profile, grid, sampling=numerics.substrate_sampling)
+    def on_grid(profile, sampling=numerics.substrate_sampling):
+        return row_profile(lambda y: profile(y - face_offset_um), grid, sampling=sampling)
 
     chi = np.zeros(grid.shape)
     chi_cells = np.zeros(grid.shape)
@@ -198,7 +201,7 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
     for s in subs:
         c = on_grid(lambda y, s=s: s.chi(y, delta, ly))
         chi += c
-        chi_cells += row_profile(lambda y, s=s: s.chi(y, delta, ly), grid, sampling="cell_average")
+        chi_cells += on_grid(lambda y, s=s: s.chi(y, delta, ly), sampling="cell_average")
         friction += s.friction_Pa_s_per_um * c
         well = on_grid(lambda y, s=s: double_well(s.face_profile(y, delta, ly)))
         w += (adhesion_well_from_double_well(well, adhesion_pN=s.adhesion_pN, dy_um=grid.row_width)
@@ -209,7 +212,8 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid) -> Sc
         band = np.clip(1.0 - chi, 0.0, 1.0)
     dt = grid.dtype
     return SceneGeometry(grid, tuple(subs), chi.astype(dt), chi_cells, friction.astype(dt),
-                         w.astype(dt), band.astype(dt), y_b, y_t)
+                         w.astype(dt), band.astype(dt), y_b + face_offset_um,
+                         None if y_t is None else y_t + face_offset_um)
 
 
 def polarity_field(grid: Grid, x_c: float, direction: int, width: float) -> np.ndarray:

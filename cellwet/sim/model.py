@@ -5,7 +5,8 @@ the terms the scene switches on, solves the Stokes equation for u^n (warm-starte
 and advances phi, in the lab frame or in the frame moving with the cell
 (:meth:`CellModel.frame_velocity`). The cell is kept near the box centre by exact whole-cell rolls
 of the periodic fields; the rolled distance and the frame's travel are added back to the lab
-position.
+position. With a face sweep (:meth:`CellModel.face_offset_um`) the substrates and the cell are
+carried upward across one row per period, then rolled back by that row.
 """
 
 from __future__ import annotations
@@ -42,10 +43,12 @@ class State:
     # the lab centre of mass at the last step (None before the first), from which the co-moving
     # frame's velocity is taken
     x_c_lab_um: float | None = None
+    # the step within the face sweep's period (0 without a sweep)
+    sweep_step: int = 0
 
     def copy(self) -> "State":
         return State(self.phi.copy(), self.ux.copy(), self.uy.copy(), self.t_s, self.step,
-                     self.frame_offset_um, self.x_c_lab_um)
+                     self.frame_offset_um, self.x_c_lab_um, self.sweep_step)
 
 
 @dataclass
@@ -78,6 +81,12 @@ class CellModel:
                                   relaxation_um_per_s=params.relaxation_um_per_s,
                                   interface_width_um=params.interface_width_um)
         self._solve = solve_cg if numerics.stokes_method == "cg" else solve_richardson
+        self.sweep_steps = numerics.face_sweep_steps
+        self.averaging_period_s = averaging_period(params, numerics)
+        self._phases: dict[int, tuple] = {0: (self.geometry, self.drag)}
+        if self.sweep_steps:
+            # phi carried up by one sweep step, exp(-i k_y dy/N) (Nyquist row left unshifted)
+            self._sweep_shift_hat = np.exp(-self.grid.iky * (self.grid.dy / self.sweep_steps))
 
     # ------------------------------------------------------------------------------------------
     def initial_state(self) -> State:
@@ -85,15 +94,61 @@ class CellModel:
         zeros = np.zeros_like(phi)
         return State(phi, zeros, zeros.copy())
 
-    def forces(self, phi: np.ndarray, d, t_s: float, x_c: float
+    # the face sweep --------------------------------------------------------------------------
+    def face_offset_um(self, state: State) -> float:
+        """How far the substrates stand above their place at ``state`` (the face sweep).
+
+        With ``Numerics.face_sweep_period_s = T`` (N steps) the substrates and every field tied to
+        them (chi, the adhesion well, the repulsion slab, the band, the friction) are translated
+        upward by ``dy/N`` per step, and phi with them by the exact spectral translation
+        ``phi_hat exp(-i k_y dy/N)``; after N steps both stand one row higher, which is the start
+        rolled up by a row, and the fields are rolled back. The physics is translation invariant
+        in y, so the sweep changes nothing in the continuum; on the grid it moves the faces
+        through every placement between rows once per period, and a steady window of whole
+        periods averages the placement error, the dominant error of uniform rows (one placement
+        of standard is within +/-5% of the placement mean, README, "Performance").
+        """
+        return state.sweep_step * self.grid.dy / self.sweep_steps if self.sweep_steps else 0.0
+
+    def geometry_of(self, state: State):
+        """The scene's geometry where the face sweep has carried it at ``state``."""
+        return self._phase(state)[0]
+
+    def _phase(self, state: State) -> tuple:
+        j = state.sweep_step
+        if j not in self._phases:
+            if not 0 <= j < max(self.sweep_steps, 1):
+                raise CellwetError(f"state sweep_step = {j}: expected 0 <= step < "
+                                   f"{max(self.sweep_steps, 1)} (the face sweep's steps per period)")
+            geo = build_geometry(self.params, self.numerics, self.grid,
+                                 face_offset_um=self.face_offset_um(state))
+            # the fields depend on y only: cached as columns broadcast to the grid
+            geo = _columns(geo)
+            drag = drag_coefficient(geo.friction, damping_Pa_s_per_um=self.params.damping_Pa_s_per_um)
+            self._phases[j] = (geo, np.broadcast_to(drag[:, :1].astype(self.grid.dtype), self.grid.shape))
+        return self._phases[j]
+
+    def _advance_sweep(self, state: State) -> None:
+        """The next sweep step; at the end of a period the fields roll back down by one row."""
+        if not self.sweep_steps:
+            return
+        state.sweep_step = (state.sweep_step + 1) % self.sweep_steps
+        if state.sweep_step == 0:
+            state.phi = np.roll(state.phi, -1, axis=0)
+            state.ux = np.roll(state.ux, -1, axis=0)
+            state.uy = np.roll(state.uy, -1, axis=0)
+
+    # ------------------------------------------------------------------------------------------
+    def forces(self, phi: np.ndarray, d, t_s: float, x_c: float, geometry=None
                ) -> tuple[np.ndarray, np.ndarray, float]:
         """F = (mu_ten + mu_adh + mu_area) grad(phi) + div(sigma^a); returns (Fx, Fy, area)."""
         p = self.params
         g = self.grid
+        geometry = geometry if geometry is not None else self.geometry
         area = g.integrate(phi)
         mu = tension_potential(phi, d.laplacian, tension_pN=p.tension_pN,
                                interface_width_um=p.interface_width_um)
-        mu += adhesion_potential(phi, self.geometry.adhesion_potential)
+        mu += adhesion_potential(phi, geometry.adhesion_potential)
         mu += area_potential(area, target_area_um2=p.area_um2,
                              area_stiffness_pN_per_um=p.area_stiffness_pN_per_um)
         fx = mu * d.phi_x
@@ -102,7 +157,7 @@ class CellModel:
             amp = oscillation_amplitude(t_s, p.oscillation_period_s)
             if amp != 0.0:
                 rho = polarity_field(g, x_c, p.polarity, p.interface_width_um)
-                sxx, sxy, syy = active_stress(phi, d.phi_x, d.phi_y, self.geometry.band, rho,
+                sxx, sxy, syy = active_stress(phi, d.phi_x, d.phi_y, geometry.band, rho,
                                               protrusion_coefficient=p.protrusion_coefficient,
                                               interface_width_um=p.interface_width_um,
                                               amplitude=amp)
@@ -111,16 +166,17 @@ class CellModel:
                 fy = fy + ay
         return fx, fy, area
 
-    def operator(self, phi: np.ndarray) -> StokesOperator:
+    def operator(self, phi: np.ndarray, drag: np.ndarray | None = None) -> StokesOperator:
         return StokesOperator(self.grid, self.params.viscosity_pN_s_per_um * np.clip(phi, 0.0, None),
-                              self.drag)
+                              self.drag if drag is None else drag)
 
     def solve_velocity(self, state: State, d=None):
         """The Stokes solve for the current phi (warm-started from the state's velocity)."""
         d = d if d is not None else phi_derivatives(self.grid, state.phi)
         x_c = observables.centre_of_mass_x(state.phi, self.grid)
-        fx, fy, area = self.forces(state.phi, d, state.t_s, x_c)
-        res = self._solve(self.operator(state.phi), fx, fy, state.ux, state.uy, self.precond,
+        geo, drag = self._phase(state)
+        fx, fy, area = self.forces(state.phi, d, state.t_s, x_c, geo)
+        res = self._solve(self.operator(state.phi, drag), fx, fy, state.ux, state.uy, self.precond,
                           tol=self.numerics.stokes_tol, max_iter=self.numerics.stokes_max_iter)
         return res, d, area, x_c
 
@@ -133,9 +189,11 @@ class CellModel:
         rate = phi_rate(state.phi, d, res.ux - frame_u, res.uy,
                         relaxation_um_per_s=p.relaxation_um_per_s,
                         interface_width_um=p.interface_width_um, floor=n.grad_floor)
-        phi = self.stepper.step(state.phi, rate)
+        phi = self.stepper.step(state.phi, rate,
+                                shift_hat=self._sweep_shift_hat if self.sweep_steps else None)
         new = State(phi, res.ux, res.uy, state.t_s + n.dt_s, state.step + 1,
-                    state.frame_offset_um + frame_u * n.dt_s, x_lab)
+                    state.frame_offset_um + frame_u * n.dt_s, x_lab, state.sweep_step)
+        self._advance_sweep(new)
         self._recentre(new, x_c)
         umax = float(np.sqrt((res.ux ** 2 + res.uy ** 2).max()))
         info = StepInfo(res.iterations, res.residual, res.converged, area, x_lab, umax)
@@ -170,6 +228,32 @@ class CellModel:
             state.ux = np.roll(state.ux, -shift, axis=1)
             state.uy = np.roll(state.uy, -shift, axis=1)
             state.frame_offset_um += shift * g.dx
+
+
+def averaging_period(params: PhysicalParams, numerics: Numerics) -> float | None:
+    """The period a steady window must hold whole multiples of: the oscillating protrusion's
+    (Fig. S12), the face sweep's, or, with both, the longer when it holds whole multiples of the
+    shorter (refused otherwise); None when neither is set."""
+    periods = [t for t in (params.oscillation_period_s, numerics.face_sweep_period_steps_s or None) if t]
+    if len(periods) < 2:
+        return periods[0] if periods else None
+    short, long_ = sorted(periods)
+    ratio = long_ / short
+    if abs(ratio - round(ratio)) > 1e-3 * ratio:
+        raise CellwetError(f"numerics face_sweep_period_s = {numerics.face_sweep_period_steps_s:g} s with "
+                           f"oscillation_period_s = {params.oscillation_period_s:g} s: expected one "
+                           "to be a whole multiple of the other (a steady window holds whole periods "
+                           "of both)")
+    return long_
+
+
+def _columns(geo):
+    """A geometry whose y-only fields are one column broadcast to the grid (read-only views)."""
+    from dataclasses import replace
+
+    shape = geo.grid.shape
+    return replace(geo, **{k: np.broadcast_to(getattr(geo, k)[:, :1], shape)
+                           for k in ("chi", "chi_cells", "friction", "adhesion_potential", "band")})
 
 
 def stokes_preconditioner(grid: Grid, params: PhysicalParams, numerics: Numerics, *, xi0: float):

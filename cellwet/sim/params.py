@@ -179,7 +179,12 @@ class Numerics:
     ``frame_velocity_um_per_s``, for checking that a result does not depend on the frame);
     ``stokes_preconditioner`` "spectral" (constant coefficients,
     :class:`cellwet.sim.stokes.SpectralPreconditioner`) or "rows" (on mapped rows, exact in y:
-    :class:`cellwet.sim.stokes.MappedRowsPreconditioner`; the same as "spectral" on uniform rows).
+    :class:`cellwet.sim.stokes.MappedRowsPreconditioner`; the same as "spectral" on uniform rows);
+    ``face_sweep_period_s`` (0: off) the period over which the substrates, with every field tied to
+    them, are carried upward across one grid row relative to the grid, the cell with them
+    (:meth:`cellwet.sim.model.CellModel.face_offset_um`): a steady window of whole periods then
+    averages over where the faces fall between rows, which on uniform rows is the dominant error
+    of one placement (README, "Performance"); uniform rows only, rounded to whole steps (>= 4).
     """
 
     nx: int = 128
@@ -210,6 +215,7 @@ class Numerics:
     frame: str = "lab"
     frame_velocity_um_per_s: float = 0.0
     stokes_preconditioner: str = "spectral"
+    face_sweep_period_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -251,6 +257,16 @@ class Numerics:
         if self.frame_velocity_um_per_s != 0.0 and self.frame != "constant":
             raise CellwetError(f"numerics frame_velocity_um_per_s = {self.frame_velocity_um_per_s:g}: "
                                f"expected 0 unless frame = constant (frame is {self.frame!r})")
+        _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,
+                 "a number >= 0 (s; 0: no sweep)", prefix="")
+        if self.face_sweep_period_s > 0:
+            if round(self.face_sweep_period_s / self.dt_s) < 4:
+                raise CellwetError(f"numerics face_sweep_period_s = {self.face_sweep_period_s:g} s: "
+                                   f"expected at least 4 steps of dt_s = {self.dt_s:g} s (or 0: no sweep)")
+            if self.face_refinement != 1.0 or self.repulsion_refinement != 1.0:
+                raise CellwetError(f"numerics face_sweep_period_s = {self.face_sweep_period_s:g} s with "
+                                   "face_refinement / repulsion_refinement: mapped rows are tied to the "
+                                   "faces and cannot sweep; set face_sweep_period_s=0")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
         for name in ("face_refinement", "repulsion_refinement"):
@@ -259,6 +275,16 @@ class Numerics:
         _require("numerics face_refinement_width_um", self.face_refinement_width_um,
                  lambda v: 0 < v <= 0.1 * self.domain_y_um, "a positive number <= domain_y_um / 10",
                  prefix="")
+
+    @property
+    def face_sweep_steps(self) -> int:
+        """Steps per face sweep, ``face_sweep_period_s / dt_s`` rounded (0: no sweep)."""
+        return int(round(self.face_sweep_period_s / self.dt_s)) if self.face_sweep_period_s > 0 else 0
+
+    @property
+    def face_sweep_period_steps_s(self) -> float:
+        """The sweep's period as run: whole steps (0: no sweep)."""
+        return self.face_sweep_steps * self.dt_s
 
     @property
     def dx_um(self) -> float:
@@ -281,29 +307,44 @@ PRESETS: dict[str, dict[str, Any]] = {
                   phase_field_scheme="explicit", precond_phitilde=2.0, precond_grad_div=0.0),
     # a domain sized to the scene (25 um tall), eps/dx = 5, the warm-started fixed-point Stokes
     # iteration, phi advanced in the co-moving frame (its steady state does not depend on dt:
-    # dt 1e-2 / 2e-2 / 5e-2 s give 0.1921 / 0.1924 / 0.1933 um/s), dt 2e-2 (README, "Performance")
+    # dt 1e-2 / 2e-2 / 5e-2 s give 0.1921 / 0.1924 / 0.1933 um/s), dt 2e-2, the faces swept
+    # across a row every 10 s (two sweeps per steady window: the placement error of one
+    # placement, +/-5%, averaged out) (README, "Performance")
     "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
-                     frame="comoving"),
-    # the paper's spacing (eps/dx = 10) in the scene-sized box, co-moving, dt 2e-2
+                     frame="comoving", face_sweep_period_s=10.0),
+    # the paper's spacing (eps/dx = 10) in the scene-sized box, co-moving, dt 2e-2, swept
     "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
-                     frame="comoving"),
+                     frame="comoving", face_sweep_period_s=10.0),
     # quick looks: standard's grid at dt 4e-2 (its steady states within 0.7% of standard's at
     # four placements, at half the steps; the 64 x 32 grid of earlier releases was 38-83% off
     # and never steady; at 5e-2 the 6 um chamber's first step exceeds the advective CFL limit,
-    # 0.58), a looser steady-state rule
+    # 0.58), a looser steady-state rule, swept like standard
     "draft": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
                   stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10, steady_tol=5e-3,
-                  steady_shape_tol=1.25e-3, frame="comoving"),
+                  steady_shape_tol=1.25e-3, frame="comoving", face_sweep_period_s=10.0),
 }
 
 
 def preset(name: str, **overrides: Any) -> Numerics:
-    """Numerics of a named preset, overridden key by key."""
+    """Numerics of a named preset, overridden key by key (:func:`preset_overrides`)."""
     if name not in PRESETS:
         raise CellwetError(f"preset {name!r}: expected one of {sorted(PRESETS)}")
-    return with_overrides(Numerics(**PRESETS[name]), overrides)
+    return with_overrides(Numerics(**PRESETS[name]), preset_overrides(overrides))
+
+
+def preset_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Overrides of a preset's numerics, with one rule: a preset's face sweep applies to uniform
+    rows, so overrides that map the rows (``face_refinement`` or ``repulsion_refinement`` other
+    than 1) without naming ``face_sweep_period_s`` turn the sweep off (mapped rows are tied to the
+    faces); naming both is refused by :class:`Numerics`."""
+    out = dict(overrides)
+    mapped = any(k in out and out[k] not in (1, 1.0, "1", "1.0")
+                 for k in ("face_refinement", "repulsion_refinement"))
+    if mapped and "face_sweep_period_s" not in out:
+        out["face_sweep_period_s"] = 0.0
+    return out
 
 
 def with_overrides(obj, overrides: Mapping[str, Any]):

@@ -97,10 +97,19 @@ class PhiStepper:
         if grid.metric is not None and scheme == "semi_implicit":
             self._solver = grid.helmholtz_solver(1.0, c)
 
-    def step(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    def step(self, phi: np.ndarray, rate: np.ndarray, *, shift_hat: np.ndarray | None = None
+             ) -> np.ndarray:
+        """phi^{n+1}; with ``shift_hat`` (uniform rows) the result translated by that spectral
+        multiplier, ``phi^{n+1} = F^-1[S (phi_hat^n + filter dt R_hat^n)]`` (the face sweep)."""
+        g = self.grid
+        if shift_hat is not None:
+            if self._solver is not None:
+                raise ValueError("a spectral shift needs uniform rows")
+            if self.scheme == "explicit":
+                return g.real(shift_hat * g.hat(phi + self.dt * rate))
+            return g.real(shift_hat * (g.hat(phi) + self.filter * g.hat(self.dt * rate)))
         if self.scheme == "explicit":
             return phi + self.dt * rate
-        g = self.grid
         if self._solver is None:
             return phi + g.real(self.filter * g.hat(self.dt * rate))
         return phi + self._solver.solve(self.dt * rate)

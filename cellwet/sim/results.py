@@ -25,14 +25,16 @@ from cellwet.sim.scene import Scene
 
 
 def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -> dict[str, Any]:
-    """The summary of a finished run. The speed is the mean over the last steady window."""
-    p, n, g, geo = model.params, model.numerics, model.grid, model.geometry
+    """The summary of a finished run. The speed is the mean over the last steady window (whole
+    periods of an oscillating protrusion or a face sweep); with a face sweep H_eff, the length
+    and the contact lengths are means over that window's samples too, else the final state's."""
+    p, n, g, geo = model.params, model.numerics, model.grid, model.geometry_of(state)
     last = record.samples[-1]
     t = state.t_s
     w = min(n.steady_window_s, t)
-    if p.oscillation_period_s is not None:
-        per = p.oscillation_period_s
-        w = per * max(1, int(min(n.steady_window_s, t) // per))
+    per = model.averaging_period_s
+    if per is not None:
+        w = per * max(1, int(min(n.steady_window_s, t) / per + 1e-2))
     speed = window_speed(record.samples, t - w, t) if w > 0 else float("nan")
     static = not p.active
     angle: dict[str, Any] = {}
@@ -48,12 +50,21 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     shear = float((prof[rows].max() - prof[rows].min()) / prof[rows].max()) if rows.any() and prof[rows].max() > 0 else float("nan")
     c_bot = obs.contact_length(state.phi, g, geo.bottom_y_um)
     c_top = None if geo.top_y_um is None else obs.contact_length(state.phi, g, geo.top_y_um)
+    length = obs.cell_length(state.phi, g, geo.chi_cells)
+    shape_window = 0.0
+    window = [s for s in record.samples if s.t_s > t - w + 1e-9]
+    if model.sweep_steps and w > 0 and window:
+        shape_window = w
+        height, length, c_bot = (float(np.mean([getattr(s, k) for s in window])) for k in (
+            "effective_height_um", "cell_length_um", "contact_length_bottom_um"))
+        if c_top is not None:
+            c_top = float(np.mean([s.contact_length_top_um for s in window]))
     return {
         "scene": scene.name,
         "speed_um_per_s": speed,
         "speed_um_per_min": speed * 60.0,
         "effective_height_um": height,
-        "cell_length_um": obs.cell_length(state.phi, g, geo.chi_cells),
+        "cell_length_um": length,
         "area_um2": g.integrate(state.phi),
         "cell_pieces": obs.count_pieces(state.phi),
         "contact_length_bottom_um": c_bot,
@@ -66,6 +77,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "steady": bool(record.steady),
         "stop_reason": record.stop_reason,
         "speed_window_s": w,
+        "shape_window_s": shape_window,
         "speed_scatter_um_per_s": abs(half2 - half1),
         "mean_flow_in_cell_frame_um_per_s": flow_cf,
         "shear_variation": shear,
@@ -99,7 +111,7 @@ def plot_shape(model: CellModel, state: State, title: str = ""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    g, geo = model.grid, model.geometry
+    g, geo = model.grid, model.geometry_of(state)
     fig, ax = plt.subplots(figsize=(8, 8 * g.ly_um / g.lx_um + 1.0))
     ext = (0, g.lx_um, 0, g.ly_um)
     ax.imshow(state.phi, origin="lower", extent=ext, cmap="viridis", vmin=0, vmax=1)
@@ -175,9 +187,11 @@ def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list
 
 def _fields_npz(model: CellModel, state: State) -> bytes:
     buf = io.BytesIO()
-    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy, chi=model.geometry.chi,
+    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy,
+                        chi=np.ascontiguousarray(model.geometry_of(state).chi),
                         x_um=model.grid.x, y_um=model.grid.y,
-                        frame_offset_um=state.frame_offset_um, t_s=state.t_s)
+                        frame_offset_um=state.frame_offset_um, t_s=state.t_s,
+                        face_offset_um=model.face_offset_um(state))
     return buf.getvalue()
 
 
@@ -191,7 +205,8 @@ def run_scene(scene: Scene, start: State | None = None, *, fft=None
     if start is not None:
         if start.phi.shape != model.grid.shape:
             raise CellwetError(f"continuation: the start state is {start.phi.shape}, the grid {model.grid.shape}")
-        start = State(start.phi.copy(), start.ux.copy(), start.uy.copy())
+        start = State(start.phi.copy(), start.ux.copy(), start.uy.copy(),
+                      sweep_step=start.sweep_step if model.sweep_steps else 0)
     state, record = run(model, start)
     record.wall_s = time.perf_counter() - t0
     return model, state, record, summarise(model, state, record, scene)

@@ -139,7 +139,7 @@ class DomainGuard(Observer):
 
     def __call__(self, model, state, info, record):
         g, p = model.grid, model.params
-        geo = model.geometry
+        geo = model.geometry_of(state)
         # the contact lengths too: a completely wetting cell spreads along the face first
         faces = [geo.bottom_y_um] + ([] if geo.top_y_um is None else [geo.top_y_um])
         length = max([obs.cell_length(state.phi, g, geo.chi_cells)]
@@ -157,7 +157,7 @@ class DomainGuard(Observer):
                 f"the cell {what} at t = {state.t_s:.4g} s (step {state.step}); its speed and "
                 "H_eff would describe no cell (6 um chambers with two adhesive faces split at "
                 "standard and accurate: README, \"Paper figures\")")
-        if model.geometry.top_y_um is None:
+        if geo.top_y_um is None:
             top_rows = state.phi[g.y > min(g.ly_um - p.interface_width_um, g.y[-2]), :]
             if top_rows.max() > 0.5:
                 raise SimulationError(f"the cell reached the top of the box at t = {state.t_s:.4g} s; "
@@ -193,7 +193,7 @@ class Sampler(Observer):
 
 
 def take_sample(model: CellModel, state: State, info: StepInfo, iterations: float) -> Sample:
-    g, geo = model.grid, model.geometry
+    g, geo = model.grid, model.geometry_of(state)
     phi = state.phi
     top = geo.top_y_um
     return Sample(
@@ -223,8 +223,8 @@ def window_speed(samples: list[Sample], t0: float, t1: float) -> float:
 class SteadyState(Observer):
     """Stops when speed and shape are steady: over the last window W, the mean speed of the two
     halves differs by less than ``tol |v| + v_floor`` and H_eff and L change by less than
-    ``shape_tol`` relative (default ``tol``). For an oscillating protrusion the halves are whole
-    periods."""
+    ``shape_tol`` relative (default ``tol``). For an oscillating protrusion or a face sweep the
+    halves are whole periods (``CellModel.averaging_period_s``)."""
 
     def __init__(self, window_s: float, tol: float, every_steps: int,
                  speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None):
@@ -235,10 +235,12 @@ class SteadyState(Observer):
         self.floor = speed_floor_um_per_s
 
     def start(self, model, state, record):
-        period = model.params.oscillation_period_s
+        period = model.averaging_period_s
         if period is not None:
+            # whole pairs of periods, at least the window (within 1%: a period of whole steps
+            # may fall short of the nominal one)
             self.window = max(self.window, 2 * period)
-            self.window = 2 * period * math.ceil(self.window / (2 * period))
+            self.window = 2 * period * math.ceil(self.window / (2 * period) - 1e-2)
 
     def __call__(self, model, state, info, record):
         t = state.t_s
@@ -319,6 +321,7 @@ def save_checkpoint(path: Path, state: State, record: RunRecord) -> None:
                         meta=json.dumps({"t_s": state.t_s, "step": state.step,
                                          "frame_offset_um": state.frame_offset_um,
                                          "x_c_lab_um": state.x_c_lab_um,
+                                         "sweep_step": state.sweep_step,
                                          "samples": [asdict(s) for s in record.samples],
                                          "max_area_drift": record.max_area_drift}))
     atomic_write_bytes(path, buf.getvalue())
@@ -330,7 +333,7 @@ def load_checkpoint(path: Path) -> tuple[State, RunRecord]:
     with np.load(path) as z:
         meta = json.loads(str(z["meta"]))
         state = State(z["phi"], z["ux"], z["uy"], meta["t_s"], meta["step"], meta["frame_offset_um"],
-                      meta.get("x_c_lab_um"))
+                      meta.get("x_c_lab_um"), meta.get("sweep_step", 0))
     rec = RunRecord(samples=[Sample(**s) for s in meta["samples"]],
                     max_area_drift=meta["max_area_drift"])
     return state, rec

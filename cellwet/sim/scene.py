@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from cellwet import CellwetError
-from cellwet.sim.params import Numerics, PhysicalParams, preset, with_overrides
+from cellwet.sim.params import Numerics, PhysicalParams, preset, preset_overrides, with_overrides
 
 PARAM_KEYS = {f.name for f in fields(PhysicalParams)}
 NUMERIC_KEYS = {f.name for f in fields(Numerics)} | {"grid", "domain_um"}
@@ -163,6 +163,6 @@ def build_scene(name_or_path: str, *, preset_name: str = "standard",
         nraw["ny"] = ny
         if params.chamber_height_um is not None:
             nraw["domain_y_um"] = ny * base.dy_um  # the extra fraction of a cell goes into the slabs
-    numerics = with_overrides(base, nraw)
+    numerics = with_overrides(base, preset_overrides(nraw))
     return Scene(str(table.get("name", Path(source).stem)), str(table.get("description", "")),
                  str(table.get("reproduces", "")), params, numerics, preset_name, source)

@@ -64,7 +64,7 @@ def coarse_flow_field(model, state, speed_um_per_s: float, *, max_points: int = 
     r = lambda a: np.round(a[sl], 4).tolist()  # noqa: E731
     return {"x_um": g.x[::sx].round(3).tolist(), "y_um": g.y[::sy].round(3).tolist(),
             "phi": r(state.phi), "ux_cell_frame_um_per_s": r(state.ux - speed_um_per_s),
-            "uy_um_per_s": r(state.uy), "substrate": r(model.geometry.chi)}
+            "uy_um_per_s": r(state.uy), "substrate": r(model.geometry_of(state).chi)}
 
 
 def _execute(s: RunSpec) -> dict:
@@ -77,13 +77,14 @@ def _execute(s: RunSpec) -> dict:
         from cellwet.sim import observables as obs
 
         summary["vertical_flow_profile_um_per_s"] = obs.vertical_flow_profile(
-            state.phi, state.ux - summary["speed_um_per_s"], model.grid, model.geometry.chi_cells).tolist()
+            state.phi, state.ux - summary["speed_um_per_s"], model.grid,
+            model.geometry_of(state).chi_cells).tolist()
         summary["y_um"] = model.grid.y.tolist()
         summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
         summary["flow_field"] = coarse_flow_field(model, state, summary["speed_um_per_s"])
         from cellwet.theory.check2d import front_stress_prediction
 
-        summary.update(front_stress_prediction(state.phi, model.grid, model.params, model.geometry,
+        summary.update(front_stress_prediction(state.phi, model.grid, model.params, model.geometry_of(state),
                                                summary["effective_height_um"]))
         summary["error"] = ""
     except SimulationError as exc:

@@ -151,7 +151,9 @@ def predict_from_run(run_dir) -> dict:
     p = PhysicalParams(**s["params"])
     n = Numerics(**s["numerics"])
     g = Grid(n.nx, n.ny, n.domain_x_um, n.domain_y_um)
-    pred = front_stress_prediction(f["phi"], g, p, build_geometry(p, n, g), s["effective_height_um"])
+    offset = float(f["face_offset_um"]) if "face_offset_um" in f.files else 0.0
+    pred = front_stress_prediction(f["phi"], g, p, build_geometry(p, n, g, face_offset_um=offset),
+                                   s["effective_height_um"])
     v = pred["predicted_speed_um_per_s"]
     return dict(lambda_beta_pN=pred["lambda_beta_pN"], effective_height_um=s["effective_height_um"],
                 predicted_speed_um_per_s=v, simulated_speed_um_per_s=s["speed_um_per_s"],
