@@ -122,8 +122,9 @@ def test_chamber_scene_runs_and_has_top_contact():
     assert s["effective_height_um"] < 6.0 + 0.5
 
 
-@pytest.mark.parametrize("frame", ["lab", "comoving"])
-def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
+@pytest.mark.parametrize("frame, sweep_s", [("lab", 0.0), ("comoving", 0.0), ("comoving", 0.8)])
+def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame, sweep_s):
+    """Also with a face sweep of 20 steps, which the 4 s run wraps several times."""
     from cellwet.sim.run import Observer, default_observers, load_checkpoint
 
     class Interrupt(Observer):
@@ -131,7 +132,7 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
             if state.step == 60:
                 raise KeyboardInterrupt
 
-    n = preset("draft", max_time_s=4.0, frame=frame)
+    n = preset("draft", max_time_s=4.0, frame=frame, face_sweep_period_s=sweep_s)
     model = CellModel(PhysicalParams(adhesion_pN=20.0), n)
     ref_state, ref_rec = run(model)
     ck = tmp_path / "ck.npz"
@@ -144,6 +145,7 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame):
     assert final.step == ref_state.step
     np.testing.assert_allclose(final.phi, ref_state.phi, atol=1e-12)
     assert final.frame_offset_um == pytest.approx(ref_state.frame_offset_um, abs=1e-12)
+    assert final.sweep_step == ref_state.sweep_step
     assert [s.t_s for s in rec.samples] == pytest.approx([s.t_s for s in ref_rec.samples])
     assert [s.x_c_um for s in rec.samples] == pytest.approx([s.x_c_um for s in ref_rec.samples])
 

@@ -9,7 +9,7 @@ from cellwet.sim.geometry import build_geometry
 from cellwet.sim.grid import Grid
 from cellwet.sim.model import CellModel
 from cellwet.sim.params import PhysicalParams, preset
-from cellwet.sim.run import Observer, default_observers, load_checkpoint, run, window_speed
+from cellwet.sim.run import run, window_speed
 
 CHAMBER = PhysicalParams(adhesion_pN=30.0, adhesion_top_pN=10.0, chamber_height_um=8.0)
 
@@ -88,26 +88,6 @@ def test_sweep_removes_most_of_the_placement_error():
     d_swept = abs(swept[1] / swept[0] - 1)
     assert d_fixed > 0.04
     assert d_swept < 0.25 * d_fixed
-
-
-def test_interrupted_sweep_resumes_to_the_same_state(tmp_path):
-    class Interrupt(Observer):
-        def __call__(self, model, state, info, record):
-            if state.step == 33:
-                raise KeyboardInterrupt
-
-    model = CellModel(PhysicalParams(adhesion_pN=20.0),
-                      preset("draft", max_time_s=3.0, face_sweep_period_s=0.8))
-    ref_state, ref_rec = run(model)
-    ck = tmp_path / "ck.npz"
-    obsv = default_observers(model, checkpoint=ck, checkpoint_every_s=0.4) + [Interrupt()]
-    with pytest.raises(KeyboardInterrupt):
-        run(model, observers=obsv)
-    state, rec = load_checkpoint(ck)
-    assert state.sweep_step == 30 % model.sweep_steps and state.step == 30
-    final, rec = run(model, state, default_observers(model), rec)
-    np.testing.assert_allclose(final.phi, ref_state.phi, atol=1e-12)
-    assert final.sweep_step == ref_state.sweep_step
 
 
 @pytest.mark.parametrize("sets, match", [

@@ -35,6 +35,7 @@ import pandas as pd
 
 from cellwet.outputs import (atomic_write_text, prepare_out_dir, provenance, save_figure, write_csv,
                              write_json)
+from cellwet.sim.params import preset
 
 SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
           "chamber": ("chamber", {"chamber_height_um": 6.0})}
@@ -199,6 +200,16 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
     return cases
 
 
+def speed_window_start(t_end: float, sweep_period_s: float) -> float:
+    """Where the window benchmark's speed average starts: the second half of the window, or with
+    a face sweep the last whole sweep periods that fit in it (at least one): a part of a sweep
+    would weigh some placements more than others."""
+    if not sweep_period_s:
+        return 0.5 * t_end
+    k = max(1, int(0.5 * t_end / sweep_period_s + 1e-9))
+    return max(0.0, t_end - k * sweep_period_s)
+
+
 def _run_case(job: tuple[BenchCase, float]) -> dict:
     """Run one case in this (fresh) process and measure it."""
     from cellwet import CellwetError
@@ -207,7 +218,7 @@ def _run_case(job: tuple[BenchCase, float]) -> dict:
     from cellwet.sim.run import window_speed
     from cellwet.sim.scene import build_scene
 
-    case, t_end = job
+    case, t_end, t_start = job
     name, base = SCENES[case.scene]
     # no steady-state stop: every case covers the same window
     sets = {**base, **case.sets, "max_time_s": t_end, "steady_window_s": 10 * t_end}
@@ -225,7 +236,7 @@ def _run_case(job: tuple[BenchCase, float]) -> dict:
         row.update(
             wall_s=rec.wall_s, sim_time_s=state.t_s, steps=state.step,
             wall_s_per_sim_s=rec.wall_s / state.t_s,
-            speed_um_per_s=window_speed(rec.samples, 0.5 * t_end, t_end),
+            speed_um_per_s=window_speed(rec.samples, t_start, t_end),
             effective_height_um=last.effective_height_um,
             contact_length_bottom_um=float(last.contact_length_bottom_um),
             stokes_iterations_per_step=float(np.mean([s.stokes_iterations for s in rec.samples])),
@@ -270,7 +281,8 @@ def target_lines(df: pd.DataFrame) -> list[str]:
     for _, r in df[df.case.isin(list(TARGETS))].iterrows():
         tol, ratio = TARGETS[r.case]
         ok = bool(r.error_max <= tol and r.speedup_vs_paper >= ratio)
-        lines.append(f"{r.scene} {r.case}: error {100 * r.error_max:.2f}% (target {100 * tol:g}%), "
+        lines.append(f"{r.scene} {r.case}: window error {100 * r.error_max:.2f}% (target {100 * tol:g}% "
+                     "in the steady state: --suite rows), "
                      f"{r.speedup_vs_paper:.1f}x faster than paper (target {ratio:g}x): "
                      f"{'met' if ok else 'NOT met'}")
     return lines
@@ -328,12 +340,14 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)
     t_end = float(window_s or (10.0 if quick else 30.0))
+    # the speed is averaged over whole sweeps of the reference's (standard's) face sweep
+    t_start = speed_window_start(t_end, preset("standard").face_sweep_period_steps_s)
     cases = bench_cases(quick=quick)
     rows = []
     t0 = time.perf_counter()
     for i, case in enumerate(cases):
         with ProcessPoolExecutor(max_workers=1) as ex:  # fresh process: clean timing and peak RSS
-            row = ex.submit(_run_case, (case, t_end)).result()
+            row = ex.submit(_run_case, (case, t_end, t_start)).result()
         rows.append(row)
         msg = row["error"] or (f"{row['wall_s_per_sim_s']:.3g} s/s, v = {row['speed_um_per_s']:.5g} um/s")
         print(f"[{i + 1}/{len(cases)}] {case.scene} {case.label}: {msg}", file=stream, flush=True)
@@ -352,11 +366,12 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
             ref_unc.append(f"{scene}: reference-coarse differs from the reference by "
                            f"{100 * c.error_max.iloc[0]:.2f}% (successive refinement: the reference's "
                            "own error is of this order or below if the convergence is monotone)")
-    text = (f"# cellwet bench --suite sim\n\nwindow: 0-{t_end:g} s simulated; errors against the "
-            f"reference over that window; {time.perf_counter() - t0:.0f} s wall in all.\n\n```\n{table}\n```\n\n"
+    text = (f"# cellwet bench --suite sim\n\nwindow: 0-{t_end:g} s simulated (speed averaged over "
+            f"{t_start:g}-{t_end:g} s); errors against the reference over that window; {time.perf_counter() - t0:.0f} s wall in all.\n\n```\n{table}\n```\n\n"
             + "\n".join(f"- {s}" for s in lines + ref_unc) + "\n")
     atomic_write_text(outp / "bench_sim.md", text)
     write_json(outp / "run.json", provenance(command="bench --suite sim", quick=quick, window_s=t_end,
+                                             speed_window_start_s=t_start,
                                              cases=[{"label": c.label, "scene": c.scene, "preset": c.preset,
                                                      "sets": c.sets, "fft": c.fft} for c in cases]))
     return {"table": table, "targets": lines + ref_unc, "frame": df}

@@ -11,7 +11,7 @@ carried upward across one row per period, then rolled back by that row.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -83,7 +83,10 @@ class CellModel:
         self._solve = solve_cg if numerics.stokes_method == "cg" else solve_richardson
         self.sweep_steps = numerics.face_sweep_steps
         self.averaging_period_s = averaging_period(params, numerics)
-        self._phases: dict[int, tuple] = {0: (self.geometry, self.drag)}
+        # the sweep's geometries: one column per field and step of the period (they depend on y
+        # only), expanded to the grid for the step at hand
+        self._columns: dict[int, tuple] = {0: _columns(self.geometry, self.drag)}
+        self._current: tuple = (0, self.geometry, self.drag)
         if self.sweep_steps:
             # phi carried up by one sweep step, exp(-i k_y dy/N) (Nyquist row left unshifted)
             self._sweep_shift_hat = np.exp(-self.grid.iky * (self.grid.dy / self.sweep_steps))
@@ -115,18 +118,25 @@ class CellModel:
         return self._phase(state)[0]
 
     def _phase(self, state: State) -> tuple:
+        """(geometry, drag) at the state's sweep step, on the full grid (contiguous arrays: a
+        product with a broadcast column costs about twice as much, measured)."""
         j = state.sweep_step
-        if j not in self._phases:
+        if j == self._current[0]:
+            return self._current[1:]
+        if j not in self._columns:
             if not 0 <= j < max(self.sweep_steps, 1):
                 raise CellwetError(f"state sweep_step = {j}: expected 0 <= step < "
                                    f"{max(self.sweep_steps, 1)} (the face sweep's steps per period)")
             geo = build_geometry(self.params, self.numerics, self.grid,
                                  face_offset_um=self.face_offset_um(state))
-            # the fields depend on y only: cached as columns broadcast to the grid
-            geo = _columns(geo)
             drag = drag_coefficient(geo.friction, damping_Pa_s_per_um=self.params.damping_Pa_s_per_um)
-            self._phases[j] = (geo, np.broadcast_to(drag[:, :1].astype(self.grid.dtype), self.grid.shape))
-        return self._phases[j]
+            self._columns[j] = _columns(geo, drag.astype(self.grid.dtype))
+        geo, drag = self._columns[j]
+        shape = self.grid.shape
+        full = lambda col: np.ascontiguousarray(np.broadcast_to(col, shape))  # noqa: E731
+        geo = replace(geo, **{k: full(getattr(geo, k)) for k in _Y_FIELDS})
+        self._current = (j, geo, full(drag))
+        return self._current[1:]
 
     def _advance_sweep(self, state: State) -> None:
         """The next sweep step; at the end of a period the fields roll back down by one row."""
@@ -247,13 +257,12 @@ def averaging_period(params: PhysicalParams, numerics: Numerics) -> float | None
     return long_
 
 
-def _columns(geo):
-    """A geometry whose y-only fields are one column broadcast to the grid (read-only views)."""
-    from dataclasses import replace
+_Y_FIELDS = ("chi", "chi_cells", "friction", "adhesion_potential", "band")
 
-    shape = geo.grid.shape
-    return replace(geo, **{k: np.broadcast_to(getattr(geo, k)[:, :1], shape)
-                           for k in ("chi", "chi_cells", "friction", "adhesion_potential", "band")})
+
+def _columns(geo, drag: np.ndarray) -> tuple:
+    """(geometry, drag) with the fields that depend on y only kept as one column each."""
+    return replace(geo, **{k: getattr(geo, k)[:, :1].copy() for k in _Y_FIELDS}), drag[:, :1].copy()
 
 
 def stokes_preconditioner(grid: Grid, params: PhysicalParams, numerics: Numerics, *, xi0: float):
