@@ -211,7 +211,7 @@ def _cmd_bench(args) -> int:
             raise CellwetError("--scene: the rows study is of the one-substrate scene only")
         res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene="single",
                                   presets=ROWS_STUDY if presets is None else presets, offsets=1,
-                                  title="rows")
+                                  title="rows", paper_window_s=5.0)
         print(res["text"])
         return 0
     if args.suite == "extremes":

@@ -105,13 +105,18 @@ def test_steady_study_takes_variants_and_records_a_stopped_case(tmp_path, monkey
                         ("draft", {"ny": 48, "face_refinement": 2.0}))
     monkeypatch.setitem(bench.PLACEMENT_VARIANTS, "draft-dt-1", ("draft", {"dt_s": 1.0}))
     res = bench.run_placement_study(tmp_path / "r", presets=("draft-dt-1", "draft", "draft-rows"),
-                                    offsets=1, max_time_s=2.0, jobs=1, title="rows")
+                                    offsets=1, max_time_s=2.0, jobs=1, title="rows", paper_window_s=0.02)
     df = res["frame"].set_index("preset")
     assert "reduce dt_s" in df.loc["draft-dt-1", "error"]  # recorded, the study went on
     assert np.isnan(df.loc["draft-dt-1", "speed_um_per_s"])
     assert df.loc["draft-rows", "error"] == "" and df.loc["draft-rows", "contact_length_bottom_um"] > 0
     assert res["summary"].iloc[-1].speed_um_per_s_mean_vs_finest_mean == pytest.approx(0.0)
     assert (tmp_path / "r" / "rows.md").exists() and (tmp_path / "r" / "rows.png").exists()
+    # paper timed in the same pool: each preset's cost as a multiple, and the targets judged
+    sm = res["summary"].set_index("preset")
+    assert sm.loc["draft", "x_paper"] > 1.0
+    [line] = res["targets"]
+    assert line.startswith("draft: steady error") and "against draft-rows" in line
 
 
 @pytest.mark.parametrize("cmd", [["analyze", "m.csv"], ["reproduce", "fig2"], ["validate"],

@@ -140,10 +140,15 @@ def placement_variant(label: str) -> tuple[str, str, dict]:
     return label, label, {}
 
 
+def _paper_sets(scene: str) -> dict:
+    """The paper's box for a scene: 50 um tall (a chamber keeps the paper's spacing in it)."""
+    return {"domain_y_um": 50.0, "ny": 256} if scene == "chamber" else {}
+
+
 def bench_cases(*, quick: bool) -> list[BenchCase]:
     cases = []
     for sc in (("single",) if quick else ("single", "chamber")):
-        paper_sets = {"domain_y_um": 50.0, "ny": 256} if sc == "chamber" else {}
+        paper_sets = _paper_sets(sc)
         cases += [
             BenchCase("reference", sc, "standard", {**_grid_sets(sc, 256, 2e-3), **_TIGHT}, group="reference"),
             BenchCase("reference-coarse", sc, "standard", {**_grid_sets(sc, 192, 3.5e-3), **_TIGHT},
@@ -493,7 +498,8 @@ def plot_steady_pareto(sm: pd.DataFrame, path: Path) -> None:
 def run_placement_study(out: str | Path, *, scene: str = "single",
                         presets: tuple[str, ...] = ("draft", "standard", "accurate"),
                         offsets: int = 4, max_time_s: float = 300.0, jobs: int = 2,
-                        force: bool = False, stream=None, title: str = "placement") -> dict:
+                        force: bool = False, stream=None, title: str = "placement",
+                        paper_window_s: float = 0.0) -> dict:
     """Where the substrate face falls between grid rows: each preset run to its steady state with
     the face moved by ``k / offsets`` of a row (k = 0 .. offsets - 1).
 
@@ -504,6 +510,13 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
     offset-mean (the last of ``presets``). A preset may also be a :data:`PLACEMENT_VARIANTS`
     label. With ``offsets = 1`` it is a steady-state resolution study at the default placement
     (``cellwet bench --suite rows``, ``title="rows"``).
+
+    With ``paper_window_s`` the ``paper`` preset is timed over that window in the same pool, and
+    each preset's steady runs are given as a multiple of its cost per simulated second
+    (``x_paper``: paper's wall time per simulated second over the case's, the case's over its
+    whole steady run; the paper's iteration does about one sweep per step from the first step
+    on, so its rate over a short window is its rate over a steady run), with the issue's
+    targets (:data:`TARGETS`) judged on the steady error against the finest preset.
     """
     import sys
 
@@ -531,6 +544,10 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
 
     with ProcessPoolExecutor(max_workers=jobs) as ex:
         futures = {}
+        paper = None
+        if paper_window_s > 0:
+            paper = ex.submit(_run_case, (BenchCase("paper", scene, "paper", _paper_sets(scene)),
+                                          paper_window_s, 0.5 * paper_window_s))
         for j in sorted(range(len(jobs_list)), key=lambda j: -cost(jobs_list[j])):
             futures[j] = ex.submit(_run_placement, jobs_list[j])
         for i in range(len(jobs_list)):
@@ -541,12 +558,20 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
                     f"steady {row['steady']} at {row['sim_time_s']:.0f} s")
             print(f"[{i + 1}/{len(jobs_list)}] {row['preset']} face +{row['offset_rows']:.2f} row: {what}",
                   file=stream, flush=True)
+        paper_rate = np.nan
+        if paper is not None:
+            prow = paper.result()
+            paper_rate = prow.get("wall_s_per_sim_s", np.nan) if not prow["error"] else np.nan
+            print(f"paper timed over {paper_window_s:g} s: "
+                  f"{prow['error'] or format(paper_rate, '.3g') + ' s per simulated s'}",
+                  file=stream, flush=True)
     df = pd.DataFrame(rows)
     ref = df[df.preset == presets[-1]]
     summary = []
     for p, d in df.groupby("preset", sort=False):
+        rate = (d.wall_s / d.sim_time_s).mean()
         r = {"preset": p, "n_offsets": len(d), "all_steady": bool(d.steady.all()),
-             "mean_wall_s": d.wall_s.mean()}
+             "mean_wall_s": d.wall_s.mean(), "wall_s_per_sim_s": rate, "x_paper": paper_rate / rate}
         for q in ("speed_um_per_s", "effective_height_um"):
             m = d[q].mean()
             r[f"{q}_mean"] = m
@@ -562,14 +587,33 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
     else:
         plot_steady_pareto(sm, outp / f"{title}.png")
     fmt = lambda v: f"{v:.4g}"  # noqa: E731
+    verdicts = steady_target_lines(sm, presets[-1]) if paper is not None else []
     text = (f"# cellwet bench --suite {title} ({scene})\n\nEach preset to its steady state "
             f"(at most {max_time_s:g} s) with the substrate face moved by k/{offsets} of a grid row; "
             f"{time.perf_counter() - t0:.0f} s wall.\n\n```\n{df.to_string(index=False, float_format=fmt)}\n```\n\n"
-            f"```\n{sm.to_string(index=False, float_format=fmt)}\n```\n")
+            f"```\n{sm.to_string(index=False, float_format=fmt)}\n```\n"
+            + "".join(f"\n- {v}" for v in verdicts) + ("\n" if verdicts else ""))
     atomic_write_text(outp / f"{title}.md", text)
     variants = {p: {"preset": PLACEMENT_VARIANTS[p][0], "numerics": PLACEMENT_VARIANTS[p][1]}
                 for p in presets if p in PLACEMENT_VARIANTS}
     write_json(outp / "run.json", provenance(command=f"bench --suite {title}", scene=scene,
                                              presets=list(presets), variants=variants,
-                                             offsets=offsets, max_time_s=max_time_s))
-    return {"frame": df, "summary": sm, "text": text}
+                                             offsets=offsets, max_time_s=max_time_s,
+                                             paper_window_s=paper_window_s, paper_s_per_sim_s=paper_rate))
+    return {"frame": df, "summary": sm, "text": text, "targets": verdicts}
+
+
+def steady_target_lines(sm: pd.DataFrame, finest: str) -> list[str]:
+    """The issue's targets on the steady state: the larger of the speed's and H_eff's error of the
+    offset-mean against the finest preset's, and the cost against paper's (``x_paper``)."""
+    lines = []
+    for _, r in sm[sm.preset.isin(list(TARGETS))].iterrows():
+        tol, ratio = TARGETS[r.preset]
+        err = max(abs(r.speed_um_per_s_mean_vs_finest_mean), abs(r.effective_height_um_mean_vs_finest_mean))
+        spread = max(r.speed_um_per_s_spread, r.effective_height_um_spread)
+        ok = bool(r.all_steady and err <= tol and r.x_paper >= ratio)
+        where = f" (spread over {r.n_offsets} placements {100 * spread:.2f}%)" if r.n_offsets > 1 else ""
+        lines.append(f"{r.preset}: steady error {100 * err:.2f}% against {finest}{where} (target "
+                     f"{100 * tol:g}%), {r.x_paper:.1f}x less wall time per simulated second than paper "
+                     f"(target {ratio:g}x): {'met' if ok else 'NOT met'}")
+    return lines
