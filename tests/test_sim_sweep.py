@@ -106,7 +106,7 @@ def test_sweep_period_is_whole_steps():
 
 
 def test_sweep_and_oscillation_need_commensurate_periods():
-    with pytest.raises(CellwetError, match="whole multiple"):
+    with pytest.raises(CellwetError, match="whole multiple.*set face_sweep_period_s=5 or 0"):
         CellModel(PhysicalParams(oscillation_period_s=25.0), preset("draft", face_sweep_period_s=10.0))
     model = CellModel(PhysicalParams(oscillation_period_s=30.0), preset("draft", face_sweep_period_s=10.0))
     assert model.averaging_period_s == 30.0

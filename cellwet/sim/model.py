@@ -250,10 +250,16 @@ def averaging_period(params: PhysicalParams, numerics: Numerics) -> float | None
     short, long_ = sorted(periods)
     ratio = long_ / short
     if abs(ratio - round(ratio)) > 1e-3 * ratio:
+        osc = params.oscillation_period_s
+        hint = "0"
+        steps = osc / numerics.dt_s
+        if abs(steps - round(steps)) < 1e-6 * steps:  # the longest sweep of whole steps that fits
+            fits = [d for d in range(4, numerics.face_sweep_steps + 1) if round(steps) % d == 0]
+            hint = f"{fits[-1] * numerics.dt_s:g} or 0" if fits else hint
         raise CellwetError(f"numerics face_sweep_period_s = {numerics.face_sweep_period_steps_s:g} s with "
-                           f"oscillation_period_s = {params.oscillation_period_s:g} s: expected one "
-                           "to be a whole multiple of the other (a steady window holds whole periods "
-                           "of both)")
+                           f"oscillation_period_s = {osc:g} s: expected one to be a whole multiple of "
+                           f"the other (a steady window holds whole periods of both); set "
+                           f"face_sweep_period_s={hint}")
     return long_
 
 
