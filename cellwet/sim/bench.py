@@ -85,15 +85,15 @@ def _rows(ny: int, face: float, repulsion: float, **more) -> tuple[str, dict]:
 # "sweep" or taken from a preset that sweeps (draft, standard, accurate without "-fixed").
 PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
     # the presets with the faces fixed at one placement (earlier releases)
-    "draft-fixed": ("draft", _FIXED),
+    "draft-fixed": ("draft", {"nx": 128, **_FIXED}),
     "standard-fixed": ("standard", _FIXED),
     "accurate-fixed": ("accurate", _FIXED),
     # the sweep's period (halves of the steady window hold whole periods)
     "standard-sweep5": ("standard", {"face_sweep_period_s": 5.0}),
     "standard-sweep20": ("standard", {"face_sweep_period_s": 20.0, "steady_window_s": 40.0}),
     "standard-sweep40": ("standard", {"face_sweep_period_s": 40.0, "steady_window_s": 80.0}),
-    # coarser columns for draft (swept)
-    "draft-80x64": ("draft", {"nx": 80}),
+    # draft's columns (swept): 128 (the previous release's draft grid), 96; 80 is draft's own
+    "draft-128x64": ("draft", {"nx": 128}),
     "draft-96x64": ("draft", {"nx": 96}),
     # phi advanced in the lab frame at dt 1e-2: the standard preset and the rows of earlier releases
     "standard-lab": ("standard", {"frame": "lab", "dt_s": 1e-2, **_FIXED}),
@@ -164,7 +164,7 @@ def bench_cases(*, quick: bool) -> list[BenchCase]:
                 ("standard dt 5e-2", {"dt_s": 5e-2}),
                 ("standard lab frame dt 1e-2", {"frame": "lab", "dt_s": 1e-2}),
                 ("standard no face sweep", _FIXED),
-                ("draft 80x64", {"nx": 80, "_preset": "draft"}),
+                ("draft 128x64", {"nx": 128, "_preset": "draft"}),
                 ("draft 96x64", {"nx": 96, "_preset": "draft"}),
                 ("standard stokes tol 1e-3", {"stokes_tol": 1e-3, "stokes_max_iter": 100}),
                 ("standard stokes tol 1e-1", {"stokes_tol": 1e-1}),

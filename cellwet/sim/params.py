@@ -317,11 +317,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     "accurate": dict(nx=256, ny=128, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
                      frame="comoving", face_sweep_period_s=10.0),
-    # quick looks: standard's grid at dt 4e-2 (its steady states within 0.7% of standard's at
-    # four placements, at half the steps; the 64 x 32 grid of earlier releases was 38-83% off
-    # and never steady; at 5e-2 the 6 um chamber's first step exceeds the advective CFL limit,
-    # 0.58), a looser steady-state rule, swept like standard
-    "draft": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
+    # quick looks: standard's rows with 80 columns (dx 0.625 um, eps/dx 3.2) at dt 4e-2, swept
+    # like standard, a looser steady-state rule: steady speed +3.0% and H_eff +0.8% against the
+    # refined-rows reference at 252x less wall time per simulated second than paper (128
+    # columns: -0.4% at 190x, 96: +0.4% at 202x; the 64 x 32 grid of earlier releases was 38-83%
+    # off and never steady; at dt 5e-2 the 6 um chamber's first step exceeds the advective CFL
+    # limit, 0.58) (README, "Performance")
+    "draft": dict(nx=80, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
                   stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10, steady_tol=5e-3,
                   steady_shape_tol=1.25e-3, frame="comoving", face_sweep_period_s=10.0),
 }
