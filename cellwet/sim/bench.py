@@ -215,8 +215,9 @@ def speed_window_start(t_end: float, sweep_period_s: float) -> float:
     return max(0.0, t_end - k * sweep_period_s)
 
 
-def _run_case(job: tuple[BenchCase, float]) -> dict:
-    """Run one case in this (fresh) process and measure it."""
+def _run_case(job: tuple[BenchCase, float, float]) -> dict:
+    """Run one case in this (fresh) process and measure it: (case, window end, start of the speed
+    average)."""
     from cellwet import CellwetError
     from cellwet.sim.grid import NumpyFFT, ScipyFFT
     from cellwet.sim.results import run_scene
