@@ -79,7 +79,8 @@ def _mean_speed(sets, t0, t1):
 
 def test_sweep_removes_most_of_the_placement_error():
     """The face moved by half a row: without the sweep the crawl over 10-20 s changes by several
-    percent (measured 16.2%), with a 5 s sweep (two periods per window) by much less (0.95%)."""
+    percent (measured 17.3% at draft's 80 x 64), with a 5 s sweep (two periods per window) by much
+    less (0.27%)."""
     fixed = [_mean_speed({"substrate_thickness_um": 3.0 + s, "face_sweep_period_s": 0.0}, 10.0, 20.0)
              for s in (0.0, 0.195)]
     swept = [_mean_speed({"substrate_thickness_um": 3.0 + s, "face_sweep_period_s": 5.0}, 10.0, 20.0)

@@ -342,8 +342,7 @@ def preset_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
     than 1) without naming ``face_sweep_period_s`` turn the sweep off (mapped rows are tied to the
     faces); naming both is refused by :class:`Numerics`."""
     out = dict(overrides)
-    mapped = any(k in out and out[k] not in (1, 1.0, "1", "1.0")
-                 for k in ("face_refinement", "repulsion_refinement"))
+    mapped = any(out.get(k, 1.0) != 1.0 for k in ("face_refinement", "repulsion_refinement"))
     if mapped and "face_sweep_period_s" not in out:
         out["face_sweep_period_s"] = 0.0
     return out
