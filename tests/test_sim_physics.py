@@ -178,14 +178,14 @@ def test_comoving_frame_holds_the_cell_on_the_grid_and_converges_to_the_lab_traj
 
 @pytest.mark.parametrize("protrusion", [0.0, 1000.0])
 def test_symmetric_chamber_stays_mirror_symmetric(protrusion):
-    # y -> 12 - y maps grid rows onto grid rows (dy = 0.8 um, faces at 3 and 9 um); before the
-    # repulsion slab fix the cell left the bottom face (max |phi - mirror| = 0.86 after 12 s). The
-    # faces are held (no sweep): a face between rows has no discrete mirror
+    # y -> 12.8 - y maps grid rows onto grid rows (dy = 0.8 um, faces centred at 3.4 and 9.4 um);
+    # before the repulsion slab fix the cell left the bottom face (max |phi - mirror| = 0.86 after
+    # 12 s). Chambers hold their faces (no sweep): a face between rows has no discrete mirror
     sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 8.0, "domain_y_um": 12.8, "ny": 16,
                                                            "protrusion_coefficient": protrusion,
-                                                           "face_sweep_period_s": 0.0})
+                                                           "chamber_start": "symmetric"})
     model = CellModel(sc.params, sc.numerics)
-    mirror = (15 - np.arange(16)) % 16
+    mirror = (16 - np.arange(16)) % 16
     s0 = model.initial_state()
     assert np.abs(s0.phi - s0.phi[mirror]).max() < 1e-12
     final, rec = run(model)

@@ -166,7 +166,9 @@ def s2_specs(p):
 
 
 def s2_claims(df):
-    return [claim(f"s2-damping-A{a:g}", f"Speed changes little (< 10%) for xi_d = 0-0.5 (A = {a:g} pN)",
+    # the paper says "changes little" and gives no number: the 10% criterion is ours
+    return [claim(f"s2-damping-A{a:g}", f"Speed changes little for xi_d = 0-0.5 Pa s/um (A = {a:g} pN; "
+                  "criterion, ours: relative spread < 10%)",
                   nearly_constant(df[df.adhesion_pN == a].speed_um_per_s, 0.10)) for a in (10.0, 30.0)]
 
 
@@ -206,8 +208,8 @@ def s6_specs(p):
 def s6_claims(df):
     d = df.sort_values("chamber_height_um")
     sh = d.shear_variation.to_numpy()
-    return [claim("s6-shear", "Vertical shear (variation of (1/L) int |phi (u_x - v)| dx across the cell) "
-                  "grows with chamber height (4 -> 6 um)", (bool(sh[-1] > sh[0]), f"variation {np.round(sh, 4).tolist()}"))]
+    return [claim("s6-shear", "Vertical shear (variation of (1/L) int |phi u_x| dx across the cell, lab "
+                  "frame as in the caption) grows with chamber height (4 -> 6 um)", (bool(sh[-1] > sh[0]), f"variation {np.round(sh, 4).tolist()}"))]
 
 
 def s7_specs(p):

@@ -16,7 +16,7 @@ import numpy as np
 
 from cellwet import CellwetError
 from cellwet.sim.grid import Grid
-from cellwet.sim.params import Numerics, PhysicalParams
+from cellwet.sim.params import BAND_RULES, Numerics, PhysicalParams
 
 
 def double_well(a: np.ndarray) -> np.ndarray:
@@ -152,10 +152,53 @@ def adhesion_well_from_double_well(g: np.ndarray, *, adhesion_pN: float, dy_um) 
 
 
 def face_positions(params: PhysicalParams, numerics: Numerics) -> list[float]:
-    """Heights of the adhesive faces: ``y_B`` (the bottom slab's thickness) and, in a chamber,
-    ``y_B + h``."""
-    y_b = numerics.substrate_thickness_um
-    return [y_b] if params.chamber_height_um is None else [y_b, y_b + params.chamber_height_um]
+    """Heights of the adhesive faces (before any face offset or sweep).
+
+    One substrate: ``y_B`` = the slab's thickness. A chamber: the faces stand symmetrically about
+    the box's mid-plane, ``y_B = (L_y - h)/2`` and ``y_T = y_B + h``, so that the mirror
+    ``y -> L_y - y`` maps grid rows onto grid rows (row j onto row ny - j) and the two slabs, which
+    meet at y = 0 across the periodic wrap, onto each other: a chamber whose two faces are alike
+    is mirror-symmetric on the grid, not only in the continuum (docs/model.md, "Chambers")."""
+    if params.chamber_height_um is None:
+        return [numerics.substrate_thickness_um]
+    y_b = 0.5 * (numerics.domain_y_um - params.chamber_height_um)
+    return [y_b, y_b + params.chamber_height_um]
+
+
+
+def combine_bands(bands: list[np.ndarray], rule: str, *, nearest_first: np.ndarray | None = None
+                  ) -> np.ndarray:
+    """The protrusion band G(psi) of a scene from the band of each face (bottom first).
+
+    The paper gives psi_B for the bottom face and says "a similar expression is used for the top
+    substrate", without saying how the two combine where they overlap (with eps = lambda = 2 um
+    both bands are centred 3 um from their face, so in a 6 um chamber both peak on the mid-plane).
+    The readings (``PhysicalParams.band_rule``):
+
+    - ``max``: ``max(G_B, G_T)``: the active region is the union of the two bands, with one band's
+      strength where they overlap (a point of actin is active or not; it does not push twice);
+    - ``sum``: ``G_B + G_T``: the two stresses add (the stress on the mid-plane of a 6 um chamber
+      is doubled);
+    - ``nearest``: each point takes the band of the nearer face (``nearest_first``: True where
+      the bottom face is the nearer), so each band acts only in its own half of the chamber;
+    - ``bottom``: the bottom face's band only (the face the cells are loaded on).
+
+    With one substrate every rule gives its one band. Each rule's integral over y is documented in
+    docs/model.md and tested: ``sum`` integrates to ``lambda`` (two bands of lambda/2), ``bottom`` to
+    lambda/2, ``max`` and ``nearest`` to between lambda/2 and lambda (lambda once the bands no
+    longer overlap).
+    """
+    if rule not in BAND_RULES:
+        raise CellwetError(f"parameter band_rule: expected one of {BAND_RULES}, got {rule!r}")
+    if len(bands) == 1 or rule == "bottom":
+        return bands[0].copy()
+    if rule == "sum":
+        return bands[0] + bands[1]
+    if rule == "max":
+        return np.maximum(bands[0], bands[1])
+    if nearest_first is None:
+        raise CellwetError("band_rule = nearest needs the faces' nearest-face mask")
+    return np.where(nearest_first, bands[0], bands[1])
 
 
 def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
@@ -175,28 +218,33 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
     if thick < 3 * delta:
         raise CellwetError(f"numerics substrate_thickness_um: expected >= 3*substrate_width_um = "
                            f"{3 * delta:g} um, got {thick:g}")
-    y_b = face_positions(params, numerics)[0]
-    subs = [Substrate(y_b, +1, params.adhesion_pN,
-                      params.substrate_friction_Pa_s_per_um(params.adhesion_pN), thick)]
+    faces = face_positions(params, numerics)
+    y_b = faces[0]
     y_t = None
     if params.chamber_height_um is not None:
-        y_t = y_b + params.chamber_height_um
-        need = y_t + thick
+        y_t = faces[1]
+        need = params.chamber_height_um + 2 * thick
         if need > ly + 1e-9:
             raise CellwetError(
                 f"numerics domain_y_um: a chamber of height {params.chamber_height_um:g} um with "
                 f"substrates {thick:g} um thick needs domain_y_um >= {need:g}, got {ly:g}")
+        thick = y_b  # both slabs reach the wrap at y = 0, where they meet (mirror images)
+    subs = [Substrate(y_b, +1, params.adhesion_pN,
+                      params.substrate_friction_Pa_s_per_um(params.adhesion_pN), thick)]
+    if y_t is not None:
         subs.append(Substrate(y_t, -1, params.adhesion_top_pN,
                               params.substrate_friction_Pa_s_per_um(params.adhesion_top_pN),
                               ly - y_t))  # the top slab fills the box up to the wrap
+    offset = face_offset_um + numerics.face_offset_um
+
     def on_grid(profile, sampling=numerics.substrate_sampling):
-        return row_profile(lambda y: profile(y - face_offset_um), grid, sampling=sampling)
+        return row_profile(lambda y: profile(y - offset), grid, sampling=sampling)
 
     chi = np.zeros(grid.shape)
     chi_cells = np.zeros(grid.shape)
     friction = np.zeros(grid.shape)
     w = np.zeros(grid.shape)
-    band = np.zeros(grid.shape)
+    bands = []
     lam = params.effective_band_width_um
     for s in subs:
         c = on_grid(lambda y, s=s: s.chi(y, delta, ly))
@@ -207,13 +255,21 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
         w += (adhesion_well_from_double_well(well, adhesion_pN=s.adhesion_pN, dy_um=grid.row_width)
               + 0.5 * params.repulsion_pN_per_um * on_grid(lambda y, s=s: s.chi(y, delta, ly, shift=eps)))
         if params.protrusion_mode in ("band", "band_fraction"):
-            band += on_grid(lambda y, s=s: double_well(s.band_profile(y, eps, lam, ly)))
+            bands.append(on_grid(lambda y, s=s: double_well(s.band_profile(y, eps, lam, ly))))
     if params.protrusion_mode == "whole_front":
         band = np.clip(1.0 - chi, 0.0, 1.0)
+    elif bands:
+        nearer = None
+        if len(subs) == 2:  # True where the bottom face is the nearer one
+            nearer = on_grid(lambda y: (np.abs(wrap(y - y_b, ly)) <= np.abs(wrap(y - y_t, ly))).astype(float),
+                             sampling="point") > 0.5
+        band = combine_bands(bands, params.band_rule, nearest_first=nearer)
+    else:
+        band = np.zeros(grid.shape)
     dt = grid.dtype
     return SceneGeometry(grid, tuple(subs), chi.astype(dt), chi_cells, friction.astype(dt),
-                         w.astype(dt), band.astype(dt), y_b + face_offset_um,
-                         None if y_t is None else y_t + face_offset_um)
+                         w.astype(dt), band.astype(dt), y_b + offset,
+                         None if y_t is None else y_t + offset)
 
 
 def polarity_field(grid: Grid, x_c: float, direction: int, width: float) -> np.ndarray:
@@ -228,12 +284,18 @@ def polarity_field(grid: Grid, x_c: float, direction: int, width: float) -> np.n
 
 
 def bridge_profile(grid: Grid, *, x_c: float, base_y: float, top_y: float, half_length: float,
-                   eps: float) -> np.ndarray:
-    """A cell bridging a chamber, mirror-symmetric about its mid-plane: a stadium whose straight
-    sides lie on the two faces (contact length ``2 half_length`` on each) and whose ends are
-    half-disks of diameter ``top_y - base_y``, smoothed like :func:`cap_profile`."""
+                   eps: float, top_fraction: float = 1.0) -> np.ndarray:
+    """A cell bridging a chamber: a stadium whose straight sides lie on the two faces and whose
+    ends are half-disks of diameter ``top_y - base_y``, smoothed like :func:`cap_profile`.
+
+    ``top_fraction = 1``: mirror-symmetric about the mid-plane (contact length ``2 half_length``
+    on each face). Below 1 the half-length falls linearly with height to ``top_fraction *
+    half_length`` at the top face (a cell loaded on the bottom that has not spread as far on the
+    top; the distance is then approximate, which the smoothing does not mind)."""
     mid, r = 0.5 * (base_y + top_y), 0.5 * (top_y - base_y)
-    ax = np.abs(wrap(grid.X - x_c, grid.lx_um)) - half_length
+    frac = np.clip((grid.Y - base_y) / (top_y - base_y), 0.0, 1.0)
+    length = half_length * (1.0 - (1.0 - top_fraction) * frac)
+    ax = np.abs(wrap(grid.X - x_c, grid.lx_um)) - length
     d = np.where(ax <= 0, np.abs(grid.Y - mid) - r, np.hypot(np.maximum(ax, 0), grid.Y - mid) - r)
     return 0.5 * (1.0 - np.tanh(3.0 * d / eps))
 
@@ -254,9 +316,22 @@ def cap_profile(grid: Grid, *, x_c: float, base_y: float, radius: float, angle_r
     return 0.5 * (1.0 - np.tanh(3.0 * d / eps))
 
 
-def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
-    """A truncated disk near the wetting shape (one substrate) or a symmetric bridge (a chamber),
-    scaled so that int phi = A0.
+# the top face's share of the bottom contact in a chamber's "bottom_loaded" start
+BOTTOM_LOADED_TOP_FRACTION = 0.7
+
+
+def initial_cell(params: PhysicalParams, geometry: SceneGeometry, *, chamber_start: str = "bottom_loaded"
+                 ) -> np.ndarray:
+    """A truncated disk near the wetting shape (one substrate) or a bridge (a chamber), scaled so
+    that int phi = A0.
+
+    In a chamber (``Numerics.chamber_start``): ``"symmetric"``, a mirror-symmetric bridge that
+    favours neither face; ``"bottom_loaded"`` (default), a bridge whose top contact is
+    :data:`BOTTOM_LOADED_TOP_FRACTION` of its bottom one, as for cells loaded on the bottom
+    substrate that "cannot fully attach to the top" (paper, Results). In a symmetric chamber the
+    mirror-symmetric steady state is unstable (docs/investigations/2026-12-16-chamber-symmetry.md):
+    a symmetric start sits on it for ~250 s until roundoff has grown, then turns lopsided; the
+    bottom-loaded start goes to the bottom-heavy state directly.
 
     The angle is Young's ``cos(theta) = A/gamma - 1`` clipped to [40, 140] deg: a start close to
     the final shape avoids the large transient flows of a far start (NOTES.md).
@@ -273,7 +348,9 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry) -> np.ndarray:
 
     def shape(r: float) -> np.ndarray:
         if top is not None:  # a chamber: a symmetric bridge, so neither face is favoured
-            return bridge_profile(grid, x_c=grid.lx_um / 2, base_y=base, top_y=top, half_length=r, eps=eps)
+            frac = 1.0 if chamber_start == "symmetric" else BOTTOM_LOADED_TOP_FRACTION
+            return bridge_profile(grid, x_c=grid.lx_um / 2, base_y=base, top_y=top, half_length=r, eps=eps,
+                                  top_fraction=frac)
         return cap_profile(grid, x_c=grid.lx_um / 2, base_y=base, radius=r, angle_rad=theta, eps=eps)
 
     def area(r: float) -> float:

@@ -93,7 +93,7 @@ class CellModel:
 
     # ------------------------------------------------------------------------------------------
     def initial_state(self) -> State:
-        phi = initial_cell(self.params, self.geometry)
+        phi = initial_cell(self.params, self.geometry, chamber_start=self.numerics.chamber_start)
         zeros = np.zeros_like(phi)
         return State(phi, zeros, zeros.copy())
 
@@ -164,7 +164,7 @@ class CellModel:
         fx = mu * d.phi_x
         fy = mu * d.phi_y
         if p.active:
-            amp = oscillation_amplitude(t_s, p.oscillation_period_s)
+            amp = oscillation_amplitude(t_s, p.oscillation_period_s, p.oscillation_form)
             if amp != 0.0:
                 rho = polarity_field(g, x_c, p.polarity, p.interface_width_um)
                 sxx, sxy, syy = active_stress(phi, d.phi_x, d.phi_y, geometry.band, rho,

@@ -163,23 +163,50 @@ def fit_circle(points: np.ndarray) -> tuple[float, float, float]:
     return float(xc), float(yc), r
 
 
+def cell_contact_line_y(phi: np.ndarray, grid: Grid, face_y_um: float) -> float:
+    """Height of the cell's own contact line: where its phi = 1/2 outline meets the substrate.
+
+    The diffuse cell reaches into the substrate's field, so its phi = 1/2 base lies below the
+    chi = 1/2 face line (about 0.5 um at eps = 2 um). Taken in the column through the centre of
+    mass, as the phi = 1/2 crossing nearest below the cell's bulk, searched within
+    ``[face - 3 um, face + 3 um]``, interpolated linearly between rows.
+    """
+    col = phi[:, int(round(centre_of_mass_x(phi, grid) / grid.dx)) % grid.nx].astype(np.float64)
+    y = grid.y
+    rows = np.flatnonzero((y >= face_y_um - 3.0) & (y <= face_y_um + 3.0))
+    for j in rows[:-1]:
+        if col[j] < 0.5 <= col[j + 1]:
+            return float(y[j] + (0.5 - col[j]) / (col[j + 1] - col[j]) * (y[j + 1] - y[j]))
+    return float("nan")
+
+
 def contact_angle(phi: np.ndarray, grid: Grid, face_y_um: float, margin_um: float) -> dict:
     """Contact angle of a static cell: a circle fitted to the outline more than ``margin_um``
-    above the face, intersected with the face line.
+    above the face, intersected with a contact line.
 
-    ``cos(theta) = -(y_centre - y_face) / R``; base length ``2 sqrt(R^2 - (y_c - y_face)^2)``;
-    height the top of the outline above the face.
+    Two contact lines (docs/validation.md, "Young's law"): the cell's own, where its phi = 1/2
+    outline meets the substrate (:func:`cell_contact_line_y`; ``contact_angle_deg``, the one
+    compared with Young's law), and the substrate's chi = 1/2 face line
+    (``contact_angle_at_face_deg``, earlier releases' definition). For a line at height y_l,
+    ``cos(theta) = -(y_centre - y_l) / R``; base length ``2 sqrt(R^2 - (y_c - y_l)^2)``; height the
+    top of the outline above y_l.
     """
+    nan = float("nan")
     pts = outline(phi, grid)
     pts = pts[pts[:, 1] > face_y_um + margin_um]
-    if len(pts) < 8:
-        return dict(contact_angle_deg=float("nan"), base_length_um=float("nan"),
-                    height_um=float("nan"), radius_um=float("nan"))
+    y_line = cell_contact_line_y(phi, grid, face_y_um)
+    if len(pts) < 8 or not np.isfinite(y_line):
+        return dict(contact_angle_deg=nan, contact_angle_at_face_deg=nan, base_length_um=nan,
+                    height_um=nan, radius_um=nan, contact_line_y_um=y_line)
     xc, yc, r = fit_circle(pts)
-    c = np.clip(-(yc - face_y_um) / r, -1.0, 1.0)
-    half = np.sqrt(max(r * r - (yc - face_y_um) ** 2, 0.0))
-    return dict(contact_angle_deg=float(np.degrees(np.arccos(c))), base_length_um=float(2 * half),
-                height_um=float(pts[:, 1].max() - face_y_um), radius_um=r)
+
+    def angle(y_l: float) -> float:
+        return float(np.degrees(np.arccos(np.clip(-(yc - y_l) / r, -1.0, 1.0))))
+
+    half = np.sqrt(max(r * r - (yc - y_line) ** 2, 0.0))
+    return dict(contact_angle_deg=angle(y_line), contact_angle_at_face_deg=angle(face_y_um),
+                base_length_um=float(2 * half), height_um=float(pts[:, 1].max() - y_line),
+                radius_um=r, contact_line_y_um=y_line)
 
 
 def young_cap(area_um2: float, adhesion_pN: float, tension_pN: float) -> dict:
@@ -198,7 +225,8 @@ def young_cap(area_um2: float, adhesion_pN: float, tension_pN: float) -> dict:
 
 
 def vertical_flow_profile(phi: np.ndarray, ux: np.ndarray, grid: Grid, chi: np.ndarray) -> np.ndarray:
-    """(1/L) int |phi u_x| dx at each height y (Fig. S6), um/s."""
+    """(1/L) int |phi u_x| dx at each height y (Fig. S6), um/s. The caption's u_x is the lab
+    frame's; pass ``ux - v`` for the profile in the cell's frame."""
     length = cell_length(phi, grid, chi)
     if length <= 0:
         return np.zeros(grid.ny)

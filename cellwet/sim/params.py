@@ -21,6 +21,10 @@ from cellwet import CellwetError
 
 FRICTION_LAWS = ("constant", "linear", "exponential")
 PROTRUSION_MODES = ("band", "band_fraction", "whole_front", "none")
+# how the bottom and top faces' protrusion bands combine in a chamber (geometry.combine_bands)
+BAND_RULES = ("max", "sum", "nearest", "bottom")
+# readings of the oscillating protrusion's factor (terms.active.oscillation_amplitude)
+OSCILLATION_FORMS = ("raised", "sin", "rectified")
 STOKES_METHODS = ("richardson", "cg")
 
 
@@ -67,8 +71,13 @@ class PhysicalParams:
     # "whole_front" (factor (1-chi), Fig. S8), "none" (static scene)
     protrusion_mode: str = "band"
     band_fraction: float = 0.5
-    # oscillating active stress sin(2 pi t / T) (Fig. S12); None: constant
+    # oscillating active stress (Fig. S12); None: constant. oscillation_form: the factor's
+    # reading, "raised" (1 + sin(2 pi t/T))/2, "sin" the literal sin(2 pi t/T), "rectified"
+    # max(0, sin(2 pi t/T)) (terms.active.oscillation_amplitude)
     oscillation_period_s: float | None = None
+    oscillation_form: str = "raised"
+    # a chamber's two protrusion bands: "max", "sum", "nearest", "bottom" (geometry.combine_bands)
+    band_rule: str = "max"
 
     def __post_init__(self) -> None:
         positive = (
@@ -113,6 +122,11 @@ class PhysicalParams:
             if self.chamber_height_um is None:
                 raise CellwetError("parameter protrusion_mode='band_fraction' needs chamber_height_um")
             _require("band_fraction", self.band_fraction, lambda v: 0 < v <= 1, "a number in (0, 1]")
+        if self.band_rule not in BAND_RULES:
+            raise CellwetError(f"parameter band_rule: expected one of {BAND_RULES}, got {self.band_rule!r}")
+        if self.oscillation_form not in OSCILLATION_FORMS:
+            raise CellwetError(f"parameter oscillation_form: expected one of {OSCILLATION_FORMS}, "
+                               f"got {self.oscillation_form!r}")
         if self.oscillation_period_s is not None:
             _require("oscillation_period_s", self.oscillation_period_s, lambda v: v > 0,
                      "a positive number")
@@ -149,6 +163,7 @@ class PhysicalParams:
 SUBSTRATE_SAMPLING = ("point", "cell_average")
 FRAMES = ("lab", "comoving", "constant")
 PRECONDITIONERS = ("spectral", "rows")
+CHAMBER_STARTS = ("bottom_loaded", "symmetric")
 
 
 @dataclass(frozen=True)
@@ -216,6 +231,12 @@ class Numerics:
     frame_velocity_um_per_s: float = 0.0
     stokes_preconditioner: str = "spectral"
     face_sweep_period_s: float = 0.0
+    # a fixed upward translation of the substrates (and the initial cell) relative to the grid
+    # rows, for placement studies (cellwet bench --suite placement)
+    face_offset_um: float = 0.0
+    # a chamber's initial cell: "bottom_loaded" (top contact 0.7 of the bottom one) or
+    # "symmetric" (geometry.initial_cell)
+    chamber_start: str = "bottom_loaded"
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -257,6 +278,8 @@ class Numerics:
         if self.frame_velocity_um_per_s != 0.0 and self.frame != "constant":
             raise CellwetError(f"numerics frame_velocity_um_per_s = {self.frame_velocity_um_per_s:g}: "
                                f"expected 0 unless frame = constant (frame is {self.frame!r})")
+        _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.domain_y_um,
+                 "a number (um) within the box height", prefix="")
         _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,
                  "a number >= 0 (s; 0: no sweep)", prefix="")
         if self.face_sweep_period_s > 0:
@@ -267,6 +290,12 @@ class Numerics:
                 raise CellwetError(f"numerics face_sweep_period_s = {self.face_sweep_period_s:g} s with "
                                    "face_refinement / repulsion_refinement: mapped rows are tied to the "
                                    "faces and cannot sweep; set face_sweep_period_s=0")
+        if self.face_offset_um != 0.0 and (self.face_refinement != 1.0 or self.repulsion_refinement != 1.0):
+            raise CellwetError(f"numerics face_offset_um = {self.face_offset_um:g} um with face_refinement / "
+                               "repulsion_refinement: mapped rows are tied to the faces; set face_offset_um=0")
+        if self.chamber_start not in CHAMBER_STARTS:
+            raise CellwetError(f"numerics chamber_start: expected one of {CHAMBER_STARTS}, "
+                               f"got {self.chamber_start!r}")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
         for name in ("face_refinement", "repulsion_refinement"):

@@ -15,8 +15,9 @@ from cellwet.sim.figures import FIGURES, Figure
 from cellwet.sim.sweep import run_sweep
 
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
-                 "contact_length_top_um", "contact_ratio_bottom_over_top", "contact_angle_deg", "speed_scatter_um_per_s",
-                 "mean_flow_in_cell_frame_um_per_s", "shear_variation", "lambda_beta_pN",
+                 "contact_length_top_um", "contact_ratio_bottom_over_top", "contact_angle_deg",
+                 "contact_angle_at_face_deg", "speed_scatter_um_per_s",
+                 "mean_flow_in_cell_frame_um_per_s", "shear_variation", "shear_variation_cell_frame", "lambda_beta_pN",
                  "predicted_speed_um_per_s", "steady", "sim_time_s", "wall_s", "error"]
 
 

@@ -20,7 +20,7 @@ from cellwet.outputs import (atomic_write_bytes, prepare_out_dir, provenance, sa
 from cellwet.sim import observables as obs
 from cellwet.sim.model import CellModel, State
 from cellwet.sim.run import (RunRecord, SimulationError, default_observers, load_checkpoint, run,
-                             window_speed)
+                             whole_period_window, window_speed)
 from cellwet.sim.scene import Scene
 
 
@@ -31,10 +31,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     p, n, g, geo = model.params, model.numerics, model.grid, model.geometry_of(state)
     last = record.samples[-1]
     t = state.t_s
-    w = min(n.steady_window_s, t)
-    per = model.averaging_period_s
-    if per is not None:
-        w = per * max(1, int(min(n.steady_window_s, t) / per + 1e-2))
+    w = whole_period_window(n.steady_window_s, t, model.averaging_period_s)
     speed = window_speed(record.samples, t - w, t) if w > 0 else float("nan")
     static = not p.active
     angle: dict[str, Any] = {}
@@ -45,9 +42,10 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     half2 = window_speed(record.samples, t - w / 2, t) if w > 0 else float("nan")
     wsum = float(state.phi.sum())
     flow_cf = float((state.phi * (state.ux - speed)).sum() / wsum) if wsum > 0 else float("nan")
-    prof = obs.vertical_flow_profile(state.phi, state.ux - speed, g, geo.chi_cells)
     rows = (np.where(geo.chi < 0.5, state.phi, 0).max(axis=1) > 0.5)
-    shear = float((prof[rows].max() - prof[rows].min()) / prof[rows].max()) if rows.any() and prof[rows].max() > 0 else float("nan")
+    # Fig. S6's (1/L) int |phi u_x| dx with the caption's lab-frame u_x, and in the cell's frame
+    shear, shear_cf = (profile_variation(obs.vertical_flow_profile(state.phi, ux, g, geo.chi_cells), rows)
+                       for ux in (state.ux, state.ux - speed))
     c_bot = obs.contact_length(state.phi, g, geo.bottom_y_um)
     c_top = None if geo.top_y_um is None else obs.contact_length(state.phi, g, geo.top_y_um)
     length = obs.cell_length(state.phi, g, geo.chi_cells)
@@ -72,6 +70,8 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         # the model's counterpart of the experiment's area_ratio_bottom_over_top
         "contact_ratio_bottom_over_top": (None if not c_top else c_bot / c_top),
         "contact_angle_deg": angle.get("contact_angle_deg") if static else None,
+        "contact_angle_at_face_deg": angle.get("contact_angle_at_face_deg") if static else None,
+        "contact_line_y_um": angle.get("contact_line_y_um") if static else None,
         "cap_height_um": angle.get("height_um") if static else None,
         "cap_base_length_um": angle.get("base_length_um") if static else None,
         "steady": bool(record.steady),
@@ -81,6 +81,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "speed_scatter_um_per_s": abs(half2 - half1),
         "mean_flow_in_cell_frame_um_per_s": flow_cf,
         "shear_variation": shear,
+        "shear_variation_cell_frame": shear_cf,
         "sim_time_s": t,
         "steps": state.step,
         "wall_s": record.wall_s,
@@ -94,6 +95,13 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "numerics": n.to_dict(),
         **provenance(),
     }
+
+
+def profile_variation(profile: np.ndarray, rows: np.ndarray) -> float:
+    """(max - min) / max of a vertical profile over the cell's rows (NaN without any)."""
+    if not rows.any() or profile[rows].max() <= 0:
+        return float("nan")
+    return float((profile[rows].max() - profile[rows].min()) / profile[rows].max())
 
 
 def timeseries_frame(record: RunRecord):

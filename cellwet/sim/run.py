@@ -220,11 +220,29 @@ def window_speed(samples: list[Sample], t0: float, t1: float) -> float:
     return (samples[i1].x_c_um - samples[i0].x_c_um) / (ts[i1] - ts[i0])
 
 
+def whole_period_window(window_s: float, elapsed_s: float, period_s: float | None) -> float:
+    """The averaging window of a summary: ``window_s`` (at most the elapsed time), or with a
+    periodic forcing or a face sweep the whole pairs of periods that fit in it (at least one
+    pair), so that each half of the window, behind ``speed_scatter_um_per_s``, holds whole
+    periods (an oscillating protrusion's push and retract halves are never compared)."""
+    w = min(window_s, elapsed_s)
+    if period_s is None:
+        return w
+    pairs = int(max(w, min(2 * period_s, elapsed_s)) / (2 * period_s) + 1e-2)
+    if pairs >= 1:
+        return 2 * period_s * pairs
+    return period_s * max(1, int(elapsed_s / period_s + 1e-2))  # a run shorter than two periods
+
+
 class SteadyState(Observer):
-    """Stops when speed and shape are steady: over the last window W, the mean speed of the two
-    halves differs by less than ``tol |v| + v_floor`` and H_eff and L change by less than
-    ``shape_tol`` relative (default ``tol``). For an oscillating protrusion or a face sweep the
-    halves are whole periods (``CellModel.averaging_period_s``)."""
+    """Stops when speed and shape are steady: the mean speeds of three consecutive half-windows
+    (the last 1.5 W) agree to ``tol |v| + v_floor`` step by step, and H_eff and L change by less
+    than ``shape_tol`` relative (default ``tol``) over the last W. For an oscillating protrusion
+    or a face sweep the halves are whole periods (``CellModel.averaging_period_s``).
+
+    Three halves, not two: a run whose speed oscillates with a period near W can show two equal
+    halves on its way through an extremum (a symmetric chamber at ``draft`` was called steady at
+    124 s while its speed over successive windows went 0.17 -> 0.09 -> 0.14 um/s)."""
 
     def __init__(self, window_s: float, tol: float, every_steps: int,
                  speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None):
@@ -245,20 +263,22 @@ class SteadyState(Observer):
     def __call__(self, model, state, info, record):
         t = state.t_s
         w = self.window
-        if t < w + 1e-9 or len(record.samples) < 4:
+        if t < 1.5 * w + 1e-9 or len(record.samples) < 6:
             return None
+        v0 = window_speed(record.samples, t - 1.5 * w, t - w)
         v1 = window_speed(record.samples, t - w, t - w / 2)
         v2 = window_speed(record.samples, t - w / 2, t)
         past = _sample_at(record.samples, t - w)
         now = record.samples[-1]
-        dv = abs(v2 - v1)
+        dv = max(abs(v2 - v1), abs(v1 - v0))
         dh = abs(now.effective_height_um - past.effective_height_um) / max(now.effective_height_um, 1e-9)
         dl = abs(now.cell_length_um - past.cell_length_um) / max(now.cell_length_um, 1e-9)
         st = self.shape_tol
         if dv <= self.tol * abs(v2) + self.floor and dh <= st and dl <= st:
             record.steady = True
-            return (f"steady: over the last {w:g} s speed changed {dv:.2e} um/s, H_eff "
-                    f"{100 * dh:.3f}%, length {100 * dl:.3f}% (tol {self.tol:g}, shape {st:g})")
+            return (f"steady: over the last {1.5 * w:g} s the speed of three half-windows changed "
+                    f"{dv:.2e} um/s, over {w:g} s H_eff {100 * dh:.3f}%, length {100 * dl:.3f}% "
+                    f"(tol {self.tol:g}, shape {st:g})")
         return None
 
 

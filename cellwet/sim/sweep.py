@@ -27,8 +27,9 @@ from cellwet.sim.scene import build_scene
 # bumped whenever a change alters simulation results without changing a parameter (so that
 # cached runs made by the older discretisation are not reused); 2: grid-normalised adhesion wells
 # and the repulsion slab's far side kept in place (chamber symmetry); 3: H_eff and L over the
-# cell-averaged accessible space, not a chi < 1/2 row mask
-MODEL_REVISION = 3
+# cell-averaged accessible space, not a chi < 1/2 row mask; 4: chambers mirror-symmetric on the
+# grid without a face sweep, bands combined by band_rule, steady rule over three half-windows
+MODEL_REVISION = 4
 
 
 @dataclass(frozen=True)
@@ -76,9 +77,12 @@ def _execute(s: RunSpec) -> dict:
         model, state, record, summary = run_scene(s.resolved())
         from cellwet.sim import observables as obs
 
+        chi_cells = model.geometry_of(state).chi_cells
+        # Fig. S6's profile with the caption's lab-frame u_x, and in the cell's frame
         summary["vertical_flow_profile_um_per_s"] = obs.vertical_flow_profile(
-            state.phi, state.ux - summary["speed_um_per_s"], model.grid,
-            model.geometry_of(state).chi_cells).tolist()
+            state.phi, state.ux, model.grid, chi_cells).tolist()
+        summary["vertical_flow_profile_cell_frame_um_per_s"] = obs.vertical_flow_profile(
+            state.phi, state.ux - summary["speed_um_per_s"], model.grid, chi_cells).tolist()
         summary["y_um"] = model.grid.y.tolist()
         summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
         summary["flow_field"] = coarse_flow_field(model, state, summary["speed_um_per_s"])
