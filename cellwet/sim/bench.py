@@ -428,14 +428,21 @@ def _run_placement(job: tuple[str, str, float, float]) -> dict:
     name, base = SCENES[scene]
     label, preset_name, sets = placement_variant(preset)
     n = scene_numerics(scene, preset_name, sets)
-    thick = n.substrate_thickness_um + offset_rows * n.dy_um
-    row = {"scene": scene, "preset": label, "offset_rows": offset_rows, "face_y_um": thick,
+    # one substrate: the face moved by a thicker slab; a chamber: both faces translated together
+    # (its box is sized from the slabs, so a thicker slab would move the faces by whole rows)
+    if name == "chamber":
+        move = {"face_offset_um": offset_rows * n.dy_um}
+        face_y = 0.5 * (n.domain_y_um - float(base.get("chamber_height_um", 6.0))) + offset_rows * n.dy_um
+    else:
+        face_y = n.substrate_thickness_um + offset_rows * n.dy_um
+        move = {"substrate_thickness_um": face_y}
+    row = {"scene": scene, "preset": label, "offset_rows": offset_rows, "face_y_um": face_y,
            "speed_um_per_s": np.nan, "effective_height_um": np.nan,
            "contact_length_bottom_um": np.nan, "steady": False, "sim_time_s": np.nan,
            "wall_s": np.nan, "error": ""}
     try:
         sc = build_scene(name, preset_name=preset_name,
-                         sets={**base, **sets, "substrate_thickness_um": thick, "max_time_s": max_time_s})
+                         sets={**base, **sets, **move, "max_time_s": max_time_s})
         _, state, rec, s = run_scene(sc)
     except CellwetError as exc:
         row["error"] = str(exc)

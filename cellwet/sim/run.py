@@ -236,8 +236,9 @@ def whole_period_window(window_s: float, elapsed_s: float, period_s: float | Non
 
 class SteadyState(Observer):
     """Stops when speed and shape are steady: the mean speeds of three consecutive half-windows
-    (the last 1.5 W) agree to ``tol |v| + v_floor`` step by step, and H_eff and L change by less
-    than ``shape_tol`` relative (default ``tol``) over the last W. For an oscillating protrusion
+    (the last 1.5 W) agree to ``tol |v| + v_floor`` step by step, and over the last W H_eff and L
+    change by less than ``shape_tol`` relative (default ``tol``) and each contact length by less
+    than ``shape_tol`` times L. For an oscillating protrusion
     or a face sweep the halves are whole periods (``CellModel.averaging_period_s``).
 
     Three halves, not two: a run whose speed oscillates with a period near W can show two equal
@@ -271,15 +272,26 @@ class SteadyState(Observer):
         past = _sample_at(record.samples, t - w)
         now = record.samples[-1]
         dv = max(abs(v2 - v1), abs(v1 - v0))
-        dh = abs(now.effective_height_um - past.effective_height_um) / max(now.effective_height_um, 1e-9)
-        dl = abs(now.cell_length_um - past.cell_length_um) / max(now.cell_length_um, 1e-9)
+        dh = _relative_change(now.effective_height_um, past.effective_height_um)
+        dl = _relative_change(now.cell_length_um, past.cell_length_um)
+        # the contacts too: a chamber cell can hold its speed and H_eff while one contact still
+        # creeps (a 7 um chamber's top contact shrank 6.8 -> 3.0 um over 270 s at a steady-looking
+        # speed); relative to the cell length, so that a vanishing contact does not block the stop
+        scale = max(now.cell_length_um, 1e-9)
+        dc = max([abs(getattr(now, k) - getattr(past, k)) / scale
+                  for k in ("contact_length_bottom_um", "contact_length_top_um")
+                  if getattr(now, k) is not None and getattr(past, k) is not None] or [0.0])
         st = self.shape_tol
-        if dv <= self.tol * abs(v2) + self.floor and dh <= st and dl <= st:
+        if dv <= self.tol * abs(v2) + self.floor and dh <= st and dl <= st and dc <= st:
             record.steady = True
             return (f"steady: over the last {1.5 * w:g} s the speed of three half-windows changed "
-                    f"{dv:.2e} um/s, over {w:g} s H_eff {100 * dh:.3f}%, length {100 * dl:.3f}% "
-                    f"(tol {self.tol:g}, shape {st:g})")
+                    f"{dv:.2e} um/s, over {w:g} s H_eff {100 * dh:.3f}%, length {100 * dl:.3f}%, "
+                    f"contacts {100 * dc:.3f}% of the length (tol {self.tol:g}, shape {st:g})")
         return None
+
+
+def _relative_change(now: float, past: float) -> float:
+    return abs(now - past) / max(abs(now), 1e-9)
 
 
 def _sample_at(samples: list[Sample], t: float) -> Sample:
