@@ -19,8 +19,8 @@ def _cmd_scenes(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from cellwet.sim.results import simulate_scene
     from cellwet.sim.scene import build_scene, parse_sets
+    from cellwet.workflows.simulate import simulate_scene
 
     scene = build_scene(args.scene, preset_name=args.preset, sets=parse_sets(args.set))
     s = simulate_scene(scene, args.out, force=args.force, resume=args.resume,
@@ -39,7 +39,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from cellwet.sim.reproduce import reproduce
+    from cellwet.paper.reproduce import reproduce
 
     res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,
                     scheduler=args.scheduler)
@@ -50,7 +50,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from cellwet.sim.validation import run_validation
+    from cellwet.paper.validation import run_validation
 
     studies = tuple(args.study) if args.study else ("young", "fig2", "convergence")
     res = run_validation(args.out, studies=studies, jobs=args.jobs, quick=args.quick, force=args.force,
@@ -82,7 +82,7 @@ def _cmd_contact(args) -> int:
 
 
 def _cmd_analyze(args) -> int:
-    from cellwet.analysis.pipeline import analyze_manifest
+    from cellwet.workflows.analyze import analyze_manifest
 
     res = analyze_manifest(args.manifest, out=args.out, force=args.force, jobs=args.jobs)
     print(f"analysed {res['n_cells']} cells in {res['n_conditions']} conditions; "
@@ -109,7 +109,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from cellwet.report.demo import run_demo
+    from cellwet.workflows.demo import run_demo
 
     res = run_demo(args.out, force=args.force)
     print(f"demo finished in {res['wall_s']:.0f} s; report: {res['report']}")
@@ -162,7 +162,7 @@ def _cmd_theory(args) -> int:
         from cellwet.report.theory_plots import plot_check
 
         out = prepare_out_dir(args.out, force=args.force)
-        from cellwet.theory.check2d import check_table
+        from cellwet.paper.check2d import check_table
 
         df = check_table(dx_um=args.dx_um)
         write_csv(out / "theory_check.csv", df)
@@ -171,7 +171,7 @@ def _cmd_theory(args) -> int:
         print(df[["case", "height_um", "v_2d_um_per_s", "v_theory_um_per_s", "ratio_2d_over_theory"]]
               .to_string(index=False))
     elif args.theory == "predict":
-        from cellwet.theory.check2d import predict_from_run
+        from cellwet.paper.check2d import predict_from_run
 
         r = predict_from_run(args.run)
         print(", ".join(f"{k} = {v:.4g}" for k, v in r.items()))
@@ -180,13 +180,13 @@ def _cmd_theory(args) -> int:
 
 def _cmd_bench(args) -> int:
     if args.suite == "analysis":
-        from cellwet.analysis.bench import run_analysis_bench
+        from cellwet.bench.analysis import run_analysis_bench
 
         res = run_analysis_bench(args.out, quick=args.quick, large=args.large, force=args.force)
         print(res["table"])
         return 0
     if args.suite == "continuation":
-        from cellwet.sim.bench import run_continuation_study
+        from cellwet.bench.simulator import run_continuation_study
 
         res = run_continuation_study(args.out, force=args.force)
         print(res["table"])
@@ -196,7 +196,7 @@ def _cmd_bench(args) -> int:
     presets = (None if args.presets is None else
                tuple(x.strip() for x in args.presets.split(",") if x.strip()))
     if args.suite == "placement":
-        from cellwet.sim.bench import run_placement_study
+        from cellwet.bench.simulator import run_placement_study
 
         if presets is None:
             presets = ("draft", "standard") if args.quick else ("draft", "standard", "accurate")
@@ -205,7 +205,7 @@ def _cmd_bench(args) -> int:
         print(res["text"])
         return 0
     if args.suite == "rows":
-        from cellwet.sim.bench import ROWS_STUDY, run_placement_study
+        from cellwet.bench.simulator import ROWS_STUDY, run_placement_study
 
         if args.scene != "single":
             raise CellwetError("--scene: the rows study is of the one-substrate scene only")
@@ -215,12 +215,12 @@ def _cmd_bench(args) -> int:
         print(res["text"])
         return 0
     if args.suite == "extremes":
-        from cellwet.sim.extremes import run_extremes
+        from cellwet.bench.extremes import run_extremes
 
         res = run_extremes(args.out, force=args.force)
         print(res["table"])
         return 0
-    from cellwet.sim.bench import run_sim_bench
+    from cellwet.bench.simulator import run_sim_bench
 
     if args.window_s is not None and not args.window_s > 0:
         raise CellwetError(f"--window-s: expected a positive number of seconds, got {args.window_s:g}")
@@ -347,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
     sp.add_argument("--presets", help="placement, rows: comma-separated presets or steady-state "
-                    "variants (cellwet.sim.bench.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is "
+                    "variants (cellwet.bench.simulator.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is "
                     "the reference (rows: default the whole study)")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
@@ -358,6 +358,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI only writes files; the library never picks a backend
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -1,8 +1,9 @@
-import matplotlib
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")  # before matplotlib is imported; the library never sets one
+
 import numpy as np
 import pytest
-
-matplotlib.use("Agg")
 
 
 @pytest.fixture(autouse=True)

@@ -11,7 +11,7 @@ from cellwet import CellwetError
 from cellwet.analysis import tracking
 from cellwet.analysis.contact import contact_areas, z_profile
 from cellwet.analysis.io import open_stack, write_ome_tiff
-from cellwet.analysis.pipeline import filter_and_measure, read_manifest, track_file, TrackSettings
+from cellwet.analysis.pipeline import TrackSettings, filter_and_measure, read_manifest, track_file
 from cellwet.analysis.segment import match_instances, segment
 from cellwet.synth.experiment import render_dic
 
@@ -222,7 +222,7 @@ def test_contact_outlines_enclose_the_measured_area(rng):
 
 def test_benchmark_stack_is_rendered_and_tracked(tmp_path):
     """The analysis benchmark's synthetic stack (small here): written frame by frame, tracked."""
-    from cellwet.analysis.bench import make_dic_stack, throughput
+    from cellwet.bench.analysis import make_dic_stack, throughput
 
     path = tmp_path / "b.ome.tif"
     make_dic_stack(path, n_frames=4, size=128, n_cells=3, seed=1)

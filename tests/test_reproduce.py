@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from cellwet import CellwetError
-from cellwet.sim import figures as F
+from cellwet.paper import figures as F
 from cellwet.sim.sweep import run_sweep, spec
 
 
@@ -75,7 +75,7 @@ def test_failed_runs_are_results_not_crashes(tmp_path):
 
 
 def test_reproduce_refuses_unknown_figure(tmp_path):
-    from cellwet.sim.reproduce import reproduce
+    from cellwet.paper.reproduce import reproduce
 
     with pytest.raises(CellwetError, match="fig9"):
         reproduce(["fig9"], out=tmp_path / "x")
@@ -101,7 +101,7 @@ def test_unreachable_scheduler_is_one_clear_error(tmp_path):
 
 
 def test_theory_table_pairs_each_run_with_its_prediction():
-    from cellwet.sim.reproduce import theory_table
+    from cellwet.paper.reproduce import theory_table
 
     fig2 = pd.DataFrame({"adhesion_pN": [10.0, 20.0], "effective_height_um": [4.0, 3.8],
                          "lambda_beta_pN": [300.0, 320.0], "speed_um_per_s": [0.1, 0.2],
@@ -125,7 +125,7 @@ def test_stopped_runs_evidence_names_each_stopped_run():
     """The "all runs finished" claim lists which runs stopped and why, not empty messages."""
     import pandas as pd
 
-    from cellwet.sim.reproduce import stopped_runs_evidence
+    from cellwet.paper.reproduce import stopped_runs_evidence
 
     df = pd.DataFrame({"chamber_height_um": [4.0, 6.0, float("nan")], "adhesion_pN": [float("nan")] * 2 + [20.0],
                        "error": ["", "the cell split into 2 pieces at t = 231.5 s (step 23150); more", float("nan")]})

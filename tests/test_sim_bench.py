@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 
 from cellwet import CellwetError
-from cellwet.sim.bench import add_errors, bench_cases, target_lines
-from cellwet.sim.extremes import run_case
+from cellwet.bench.extremes import run_case
+from cellwet.bench.simulator import add_errors, bench_cases, target_lines
 from cellwet.sim.model import CellModel
 from cellwet.sim.params import PhysicalParams, preset
 
@@ -81,7 +81,7 @@ def test_continuation_starts_from_the_given_state_and_checks_the_grid():
 
 
 def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
-    from cellwet.sim.bench import run_placement_study
+    from cellwet.bench.simulator import run_placement_study
 
     res = run_placement_study(tmp_path / "p", presets=("draft",), offsets=2, max_time_s=2.0, jobs=1)
     df = res["frame"]
@@ -99,7 +99,7 @@ def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
 
 
 def test_steady_study_takes_variants_and_records_a_stopped_case(tmp_path, monkeypatch):
-    from cellwet.sim import bench
+    from cellwet.bench import simulator as bench
 
     monkeypatch.setitem(bench.PLACEMENT_VARIANTS, "draft-rows",
                         ("draft", {"ny": 48, "face_refinement": 2.0}))

@@ -210,7 +210,7 @@ def test_adhesion_wells_integrate_to_minus_a_on_any_grid():
 @pytest.mark.slow
 def test_young_error_at_a10_is_smaller_at_eps_1_than_at_eps_2():
     """Opt-in (about 8 min): measured 5.5 deg at eps = 2, 4.3 deg at eps = 1 (5.6 at 1.5)."""
-    from cellwet.sim.validation import refined_sets, BASE_DX
+    from cellwet.paper.validation import BASE_DX, refined_sets
 
     errors = {}
     for eps in (2.0, 1.0):

@@ -5,6 +5,7 @@ CG relies on, and a short run that keeps its area and its adhesion."""
 import numpy as np
 import pytest
 import scipy.linalg
+from test_sim_spectral import fourier_diff_matrix
 
 from cellwet import CellwetError
 from cellwet.sim.grid import FaceRefinedAxis, Grid
@@ -12,8 +13,6 @@ from cellwet.sim.model import CellModel
 from cellwet.sim.params import PhysicalParams, preset
 from cellwet.sim.scene import build_scene
 from cellwet.sim.stokes import SpectralPreconditioner, StokesOperator, solve_cg
-
-from test_sim_spectral import fourier_diff_matrix
 
 
 def _axis(n=64, length=25.0, faces=(3.0,), r=4.0, w=0.6):
@@ -168,7 +167,7 @@ def test_rows_that_change_width_too_fast_are_refused():
 def test_eq6_front_stress_is_the_same_on_mapped_and_uniform_rows():
     """lambda beta = -int sigma_xx of the same initial cell on uniform and on mapped rows agree
     (it used the mean row width, wrong on mapped rows)."""
-    from cellwet.theory.check2d import front_stress_prediction
+    from cellwet.sim.front_stress import front_stress_prediction
 
     out = []
     for sets in ({"ny": 128}, {"ny": 128, "face_refinement": 8.0, "repulsion_refinement": 8.0}):

@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 from cellwet import CellwetError
-from cellwet.analysis.pipeline import analyze_manifest
-from cellwet.report.demo import BUNDLED_SEED
 from cellwet.synth.experiment import SynthConfig, write_experiment
+from cellwet.workflows.analyze import analyze_manifest
+from cellwet.workflows.demo import BUNDLED_SEED
 
 SUMS = Path(__file__).resolve().parents[1] / "synthetic_data" / "SHA256SUMS"
 
@@ -111,7 +111,7 @@ def test_designed_null_is_not_found_over_seeds(tmp_path):
 
 
 def test_chamber_predictions_give_coating_and_height_effects(tmp_path):
-    from cellwet.report.predictions import chamber_predictions
+    from cellwet.workflows.predictions import chamber_predictions
 
     pred, runs = chamber_predictions([5.0, 10.0], ["PDMS", "PEG"], cache_dir=tmp_path, max_time_s=15.0)
     assert len(pred) == 4 and (pred.error == "").all()
@@ -137,7 +137,7 @@ def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
 
 def test_demo_writes_one_report_with_the_truth_check(tmp_path):
     """The demo's chain with a short model side (draft, 5 s per chamber run)."""
-    from cellwet.report.demo import run_demo
+    from cellwet.workflows.demo import run_demo
 
     res = run_demo(tmp_path / "demo", preset="draft", prediction_max_time_s=5.0)
     text = Path(res["report"]).read_text()

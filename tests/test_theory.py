@@ -4,10 +4,15 @@ theory against the simulator's 2D Stokes solver."""
 import numpy as np
 import pytest
 
+from cellwet.paper.check2d import RectangleCase, solve_case
 from cellwet.theory import two_rectangles as tr
-from cellwet.theory.check2d import RectangleCase, solve_case
-from cellwet.theory.rectangle import (carlsson_speed, decay_rate, dipole_speed, point_stress_speed,
-                                      solve_carlsson_bvp)
+from cellwet.theory.rectangle import (
+    carlsson_speed,
+    decay_rate,
+    dipole_speed,
+    point_stress_speed,
+    solve_carlsson_bvp,
+)
 
 NU, XI = 100.0, 5.0
 

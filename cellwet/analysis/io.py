@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from cellwet import CellwetError
+from cellwet.outputs import atomic_write_bytes
 
 _UNIT_TO_UM = {"um": 1.0, "µm": 1.0, "micron": 1.0, "microns": 1.0, "\\u00B5m": 1.0,
                "nm": 1e-3, "mm": 1e3, "m": 1e6}
@@ -231,8 +232,6 @@ def write_ome_tiff(path: str | Path, data: np.ndarray, *, axes: str, pixel_size_
     import io
 
     import tifffile
-
-    from cellwet.outputs import atomic_write_bytes
 
     meta = {"axes": axes, "PhysicalSizeX": pixel_size_um, "PhysicalSizeXUnit": "µm",
             "PhysicalSizeY": pixel_size_um, "PhysicalSizeYUnit": "µm"}

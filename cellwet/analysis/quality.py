@@ -14,7 +14,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cellwet.analysis.io import open_stack
+from cellwet.analysis.pipeline import TrackSettings, track_file
 from cellwet.analysis.segment import match_instances, segment
+from cellwet.analysis.track_compare import compare_tracks
 
 
 def real_phase_quality(real: Path) -> list[dict]:
@@ -39,9 +42,6 @@ def real_phase_quality(real: Path) -> list[dict]:
 
 def t98g_track_agreement(real: Path) -> dict:
     """Our T98G tracks against Usiigaci's automated ones (30 px pairing)."""
-    from cellwet.analysis.pipeline import TrackSettings, track_file
-    from cellwet.analysis.track_compare import compare_tracks
-
     base = real / "usiigaci-t98g-phase"
     ours, _ = track_file(base / "T98G_sample", pixel_size_um=0.87, frame_interval_s=612.0,
                          settings=TrackSettings(modality="phase", cell_diameter_um=50.0, max_step_um=40.0))
@@ -54,8 +54,6 @@ def synthetic_dic_quality(experiment: Path, *, every: int = 8) -> dict:
     """Mean F1 / mean IoU of ``segment(modality="dic")`` against ``truth/masks`` over every
     ``every``-th frame of every DIC stack."""
     import tifffile
-
-    from cellwet.analysis.io import open_stack
 
     f1, iou = [], []
     for f in sorted((experiment / "images").glob("*_dic.ome.tif")):

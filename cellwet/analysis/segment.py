@@ -19,6 +19,7 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from cellwet import CellwetError
+from cellwet.analysis.contact import fluorescence_mask
 
 MODALITIES = ("dic", "phase", "fluorescence")
 
@@ -127,10 +128,9 @@ MARKER_SPACING = 0.7
 def split_touching(mask: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float) -> np.ndarray:
     """Label a mask, splitting touching cells by a watershed on the distance transform with
     markers at least ``MARKER_SPACING * cell_diameter_um`` apart."""
+    import cv2
     from skimage.feature import peak_local_max
     from skimage.segmentation import watershed
-
-    import cv2
 
     dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
     radius_px = 0.5 * cell_diameter_um / pixel_size_um
@@ -181,8 +181,6 @@ def segment(image: np.ndarray, *, modality: str, pixel_size_um: float,
         return np.zeros(a.shape, dtype=np.int32)  # an empty frame: no cells
     min_area = 0.1 * np.pi * cell_diameter_um ** 2 / 4
     if modality == "fluorescence":
-        from cellwet.analysis.contact import fluorescence_mask
-
         mask = fluorescence_mask(a, pixel_size_um=pixel_size_um, min_area_um2=min_area)
     else:
         texture_um = 0.1 * cell_diameter_um if modality == "dic" else 0.15 * cell_diameter_um

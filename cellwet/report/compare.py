@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
@@ -29,11 +30,6 @@ def read_model(path: str | Path) -> pd.DataFrame:
 
 
 def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force: bool = False) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     exp = Path(experiment)
     if not (exp / "cells.csv").is_file():
         raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")

@@ -9,25 +9,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from cellwet.analysis.io import open_stack
 from cellwet.outputs import atomic_write_text, save_figure
 
 GRADIENT_C0_NM = 100.0  # cAMP at the source channel (paper): gradient = C0 / chamber length
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_speed_vs_height(conditions: pd.DataFrame, path: Path) -> None:
-    plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 4))
     for coat, g in conditions.groupby("bottom_coating"):
         g = g.groupby("chamber_height_um").apply(
@@ -45,7 +37,6 @@ def plot_speed_vs_height(conditions: pd.DataFrame, path: Path) -> None:
 
 
 def plot_superplot(cells: pd.DataFrame, path: Path) -> None:
-    plt = _plt()
     v = cells[cells["vx_um_per_s"].notna()]
     conds = v.groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist()
     days = sorted(v["day"].astype(str).unique())
@@ -67,7 +58,6 @@ def plot_superplot(cells: pd.DataFrame, path: Path) -> None:
 
 
 def plot_area_ratio(cells: pd.DataFrame, path: Path) -> None:
-    plt = _plt()
     r = cells[cells["area_ratio_bottom_over_top"].notna()]
     conds = r.groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist()
     fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(conds)), 4))
@@ -83,7 +73,6 @@ def plot_area_ratio(cells: pd.DataFrame, path: Path) -> None:
 
 
 def plot_speed_vs_gradient(conditions: pd.DataFrame, path: Path) -> None:
-    plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 4))
     c = conditions.assign(gradient_nM_per_um=GRADIENT_C0_NM / conditions.chamber_length_um)
     for (coat, h), g in c.groupby(["bottom_coating", "chamber_height_um"]):
@@ -100,9 +89,6 @@ def plot_speed_vs_gradient(conditions: pd.DataFrame, path: Path) -> None:
 
 def plot_track_overlay(tracks: pd.DataFrame, manifest: pd.DataFrame, path: Path) -> None:
     """Filtered tracks drawn over the first frame of the first DIC file."""
-    from cellwet.analysis.io import open_stack
-
-    plt = _plt()
     dic = manifest[manifest.kind == "dic"]
     if dic.empty or tracks.empty:
         return

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
+
 from cellwet.outputs import save_figure
 
 
 def plot_check(df, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for i, (case, g) in enumerate(df.groupby("case", sort=False)):
         c = plt.cm.tab10(i)

@@ -1,7 +1,7 @@
-"""Run a scene and write what ``cellwet simulate`` promises (DESIGN.md):
-
-``summary.json`` (speed, effective height, lengths, contact angle, steady flag, provenance),
-``timeseries.csv``, ``fields.npz`` (final phi, u, chi and the grid) and ``shape.png``.
+"""What a run's files hold: the summary of a finished run (``summary.json``: speed, effective
+height, lengths, contact angle, steady flag, provenance), its time series and its final fields
+(``fields.npz``: phi, u, chi and the grid); :func:`run_scene` runs a scene in memory.
+:mod:`cellwet.workflows.simulate` writes them for ``cellwet simulate``.
 """
 
 from __future__ import annotations
@@ -9,18 +9,16 @@ from __future__ import annotations
 import io
 import time
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_bytes, prepare_out_dir, provenance, save_figure,
-                             write_csv, write_json)
+from cellwet.outputs import provenance
 from cellwet.sim import observables as obs
 from cellwet.sim.model import CellModel, State
-from cellwet.sim.run import (RunRecord, SimulationError, default_observers, load_checkpoint, run,
-                             window_speed)
+from cellwet.sim.run import RunRecord, run, window_speed
 from cellwet.sim.scene import Scene
 
 
@@ -97,95 +95,12 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
 
 
 def timeseries_frame(record: RunRecord):
-    import pandas as pd
-
     df = pd.DataFrame([asdict(s) for s in record.samples])
     first = ["t_s", "x_c_um", "speed_um_per_s", "area_um2", "effective_height_um"]
     return df[first + [c for c in df.columns if c not in first]]
 
 
-def plot_shape(model: CellModel, state: State, title: str = ""):
-    """The cell (phi colour map, phi = 1/2 outline) with the flow phi*u as arrows, to scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    g, geo = model.grid, model.geometry_of(state)
-    fig, ax = plt.subplots(figsize=(8, 8 * g.ly_um / g.lx_um + 1.0))
-    ext = (0, g.lx_um, 0, g.ly_um)
-    ax.imshow(state.phi, origin="lower", extent=ext, cmap="viridis", vmin=0, vmax=1)
-    ax.contour(g.X, g.Y, state.phi, levels=[0.5], colors="k", linewidths=1.2)
-    ax.contour(g.X, g.Y, geo.chi, levels=[0.5], colors="w", linewidths=1.0, linestyles="--")
-    step = max(1, g.nx // 32)
-    sl = (slice(None, None, step), slice(None, None, step))
-    ax.quiver(g.X[sl], g.Y[sl], (state.phi * state.ux)[sl], (state.phi * state.uy)[sl],
-              color="r", scale_units="xy", angles="xy")
-    ax.set_xlabel("x (um, co-moving box)")
-    ax.set_ylabel("y (um)")
-    ax.set_aspect("equal")
-    ax.set_title(title)
-    fig.tight_layout()
-    return fig
-
-
-def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume: bool = False,
-                   progress: bool = True) -> dict[str, Any]:
-    """Run a scene to steady state (or its time limit) and write the outputs to ``out``."""
-    import matplotlib.pyplot as plt
-
-    out = prepare_out_dir(out, force=force, resume=resume)
-    model = CellModel(scene.params, scene.numerics)
-    ckpt = out / "checkpoint.npz"
-    state = record = None
-    if resume and ckpt.exists():
-        state, record = load_checkpoint(ckpt)
-        if state.phi.shape != model.grid.shape:
-            from cellwet import CellwetError
-
-            raise CellwetError(f"checkpoint {ckpt}: grid {state.phi.shape} does not match the scene's "
-                               f"{model.grid.shape}")
-    observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
-    try:
-        state, record = run(model, state, observers, record)
-    except SimulationError as exc:
-        written = write_stopped_run(out, model, exc)
-        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {out})") from None
-    summary = summarise(model, state, record, scene)
-    write_csv(out / "timeseries.csv", timeseries_frame(record))
-    atomic_write_bytes(out / "fields.npz", _fields_npz(model, state))
-    fig = plot_shape(model, state, f"{scene.name}: v = {summary['speed_um_per_s']:.4g} um/s, "
-                                   f"H_eff = {summary['effective_height_um']:.3g} um")
-    save_figure(fig, out / "shape.png", dpi=110)
-    plt.close(fig)
-    write_json(out / "summary.json", summary)
-    if ckpt.exists() and record.stop_reason:
-        ckpt.unlink()
-    return summary
-
-
-def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list[str]:
-    """What a stopped run leaves for diagnosis: its samples up to the stop (``timeseries.csv``),
-    the fields the guards saw last (``fields_at_stop.npz``: the step that stopped it, or the one
-    before when the step itself raised) and, when they are finite, their
-    picture (``shape_at_stop.png``). No ``summary.json``: there is no result to summarise."""
-    import matplotlib.pyplot as plt
-
-    state, record = exc.state, exc.record
-    if state is None or record is None:
-        return []
-    write_csv(out / "timeseries.csv", timeseries_frame(record))
-    atomic_write_bytes(out / "fields_at_stop.npz", _fields_npz(model, state))
-    written = ["timeseries.csv", "fields_at_stop.npz"]
-    if np.isfinite(state.phi).all() and np.isfinite(state.ux).all() and np.isfinite(state.uy).all():
-        fig = plot_shape(model, state, f"stopped: {str(exc).split(';')[0]}"[:90])
-        save_figure(fig, out / "shape_at_stop.png", dpi=110)
-        plt.close(fig)
-        written.append("shape_at_stop.png")
-    return written
-
-
-def _fields_npz(model: CellModel, state: State) -> bytes:
+def fields_npz(model: CellModel, state: State) -> bytes:
     buf = io.BytesIO()
     np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy,
                         chi=np.ascontiguousarray(model.geometry_of(state).chi),

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from cellwet import CellwetError
+from cellwet.outputs import atomic_write_bytes
 from cellwet.sim import observables as obs
 from cellwet.sim.model import CellModel, State, StepInfo
 
@@ -313,8 +314,6 @@ def save_checkpoint(path: Path, state: State, record: RunRecord) -> None:
     import io
     import json
     from dataclasses import asdict
-
-    from cellwet.outputs import atomic_write_bytes
 
     buf = io.BytesIO()
     np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy,

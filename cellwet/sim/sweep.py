@@ -21,8 +21,11 @@ import numpy as np
 
 from cellwet import CellwetError, __version__
 from cellwet.outputs import write_json
+from cellwet.sim import observables as obs
+from cellwet.sim.front_stress import front_stress_prediction
+from cellwet.sim.results import run_scene
+from cellwet.sim.run import SimulationError
 from cellwet.sim.scene import build_scene
-
 
 # bumped whenever a change alters simulation results without changing a parameter (so that
 # cached runs made by the older discretisation are not reused); 2: grid-normalised adhesion wells
@@ -68,22 +71,15 @@ def coarse_flow_field(model, state, speed_um_per_s: float, *, max_points: int = 
 
 
 def _execute(s: RunSpec) -> dict:
-    from cellwet.sim.results import run_scene
-    from cellwet.sim.run import SimulationError
-
     t0 = time.perf_counter()
     try:
         model, state, record, summary = run_scene(s.resolved())
-        from cellwet.sim import observables as obs
-
         summary["vertical_flow_profile_um_per_s"] = obs.vertical_flow_profile(
             state.phi, state.ux - summary["speed_um_per_s"], model.grid,
             model.geometry_of(state).chi_cells).tolist()
         summary["y_um"] = model.grid.y.tolist()
         summary["outline_um"] = obs.outline(state.phi, model.grid)[::2].round(3).tolist()
         summary["flow_field"] = coarse_flow_field(model, state, summary["speed_um_per_s"])
-        from cellwet.theory.check2d import front_stress_prediction
-
         summary.update(front_stress_prediction(state.phi, model.grid, model.params, model.geometry_of(state),
                                                summary["effective_height_um"]))
         summary["error"] = ""

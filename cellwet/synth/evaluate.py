@@ -28,8 +28,9 @@ from scipy.spatial import cKDTree
 
 from cellwet import CellwetError
 from cellwet.analysis import tracking
-from cellwet.analysis.pipeline import TrackSettings, filter_and_measure, load_json
+from cellwet.analysis.pipeline import TrackSettings, filter_and_measure, load_json, track_file
 from cellwet.analysis.track_compare import compare_tracks
+from cellwet.outputs import markdown_table
 
 PAIRING_UM = 5.0  # detections and true cells are paired within this distance (positions in um)
 CONDITION = ["chamber_height_um", "bottom_coating", "chamber_length_um"]
@@ -152,8 +153,6 @@ def raw_link_agreement(experiment: str | Path, *, settings: TrackSettings | None
                        max_files: int | None = None) -> dict:
     """Link agreement of the raw tracks (before any filter) with every true link: segment and
     link each DIC stack again and compare with the truth."""
-    from cellwet.analysis.pipeline import track_file
-
     experiment = Path(experiment)
     settings = settings or TrackSettings()
     truth = _truth_tracks(experiment)
@@ -169,8 +168,6 @@ def raw_link_agreement(experiment: str | Path, *, settings: TrackSettings | None
 
 def recovery_section(recovery: dict) -> str:
     """Markdown: the conditions table of :func:`evaluate_recovery` and what each truth means."""
-    from cellwet.outputs import markdown_table
-
     c = recovery["conditions"].assign(
         **{k: 60 * recovery["conditions"][k] for k in
            ["mean_vx_um_per_s", "true_same_segments_vx_um_per_s", "true_filtered_vx_um_per_s",

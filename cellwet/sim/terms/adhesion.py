@@ -16,7 +16,3 @@ def adhesion_potential(phi: np.ndarray, w: np.ndarray) -> np.ndarray:
     """mu_adh = 4 phi (phi - 1)(phi - 2) W, pN/um."""
     return 4.0 * phi * (phi - 1.0) * (phi - 2.0) * w
 
-
-def adhesion_energy(phi: np.ndarray, w: np.ndarray, grid) -> float:
-    """H = int phi^2 (phi-2)^2 W dr (pN um), integrated on ``grid`` (uniform or mapped rows)."""
-    return grid.integrate(phi * phi * (phi - 2.0) ** 2 * w)

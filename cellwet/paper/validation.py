@@ -23,6 +23,9 @@ import pandas as pd
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
 from cellwet.sim.observables import young_cap
 from cellwet.sim.params import preset
+from cellwet.sim.results import run_scene
+from cellwet.sim.run import SimulationError
+from cellwet.sim.scene import build_scene
 
 BASE_DX = 50.0 / 128  # the standard preset's spacing
 BASE_DT = 1e-2
@@ -40,10 +43,6 @@ def refined_sets(dx_um: float, *, lx: float = 50.0, ly: float = 25.0) -> dict:
 
 
 def _run(job: dict) -> dict:
-    from cellwet.sim.results import run_scene
-    from cellwet.sim.run import SimulationError
-    from cellwet.sim.scene import build_scene
-
     t0 = time.perf_counter()
     try:
         sc = build_scene(job["scene"], preset_name="standard", sets=job["sets"])

@@ -5,13 +5,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, save_figure,
-                             write_csv, write_json)
-from cellwet.sim.figures import FIGURES, Figure
+from cellwet.outputs import (
+    atomic_write_text,
+    markdown_table,
+    prepare_out_dir,
+    provenance,
+    save_figure,
+    write_csv,
+    write_json,
+)
+from cellwet.paper.figures import FIGURES, Figure
 from cellwet.sim.sweep import run_sweep
 
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
@@ -56,11 +64,6 @@ def stopped_runs_evidence(df: pd.DataFrame, label_keys: list[str], max_chars: in
 
 
 def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     f, axes = plt.subplots(1, 3, figsize=(15, 4))
     groups = df.groupby(fig.series, sort=True) if fig.series and fig.series in df else [("", df)]
     xnames: list[str] = []
@@ -142,11 +145,6 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
 
 def plot_speed_map(df: pd.DataFrame, path: Path) -> None:
     """Fig. 4a: steady speed over adhesion x substrate friction (log-spaced), as a colour map."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     m = df.pivot_table(index="adhesion_pN", columns="friction_Pa_s_per_um", values="speed_um_per_s")
     f, ax = plt.subplots(figsize=(6, 4.5))
     im = ax.imshow(60 * m.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
@@ -166,11 +164,6 @@ def plot_speed_map(df: pd.DataFrame, path: Path) -> None:
 
 def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) -> None:
     """One panel per run: the cell (phi = 1/2), the substrates and the flow in the cell's frame."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     runs = [r for r in results if r.get("flow_field")]
     f, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), squeeze=False)
     for ax, r in zip(axes[:, 0], runs):
@@ -207,7 +200,7 @@ def claims_markdown(claims: list[dict], *, preset: str) -> str:
 
 def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
     """Simulated speeds of Figs. 2 and 3 beside Eq. 6 applied to each run's own shape
-    (``v = lambda beta / (4 nu H_eff)``, :func:`cellwet.theory.check2d.front_stress_prediction`)."""
+    (``v = lambda beta / (4 nu H_eff)``, :func:`cellwet.sim.front_stress.front_stress_prediction`)."""
     parts = []
     for name in ("fig2", "fig3"):
         d = tables.get(name)
@@ -226,11 +219,6 @@ def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 def plot_theory_vs_simulation(df: pd.DataFrame, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     f, ax = plt.subplots(figsize=(5, 4.5))
     for i, (name, g) in enumerate(df.groupby("figure")):
         ax.scatter(60 * g.predicted_speed_um_per_s, 60 * g.speed_um_per_s, label=name, color=plt.cm.tab10(i))

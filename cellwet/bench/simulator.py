@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import resource
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -33,9 +34,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cellwet.outputs import (atomic_write_text, prepare_out_dir, provenance, save_figure, write_csv,
-                             write_json)
-from cellwet.sim.params import preset
+from cellwet import CellwetError
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.report.bench_plots import plot_pareto, plot_placement, plot_steady_pareto
+from cellwet.sim.grid import NumpyFFT, ScipyFFT
+from cellwet.sim.params import PRESETS, preset
+from cellwet.sim.results import run_scene
+from cellwet.sim.run import window_speed
+from cellwet.sim.scene import build_scene
 
 SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
           "chamber": ("chamber", {"chamber_height_um": 6.0})}
@@ -67,8 +73,6 @@ def _grid_sets(scene: str, nx: int, dt_s: float) -> dict:
 
 def scene_numerics(scene: str, preset: str, sets: dict | None = None):
     """The numerics a bench scene gets under ``preset`` (its grid spacing, its substrate)."""
-    from cellwet.sim.scene import build_scene
-
     name, base = SCENES[scene]
     return build_scene(name, preset_name=preset, sets={**base, **(sets or {})}).numerics
 
@@ -218,12 +222,6 @@ def speed_window_start(t_end: float, sweep_period_s: float) -> float:
 def _run_case(job: tuple[BenchCase, float, float]) -> dict:
     """Run one case in this (fresh) process and measure it: (case, window end, start of the speed
     average)."""
-    from cellwet import CellwetError
-    from cellwet.sim.grid import NumpyFFT, ScipyFFT
-    from cellwet.sim.results import run_scene
-    from cellwet.sim.run import window_speed
-    from cellwet.sim.scene import build_scene
-
     case, t_end, t_start = job
     name, base = SCENES[case.scene]
     # no steady-state stop: every case covers the same window
@@ -294,44 +292,6 @@ def target_lines(df: pd.DataFrame) -> list[str]:
     return lines
 
 
-def plot_pareto(df: pd.DataFrame, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    scenes = list(dict.fromkeys(df.scene))
-    fig, axes = plt.subplots(1, len(scenes), figsize=(6.5 * len(scenes), 5), squeeze=False)
-    for ax, scene in zip(axes[0], scenes):
-        d = df[(df.scene == scene) & (df.error == "") & (df.case != "reference")]
-        floor = 1e-5
-        for grp, mk in (("preset", "s"), ("reference", "D"), ("variant", "o")):
-            g = d[d.group == grp]
-            ax.scatter(g.wall_s_per_sim_s, np.maximum(g.error_max, floor), marker=mk, label=grp)
-            for _, r in g.iterrows():
-                ax.annotate(r.case, (r.wall_s_per_sim_s, max(r.error_max, floor)), fontsize=7,
-                            xytext=(3, 3), textcoords="offset points")
-        pts = d.sort_values("wall_s_per_sim_s")
-        front, best = [], np.inf
-        for _, r in pts.iterrows():
-            if r.error_max < best:
-                best = r.error_max
-                front.append((r.wall_s_per_sim_s, max(r.error_max, floor)))
-        if front:
-            ax.plot(*zip(*front), "k--", lw=0.8, label="Pareto front")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.axhline(0.01, color="g", lw=0.6, ls=":")
-        ax.axhline(0.05, color="orange", lw=0.6, ls=":")
-        ax.set_xlabel("wall time per simulated second (s/s)")
-        ax.set_ylabel("max relative error of speed and H_eff vs reference")
-        ax.set_title(f"{scene}: error vs cost")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 TABLE_COLUMNS = ["scene", "case", "nx", "ny", "dt_s", "stokes_tol", "dtype", "wall_s_per_sim_s",
                  "speedup_vs_paper", "steps", "stokes_iterations_per_step", "peak_rss_mb",
                  "speed_um_per_s", "speed_um_per_s_rel_error", "effective_height_um_rel_error",
@@ -341,8 +301,6 @@ TABLE_COLUMNS = ["scene", "case", "nx", "ny", "dt_s", "stokes_tol", "dtype", "wa
 def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | None = None,
                   force: bool = False, stream=None) -> dict:
     """Run every case (one fresh process each, one at a time), then tabulate and plot."""
-    import sys
-
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)
     t_end = float(window_s or (10.0 if quick else 30.0))
@@ -388,9 +346,6 @@ def run_continuation_study(out: str | Path, *, preset: str = "standard", force: 
     """Continuation: is starting a sweep point from its neighbour's steady state faster at equal
     accuracy? For each (A_from, A_to): A_to from the initial cap, and from A_from's steady state;
     the steady values and the simulated and wall time each took to reach steady state."""
-    from cellwet.sim.results import run_scene
-    from cellwet.sim.scene import build_scene
-
     outp = prepare_out_dir(out, force=force)
     finals, rows = {}, []
 
@@ -420,10 +375,6 @@ def run_continuation_study(out: str | Path, *, preset: str = "standard", force: 
 def _run_placement(job: tuple[str, str, float, float]) -> dict:
     """One steady run of ``preset`` with the substrate face moved by ``offset_rows`` grid rows; a
     refused setting or a stopped run is recorded with its message (``error``), not raised."""
-    from cellwet import CellwetError
-    from cellwet.sim.results import run_scene
-    from cellwet.sim.scene import build_scene
-
     scene, preset, offset_rows, max_time_s = job
     name, base = SCENES[scene]
     label, preset_name, sets = placement_variant(preset)
@@ -444,56 +395,6 @@ def _run_placement(job: tuple[str, str, float, float]) -> dict:
                contact_length_bottom_um=s["contact_length_bottom_um"], steady=s["steady"],
                sim_time_s=state.t_s, wall_s=rec.wall_s)
     return row
-
-
-def plot_placement(df: pd.DataFrame, path: Path) -> None:
-    """Steady speed and H_eff against the face's offset within a grid row, one line per preset."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, q, label in zip(axes, ("speed_um_per_s", "effective_height_um"),
-                            ("steady speed (um/s)", "H_eff (um)")):
-        for p, d in df.groupby("preset", sort=False):
-            ax.plot(d.offset_rows, d[q], "o-", label=p)
-            ax.plot(d.offset_rows[~d.steady], d[q][~d.steady], "kx", ms=9)
-        ax.set_xlabel("substrate face offset (fraction of a grid row)")
-        ax.set_ylabel(label)
-    axes[0].legend(title="preset (x: not steady)")
-    fig.suptitle("Where the substrate face falls between grid rows")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
-
-
-def plot_steady_pareto(sm: pd.DataFrame, path: Path) -> None:
-    """|steady speed error| and |H_eff error| against the reference, vs wall time per run."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    d = sm.iloc[:-1]  # the reference itself has no error
-    d = d[np.isfinite(d.mean_wall_s) & (d.mean_wall_s > 0)]
-    for q, mk in (("speed_um_per_s", "o"), ("effective_height_um", "s")):
-        err = 100 * d[f"{q}_mean_vs_finest_mean"].abs()
-        ax.scatter(d.mean_wall_s, err.clip(lower=1e-3), marker=mk, label=q.replace("_", " "))
-    for _, r in d.iterrows():
-        ax.annotate(r.preset, (r.mean_wall_s, max(100 * abs(r.speed_um_per_s_mean_vs_finest_mean), 1e-3)),
-                    fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
-    if len(d):
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-    ax.set_xlabel("wall time per steady run (s)")
-    ax.set_ylabel(f"|error| vs {sm.preset.iloc[-1]} (%)")
-    ax.legend()
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
 
 
 def run_placement_study(out: str | Path, *, scene: str = "single",
@@ -519,11 +420,6 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
     on, so its rate over a short window is its rate over a steady run), with the issue's
     targets (:data:`TARGETS`) judged on the steady error against the finest preset.
     """
-    import sys
-
-    from cellwet import CellwetError
-    from cellwet.sim.params import PRESETS
-
     if not (isinstance(jobs, int) and jobs >= 1):
         raise CellwetError(f"--jobs: expected an integer >= 1, got {jobs!r}")
     if not presets:

@@ -14,11 +14,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cellwet.analysis import tracking
+from cellwet.analysis.io import open_stack
+from cellwet.analysis.segment import segment
+from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_json
+from cellwet.synth.experiment import render_dic, thickness_map
+
 
 def _dic_frames(*, n_frames: int, size: int, n_cells: int, pixel_size_um: float, rng):
     """Frames of ``size``^2 with ``n_cells`` cells drifting up +x at 0.15 um/s."""
-    from cellwet.synth.experiment import render_dic, thickness_map
-
     pos = rng.uniform(20, size * pixel_size_um - 20, (n_cells, 2))
     vel = rng.normal(0, 0.1, (n_cells, 2)) + [0.15, 0]
     angles = rng.uniform(0, np.pi, n_cells)
@@ -58,10 +62,6 @@ def make_dic_stack(path: Path, *, n_frames: int = 121, size: int = 512, n_cells:
 
 
 def throughput(path: Path) -> dict:
-    from cellwet.analysis import tracking
-    from cellwet.analysis.io import open_stack
-    from cellwet.analysis.segment import segment
-
     st = open_stack(path, frame_interval_s=15.0)
     t0 = time.perf_counter()
     dets = [tracking.detect(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
@@ -85,7 +85,7 @@ def _child_peak(path: str) -> None:
 
 def peak_memory(path: Path) -> dict:
     out = subprocess.run([sys.executable, "-c",
-                          f"from cellwet.analysis.bench import _child_peak; _child_peak({str(path)!r})"],
+                          f"from cellwet.bench.analysis import _child_peak; _child_peak({str(path)!r})"],
                          capture_output=True, text=True, check=True)
     r = json.loads(out.stdout.strip().splitlines()[-1])
     r["file_mb"] = path.stat().st_size / 2 ** 20
@@ -96,8 +96,6 @@ def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: 
     """``cellwet bench --suite analysis``: throughput on 121 x 512^2 (quick: 31 frames), and with
     ``large`` the peak memory of tracking a 121 x 2048^2 uint16 stack (1 GB) read lazily."""
     import trackpy  # noqa: F401 (imported before timing: its import is not linking time)
-
-    from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_json
 
     outp = prepare_out_dir(out, force=force)
     res = {}

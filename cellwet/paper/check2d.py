@@ -16,15 +16,22 @@ gives ``v`` by Eq. 5 with the rectangle's height.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from cellwet.sim.geometry import double_well, polarity_field
+from cellwet import CellwetError
+from cellwet.sim.front_stress import front_stress_prediction
+from cellwet.sim.geometry import build_geometry, double_well, polarity_field
 from cellwet.sim.grid import Grid
+from cellwet.sim.params import Numerics, PhysicalParams
 from cellwet.sim.stokes import SpectralPreconditioner, StokesOperator, solve_cg
 from cellwet.sim.terms.active import active_stress
 from cellwet.theory.rectangle import carlsson_speed
+from cellwet.theory.two_rectangles import require_positive
 
 
 @dataclass(frozen=True)
@@ -40,8 +47,6 @@ class RectangleCase:
     outside_damping: float = 1e-3  # xi_out, as a fraction of xi
 
     def __post_init__(self) -> None:
-        from cellwet.theory.two_rectangles import require_positive
-
         require_positive(**{k: v for k, v in vars(self).items()
                             if k not in ("band_width_um", "outside_damping") and v is not None})
         if self.band_width_um is not None:
@@ -103,8 +108,6 @@ def solve_case(case: RectangleCase, *, tol: float = 1e-7, max_iter: int = 20000)
 def check_table(heights=(4.0, 6.0, 8.0, 10.0, 12.0), *, dx_um: float = 0.25, tol: float = 1e-7):
     """The three comparisons of the issue: lambda = 2 um fixed, lambda = H (whole front height),
     lambda / H = 0.5; one row per (case, H)."""
-    import pandas as pd
-
     rows = []
     for label, lam in (("band_2um", lambda h: 2.0), ("whole_front", lambda h: None),
                        ("band_half_height", lambda h: 0.5 * h)):
@@ -114,34 +117,9 @@ def check_table(heights=(4.0, 6.0, 8.0, 10.0, 12.0), *, dx_um: float = 0.25, tol
     return pd.DataFrame(rows)
 
 
-def front_stress_prediction(phi: np.ndarray, grid: Grid, params, geometry,
-                            effective_height_um: float) -> dict:
-    """Eq. 6 applied to a simulated shape: the integrated front stress
-    ``lambda beta = -int sigma~_xx dx = -int int sigma_xx dx dy`` of ``phi`` (the model's Eq. 3
-    stress, front half only through the polarity) and the shape's ``H_eff`` give
-    ``v = lambda beta / (4 nu H_eff)``, signed by the polarity."""
-    from cellwet.sim.observables import centre_of_mass_x
-
-    phx, phy = grid.gradient(phi)
-    xc = centre_of_mass_x(phi, grid)
-    rho = polarity_field(grid, xc, params.polarity, params.interface_width_um)
-    sxx, _, _ = active_stress(phi, phx, phy, geometry.band, rho,
-                              protrusion_coefficient=params.protrusion_coefficient,
-                              interface_width_um=params.interface_width_um)
-    lam_beta = -grid.integrate(sxx)  # on mapped rows too (row widths, not the mean dy)
-    v = lam_beta / (4 * params.viscosity_pN_s_per_um * effective_height_um)
-    return {"lambda_beta_pN": lam_beta, "predicted_speed_um_per_s": params.polarity * v}
-
-
 def predict_from_run(run_dir) -> dict:
-    """Predict a ``cellwet simulate`` run's speed from its final shape (:func:`front_stress_prediction`)."""
-    import json
-    from pathlib import Path
-
-    from cellwet import CellwetError
-    from cellwet.sim.geometry import build_geometry
-    from cellwet.sim.params import Numerics, PhysicalParams
-
+    """Predict a ``cellwet simulate`` run's speed from its final shape
+    (:func:`cellwet.sim.front_stress.front_stress_prediction`)."""
     run_dir = Path(run_dir)
     try:
         s = json.loads((run_dir / "summary.json").read_text())

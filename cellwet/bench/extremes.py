@@ -14,8 +14,17 @@ from pathlib import Path
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv,
-                             write_json)
+from cellwet.outputs import (
+    atomic_write_text,
+    markdown_table,
+    prepare_out_dir,
+    provenance,
+    write_csv,
+    write_json,
+)
+from cellwet.sim.results import run_scene
+from cellwet.sim.run import SimulationError
+from cellwet.sim.scene import build_scene
 
 T_CASE_S = 60.0
 
@@ -45,10 +54,6 @@ CASES: list[tuple[str, str, dict]] = [
 
 def run_case(scene: str, sets: dict, *, preset: str = "standard", max_time_s: float = T_CASE_S) -> dict:
     """Run one case; the outcome is ran / stopped / refused (or crashed, a bug)."""
-    from cellwet.sim.results import run_scene
-    from cellwet.sim.run import SimulationError
-    from cellwet.sim.scene import build_scene
-
     t0 = time.perf_counter()
     row = {"outcome": "", "message": "", "speed_um_per_s": float("nan"),
            "effective_height_um": float("nan"), "sim_time_s": 0.0}

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from cellwet.sim.observables import young_cap
 from cellwet.sim.sweep import RunSpec, spec
 
 A_SWEEP = (10.0, 20.0, 30.0, 40.0)
@@ -175,8 +176,6 @@ def s3_specs(p):
 
 
 def s3_claims(df):
-    from cellwet.sim.observables import young_cap
-
     out = []
     for _, r in df.iterrows():
         y = young_cap(120.0, r.adhesion_pN, 20.0)["contact_angle_deg"]

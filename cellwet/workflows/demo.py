@@ -10,12 +10,12 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from cellwet.analysis.pipeline import analyze_manifest
 from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, write_csv
 from cellwet.report.compare import compare
-from cellwet.report.predictions import chamber_predictions
 from cellwet.synth.evaluate import evaluate_recovery, recovery_section
 from cellwet.synth.experiment import SynthConfig, write_experiment
+from cellwet.workflows.analyze import analyze_manifest
+from cellwet.workflows.predictions import chamber_predictions
 
 BUNDLED_SEED = 2019
 
@@ -59,7 +59,7 @@ def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
             "![compare](compare/compare.png)\n",
             table,
             f"\n\nModel: one chamber simulation per condition (`{preset}` preset; coating to adhesion: "
-            "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/report/predictions.py). The "
+            "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/workflows/predictions.py). The "
             "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
             "so model and experiment agree only as far as those two mappings do. A model bottom/top contact "
             "of 0 means the simulated cell left the bottom and crawls on the top face alone.\n",

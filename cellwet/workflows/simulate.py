@@ -1,0 +1,70 @@
+"""``cellwet simulate``: run a scene and write what DESIGN.md promises: ``summary.json`` (speed,
+effective height, lengths, contact angle, steady flag, provenance), ``timeseries.csv``,
+``fields.npz`` (final phi, u, chi and the grid) and ``shape.png``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from cellwet import CellwetError
+from cellwet.outputs import atomic_write_bytes, prepare_out_dir, save_figure, write_csv, write_json
+from cellwet.report.sim_plots import plot_shape
+from cellwet.sim.model import CellModel
+from cellwet.sim.results import fields_npz, summarise, timeseries_frame
+from cellwet.sim.run import SimulationError, default_observers, load_checkpoint, run
+from cellwet.sim.scene import Scene
+
+
+def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume: bool = False,
+                   progress: bool = True) -> dict[str, Any]:
+    """Run a scene to steady state (or its time limit) and write the outputs to ``out``."""
+    out = prepare_out_dir(out, force=force, resume=resume)
+    model = CellModel(scene.params, scene.numerics)
+    ckpt = out / "checkpoint.npz"
+    state = record = None
+    if resume and ckpt.exists():
+        state, record = load_checkpoint(ckpt)
+        if state.phi.shape != model.grid.shape:
+            raise CellwetError(f"checkpoint {ckpt}: grid {state.phi.shape} does not match the scene's "
+                               f"{model.grid.shape}")
+    observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
+    try:
+        state, record = run(model, state, observers, record)
+    except SimulationError as exc:
+        written = write_stopped_run(out, model, exc)
+        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {out})") from None
+    summary = summarise(model, state, record, scene)
+    write_csv(out / "timeseries.csv", timeseries_frame(record))
+    atomic_write_bytes(out / "fields.npz", fields_npz(model, state))
+    fig = plot_shape(model, state, f"{scene.name}: v = {summary['speed_um_per_s']:.4g} um/s, "
+                                   f"H_eff = {summary['effective_height_um']:.3g} um")
+    save_figure(fig, out / "shape.png", dpi=110)
+    plt.close(fig)
+    write_json(out / "summary.json", summary)
+    if ckpt.exists() and record.stop_reason:
+        ckpt.unlink()
+    return summary
+
+
+def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list[str]:
+    """What a stopped run leaves for diagnosis: its samples up to the stop (``timeseries.csv``),
+    the fields the guards saw last (``fields_at_stop.npz``: the step that stopped it, or the one
+    before when the step itself raised) and, when they are finite, their
+    picture (``shape_at_stop.png``). No ``summary.json``: there is no result to summarise."""
+    state, record = exc.state, exc.record
+    if state is None or record is None:
+        return []
+    write_csv(out / "timeseries.csv", timeseries_frame(record))
+    atomic_write_bytes(out / "fields_at_stop.npz", fields_npz(model, state))
+    written = ["timeseries.csv", "fields_at_stop.npz"]
+    if np.isfinite(state.phi).all() and np.isfinite(state.ux).all() and np.isfinite(state.uy).all():
+        fig = plot_shape(model, state, f"stopped: {str(exc).split(';')[0]}"[:90])
+        save_figure(fig, out / "shape_at_stop.png", dpi=110)
+        plt.close(fig)
+        written.append("shape_at_stop.png")
+    return written
