@@ -5,6 +5,10 @@ os.environ.setdefault("MPLBACKEND", "Agg")  # before matplotlib is imported; the
 import numpy as np
 import pytest
 
+from cellwet.synth.experiment import SynthConfig, write_experiment
+from cellwet.workflows.analyze import analyze_manifest
+from cellwet.workflows.demo import BUNDLED_SEED
+
 
 @pytest.fixture(autouse=True)
 def _raise_on_fp_errors():
@@ -16,3 +20,19 @@ def _raise_on_fp_errors():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def bundled(tmp_path_factory):
+    """The bundled synthetic experiment (synthetic_data/), regenerated from its seed."""
+    out = tmp_path_factory.mktemp("synth") / "experiment"
+    write_experiment(out, SynthConfig.small(), seed=BUNDLED_SEED)
+    return out
+
+
+@pytest.fixture(scope="session")
+def analysed(bundled, tmp_path_factory):
+    """``cellwet analyze`` of the bundled experiment."""
+    out = tmp_path_factory.mktemp("analysis")
+    analyze_manifest(bundled / "manifest.csv", out=out, force=True)
+    return out

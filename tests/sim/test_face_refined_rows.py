@@ -5,7 +5,7 @@ CG relies on, and a short run that keeps its area and its adhesion."""
 import numpy as np
 import pytest
 import scipy.linalg
-from test_sim_spectral import fourier_diff_matrix
+from test_spectral_operators import fourier_diff_matrix
 
 from cellwet import CellwetError
 from cellwet.sim.grid import FaceRefinedAxis, Grid

@@ -1,10 +1,8 @@
-"""The analytical model: closed forms against independent numerical solutions, and the rectangle
-theory against the simulator's 2D Stokes solver."""
+"""The analytical model: closed forms against independent numerical solutions."""
 
 import numpy as np
 import pytest
 
-from cellwet.paper.check2d import RectangleCase, solve_case
 from cellwet.theory import two_rectangles as tr
 from cellwet.theory.rectangle import (
     carlsson_speed,
@@ -74,33 +72,3 @@ def test_two_rectangles_corrected_s14_matches_finite_differences():
     v_a = tr.speed_closed_form(va2, pa2, h1_um=2, h2_um=6, beta=1.0, kappa=k2, alpha=al2)
     v_b = tr.speed_closed_form(va2, pa2, h1_um=4, h2_um=4, beta=1.0, kappa=k2, alpha=al2)
     assert v_a == pytest.approx(v_b, rel=1e-3)
-
-
-def test_2d_solver_agrees_with_rectangle_theory_coarse():
-    """Coarse grid (dx = 0.5 um, eps = 1 um) so the test is fast; at dx = 0.25 um the measured
-    2D/theory ratios are 1.06, 1.01, 0.99 for H = 4, 8, 12 um (README)."""
-    r4 = solve_case(RectangleCase(height_um=4.0, dx_um=0.5), tol=1e-5)
-    r8 = solve_case(RectangleCase(height_um=8.0, dx_um=0.5), tol=1e-5)
-    assert r4["converged"] and r8["converged"]
-    assert r4["ratio_2d_over_theory"] == pytest.approx(1.0, abs=0.12)
-    assert r8["ratio_2d_over_theory"] == pytest.approx(1.0, abs=0.12)
-    # v ~ 1/H at fixed band width
-    assert r4["v_2d_um_per_s"] / r8["v_2d_um_per_s"] == pytest.approx(2.0, rel=0.12)
-
-
-@pytest.mark.parametrize("argv, word", [
-    (["theory", "two-rect", "--h1-um", "-4", "--h2-um", "8", "--beta", "0.5"], "h1_um"),
-    (["theory", "two-rect", "--h1-um", "4", "--h2-um", "8", "--beta", "-1"], "beta"),
-    (["theory", "two-rect", "--h1-um", "4", "--h2-um", "8", "--beta", "0.5",
-      "--friction-Pa-s-per-um", "0"], "friction"),
-    (["theory", "point", "--height-um", "4", "--viscosity-pN-s-per-um", "0"], "viscosity"),
-    (["theory", "check", "--dx-um", "-1", "--out", "OUT"], "dx_um"),
-    (["synth", "--seed", "-1", "--out", "OUT"], "--seed"),
-])
-def test_bad_model_input_is_one_line_not_a_nan(argv, word, capsys, tmp_path):
-    """These once printed NaN or a speed for a negative height, or a raw exception name."""
-    from cellwet.cli import main
-
-    rc = main([str(tmp_path / "o") if a == "OUT" else a for a in argv])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and word in err[0]

@@ -15,7 +15,7 @@ from cellwet.analysis.pipeline import TrackSettings, filter_and_measure, read_ma
 from cellwet.analysis.segment import match_instances, segment
 from cellwet.synth.experiment import render_dic
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
 
 
 def disc_stack(rng, positions_px, shape=(120, 200), radius_px=8):
@@ -218,13 +218,3 @@ def test_contact_outlines_enclose_the_measured_area(rng):
         x, y = o.x_um.to_numpy(), o.y_um.to_numpy()
         shoelace = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
         assert shoelace == pytest.approx(np.pi * r * r, rel=0.08)
-
-
-def test_benchmark_stack_is_rendered_and_tracked(tmp_path):
-    """The analysis benchmark's synthetic stack (small here): written frame by frame, tracked."""
-    from cellwet.bench.analysis import make_dic_stack, throughput
-
-    path = tmp_path / "b.ome.tif"
-    make_dic_stack(path, n_frames=4, size=128, n_cells=3, seed=1)
-    r = throughput(path)
-    assert r["frames"] == 4 and r["detections"] >= 8

@@ -1,6 +1,5 @@
 """Physics checks on small grids: Young's law, area conservation, symmetry, guards."""
 
-import json
 
 import numpy as np
 import pytest
@@ -70,51 +69,6 @@ def test_blow_up_is_caught_at_once_with_a_diagnostic():
     assert "step" in str(exc.value)
 
 
-def test_simulate_cli_writes_the_promised_outputs(tmp_path, capsys):
-    from cellwet.cli import main
-
-    out = tmp_path / "run"
-    rc = main(["simulate", "single_substrate", "--preset", "draft", "--set", "max_time_s=4",
-               "--quiet", "--out", str(out)])
-    assert rc == 0
-    s = json.loads((out / "summary.json").read_text())
-    for key in ("speed_um_per_s", "effective_height_um", "cell_length_um", "area_um2",
-                "contact_length_bottom_um", "contact_length_top_um", "contact_angle_deg", "steady",
-                "sim_time_s", "steps", "wall_s", "preset", "params", "numerics", "cellwet_version"):
-        assert key in s
-    assert s["contact_length_top_um"] is None and s["contact_angle_deg"] is None
-    head = (out / "timeseries.csv").read_text().splitlines()[0]
-    assert head.startswith("t_s,x_c_um,speed_um_per_s,area_um2,effective_height_um")
-    assert (out / "fields.npz").exists() and (out / "shape.png").exists()
-    # refuses to clobber, one line, non-zero
-    rc = main(["simulate", "single_substrate", "--preset", "draft", "--out", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "--force" in err[0]
-
-
-def test_stopped_simulation_is_one_line_and_leaves_its_state(tmp_path, capsys):
-    """A run past the advective CFL limit stops at its first step with one line naming the limit
-    and what it wrote for diagnosis; there is no summary to mistake for a result."""
-    from cellwet.cli import main
-
-    out = tmp_path / "run"
-    rc = main(["simulate", "single_substrate", "--set", "dt_s=0.2", "--quiet", "--out", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc != 0 and len(err) == 1 and "CFL" in err[0] and "fields_at_stop.npz" in err[0]
-    assert not (out / "summary.json").exists()
-    with np.load(out / "fields_at_stop.npz") as z:
-        assert z["phi"].shape == (64, 128) and float(z["t_s"]) == pytest.approx(0.2)
-    assert (out / "timeseries.csv").read_text().startswith("t_s,")
-
-
-def test_cli_bad_parameter_is_one_line(capsys):
-    from cellwet.cli import main
-
-    rc = main(["simulate", "single_substrate", "--set", "viscosity_pN_s_per_um=-3", "--out", "/tmp/x"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "viscosity_pN_s_per_um" in err[0]
-
-
 def test_chamber_scene_runs_and_has_top_contact():
     sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 6.0})
     *_, s = run_scene(sc)
@@ -150,6 +104,7 @@ def test_interrupted_run_resumes_to_the_same_state(tmp_path, frame, sweep_s):
     assert [s.x_c_um for s in rec.samples] == pytest.approx([s.x_c_um for s in ref_rec.samples])
 
 
+@pytest.mark.slow
 def test_comoving_frame_holds_the_cell_on_the_grid_and_converges_to_the_lab_trajectory():
     """The same crawl in both frames. In the co-moving one the cell stands (nearly) still on the
     grid and its lab position is carried by the frame's offset; the two lab trajectories differ

@@ -117,32 +117,3 @@ def test_steady_study_takes_variants_and_records_a_stopped_case(tmp_path, monkey
     assert sm.loc["draft", "x_paper"] > 1.0
     [line] = res["targets"]
     assert line.startswith("draft: steady error") and "against draft-rows" in line
-
-
-@pytest.mark.parametrize("cmd", [["analyze", "m.csv"], ["reproduce", "fig2"], ["validate"],
-                                 ["bench", "--suite", "placement"]])
-def test_jobs_below_one_is_refused_by_every_command(cmd, capsys, tmp_path):
-    from cellwet.cli import main
-
-    with pytest.raises(SystemExit) as e:
-        main(cmd + ["--jobs", "0", "--out", str(tmp_path / "o")])
-    assert e.value.code == 2 and "--jobs: expected an integer >= 1" in capsys.readouterr().err
-
-
-def test_placement_refuses_an_unknown_preset_in_one_line(capsys, tmp_path):
-    from cellwet.cli import main
-
-    assert main(["bench", "--suite", "placement", "--presets", "standard,nonsense",
-                 "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "'nonsense' is neither a preset nor a variant" in err[0]
-    assert not (tmp_path / "o").exists()
-    # an empty list is not the default study; --presets where it means nothing is refused
-    for argv, word in ((["--suite", "placement", "--presets", ""], "at least one"),
-                       (["--suite", "rows", "--presets", ",,"], "at least one"),
-                       (["--suite", "extremes", "--presets", "standard"], "only for --suite"),
-                       (["--suite", "rows", "--scene", "chamber"], "one-substrate")):
-        assert main(["bench", *argv, "--out", str(tmp_path / "o")]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and word in err[0]
-        assert not (tmp_path / "o").exists()

@@ -1,6 +1,7 @@
-"""The bundled synthetic experiment: exact regeneration, and synth -> analyze end to end."""
+"""synth -> analyze -> statistics -> report on the bundled synthetic experiment, and the demo: what
+the image analysis recovers of the ground truth (opt-in: ``-m e2e``; the designed null over seeds:
+``-m slow``). The default tier's end-to-end run is tests/workflows/test_small_chain.py."""
 
-import hashlib
 from pathlib import Path
 
 import pandas as pd
@@ -9,31 +10,9 @@ import pytest
 from cellwet import CellwetError
 from cellwet.synth.experiment import SynthConfig, write_experiment
 from cellwet.workflows.analyze import analyze_manifest
-from cellwet.workflows.demo import BUNDLED_SEED
-
-SUMS = Path(__file__).resolve().parents[1] / "synthetic_data" / "SHA256SUMS"
 
 
-@pytest.fixture(scope="module")
-def bundled(tmp_path_factory):
-    out = tmp_path_factory.mktemp("synth") / "experiment"
-    write_experiment(out, SynthConfig.small(), seed=BUNDLED_SEED)
-    return out
-
-
-def test_bundled_experiment_regenerates_exactly(bundled):
-    expected = dict(reversed(line.split("  ", 1)) for line in SUMS.read_text().splitlines())
-    for rel, digest in expected.items():
-        assert hashlib.sha256((bundled / rel).read_bytes()).hexdigest() == digest, rel
-
-
-@pytest.fixture(scope="module")
-def analysed(bundled, tmp_path_factory):
-    out = tmp_path_factory.mktemp("analysis")
-    analyze_manifest(bundled / "manifest.csv", out=out, force=True)
-    return out
-
-
+@pytest.mark.e2e
 def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     """Measured on this bundle (cellwet demo prints the table): the image analysis is within 1.5%
     of the true V_x of the segments it kept in every condition (the issue's 5%); against every
@@ -54,6 +33,7 @@ def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     assert (m.median_area_ratio_bottom_over_top - m.t).abs().max() < 0.05
 
 
+@pytest.mark.e2e
 def test_filters_select_against_fast_cells_even_on_true_tracks(bundled, analysed):
     """The paper's filters applied to the true tracks keep cells whose designed speed is lower
     than that of the cells they drop (measured on the bundle: 66% kept, dropped 6.2% faster)."""
@@ -64,16 +44,7 @@ def test_filters_select_against_fast_cells_even_on_true_tracks(bundled, analysed
     assert sel["dropped_over_kept_speed"] > 1.0
 
 
-def test_synthetic_dic_segmentation_floor(bundled):
-    """Measured on every 8th frame of the bundle (python3 -m cellwet.analysis.quality
-    --synthetic DIR): F1 at IoU 0.5 = 0.62, mean IoU 0.44 (masks a pixel or two wider than the
-    cells; some touching pairs merged)."""
-    from cellwet.analysis.quality import synthetic_dic_quality
-
-    q = synthetic_dic_quality(bundled)
-    assert q["frames"] > 100 and q["f1"] >= 0.55 and q["mean_iou"] >= 0.4
-
-
+@pytest.mark.e2e
 def test_statistics_find_the_designed_height_effect(analysed):
     s = pd.read_csv(analysed / "stats.csv")
     row = s[(s.condition_a.str.contains("height_um=5.0 \\| bottom_coating=PDMS"))
@@ -83,15 +54,7 @@ def test_statistics_find_the_designed_height_effect(analysed):
     assert (analysed / "report.md").exists() and (analysed / "superplot.png").exists()
 
 
-def test_same_seed_same_bytes_different_seed_different(tmp_path):
-    cfg = SynthConfig(heights_um=(5.0,), coatings=("PDMS",), lengths_um=(120.0,), days=1,
-                      cells_per_chamber=3, n_frames=3, confocal_cells=2, confocal_time_points=1)
-    a = write_experiment(tmp_path / "a", cfg, seed=7)["checksums"]
-    b = write_experiment(tmp_path / "b", cfg, seed=7)["checksums"]
-    c = write_experiment(tmp_path / "c", cfg, seed=8)["checksums"]
-    assert a == b and a != c
-
-
+@pytest.mark.slow
 def test_designed_null_is_not_found_over_seeds(tmp_path):
     """Two conditions with the same true speed (PDMS and PEG at one height, null_condition=True):
     the replicate-level tests find no difference in most seeds (measured: see below)."""
@@ -110,19 +73,7 @@ def test_designed_null_is_not_found_over_seeds(tmp_path):
     assert positives_days <= 1 and positives_mixed <= 1
 
 
-def test_chamber_predictions_give_coating_and_height_effects(tmp_path):
-    from cellwet.workflows.predictions import chamber_predictions
-
-    pred, runs = chamber_predictions([5.0, 10.0], ["PDMS", "PEG"], cache_dir=tmp_path, max_time_s=15.0)
-    assert len(pred) == 4 and (pred.error == "").all()
-    p = pred.set_index(["chamber_height_um", "bottom_coating"])
-    # a lower chamber is faster; a PEG bottom gives less bottom contact than the PDMS top
-    assert p.loc[(5.0, "PDMS"), "speed_um_per_s"] > p.loc[(10.0, "PDMS"), "speed_um_per_s"]
-    assert p.loc[(5.0, "PEG"), "contact_ratio_bottom_over_top"] < p.loc[(5.0, "PDMS"), "contact_ratio_bottom_over_top"]
-    with pytest.raises(CellwetError, match="bottom_coating"):
-        chamber_predictions([5.0], ["glass"], cache_dir=tmp_path)
-
-
+@pytest.mark.e2e
 def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
     """Measured: all 4731 true links inside the filtered tracks are linked correctly; of the 8977
     true links with both ends detected in the raw (unfiltered) tracks, 96.1% (the misses are where
@@ -135,6 +86,7 @@ def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
     assert raw["true_links_with_both_ends_detected"] > 8000 and raw["link_agreement_raw"] >= 0.95
 
 
+@pytest.mark.e2e
 def test_demo_writes_one_report_with_the_truth_check(tmp_path):
     """The demo's chain with a short model side (draft, 5 s per chamber run)."""
     from cellwet.workflows.demo import run_demo

@@ -1,0 +1,62 @@
+"""The sweep runner on tiny runs: cache and resume, failed runs as results, a Dask cluster, the
+Eq. 6 prediction each result carries."""
+
+import pytest
+
+from cellwet import CellwetError
+from cellwet.sim.sweep import run_sweep, spec
+
+
+def test_sweep_caches_and_resumes(tmp_path):
+    specs = [spec("single_substrate", "draft", {"adhesion_pN": a}, adhesion_pN=a, max_time_s=2.0)
+             for a in (10.0, 20.0)]
+    r1 = run_sweep(specs, tmp_path, jobs=1, progress=False)
+    assert [r["adhesion_pN"] for r in r1] == [10.0, 20.0]
+    assert len(list(tmp_path.glob("*.json"))) == 2
+    # a repeated sweep reads the cache: same numbers, no new files, no run
+    r2 = run_sweep(specs, tmp_path, jobs=1, progress=False)
+    assert [r["speed_um_per_s"] for r in r2] == [r["speed_um_per_s"] for r in r1]
+    assert [r["wall_s"] for r in r2] == [r["wall_s"] for r in r1]
+    # a different setting is a different run
+    other = spec("single_substrate", "draft", {}, adhesion_pN=10.0, max_time_s=3.0)
+    assert other.key() != specs[0].key()
+
+
+def test_failed_runs_are_results_not_crashes(tmp_path):
+    s = spec("single_substrate", "draft", {"case": "unstable"}, dt_s=2.0, max_time_s=50.0)
+    r = run_sweep([s], tmp_path, progress=False)[0]
+    assert "blew up" in r["error"] or "unstable" in r["error"]
+
+
+def test_sweep_on_a_dask_cluster_matches_the_local_run(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    specs = [spec("static_wetting", "draft", {"a": a}, adhesion_pN=a, max_time_s=2.0) for a in (15.0, 25.0)]
+    local = run_sweep(specs, tmp_path / "local", progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = run_sweep(specs, tmp_path / "dask", progress=False, scheduler=client)
+    for a, b in zip(local, remote):
+        assert a["contact_angle_deg"] == pytest.approx(b["contact_angle_deg"], rel=1e-12)
+    assert len(list((tmp_path / "dask").glob("*.json"))) == 2
+
+
+def test_unreachable_scheduler_is_one_clear_error(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+
+    class QuickClient(distributed.Client):
+        """The real client and connection attempt, with 0.5 s instead of the 10 s wait."""
+
+        def __init__(self, address=None, *args, timeout=None, **kw):
+            super().__init__(address, *args, timeout="0.5s", **kw)
+
+    monkeypatch.setattr(distributed, "Client", QuickClient)
+    specs = [spec("static_wetting", "draft", {}, max_time_s=1.0)]
+    with pytest.raises(CellwetError, match="--scheduler"):
+        run_sweep(specs, tmp_path / "c", progress=False, scheduler="tcp://127.0.0.1:1")
+
+
+def test_sweep_result_carries_the_eq6_prediction_and_contact_ratio(tmp_path):
+    r = run_sweep([spec("chamber", "draft", {}, max_time_s=4.0)], tmp_path, progress=False)[0]
+    assert r["lambda_beta_pN"] > 0 and r["predicted_speed_um_per_s"] > 0
+    assert r["contact_ratio_bottom_over_top"] == pytest.approx(
+        r["contact_length_bottom_um"] / r["contact_length_top_um"])
