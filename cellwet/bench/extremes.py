@@ -14,14 +14,8 @@ from pathlib import Path
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (
-    atomic_write_text,
-    markdown_table,
-    prepare_out_dir,
-    provenance,
-    write_csv,
-    write_json,
-)
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv,
+                             write_json)
 from cellwet.sim.results import run_scene
 from cellwet.sim.run import SimulationError
 from cellwet.sim.scene import build_scene

@@ -331,7 +331,8 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
                            f"{100 * c.error_max.iloc[0]:.2f}% (successive refinement: the reference's "
                            "own error is of this order or below if the convergence is monotone)")
     text = (f"# cellwet bench --suite sim\n\nwindow: 0-{t_end:g} s simulated (speed averaged over "
-            f"{t_start:g}-{t_end:g} s); errors against the reference over that window; {time.perf_counter() - t0:.0f} s wall in all.\n\n```\n{table}\n```\n\n"
+            f"{t_start:g}-{t_end:g} s); errors against the reference over that window; "
+            f"{time.perf_counter() - t0:.0f} s wall in all.\n\n```\n{table}\n```\n\n"
             + "\n".join(f"- {s}" for s in lines + ref_unc) + "\n")
     atomic_write_text(outp / "bench_sim.md", text)
     write_json(outp / "run.json", provenance(command="bench --suite sim", quick=quick, window_s=t_end,

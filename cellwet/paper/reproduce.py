@@ -10,15 +10,8 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (
-    atomic_write_text,
-    markdown_table,
-    prepare_out_dir,
-    provenance,
-    save_figure,
-    write_csv,
-    write_json,
-)
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, save_figure,
+                             write_csv, write_json)
 from cellwet.paper.figures import FIGURES, Figure
 from cellwet.sim.sweep import run_sweep
 

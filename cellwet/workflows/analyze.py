@@ -14,14 +14,8 @@ import pandas as pd
 from cellwet import CellwetError, stats
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis.io import open_stack
-from cellwet.analysis.pipeline import (
-    TrackSettings,
-    average_over_time_points,
-    contact_table,
-    filter_and_measure,
-    read_manifest,
-    track_file,
-)
+from cellwet.analysis.pipeline import (TrackSettings, average_over_time_points, contact_table,
+                                       filter_and_measure, read_manifest, track_file)
 from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
 from cellwet.report.experiment import write_report
 

@@ -41,9 +41,10 @@ def chamber_predictions(heights_um, coatings, *, preset: str = "draft", cache_di
         rows.append(dict(chamber_height_um=r["chamber_height_um"], bottom_coating=r["bottom_coating"],
                          speed_um_per_s=float("nan") if bad else r["speed_um_per_s"],
                          effective_height_um=float("nan") if bad else r["effective_height_um"],
-                         contact_ratio_bottom_over_top=(float("nan") if bad or r.get("contact_ratio_bottom_over_top") is None
-                                                        else r["contact_ratio_bottom_over_top"]),
+                         contact_ratio_bottom_over_top=(
+                             float("nan") if bad or r.get("contact_ratio_bottom_over_top") is None
+                             else r["contact_ratio_bottom_over_top"]),
                          steady=bool(r.get("steady")), error=bad or "",
-                         source=(f"chamber simulation ({preset}), bottom {COATING_ADHESION_PN[r['bottom_coating']]:g} pN"
-                                 f" / top {TOP_ADHESION_PN:g} pN")))
+                         source=(f"chamber simulation ({preset}), bottom "
+                                 f"{COATING_ADHESION_PN[r['bottom_coating']]:g} pN / top {TOP_ADHESION_PN:g} pN")))
     return pd.DataFrame(rows), results

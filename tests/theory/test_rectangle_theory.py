@@ -4,13 +4,8 @@ import numpy as np
 import pytest
 
 from cellwet.theory import two_rectangles as tr
-from cellwet.theory.rectangle import (
-    carlsson_speed,
-    decay_rate,
-    dipole_speed,
-    point_stress_speed,
-    solve_carlsson_bvp,
-)
+from cellwet.theory.rectangle import (carlsson_speed, decay_rate, dipole_speed, point_stress_speed,
+                                      solve_carlsson_bvp)
 
 NU, XI = 100.0, 5.0
 
