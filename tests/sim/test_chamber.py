@@ -10,7 +10,6 @@ from cellwet.sim import observables as obs
 from cellwet.sim.geometry import cap_profile, double_well
 from cellwet.sim.grid import Grid
 from cellwet.sim.model import CellModel
-from cellwet.sim.params import PhysicalParams, preset
 from cellwet.sim.run import Observer, RunRecord, Sample, SteadyState, default_observers, run, whole_period_window
 from cellwet.sim.scene import build_scene
 from cellwet.sim.terms.active import oscillation_amplitude
