@@ -114,7 +114,7 @@ PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
     "rows4-ny192": _rows(192, 4.0, 4.0),
     "rows8-ny192": _rows(192, 8.0, 8.0),
     # neighbouring rows 43% apart: refused since MAX_ROW_STRETCH (cellwet.sim.model), which its
-    # measured speeds (6-38% off, README) set
+    # measured speeds (6-38% off, docs/performance.md) set
     "rows16-ny192": _rows(192, 16.0, 16.0),
     "rows4-ny256": _rows(256, 4.0, 4.0),
     "rows8-ny256": _rows(256, 8.0, 8.0),
@@ -123,7 +123,7 @@ PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
     "rows8a-ny128": _rows(128, 8.0, 1.0),
     "reference-rows": _rows(384, 8.0, 8.0),
     # larger steps on refined rows (at 3e-2 the 8x rows oscillate unless the Stokes tolerance is
-    # tightened: README, "Performance")
+    # tightened: docs/performance.md)
     "rows4-ny192-dt4e-2": _rows(192, 4.0, 4.0, dt_s=4e-2),
     "rows8-ny192-dt2e-2": _rows(192, 8.0, 8.0, dt_s=2e-2),
 }

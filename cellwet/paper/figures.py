@@ -1,7 +1,7 @@
 """The paper's simulation figures as sweeps, tables, plots and checked claims.
 
 Each figure lists its runs (:class:`~cellwet.sim.sweep.RunSpec`), turns their summaries into a
-table, draws it, and evaluates the paper's claims (paper/NOTES.md) from the table with a stated
+table, draws it, and evaluates the paper's claims (docs/paper-figures.md) from the table with a stated
 test. "Within scatter" uses each run's measured scatter: the difference between the mean speeds
 of the two halves of its final averaging window (``speed_scatter_um_per_s``).
 """

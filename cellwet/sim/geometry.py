@@ -41,7 +41,7 @@ def row_profile(profile, grid: Grid, *, sampling: str) -> np.ndarray:
     averages move continuously with the face and keep the profile's integral. They are also what
     the observables use for the accessible space (``SceneGeometry.chi_cells``). For the model's
     own fields they are an option (``Numerics.substrate_sampling``), not the default: the steady
-    speed still moves by several percent as the face moves between rows (README, "Performance"),
+    speed still moves by several percent as the face moves between rows (docs/performance.md),
     because the contact line the face shapes is itself under-resolved.
     """
     y = grid.y
@@ -334,7 +334,7 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry, *, chamber_sta
     bottom-loaded start goes to the bottom-heavy state directly.
 
     The angle is Young's ``cos(theta) = A/gamma - 1`` clipped to [40, 140] deg: a start close to
-    the final shape avoids the large transient flows of a far start (NOTES.md).
+    the final shape avoids the large transient flows of a far start (docs/model.md, "Initial shape").
     """
     grid = geometry.grid
     cos_t = np.clip(params.adhesion_pN / params.tension_pN - 1.0, np.cos(np.radians(140)),

@@ -4,7 +4,7 @@ Arrays are indexed ``[iy, ix]`` (shape ``(ny, nx)``): y is the vertical (substra
 Transforms go through one backend object: :class:`NumpyFFT` (a drop-in over :mod:`numpy.fft`, the
 reference) or :class:`ScipyFFT` (the default: the same transforms to 1e-12 in a test, about 1.1x
 faster per step at the standard grid, and it keeps float32 as float32 where numpy.fft computes in
-float64; README, "Performance").
+float64; docs/performance.md).
 
 First derivatives zero the Nyquist mode (the derivative of a real field must be real); the
 Laplacian keeps it. With that choice the discrete first derivative is skew-symmetric and the

@@ -109,7 +109,7 @@ class CellModel:
         in y, so the sweep changes nothing in the continuum; on the grid it moves the faces
         through every placement between rows once per period, and a steady window of whole
         periods averages the placement error, the dominant error of uniform rows (one placement
-        of standard is within +/-5% of the placement mean, README, "Performance").
+        of standard is within +/-5% of the placement mean, docs/performance.md).
         """
         return state.sweep_step * self.grid.dy / self.sweep_steps if self.sweep_steps else 0.0
 
@@ -220,7 +220,7 @@ class CellModel:
         stands still on the grid, so a steady state of the scheme is an exact zero of the rate
         and its speed does not depend on dt (in the lab frame the semi-implicit filter acts on
         the travelling profile's ``-V phi_x`` and shifts the steady speed by a time-step error
-        measured to fall only as about dt^(1/2); README, "Performance").
+        measured to fall only as about dt^(1/2); docs/performance.md).
         """
         n = self.numerics
         if n.frame == "constant":
@@ -304,7 +304,7 @@ def row_map(params: PhysicalParams, numerics: Numerics) -> FaceRefinedAxis | Non
 
 # the largest row-to-row change of width mapped rows may have: at 0.43 (face_refinement = 16 at
 # 192 rows) the steady speed came out 6-38% above the reference, at 0.37 and below within 7%
-# (README, "Performance")
+# (docs/performance.md)
 MAX_ROW_STRETCH = 0.4
 
 

@@ -1,7 +1,7 @@
 """Observables of a phase field: centre of mass, length, effective height, contact lengths,
 contact angle, flow profiles.
 
-Definitions (paper and NOTES.md): ``x_c = int x phi / int phi``; the cell outline is phi = 1/2;
+Definitions (paper; docs/model.md, "Observables"): ``x_c = int x phi / int phi``; the cell outline is phi = 1/2;
 ``H_eff = (1/L) int H(x) dx`` with ``H(x) = int phi dy`` over the space accessible to the cell
 and L the length of the phi = 1/2 outline along x; a contact length is the length of the substrate
 face (y = y_face) where phi > 1/2.
@@ -9,7 +9,7 @@ face (y = y_face) where phi > 1/2.
 The accessible space is weighted by ``1 - chi`` with chi the substrate field averaged over each
 grid cell (``SceneGeometry.chi_cells``), not masked by ``chi < 1/2``: a face sharper than a grid
 row made the mask jump by a whole row as the face moved by a fraction of one, and H_eff with it
-(4% at the standard spacing between faces 0.2 um apart; README, "Performance"). Passed a
+(4% at the standard spacing between faces 0.2 um apart; docs/performance.md). Passed a
 point-sampled chi, the functions still work and agree where the substrate is resolved.
 """
 
@@ -74,7 +74,7 @@ def count_pieces(phi: np.ndarray, *, min_fraction: float = PIECE_MIN_FRACTION) -
     Regions holding less than ``min_fraction`` of the grid points above 1/2 are not counted (a
     droplet of a few points is not a second cell). The observables here assume one connected
     cell; a cell that has split (it happens in a symmetric chamber at the paper's spacing,
-    README "Performance") gives a centre-of-mass speed and an H_eff that describe no cell.
+    docs/performance.md) gives a centre-of-mass speed and an H_eff that describe no cell.
     """
     from scipy import ndimage as ndi
 

@@ -3,7 +3,7 @@
 Both are frozen dataclasses: build a new one with :func:`dataclasses.replace` or
 :func:`with_overrides`, never mutate. Units are in the field names.
 
-Unit system of the 2D cross-section (see paper/NOTES.md, item 6): lengths in um, time in s,
+Unit system of the 2D cross-section (docs/model.md, "Readings at a glance"): lengths in um, time in s,
 tension and adhesion are energies per length (pN), 2D stresses pN/um, force densities pN/um^2,
 friction pN s/um^3 (= Pa s/um), viscosity pN s/um. Table S1 lists ``eta_a`` in pN um^2, which does
 not match the stress formula ``sigma = -eta_a G(psi) phi rho eps |grad phi|^2 n n`` dimensionally;
@@ -180,7 +180,7 @@ class Numerics:
     effective height and cell length over the window; the shape's tolerance is tighter because
     the shape is smooth in time while the speed carries grid-crossing noise, and a shape still
     relaxing at 2e-3 per 20 s moved the steady speed of refined rows by 1.3% after a stop:
-    README, "Performance"); ``sample_every_s`` the
+    docs/performance.md); ``sample_every_s`` the
     observable sampling interval; ``dtype`` "float64" or "float32"; ``substrate_sampling``
     how the substrate's y-profiles (chi, the adhesion well, the repulsion slab, the band) are put on
     the grid: "point" (the value at each row) or "cell_average" (the mean over each row's cell,
@@ -199,7 +199,7 @@ class Numerics:
     them, are carried upward across one grid row relative to the grid, the cell with them
     (:meth:`cellwet.sim.model.CellModel.face_offset_um`): a steady window of whole periods then
     averages over where the faces fall between rows, which on uniform rows is the dominant error
-    of one placement (README, "Performance"); uniform rows only, rounded to whole steps (>= 4).
+    of one placement (docs/performance.md); uniform rows only, rounded to whole steps (>= 4).
     """
 
     nx: int = 128
@@ -327,7 +327,7 @@ class Numerics:
         return dataclasses.asdict(self)
 
 
-# Presets: each a measured choice (README, "Convergence" and "Performance").
+# Presets: each a measured choice (docs/performance.md).
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's numerics: 256 x 256 on 50 x 50 um, dt 2e-3 s, fixed-point iteration with the
     # printed stopping rule (relative change < 0.1, at most 20 iterations)
@@ -338,7 +338,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # iteration, phi advanced in the co-moving frame (its steady state does not depend on dt:
     # dt 1e-2 / 2e-2 / 5e-2 s give 0.1921 / 0.1924 / 0.1933 um/s), dt 2e-2, the faces swept
     # across a row every 10 s (two sweeps per steady window: the placement error of one
-    # placement, +/-5%, averaged out) (README, "Performance")
+    # placement, +/-5%, averaged out) (docs/performance.md)
     "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
                      frame="comoving", face_sweep_period_s=10.0),
@@ -351,7 +351,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # refined-rows reference at 252x less wall time per simulated second than paper (128
     # columns: -0.4% at 190x, 96: +0.4% at 202x; the 64 x 32 grid of earlier releases was 38-83%
     # off and never steady; at dt 5e-2 the 6 um chamber's first step exceeds the advective CFL
-    # limit, 0.58) (README, "Performance")
+    # limit, 0.58) (docs/performance.md)
     "draft": dict(nx=80, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
                   stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10, steady_tol=5e-3,
                   steady_shape_tol=1.25e-3, frame="comoving", face_sweep_period_s=10.0),

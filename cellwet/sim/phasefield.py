@@ -1,9 +1,9 @@
-"""The phase-field update (paper Eq. S1, with NOTES.md item 1 applied):
+"""The phase-field update (paper Eq. S1, with docs/model.md, "Readings at a glance" applied):
 
 ``dphi/dt = -u . grad(phi) + Gamma (eps lap(phi) - G'(phi)/eps + c eps |grad phi|)``,
 ``c = -div(grad phi / |grad phi|)``.
 
-``eps lap(phi) + c eps |grad phi| = eps n.(Hess phi).n`` (NOTES.md item 2): the relaxation keeps the
+``eps lap(phi) + c eps |grad phi| = eps n.(Hess phi).n`` (docs/model.md, "Readings at a glance"): the relaxation keeps the
 tanh profile along the normal without curvature-driven motion. We evaluate the normal second
 derivative directly,
 

@@ -156,8 +156,8 @@ class DomainGuard(Observer):
             what = "vanished (no phi > 1/2 left)" if pieces == 0 else f"split into {pieces} pieces"
             raise SimulationError(
                 f"the cell {what} at t = {state.t_s:.4g} s (step {state.step}); its speed and "
-                "H_eff would describe no cell (6 um chambers with two adhesive faces split at "
-                "standard and accurate: README, \"Paper figures\")")
+                "H_eff would describe no cell (when chambers split: "
+                "docs/investigations/2026-12-16-chamber-symmetry.md)")
         if geo.top_y_um is None:
             top_rows = state.phi[g.y > min(g.ly_um - p.interface_width_um, g.y[-2]), :]
             if top_rows.max() > 0.5:

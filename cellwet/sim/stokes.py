@@ -8,7 +8,7 @@ constant-coefficient operator ``L0 = xi0 - nu phitilde (lap + a grad div)``, dia
 space:
 
 * ``richardson``: the paper's fixed-point iteration ``L0 u_{k+1} = (L0 - L) u_k + F``. Its fixed
-  point is the full equation by construction (NOTES.md item 3: the printed right-hand side is
+  point is the full equation by construction (docs/model.md, "Readings at a glance": the printed right-hand side is
   consistent only with this splitting). It converges for ``phitilde >= max(phi)`` and
   ``xi0 >= max(xi)``; the paper uses ``a = 0`` (Laplacian only) and stops when
   ``max|u_{k+1}-u_k| / max|u_k| < tol``.
@@ -104,7 +104,7 @@ class MappedRowsPreconditioner:
     The spectral preconditioner's bound ``k_x^2 + max(m)^2 k_s^2`` keeps the iteration contracting
     where the rows are finest but makes its steps up to ``max(m)^2`` times too short where they
     are wide, so the fixed-point iteration's relative change passes its tolerance after one sweep
-    with the residual still large (11% on 384 rows refined 8x; README, "Performance").
+    with the residual still large (11% on 384 rows refined 8x; docs/performance.md).
     """
 
     def __init__(self, grid: Grid, *, xi0: float, nu_phitilde: float):

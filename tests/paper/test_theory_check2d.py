@@ -7,7 +7,7 @@ from cellwet.paper.check2d import RectangleCase, solve_case
 
 def test_2d_solver_agrees_with_rectangle_theory_coarse():
     """Coarse grid (dx = 0.5 um, eps = 1 um) so the test is fast; at dx = 0.25 um the measured
-    2D/theory ratios are 1.06, 1.01, 0.99 for H = 4, 8, 12 um (README)."""
+    2D/theory ratios are 1.06, 1.01, 0.99 for H = 4, 8, 12 um (docs/theory.md)."""
     r4 = solve_case(RectangleCase(height_um=4.0, dx_um=0.5), tol=1e-5)
     r8 = solve_case(RectangleCase(height_um=8.0, dx_um=0.5), tol=1e-5)
     assert r4["converged"] and r8["converged"]

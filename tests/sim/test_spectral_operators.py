@@ -84,7 +84,7 @@ def test_spectral_operator_matches_assembled_reference(rng):
     np.testing.assert_allclose(one.ux, u_ref[0], atol=1e-8 * np.abs(u_ref).max())
     r10 = solve_richardson(op, rhs[0], rhs[1], z, z, pc2, tol=0.0, max_iter=10).residual
     r1000 = solve_richardson(op, rhs[0], rhs[1], z, z, pc2, tol=0.0, max_iter=1000).residual
-    assert r1000 < 0.5 * r10  # converges, slowly (NOTES.md item 3)
+    assert r1000 < 0.5 * r10  # converges, slowly (docs/model.md, "Readings at a glance")
     del model
 
 

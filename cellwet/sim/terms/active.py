@@ -2,7 +2,7 @@
 
 ``sigma^a = -eta_a G(psi) phi rho_a eps |grad phi|^2 n n = -eta_a G(psi) phi rho_a eps (grad phi)(grad phi)^T``
 
-(NOTES.md item 5: no division by |grad phi|). For the whole-front variant (Fig. S8) ``G(psi)`` is
+(docs/model.md, "Readings at a glance": no division by |grad phi|). For the whole-front variant (Fig. S8) ``G(psi)`` is
 replaced by ``(1 - chi)``; for oscillating protrusion (Fig. S12) the stress is multiplied by a
 periodic factor, :func:`oscillation_amplitude`.
 """
