@@ -156,3 +156,14 @@ def test_contact_line_of_an_exact_cap_is_its_base_not_the_face():
         # the face line cuts the circle 0.5 um higher: cos(theta_face) = cos(theta) + 0.5 / R
         expected_face = np.degrees(np.arccos(np.cos(th) + 0.5 / 8.0))
         assert a["contact_angle_at_face_deg"] == pytest.approx(expected_face, abs=1.5)
+
+
+def test_bottom_loaded_start_settles_on_the_bottom_heavy_side_of_a_symmetric_chamber():
+    # the symmetric 6 um state is unstable; the bottom-loaded start chooses the bottom-heavy branch
+    # (standard, steady: 17.16 / 13.42 um at 136 s; docs/investigations/2026-12-16-chamber-symmetry.md)
+    sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 60.0})
+    assert sc.numerics.chamber_start == "bottom_loaded"
+    model = CellModel(sc.params, sc.numerics)
+    _, rec = run(model)
+    last = rec.samples[-1]
+    assert last.contact_length_bottom_um > last.contact_length_top_um + 2.0
