@@ -4,6 +4,8 @@ run. Files -> arrays -> tables; statistics and reports are built from the tables
 from __future__ import annotations
 
 import json
+import math
+import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -16,7 +18,7 @@ from cellwet.analysis import contact as contact_mod
 from cellwet.analysis import tracking
 from cellwet.analysis.io import open_stack, reconcile
 from cellwet.analysis.segment import segment
-from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
 
 MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating",
                     "chamber_length_um", "pixel_size_um", "frame_interval_s"]
@@ -37,37 +39,89 @@ class TrackSettings:
     end_margin_um: float = 30.0
 
     def __post_init__(self):
+        from cellwet.analysis.segment import MODALITIES
+
+        if self.modality not in MODALITIES:
+            raise CellwetError(f"modality {self.modality!r}: expected one of {', '.join(MODALITIES)}")
+        flag = {"cell_diameter_um": "--cell-diameter-um", "lag_s": "--lag-s"}
         for k, v in asdict(self).items():
-            if k != "modality" and not (isinstance(v, (int, float)) and v >= 0):
-                raise CellwetError(f"analysis setting {k}: expected a number >= 0, got {v!r}")
+            if k == "modality":
+                continue
+            name = flag.get(k, f"analysis setting {k}")
+            if k in ("gap_frames", "min_frames"):
+                if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                    raise CellwetError(f"{name}: expected an integer >= 0, got {v!r}")
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise CellwetError(f"{name}: expected a finite number, got {v!r}")
+            if k in ("cell_diameter_um", "max_step_um", "lag_s") and not v > 0:
+                raise CellwetError(f"{name}: expected a positive number, got {v!r}")
+            if not v >= 0:
+                raise CellwetError(f"{name}: expected a number >= 0, got {v!r}")
+
+
+def check_scale(stack, *, cell_diameter_um: float, what: str = "") -> None:
+    """Refuse a pixel size at which the cell diameter is not a plausible number of pixels (a
+    wrong unit or a typo gives nonsense, or a failure deep in the segmentation)."""
+    px = stack.pixel_size_um
+    d_px = cell_diameter_um / px
+    src = stack.pixel_size_source or "the file metadata"
+    if d_px < 3:
+        raise CellwetError(f"{stack.path}: a {cell_diameter_um:g} um cell spans {d_px:.3g} px at the "
+                           f"pixel size {px:g} um (from {src}); expected at least 3 px: check the "
+                           "pixel size or --cell-diameter-um")
+    if d_px > max(stack.frame_shape):
+        raise CellwetError(f"{stack.path}: a {cell_diameter_um:g} um cell spans {d_px:.3g} px at the "
+                           f"pixel size {px:g} um (from {src}), more than the "
+                           f"{stack.frame_shape[1]}x{stack.frame_shape[0]} px frame: check the pixel "
+                           "size (in um) or --cell-diameter-um")
+
+
+def checked_frame(stack, t: int, z: int = 0) -> np.ndarray:
+    """Frame ``t`` of ``stack``, refused with the file and frame named when it holds NaN or inf."""
+    a = stack.frame(t, z)
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        n = int((~np.isfinite(a)).sum())
+        raise CellwetError(f"{stack.path}, frame {t}{f', z {z}' if z else ''}: {n} pixel(s) hold NaN "
+                           "or infinite values")
+    return a
 
 
 def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: float | None = None,
-               frame_interval_s: float | None = None) -> tuple[pd.DataFrame, dict]:
+               frame_interval_s: float | None = None, channel: int | None = None,
+               series: int | None = None) -> tuple[pd.DataFrame, dict]:
     """Segment every frame of a stack and link the cells. Returns (tracks, info)."""
-    stack = open_stack(path, pixel_size_um=pixel_size_um, frame_interval_s=frame_interval_s,
-                       require_time=True)
-    if stack.n_frames < 2:
-        raise CellwetError(f"{path}: a time-lapse needs at least 2 frames, found {stack.n_frames}")
-    px = stack.pixel_size_um
-    dets = []
-    empty_frames = 0
-    for t in range(stack.n_frames):
-        lab = segment(stack.frame(t), modality=settings.modality, pixel_size_um=px,
-                      cell_diameter_um=settings.cell_diameter_um)
-        d = tracking.detect(lab, t)
-        empty_frames += d.empty
-        dets.append(d)
+    with open_stack(path, pixel_size_um=pixel_size_um, frame_interval_s=frame_interval_s,
+                    require_time=True, channel=channel, series=series) as stack:
+        if stack.n_slices > 1:
+            raise CellwetError(f"{path}: holds {stack.n_slices} z slices per time point (axes "
+                               f"{stack.axes}); track reads one plane per frame")
+        if stack.n_frames < 2:
+            raise CellwetError(f"{path}: a time-lapse needs at least 2 frames, found "
+                               f"{stack.n_frames} (axes {stack.axes}, shape {stack.shape})")
+        check_scale(stack, cell_diameter_um=settings.cell_diameter_um)
+        px = stack.pixel_size_um
+        dets = []
+        empty_frames = 0
+        for t in range(stack.n_frames):
+            try:
+                lab = segment(checked_frame(stack, t), modality=settings.modality, pixel_size_um=px,
+                              cell_diameter_um=settings.cell_diameter_um)
+            except CellwetError as e:
+                raise CellwetError(f"{path}, frame {t}: {e}") from None
+            d = tracking.detect(lab, t)
+            empty_frames += d.empty
+            dets.append(d)
+        info = dict(stack.info(), path=str(path), n_frames=stack.n_frames, pixel_size_um=px,
+                    frame_interval_s=stack.frame_interval_s, frame_shape=list(stack.frame_shape))
     det = pd.concat(dets, ignore_index=True)
     try:
         tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
                                memory=settings.gap_frames)
     except CellwetError as e:
         raise CellwetError(f"{path}: {e}") from None
-    tracks = tracking.add_physical(tracks, pixel_size_um=px, frame_interval_s=stack.frame_interval_s)
-    info = dict(path=str(path), axes=stack.axes, n_frames=stack.n_frames, pixel_size_um=px,
-                frame_interval_s=stack.frame_interval_s, n_detections=len(det),
-                empty_frames=int(empty_frames), frame_shape=list(stack.frame_shape))
+    tracks = tracking.add_physical(tracks, pixel_size_um=px, frame_interval_s=info["frame_interval_s"])
+    info.update(n_detections=len(det), empty_frames=int(empty_frames))
     return tracks, info
 
 
@@ -93,41 +147,53 @@ def filter_and_measure(tracks: pd.DataFrame, *, settings: TrackSettings, frame_i
 
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
-                lag_s: float = 45.0, force: bool = False) -> dict:
+                lag_s: float = 45.0, force: bool = False, channel: int | None = None,
+                series: int | None = None) -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical), cells.csv, run.json."""
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
                              encounter_distance_um=max(12.0, 1.2 * cell_diameter_um))
-    tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
-                              frame_interval_s=frame_interval_s)
-    seg, cells = filter_and_measure(tracks, settings=settings,
-                                    frame_interval_s=info["frame_interval_s"])
-    outp = prepare_out_dir(out, force=force)
-    cols = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "area_px"]
-    write_csv(outp / "tracks.csv", tracks[cols])
-    write_csv(outp / "cells.csv", cells)
-    write_json(outp / "run.json", provenance(command="track", input=info,
-                                             settings=asdict(settings)))
+    with OutDir(out, force=force, command="track") as outp:
+        tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
+                                  frame_interval_s=frame_interval_s, channel=channel, series=series)
+        seg, cells = filter_and_measure(tracks, settings=settings,
+                                        frame_interval_s=info["frame_interval_s"])
+        cols = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "area_px"]
+        write_csv(outp / "tracks.csv", tracks[cols])
+        write_csv(outp / "cells.csv", cells)
+        write_json(outp / "run.json", provenance(command="track", input=info,
+                                                 settings=asdict(settings)))
     return dict(n_tracks=int(tracks["particle"].nunique()) if len(tracks) else 0,
                 n_frames=info["n_frames"], n_cells=len(cells))
 
 
 def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,
-                  cell_diameter_um: float = 10.0, outlines_out: list | None = None) -> pd.DataFrame:
+                  cell_diameter_um: float = 10.0, outlines_out: list | None = None,
+                  channel: int | None = None) -> pd.DataFrame:
     """Matched contact areas for one top/bottom pair of files (2D images or T x Y x X); the
     outlines of the matched cells are appended to ``outlines_out`` when given."""
-    st = open_stack(top_path, pixel_size_um=pixel_size_um)
-    sb = open_stack(bottom_path, pixel_size_um=pixel_size_um)
-    px = reconcile("pixel size (um)", st.pixel_size_um, sb.pixel_size_um, f"{top_path} vs {bottom_path}")
-    if st.n_frames != sb.n_frames or st.frame_shape != sb.frame_shape:
-        raise CellwetError(f"{top_path} and {bottom_path}: top and bottom must have the same frames "
-                           f"and size ({st.n_frames}x{st.frame_shape} vs {sb.n_frames}x{sb.frame_shape})")
-    rows, lines = [], []
-    for t in range(st.n_frames):
-        df, ol = contact_mod.contact_areas(st.frame(t), sb.frame(t), pixel_size_um=px,
-                                           cell_diameter_um=cell_diameter_um, with_outlines=True)
-        rows.append(df.assign(time_point=t))
-        lines.append(ol.assign(time_point=t))
+    with open_stack(top_path, pixel_size_um=pixel_size_um, channel=channel) as st, \
+            open_stack(bottom_path, pixel_size_um=pixel_size_um, channel=channel) as sb:
+        for s_ in (st, sb):
+            if s_.n_slices > 1:
+                raise CellwetError(f"{s_.path}: holds {s_.n_slices} z slices (axes {s_.axes}); a "
+                                   "contact image is one confocal slice per time point")
+        px = reconcile("pixel size (um)", st.pixel_size_um, sb.pixel_size_um,
+                       f"{top_path} vs {bottom_path}")
+        if st.n_frames != sb.n_frames or st.frame_shape != sb.frame_shape:
+            raise CellwetError(f"{top_path} and {bottom_path}: top and bottom must have the same frames "
+                               f"and size ({st.n_frames}x{st.frame_shape} vs {sb.n_frames}x{sb.frame_shape})")
+        check_scale(st, cell_diameter_um=cell_diameter_um)
+        rows, lines = [], []
+        for t in range(st.n_frames):
+            top, bot = checked_frame(st, t), checked_frame(sb, t)
+            try:
+                df, ol = contact_mod.contact_areas(top, bot, pixel_size_um=px,
+                                                   cell_diameter_um=cell_diameter_um, with_outlines=True)
+            except CellwetError as e:
+                raise CellwetError(f"{top_path} / {bottom_path}, time point {t}: {e}") from None
+            rows.append(df.assign(time_point=t))
+            lines.append(ol.assign(time_point=t))
     if outlines_out is not None:
         outlines_out.append(pd.concat(lines, ignore_index=True))
     return pd.concat(rows, ignore_index=True)
@@ -165,33 +231,62 @@ def average_over_time_points(pairs: pd.DataFrame, *, max_distance_um: float = 8.
 
 
 def contact_pair(top: str, bottom: str, *, out: str, pixel_size_um: float | None = None,
-                 force: bool = False) -> dict:
+                 force: bool = False, channel: int | None = None) -> dict:
     """``cellwet contact``: contact.csv (per time point) and cells.csv (averaged per cell)."""
-    lines: list = []
-    pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um, outlines_out=lines)
-    cells = average_over_time_points(pairs)
-    outp = prepare_out_dir(out, force=force)
-    write_csv(outp / "contact.csv", pairs)
-    write_csv(outp / "outlines.csv", pd.concat(lines, ignore_index=True))
-    write_csv(outp / "cells.csv", cells)
-    write_json(outp / "run.json", provenance(command="contact", top=str(top), bottom=str(bottom)))
+    with OutDir(out, force=force, command="contact") as outp:
+        lines: list = []
+        pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um, outlines_out=lines,
+                              channel=channel)
+        cells = average_over_time_points(pairs)
+        write_csv(outp / "contact.csv", pairs)
+        write_csv(outp / "outlines.csv", pd.concat(lines, ignore_index=True))
+        write_csv(outp / "cells.csv", cells)
+        write_json(outp / "run.json", provenance(command="contact", top=str(top), bottom=str(bottom)))
     return dict(n_cells=len(cells))
 
 
 # ---------------------------------------------------------------------------------------------
+def _blank(v) -> bool:
+    return v is None or (isinstance(v, float) and np.isnan(v)) or (isinstance(v, str) and not v.strip())
+
+
+def file_fingerprint(path: str | Path, chunk: int = 1 << 20) -> tuple:
+    """(size, sha256 of the first and last MiB): equal for copies of one file."""
+    import hashlib
+
+    p = Path(path)
+    if p.is_dir():
+        return ("dir",) + tuple(sorted((f.name, file_fingerprint(f, chunk)) for f in p.iterdir()
+                                       if f.suffix.lower() in (".tif", ".tiff")))
+    size = p.stat().st_size
+    h = hashlib.sha256()
+    with open(p, "rb") as fh:
+        h.update(fh.read(chunk))
+        if size > chunk:
+            fh.seek(max(chunk, size - chunk))
+            h.update(fh.read(chunk))
+    return (size, h.hexdigest())
+
+
 def read_manifest(path: str | Path) -> pd.DataFrame:
-    """Read and check a manifest; paths resolve against the manifest's folder."""
+    """Read and check a manifest; paths resolve against the manifest's folder.
+
+    Refused with the row named: an empty ``path``, ``kind``, ``day`` or ``bottom_coating``; a
+    chamber height that is not a finite positive number; a chamber length, pixel size or frame
+    interval given but not finite and positive; an image file listed twice (by path, or two copies
+    of the same data), which would count its cells twice."""
     path = Path(path)
-    if not path.is_file():
-        raise CellwetError(f"manifest {path}: not found")
-    try:
-        m = pd.read_csv(path)
-    except Exception as exc:
-        raise CellwetError(f"manifest {path}: not a readable CSV ({exc})") from None
-    missing = [c for c in MANIFEST_COLUMNS if c not in m.columns]
-    if missing:
-        raise CellwetError(f"manifest {path}: missing column(s) {', '.join(missing)}; "
-                           f"expected {', '.join(MANIFEST_COLUMNS)}")
+    m = read_table(path, what="manifest", required=MANIFEST_COLUMNS)
+    if m.empty:
+        raise CellwetError(f"manifest {path}: holds no rows (expected one row per image file)")
+    m = m.copy()
+    for col in ("path", "kind", "day", "bottom_coating"):
+        blank = [i for i, v in enumerate(m[col]) if _blank(v)]
+        if blank:
+            raise CellwetError(f"manifest {path}, row {blank[0] + 2}: {col} is empty")
+    m["path"] = m["path"].astype(str).str.strip()
+    m["kind"] = m["kind"].astype(str).str.strip()
+    m["bottom_coating"] = m["bottom_coating"].astype(str).str.strip()
     bad = m[~m["kind"].isin(KINDS)]
     if len(bad):
         raise CellwetError(f"manifest {path}, row {bad.index[0] + 2}: kind {bad['kind'].iloc[0]!r} "
@@ -202,15 +297,36 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
         if wrong.any():
             raise CellwetError(f"manifest {path}, row {int(np.flatnonzero(wrong)[0]) + 2}: {col} = "
                                f"{m[col][wrong].iloc[0]!r} is not a number")
+        bad_val = vals.notna() & ~(np.isfinite(vals) & (vals > 0))
+        if col == "chamber_height_um":
+            bad_val |= vals.isna()
+        if bad_val.any():
+            i = int(np.flatnonzero(bad_val)[0])
+            raise CellwetError(f"manifest {path}, row {i + 2}: {col} = {m[col].iloc[i]!r}; expected a "
+                               f"finite positive number{'' if col == 'chamber_height_um' else ' (or empty)'}")
         m[col] = vals
     m["path"] = [str((path.parent / p).resolve()) if not Path(p).is_absolute() else p for p in m["path"]]
-    for p in m["path"]:
+    for i, p in enumerate(m["path"]):
         if not Path(p).exists():
-            raise CellwetError(f"manifest {path}: image file {p} not found")
+            raise CellwetError(f"manifest {path}, row {i + 2}: image file {p} not found")
+    seen: dict = {}
+    for i, p in enumerate(m["path"]):
+        try:
+            key = file_fingerprint(p)
+        except OSError as exc:
+            raise CellwetError(f"manifest {path}, row {i + 2}: cannot read {p} ({exc.strerror})") from None
+        if key in seen:
+            j = seen[key]
+            same = "the same file" if Path(p) == Path(m["path"].iloc[j]) else "copies of the same data"
+            raise CellwetError(f"manifest {path}, rows {j + 2} and {i + 2}: {same} "
+                               f"({Path(m['path'].iloc[j]).name}, {Path(p).name}); each image must be "
+                               "listed once (its cells would be counted twice)")
+        seen[key] = i
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
     if "sample" not in m:
         m["sample"] = ""
+    m["sample"] = m["sample"].fillna("").astype(str)
     return m
 
 
@@ -235,7 +351,15 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
 
     settings = settings or TrackSettings()
     m = read_manifest(manifest)
-    outp = prepare_out_dir(out, force=force)
+    with OutDir(out, force=force, command="analyze") as outp:
+        return _analyze(m, manifest, outp, Path(out), jobs=jobs, settings=settings)
+
+
+def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
+             settings: TrackSettings) -> dict:
+    from cellwet import stats
+    from cellwet.report.experiment import write_report
+
     cond_cols = ["day", "chamber_height_um", "bottom_coating", "chamber_length_um"]
     dic_rows = m[m["kind"] == "dic"].to_dict("records")
     all_tracks, all_cells, infos, all_outlines = [], [], [], []
@@ -269,9 +393,12 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
                                           **{c: rt[c] for c in cond_cols}))
     zrows = []
     for _, r in m[m["kind"] == "zstack"].iterrows():
-        st = open_stack(r["path"], pixel_size_um=_opt(r["pixel_size_um"]), require_pixel=False)
-        zs = np.stack([st.frame(0, z) for z in range(st.n_slices)]) if "Z" in st.axes else \
-            np.stack(list(st.frames()))
+        with open_stack(r["path"], pixel_size_um=_opt(r["pixel_size_um"]), require_pixel=False,
+                        sequence_axis="Z") as st:
+            if st.n_frames > 1:
+                raise CellwetError(f"{r['path']}: a zstack row holds {st.n_frames} time points "
+                                   f"(axes {st.axes}); expected one z-stack")
+            zs = np.stack([checked_frame(st, 0, z) for z in range(st.n_slices)])
         prof = contact_mod.z_profile(zs)
         step = st.z_step_um or np.nan
         zrows.append(prof.assign(z_um=prof["z_index"] * step, file=Path(r["path"]).name,
@@ -301,7 +428,7 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
                           tracks=tracks, manifest=m, settings=asdict(settings),
                           zprofiles=pd.concat(zrows, ignore_index=True) if zrows else None)
     return dict(n_cells=int(cells["vx_um_per_s"].notna().sum() + cells["area_ratio_bottom_over_top"].notna().sum()),
-                n_conditions=len(conditions), report=str(report))
+                n_conditions=len(conditions), report=str(final / Path(report).name))
 
 
 def load_json(path) -> dict:
