@@ -1,37 +1,74 @@
 """Output folders and atomic writes shared by every command.
 
-Nothing a user owns is overwritten: an existing non-empty output folder is refused unless
-``force`` is given, and each file is written to a temporary name and renamed into place, so a
-crash never leaves a half-written result.
+Nothing a user owns is overwritten or mixed:
+
+* an output folder is claimed exclusively: a lock file beside it (``.NAME.cellwet.lock``, created
+  with ``O_EXCL``) refuses a second cellwet process writing the same folder at the same time;
+* :class:`OutDir` writes a command's outputs into a temporary sibling folder and moves it into
+  place at the end, so a failed run leaves nothing behind and ``--force`` replaces a previous
+  cellwet folder as a whole (never mixing old and new files); a folder holding files cellwet did
+  not write is refused even with ``--force``;
+* each file is written to a temporary name and renamed into place (a crash never leaves a
+  half-written file), with the mode an ordinary ``open`` would give (``0666 & ~umask``);
+* JSON is strict: non-finite numbers are written as ``null``.
 """
 
 from __future__ import annotations
 
+import atexit
 import json
+import math
 import os
 import platform
+import shutil
+import socket
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 from cellwet import CellwetError, __version__
 
+MARKER = ".cellwet-out.json"  # written into every folder an OutDir commits
+# names earlier cellwet releases wrote (a folder holding only these may be replaced by --force)
+KNOWN_OUTPUTS = {
+    "summary.json", "timeseries.csv", "fields.npz", "shape.png", "checkpoint.npz",
+    "fields_at_stop.npz", "shape_at_stop.png", "tracks.csv", "tracks.xml", "labels.tif", "cells.csv",
+    "run.json", "contact.csv", "outlines.csv", "conditions.csv", "days.csv", "stats.csv",
+    "report.md", "zprofiles.csv", "compare.csv", "compare.png", "theory_check.csv",
+    "theory_check.png", "claims.json", "claims.md", "timings.csv", "theory_vs_simulation.csv",
+    "theory_vs_simulation.png", "figures", "cache", "REPORT.md", MARKER,
+}
 
-def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: bool = False) -> Path:
-    """Create ``path``; refuse a non-empty existing folder unless ``force`` (or ``resume``)."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise CellwetError(f"output {p}: exists and is not a folder")
-    if p.exists() and any(p.iterdir()) and not (force or resume):
-        raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
-    p.mkdir(parents=True, exist_ok=True)
-    return p
+
+# ------------------------------------------------------------------------------------ modes
+def _umask() -> int:
+    try:  # Linux: thread-safe
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
 
 
+def file_mode() -> int:
+    """The mode ``open(path, "w")`` would create: 0666 less the umask."""
+    return 0o666 & ~_umask()
+
+
+def dir_mode() -> int:
+    return 0o777 & ~_umask()
+
+
+# ------------------------------------------------------------------------------------ writes
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, file_mode())  # mkstemp makes 0600: honour the umask like open() does
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         os.replace(tmp, path)
@@ -45,14 +82,277 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def strict_json_value(o: Any) -> Any:
+    """``o`` with every non-finite float (NaN, +-inf, also numpy's) replaced by None and numpy
+    scalars and arrays made plain, so that the result is valid JSON."""
+    import numpy as np
+
+    if isinstance(o, dict):
+        return {str(k) if not isinstance(k, str) else k: strict_json_value(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [strict_json_value(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return strict_json_value(o.tolist())
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    if isinstance(o, Path):
+        return str(o)
+    return o
+
+
+def json_text(obj: Any) -> str:
+    """Strict JSON text: ``allow_nan=False`` after :func:`strict_json_value`."""
+    return json.dumps(strict_json_value(obj), indent=2, sort_keys=False, default=_jsonable,
+                      allow_nan=False) + "\n"
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    atomic_write_text(path, json_text(obj))
 
 
 def write_csv(path: str | os.PathLike, df) -> None:
     atomic_write_text(path, df.to_csv(index=False))
 
 
+def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tuple[str, ...] = ()):
+    """Read a CSV a user gave (or a previous command wrote): one-line errors naming the file for a
+    missing, empty, undecodable or malformed file and for missing columns."""
+    import pandas as pd
+
+    p = Path(path)
+    if not p.is_file():
+        raise CellwetError(f"{what} {p}: not found")
+    try:
+        df = pd.read_csv(p)
+    except pd.errors.EmptyDataError:
+        raise CellwetError(f"{what} {p}: the file is empty (expected a CSV with a header row)") from None
+    except UnicodeDecodeError:
+        raise CellwetError(f"{what} {p}: not a text CSV file (cannot decode it as UTF-8)") from None
+    except (pd.errors.ParserError, ValueError, OSError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CellwetError(f"{what} {p}: not a readable CSV ({msg})") from None
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise CellwetError(f"{what} {p}: missing column(s) {', '.join(missing)}")
+    return df
+
+
+def read_json_file(path: str | os.PathLike, *, what: str) -> Any:
+    p = Path(path)
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CellwetError(f"{what} {p}: not found") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CellwetError(f"{what} {p}: not readable JSON ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+
+# ------------------------------------------------------------------------------------ claims
+_HELD_LOCKS: set[Path] = set()
+
+
+def _lock_path(p: Path) -> Path:
+    return p.parent / f".{p.name}.cellwet.lock"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def claim(path: str | os.PathLike) -> Path:
+    """Claim ``path`` (an output folder) for this process: an ``O_EXCL`` lock file beside it.
+    A second claim while the first holder runs is refused with one line; a lock left by a process
+    on this host that no longer runs is taken over. Released by :func:`release` or at exit."""
+    p = Path(path).absolute()
+    lock = _lock_path(p)
+    if lock in _HELD_LOCKS:
+        return lock
+    if not p.parent.is_dir():
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CellwetError(f"output {p}: cannot create its parent folder ({exc.strerror})") from None
+    info = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()})
+    for attempt in range(2):
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            holder = _read_lock(lock)
+            stale = (holder is not None and holder.get("host") == socket.gethostname()
+                     and isinstance(holder.get("pid"), int) and not _pid_alive(holder["pid"]))
+            if stale and attempt == 0:
+                try:  # take over atomically: only one of two racing processes renames it away
+                    os.rename(lock, f"{lock}.stale-{os.getpid()}")
+                    os.unlink(f"{lock}.stale-{os.getpid()}")
+                except OSError:
+                    pass
+                continue
+            who = (f"process {holder.get('pid')} on {holder.get('host')}, since "
+                   f"{time.strftime('%H:%M:%S', time.localtime(holder.get('since', 0)))}"
+                   if holder else "another process")
+            raise CellwetError(f"output folder {p}: in use by another cellwet run ({who}); wait for "
+                               f"it to finish or choose another --out (if none runs, delete {lock})") from None
+        except OSError as exc:
+            raise CellwetError(f"output {p}: cannot create the lock {lock} ({exc.strerror})") from None
+        with os.fdopen(fd, "w") as fh:
+            fh.write(info)
+        _HELD_LOCKS.add(lock)
+        return lock
+    raise CellwetError(f"output folder {p}: cannot claim it ({lock} keeps reappearing)")
+
+
+def _read_lock(lock: Path) -> dict | None:
+    try:
+        d = json.loads(lock.read_text())
+        return d if isinstance(d, dict) else None
+    except (OSError, ValueError):
+        return None
+
+
+def release(path: str | os.PathLike) -> None:
+    lock = _lock_path(Path(path).absolute())
+    if lock in _HELD_LOCKS:
+        _HELD_LOCKS.discard(lock)
+        try:
+            lock.unlink()
+        except OSError:
+            pass
+
+
+@atexit.register
+def _release_all() -> None:
+    for lock in list(_HELD_LOCKS):
+        try:
+            lock.unlink()
+        except OSError:
+            pass
+    _HELD_LOCKS.clear()
+
+
+def _foreign_entries(p: Path) -> list[str]:
+    """Entries of an existing output folder that cellwet did not write."""
+    names = [e.name for e in p.iterdir()]
+    marker = p / MARKER
+    if marker.is_file():
+        return []  # the whole folder was committed by an OutDir
+    return sorted(n for n in names if n not in KNOWN_OUTPUTS and not n.startswith("."))
+
+
+def _check_target(p: Path, *, force: bool, resume: bool) -> None:
+    if p.exists() and not p.is_dir():
+        raise CellwetError(f"output {p}: exists and is not a folder")
+    if p.is_dir():
+        try:
+            entries = [e for e in p.iterdir() if e.name != MARKER]
+        except OSError as exc:
+            raise CellwetError(f"output folder {p}: cannot list it ({exc.strerror})") from None
+        if entries and not (force or resume):
+            raise CellwetError(f"output folder {p} is not empty; pass --force to replace its "
+                               "cellwet outputs")
+        if entries and force and not resume:
+            foreign = _foreign_entries(p)
+            if foreign:
+                raise CellwetError(f"output folder {p}: holds {len(foreign)} file(s) cellwet did not "
+                                   f"write ({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); "
+                                   "--force replaces only cellwet output folders: choose another --out")
+
+
+def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: bool = False) -> Path:
+    """Claim ``path`` and create it, writing in place; refuse a non-empty existing folder unless
+    ``force`` (or ``resume``). Used by the commands that resume from what a folder holds
+    (caches, checkpoints) or nest other commands' folders; the others use :class:`OutDir`."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CellwetError(f"output {p}: exists and is not a folder")
+    claim(p)
+    try:
+        if p.is_dir() and not (force or resume) and any(e.name != MARKER for e in p.iterdir()):
+            raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
+        p.mkdir(parents=True, exist_ok=True)
+    except CellwetError:
+        release(p)
+        raise
+    except OSError as exc:
+        release(p)
+        raise CellwetError(f"output {p}: cannot create it ({exc.strerror})") from None
+    return p
+
+
+class OutDir:
+    """``with OutDir(path, force=...) as out:`` claims ``path``, yields a temporary sibling folder
+    to write into, and on success moves it into place (replacing a previous cellwet folder with
+    ``force``, as a whole). On an exception the temporary folder is removed (``keep_on`` lists
+    exception types after which it is committed anyway, e.g. a stopped simulation's diagnosis)."""
+
+    def __init__(self, path: str | os.PathLike, *, force: bool = False, command: str = "",
+                 keep_on: tuple[type[BaseException], ...] = ()):
+        self.path = Path(path)
+        self.force = force
+        self.command = command
+        self.keep_on = keep_on
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> Path:
+        p = self.path
+        claim(p)
+        try:
+            _check_target(p, force=self.force, resume=False)
+            self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
+            os.chmod(self.tmp, dir_mode())
+        except CellwetError:
+            release(p)
+            raise
+        except OSError as exc:
+            release(p)
+            raise CellwetError(f"output {p}: cannot create a folder beside it ({exc.strerror})") from None
+        return self.tmp
+
+    def __exit__(self, etype, exc, tb) -> bool:
+        try:
+            if etype is None or (self.keep_on and issubclass(etype, self.keep_on)):
+                self.commit()
+            else:
+                shutil.rmtree(self.tmp, ignore_errors=True)
+        finally:
+            release(self.path)
+        return False
+
+    def commit(self) -> None:
+        p, tmp = self.path, self.tmp
+        files = sorted(str(f.relative_to(tmp)) for f in tmp.rglob("*") if f.is_file())
+        write_json(tmp / MARKER, {"command": self.command, "files": files, **provenance()})
+        old = None
+        if p.is_dir():
+            _check_target(p, force=self.force, resume=False)  # again: it may have changed meanwhile
+            if any(p.iterdir()):
+                old = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-old-"))
+                os.rename(p, old / p.name)
+            else:
+                p.rmdir()
+        try:
+            os.rename(tmp, p)
+        except OSError as exc:
+            if old is not None:
+                os.rename(old / p.name, p)  # put the previous results back
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise CellwetError(f"output {p}: cannot move the results into place ({exc.strerror})") from None
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------ misc
 def markdown_table(df, columns: dict[str, str]) -> str:
     """A markdown table of ``df``: ``columns`` maps a header to a format string over a row's
     fields, e.g. ``{"speed (um/s)": "{speed_um_per_s:.4g}"}``."""
@@ -84,11 +384,12 @@ def _jsonable(o: Any):
     import numpy as np
 
     if isinstance(o, (np.floating,)):
-        return float(o)
+        f = float(o)
+        return f if math.isfinite(f) else None
     if isinstance(o, (np.integer,)):
         return int(o)
     if isinstance(o, np.ndarray):
-        return o.tolist()
+        return strict_json_value(o.tolist())
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
