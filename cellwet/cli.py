@@ -4,9 +4,52 @@ message naming the file or parameter and a non-zero exit, never a traceback."""
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 
 from cellwet import CellwetError, __version__
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``cellwet CMD: error: ...`` and exit 2 (no usage dump)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _finite(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = _finite(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a finite positive number, got {text!r}")
+    return v
+
+
+def _non_negative(text: str) -> float:
+    v = _finite(text)
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def _index(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
 
 
 def _cmd_scenes(args) -> int:
@@ -25,8 +68,9 @@ def _cmd_simulate(args) -> int:
     scene = build_scene(args.scene, preset_name=args.preset, sets=parse_sets(args.set))
     s = simulate_scene(scene, args.out, force=args.force, resume=args.resume,
                        progress=not args.quiet)
-    print(f"{scene.name}: speed {s['speed_um_per_s']:.4g} um/s ({s['speed_um_per_min']:.3g} um/min), "
-          f"H_eff {s['effective_height_um']:.3g} um, length {s['cell_length_um']:.3g} um, "
+    print(f"{scene.name}: speed {_num(s['speed_um_per_s'], '.4g')} um/s "
+          f"({_num(s['speed_um_per_min'], '.3g')} um/min), "
+          f"H_eff {_num(s['effective_height_um'], '.3g')} um, length {_num(s['cell_length_um'], '.3g')} um, "
           f"steady={s['steady']} after {s['sim_time_s']:.1f} s ({s['wall_s']:.1f} s wall); "
           f"{s['stop_reason']}")
     if s["contact_angle_deg"] is not None:
@@ -36,6 +80,15 @@ def _cmd_simulate(args) -> int:
               "single cell")
     print(f"wrote {args.out}/summary.json, timeseries.csv, fields.npz, shape.png")
     return 0
+
+
+def _num(v, fmt: str) -> str:
+    """A number for a message; a missing or non-finite one as 'undefined'."""
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return "undefined"
+    return format(f, fmt) if math.isfinite(f) else "undefined"
 
 
 def _cmd_reproduce(args) -> int:
@@ -67,7 +120,8 @@ def _cmd_track(args) -> int:
 
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
-                      cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force)
+                      cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
+                      channel=args.channel, series=args.series)
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv")
     return 0
 
@@ -76,7 +130,7 @@ def _cmd_contact(args) -> int:
     from cellwet.analysis.pipeline import contact_pair
 
     res = contact_pair(args.top, args.bottom, out=args.out, pixel_size_um=args.pixel_size_um,
-                       force=args.force)
+                       force=args.force, channel=args.channel)
     print(f"matched {res['n_cells']} cells; wrote {args.out}/contact.csv")
     return 0
 
@@ -142,7 +196,9 @@ def _cmd_theory(args) -> int:
 
         tr.require_positive(h1_um=args.h1_um, h2_um=args.h2_um, beta=args.beta,
                             length_um=args.length_um, band_width_um=args.band_width_um,
-                            friction_Pa_s_per_um=args.friction_Pa_s_per_um)
+                            friction_Pa_s_per_um=args.friction_Pa_s_per_um,
+                            viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
+                            stress_pN_per_um=args.stress_pN_per_um)
         k = decay_rate(viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
                        friction_Pa_s_per_um=args.friction_Pa_s_per_um)
         alpha = 1 / np.tanh(k * args.length_um / 2)
@@ -231,7 +287,7 @@ def _cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cellwet", description="cellwet: phase-field model of crawling "
+    p = _Parser(prog="cellwet", description="cellwet: phase-field model of crawling "
                                 "cells and analysis of confined-migration experiments")
     p.add_argument("--version", action="version", version=f"cellwet {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -266,11 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))
     sp.add_argument("--jobs", type=_positive_int, default=2)
     sp.add_argument("--quick", action="store_true", help="eps = 2 only, two grids, short runs")
-    sp.add_argument("--eps", type=float, action="append", help="Young study: interface width(s) in um")
-    sp.add_argument("--young-adhesion", type=float, action="append", help="Young study: A in pN")
+    sp.add_argument("--eps", type=_positive, action="append", help="Young study: interface width(s) in um")
+    sp.add_argument("--young-adhesion", type=_non_negative, action="append", help="Young study: A in pN")
     sp.add_argument("--finest-nx", type=int, help="convergence: the finest grid (nx) to run")
     sp.add_argument("--convergence-nx", type=int, action="append", help="convergence: run only these nx")
-    sp.add_argument("--max-time-s", type=float, help="time limit of the crawling runs")
+    sp.add_argument("--max-time-s", type=_positive, help="time limit of the crawling runs")
     out_arg(sp)
     sp.set_defaults(func=_cmd_validate)
 
@@ -300,10 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("track", help="segment and track cells in a time-lapse stack")
     sp.add_argument("stack", help="TIFF/OME-TIFF stack or a folder of per-frame TIFFs")
     sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic")
-    sp.add_argument("--pixel-size-um", type=float, default=None)
-    sp.add_argument("--frame-interval-s", type=float, default=None)
-    sp.add_argument("--cell-diameter-um", type=float, default=10.0)
-    sp.add_argument("--lag-s", type=float, default=45.0,
+    sp.add_argument("--pixel-size-um", type=_positive, default=None)
+    sp.add_argument("--frame-interval-s", type=_positive, default=None)
+    sp.add_argument("--channel", type=_index, default=None,
+                    help="channel (or colour sample) to read, from 0 (needed when the file has several)")
+    sp.add_argument("--series", type=_index, default=None,
+                    help="series (position) of a multi-series file to read, from 0")
+    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
+    sp.add_argument("--lag-s", type=_positive, default=45.0,
                     help="time between the positions that give V_x (paper: 45 s)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_track)
@@ -311,7 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("contact", help="top/bottom contact areas from confocal images")
     sp.add_argument("top")
     sp.add_argument("bottom")
-    sp.add_argument("--pixel-size-um", type=float, default=None)
+    sp.add_argument("--pixel-size-um", type=_positive, default=None)
+    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
     out_arg(sp)
     sp.set_defaults(func=_cmd_contact)
 
@@ -350,28 +411,83 @@ def build_parser() -> argparse.ArgumentParser:
                     "variants (cellwet.sim.bench.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is "
                     "the reference (rows: default the whole study)")
     sp.add_argument("--quick", action="store_true")
-    sp.add_argument("--window-s", type=float, help="sim: simulated window per case (default 30, quick 10)")
+    sp.add_argument("--window-s", type=_positive, help="sim: simulated window per case (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")
     out_arg(sp)
     sp.set_defaults(func=_cmd_bench)
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _one_line_warnings() -> None:
+    """Warnings as one line each (``cellwet: warning: ...``), never a source-code excerpt."""
+    import warnings
+
+    def fmt(message, category, filename, lineno, line=None):
+        text = " ".join(str(message).split())
+        return f"cellwet: warning: {text} ({category.__name__})\n"
+
+    warnings.formatwarning = fmt
+
+
+def _log_internal_error(command: str, argv) -> str:
+    """Save the traceback of an unexpected exception to a log file; return its path."""
+    import tempfile
+    import time
+    import traceback
+
+    folder = os.environ.get("CELLWET_LOG_DIR") or tempfile.gettempdir()
+    text = (f"cellwet {__version__} {command}: internal error at "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S')}\nargv: {list(argv) if argv is not None else sys.argv}\n\n"
+            + traceback.format_exc())
     try:
+        os.makedirs(folder, exist_ok=True)
+        fd, path = tempfile.mkstemp(prefix=f"cellwet-{command}-error-", suffix=".log", dir=folder)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        return path
+    except OSError:
+        return "(no log: cannot write one)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command. Bad input: one line naming the file or parameter, exit 2. An unexpected
+    exception (a bug): one line ``internal error ..., details in FILE`` with the traceback saved to
+    FILE (in ``$CELLWET_LOG_DIR`` or the temporary folder), exit 1. Never a traceback."""
+    _one_line_warnings()
+    command = "cellwet"
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
         return int(args.func(args) or 0)
     except CellwetError as exc:
-        print(f"cellwet {args.command}: error: {exc}", file=sys.stderr)
+        print(f"cellwet {command}: error: {_first_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"cellwet {args.command}: interrupted", file=sys.stderr)
+        print(f"cellwet {command}: interrupted", file=sys.stderr)
         return 130
-    except (OSError, ValueError) as exc:
-        # file-system and parsing problems from libraries: still one line, still non-zero
-        print(f"cellwet {args.command}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+    except SystemExit:
+        raise
+    except MemoryError:
+        log = _log_internal_error(command, argv)
+        print(f"cellwet {command}: error: out of memory; details in {log}", file=sys.stderr)
         return 2
+    except (OSError, UnicodeDecodeError) as exc:
+        # file-system problems (permissions, a full disk): still one line, still non-zero
+        name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"cellwet {command}: error:{name} {type(exc).__name__}: "
+              f"{getattr(exc, 'strerror', None) or _first_line(exc)}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # the last line of defence
+        log = _log_internal_error(command, argv)
+        print(f"cellwet {command}: internal error ({type(exc).__name__}: {_first_line(exc)[:200]}), "
+              f"details in {log}", file=sys.stderr)
+        return 1
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return " ".join(text.split("\n")[0].split()) if text else type(exc).__name__
 
 
 if __name__ == "__main__":

@@ -27,8 +27,12 @@ from cellwet import CellwetError
 
 def decay_rate(*, viscosity_pN_s_per_um: float, friction_Pa_s_per_um: float) -> float:
     """kappa = sqrt(xi / (2 nu)) (1/um)."""
-    if viscosity_pN_s_per_um <= 0 or friction_Pa_s_per_um < 0:
-        raise CellwetError("theory: viscosity must be > 0 and friction >= 0")
+    if not (np.isfinite(viscosity_pN_s_per_um) and viscosity_pN_s_per_um > 0):
+        raise CellwetError(f"theory: viscosity_pN_s_per_um must be a finite number > 0, got "
+                           f"{viscosity_pN_s_per_um!r}")
+    if not (np.isfinite(friction_Pa_s_per_um) and friction_Pa_s_per_um >= 0):
+        raise CellwetError(f"theory: friction_Pa_s_per_um must be a finite number >= 0, got "
+                           f"{friction_Pa_s_per_um!r}")
     return float(np.sqrt(friction_Pa_s_per_um / (2 * viscosity_pN_s_per_um)))
 
 
@@ -58,10 +62,11 @@ def dipole_speed(x_um, stress_pN, *, length_um: float, height_um: float,
 def point_stress_speed(*, band_width_um: float, stress_pN_per_um: float,
                        viscosity_pN_s_per_um: float, height_um: float) -> float:
     """Eq. 6: v_c = lambda beta / (4 nu H)."""
-    if height_um <= 0:
-        raise CellwetError(f"theory: height_um must be > 0, got {height_um!r}")
-    if viscosity_pN_s_per_um <= 0:
-        raise CellwetError(f"theory: viscosity_pN_s_per_um must be > 0, got {viscosity_pN_s_per_um!r}")
+    for name, v in (("height_um", height_um), ("viscosity_pN_s_per_um", viscosity_pN_s_per_um),
+                    ("band_width_um", band_width_um), ("stress_pN_per_um", stress_pN_per_um)):
+        if not (np.isfinite(v) and v > 0):
+            raise CellwetError(f"theory: {name} (--{name.replace('_', '-')}) must be a finite "
+                               f"number > 0, got {v!r}")
     return band_width_um * stress_pN_per_um / (4 * viscosity_pN_s_per_um * height_um)
 
 

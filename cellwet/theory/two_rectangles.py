@@ -37,7 +37,8 @@ def require_positive(**values: float) -> None:
     """Refuse a geometry the two-rectangle model has no meaning for (one line naming the value)."""
     for name, v in values.items():
         if not (np.isfinite(v) and v > 0):
-            raise CellwetError(f"theory: {name} must be > 0, got {v!r}")
+            raise CellwetError(f"theory: {name} (--{name.replace('_', '-')}) must be a finite "
+                               f"number > 0, got {v!r}")
 
 
 def front_boundary_terms(x_um, stress_pN, *, length_um: float, viscosity_pN_s_per_um: float,
