@@ -214,23 +214,23 @@ def _cmd_theory(args) -> int:
               f"{tr.speed_closed_form(va, pa, as_printed=True, **kw):.5g} (S14 as printed), "
               f"{tr.speed_large_alpha(va, pa, **kw):.5g} (S15 large-alpha)")
     elif args.theory == "check":
-        from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
+        from cellwet.outputs import OutDir, provenance, write_csv, write_json
         from cellwet.report.theory_plots import plot_check
 
-        out = prepare_out_dir(args.out, force=args.force)
         from cellwet.theory.check2d import check_table
 
-        df = check_table(dx_um=args.dx_um)
-        write_csv(out / "theory_check.csv", df)
-        plot_check(df, out / "theory_check.png")
-        write_json(out / "run.json", provenance(command="theory check", dx_um=args.dx_um))
+        with OutDir(args.out, force=args.force, command="theory check") as out:
+            df = check_table(dx_um=args.dx_um)
+            write_csv(out / "theory_check.csv", df)
+            plot_check(df, out / "theory_check.png")
+            write_json(out / "run.json", provenance(command="theory check", dx_um=args.dx_um))
         print(df[["case", "height_um", "v_2d_um_per_s", "v_theory_um_per_s", "ratio_2d_over_theory"]]
               .to_string(index=False))
     elif args.theory == "predict":
         from cellwet.theory.check2d import predict_from_run
 
         r = predict_from_run(args.run)
-        print(", ".join(f"{k} = {v:.4g}" for k, v in r.items()))
+        print(", ".join(f"{k} = {_num(v, '.4g')}" for k, v in r.items()))
     return 0
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import prepare_out_dir, provenance, save_figure, write_csv, write_json
+from cellwet.outputs import OutDir, provenance, read_table, save_figure, write_csv, write_json
 
 MODEL_COLUMNS = ["chamber_height_um", "bottom_coating", "speed_um_per_s"]
 
@@ -21,11 +21,13 @@ def read_model(path: str | Path) -> pd.DataFrame:
     f = p / "model_predictions.csv" if p.is_dir() else p
     if not f.is_file():
         raise CellwetError(f"model {path}: expected a CSV or a folder holding model_predictions.csv")
-    m = pd.read_csv(f)
-    miss = [c for c in MODEL_COLUMNS if c not in m]
-    if miss:
-        raise CellwetError(f"model {f}: missing column(s) {', '.join(miss)}")
+    m = read_table(f, what="model", required=MODEL_COLUMNS)
+    if m.empty:
+        raise CellwetError(f"model {f}: holds no rows")
     return m
+
+
+EXPERIMENT_COLUMNS = ["vx_um_per_s", "bottom_coating", "chamber_height_um", "day"]
 
 
 def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force: bool = False) -> dict:
@@ -37,9 +39,17 @@ def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force
     exp = Path(experiment)
     if not (exp / "cells.csv").is_file():
         raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")
-    cells = pd.read_csv(exp / "cells.csv")
+    cells = read_table(exp / "cells.csv", what="experiment", required=EXPERIMENT_COLUMNS)
+    if cells["vx_um_per_s"].notna().sum() == 0:
+        raise CellwetError(f"experiment {exp / 'cells.csv'}: no cell has a V_x (vx_um_per_s); "
+                           "nothing to compare")
     mod = read_model(model)
-    outp = prepare_out_dir(out, force=force)
+    with OutDir(out, force=force, command="compare") as outp:
+        res = _compare_into(outp, cells, mod, exp, model, plt)
+    return dict(figure=str(Path(out) / "compare.png"), table=res)
+
+
+def _compare_into(outp, cells, mod, exp, model, plt):
     v = cells[cells["vx_um_per_s"].notna()]
     g = v.groupby(["bottom_coating", "chamber_height_um"])["vx_um_per_s"]
     e = g.agg(["mean", "sem", "size"]).reset_index()
@@ -85,4 +95,4 @@ def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force
         mod, on=["bottom_coating", "chamber_height_um"], how="left")
     write_csv(outp / "compare.csv", table)
     write_json(outp / "run.json", provenance(command="compare", experiment=str(exp), model=str(model)))
-    return dict(figure=str(outp / "compare.png"), table=table)
+    return table

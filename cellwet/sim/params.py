@@ -365,3 +365,50 @@ def _require(name: str, value: Any, ok, expected: str, prefix: str = "parameter 
         good = False
     if not good:
         raise CellwetError(f"{prefix}{name}: expected {expected}, got {value!r}")
+
+
+# Peak memory of a run per grid point, in float64 arrays: measured 45-112 (tracemalloc, 3 steps of
+# the built-in scenes at 256 x 128 and 256 x 256, standard and paper presets); 120 with a margin.
+ARRAYS_PER_POINT = 120
+
+
+def estimate_memory_bytes(numerics: Numerics) -> int:
+    """About the peak memory a run on ``numerics``' grid takes (bytes)."""
+    return int(ARRAYS_PER_POINT * numerics.nx * numerics.ny * 8)
+
+
+def _available_memory_bytes() -> int | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    try:
+        import os
+
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(numerics: Numerics) -> None:
+    """Refuse, before anything is allocated, a grid whose run would not fit in the memory
+    available now (one line naming the grid)."""
+    need = estimate_memory_bytes(numerics)
+    avail = _available_memory_bytes()
+    if avail is not None and need > avail:
+        raise CellwetError(f"numerics grid {numerics.nx}x{numerics.ny}: a run needs about "
+                           f"{need / 2 ** 30:.3g} GiB, {avail / 2 ** 30:.3g} GiB of memory are available; "
+                           "use a smaller grid (--set grid=NX,NY) or a coarser preset")
+
+
+def check_run_length(numerics: Numerics) -> None:
+    """Refuse a time limit that cannot give a speed: a speed needs at least two samples after the
+    start (``sample_every_s`` rounded to whole steps of ``dt_s``)."""
+    every = max(1, int(round(numerics.sample_every_s / numerics.dt_s))) * numerics.dt_s
+    if numerics.max_time_s < max(numerics.dt_s, 2 * every) - 1e-12:
+        raise CellwetError(f"numerics max_time_s = {numerics.max_time_s:g} s: a speed needs at least "
+                           f"two samples, {2 * every:g} s at sample_every_s = {numerics.sample_every_s:g} s "
+                           f"(dt_s = {numerics.dt_s:g} s); raise max_time_s or lower sample_every_s")

@@ -17,7 +17,10 @@ from cellwet.sim.sweep import run_sweep
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
                  "contact_length_top_um", "contact_ratio_bottom_over_top", "contact_angle_deg", "speed_scatter_um_per_s",
                  "mean_flow_in_cell_frame_um_per_s", "shear_variation", "lambda_beta_pN",
-                 "predicted_speed_um_per_s", "steady", "sim_time_s", "wall_s", "error"]
+                 "predicted_speed_um_per_s", "steady", "sim_time_s", "error"]
+# timings vary from run to run: kept apart in timings.csv, so that the same inputs give
+# byte-identical figure tables
+TIMING_COLUMNS = ["wall_s"]
 
 
 def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
@@ -27,10 +30,18 @@ def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
                   and k in _label_keys(fig)}
         rows.append({**labels, **{c: r.get(c) for c in TABLE_COLUMNS}})
     df = pd.DataFrame(rows)
-    for c in TABLE_COLUMNS[:-2]:
+    for c in TABLE_COLUMNS[:-1]:
         if c in df and c != "steady":
             df[c] = pd.to_numeric(df[c], errors="coerce")
     return df
+
+
+def timing_table(fig: Figure, name: str, results: list[dict]) -> pd.DataFrame:
+    """The runs' wall times (``figure``, the run's labels, ``wall_s``), apart from the tables."""
+    keys = sorted(_label_keys(fig))
+    rows = [{"figure": name, **{k: r.get(k) for k in keys if k in r},
+             **{c: r.get(c) for c in TIMING_COLUMNS}} for r in results]
+    return pd.DataFrame(rows)
 
 
 def _label_keys(fig: Figure) -> set[str]:
@@ -107,9 +118,14 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
         raise CellwetError(f"figure {unknown[0]!r}: expected one of {', '.join(FIGURES)} or all")
+    if scheduler is not None:
+        from cellwet.sim.sweep import require_scheduler_support
+
+        require_scheduler_support()
     outp = prepare_out_dir(out, force=force, resume=resume)
     all_claims = []
     tables = {}
+    timings = []
     for n in names:
         fig = FIGURES[n]
         specs = fig.specs(preset)
@@ -117,6 +133,7 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         df = figure_table(fig, results)
         tables[n] = df
         write_csv(outp / f"{n}.csv", df)
+        timings.append(timing_table(fig, n, results))
         plot_figure(fig, df, results, outp / f"{n}.png")
         if n == "fig4" and "friction_Pa_s_per_um" in df and (df.get("panel") == "a").any():
             plot_speed_map(df[df.panel == "a"], outp / "fig4_map.png")
@@ -133,6 +150,7 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     if len(pred):
         write_csv(outp / "theory_vs_simulation.csv", pred)
         plot_theory_vs_simulation(pred, outp / "theory_vs_simulation.png")
+    write_csv(outp / "timings.csv", pd.concat(timings, ignore_index=True))
     write_json(outp / "claims.json", all_claims)
     atomic_write_text(outp / "claims.md", claims_markdown(all_claims, preset=preset))
     write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset,

@@ -131,26 +131,44 @@ def plot_shape(model: CellModel, state: State, title: str = ""):
 
 def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume: bool = False,
                    progress: bool = True) -> dict[str, Any]:
-    """Run a scene to steady state (or its time limit) and write the outputs to ``out``."""
+    """Run a scene to steady state (or its time limit) and write the outputs to ``out``.
+
+    A fresh run writes into a staged folder moved into place at the end (a stopped run's
+    diagnosis too); ``resume`` continues in place from ``out/checkpoint.npz``."""
+    from cellwet.outputs import OutDir
+    from cellwet.sim.params import check_memory, check_run_length
+
+    check_run_length(scene.numerics)
+    check_memory(scene.numerics)
+    if resume:
+        return _simulate_into(scene, prepare_out_dir(out, force=force, resume=True), resume=True,
+                              progress=progress, shown=Path(out))
+    with OutDir(out, force=force, command="simulate", keep_on=(SimulationError,)) as tmp:
+        return _simulate_into(scene, tmp, resume=False, progress=progress, shown=Path(out))
+
+
+def _simulate_into(scene: Scene, out: Path, *, resume: bool, progress: bool, shown: Path) -> dict[str, Any]:
     import matplotlib.pyplot as plt
 
-    out = prepare_out_dir(out, force=force, resume=resume)
     model = CellModel(scene.params, scene.numerics)
     ckpt = out / "checkpoint.npz"
     state = record = None
     if resume and ckpt.exists():
-        state, record = load_checkpoint(ckpt)
+        try:
+            state, record = load_checkpoint(ckpt)
+        except Exception as exc:
+            raise CellwetError(f"checkpoint {shown / ckpt.name}: corrupt or unreadable "
+                               f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
+                               "delete it to start again, or run without --resume") from None
         if state.phi.shape != model.grid.shape:
-            from cellwet import CellwetError
-
-            raise CellwetError(f"checkpoint {ckpt}: grid {state.phi.shape} does not match the scene's "
-                               f"{model.grid.shape}")
+            raise CellwetError(f"checkpoint {shown / ckpt.name}: grid {state.phi.shape} does not "
+                               f"match the scene's {model.grid.shape}")
     observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
     try:
         state, record = run(model, state, observers, record)
     except SimulationError as exc:
         written = write_stopped_run(out, model, exc)
-        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {out})") from None
+        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {shown})") from None
     summary = summarise(model, state, record, scene)
     write_csv(out / "timeseries.csv", timeseries_frame(record))
     atomic_write_bytes(out / "fields.npz", _fields_npz(model, state))
@@ -200,6 +218,9 @@ def run_scene(scene: Scene, start: State | None = None, *, fft=None
     """Run a scene in memory (no files): for tests, sweeps and benchmarks. ``start`` continues
     from another run's final state (continuation; its clock is reset to 0); ``fft`` is the FFT
     backend (default scipy.fft). ``record.wall_s`` times the run loop alone."""
+    from cellwet.sim.params import check_memory
+
+    check_memory(scene.numerics)
     model = CellModel(scene.params, scene.numerics, fft=fft)
     t0 = time.perf_counter()
     if start is not None:

@@ -49,8 +49,15 @@ def read_scene_file(name_or_path: str) -> tuple[dict, str]:
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise CellwetError(f"scene file {path}: not found")
-        text = path.read_text()
         source = str(path)
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError:
+            raise CellwetError(f"scene file {source}: not a text (UTF-8 TOML) file") from None
+        except OSError as exc:
+            raise CellwetError(f"scene file {source}: cannot read it ({exc.strerror})") from None
+        if "\x00" in text:
+            raise CellwetError(f"scene file {source}: not a text (TOML) file (it holds NUL bytes)")
     else:
         names = builtin_scene_names()
         if name_or_path not in names:
@@ -141,6 +148,16 @@ def build_scene(name_or_path: str, *, preset_name: str = "standard",
     unknown = set(table) - {"name", "description", "reproduces", "params", "numerics"}
     if unknown:
         raise CellwetError(f"scene {source}: unknown table or key {sorted(unknown)[0]!r}")
+    for key in ("params", "numerics"):
+        if key in table and not isinstance(table[key], dict):
+            raise CellwetError(f"scene {source}: {key} = {table[key]!r}; expected a table "
+                               f"([{key}] with KEY = VALUE lines)")
+    for key in ("name", "description", "reproduces"):
+        if key in table and not isinstance(table[key], str):
+            raise CellwetError(f"scene {source}: {key} = {table[key]!r}; expected a string")
+    for key, v in list(table.get("params", {}).items()) + list(table.get("numerics", {}).items()):
+        if isinstance(v, (dict, list)):
+            raise CellwetError(f"scene {source}: {key} = {v!r}; expected a single value")
     sets = dict(sets or {})
     praw = dict(table.get("params", {}))
     nraw = _expand_numerics(table.get("numerics", {}))

@@ -97,15 +97,45 @@ def _dask_client(scheduler):
     """A ``distributed.Client`` for an address (or an existing client/cluster, for tests)."""
     try:
         from distributed import Client
-    except ImportError as exc:
+    except ImportError:
         raise CellwetError("--scheduler: running a sweep on a Dask cluster needs the `distributed` "
-                           "package (pip install 'cellwet[dask]')") from exc
+                           "package (pip install 'cellwet[dask]')") from None
     if isinstance(scheduler, Client):
         return scheduler, False
     try:
         return Client(scheduler, timeout="10s"), True
     except (OSError, TimeoutError, ValueError) as exc:
         raise CellwetError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler ({exc})") from exc
+
+
+def _read_cached(f: Path, stream) -> dict | None:
+    """A cached result, or None when there is none; a corrupt cache file (empty, truncated, not
+    JSON: an interrupted write by another tool, a full disk) is named, discarded and recomputed."""
+    if not f.exists():
+        return None
+    try:
+        r = json.loads(f.read_text(encoding="utf-8"))
+        if not isinstance(r, dict):
+            raise ValueError("not a JSON object")
+        return r
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        if stream is not None:
+            print(f"sweep: cache file {f} is corrupt ({type(exc).__name__}); discarded, the run is "
+                  "recomputed", file=stream, flush=True)
+        try:
+            f.unlink()
+        except OSError:
+            pass
+        return None
+
+
+def require_scheduler_support() -> None:
+    """Refuse ``--scheduler`` early (before any run) when ``distributed`` is not installed."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise CellwetError("--scheduler: running a sweep on a Dask cluster needs the `distributed` "
+                           "package (pip install 'cellwet[dask]')") from None
 
 
 def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress: bool = True,
@@ -123,8 +153,9 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
     todo = []
     for s, k in zip(specs, keys):
         f = cache_dir / f"{k}.json"
-        if f.exists():
-            results[k] = json.loads(f.read_text())
+        cached = _read_cached(f, stream if progress else None)
+        if cached is not None:
+            results[k] = cached
         elif k not in [t[1] for t in todo]:
             todo.append((s, k))
     n_total, n_done = len(set(keys)), len(results)
@@ -143,9 +174,9 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
                   f"{', ' + r['error'][:60] if r.get('error') else ''})", file=stream, flush=True)
 
     if scheduler is not None and todo:
+        client, own = _dask_client(scheduler)  # the friendly check before any other import
         from distributed import as_completed as dask_completed
 
-        client, own = _dask_client(scheduler)
         try:
             futs = {client.submit(_execute, s, key=f"cellwet-run-{k}", pure=False): k for s, k in todo}
             for fut in dask_completed(list(futs)):

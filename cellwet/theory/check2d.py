@@ -46,6 +46,14 @@ class RectangleCase:
                             if k not in ("band_width_um", "outside_damping") and v is not None})
         if self.band_width_um is not None:
             require_positive(band_width_um=self.band_width_um)
+        points = ((self.length_um + 12 * self.interface_width_um + 8.0) / self.dx_um
+                  * (self.height_um + 12 * self.interface_width_um) / self.dx_um)
+        if points > 2 ** 24:
+            from cellwet import CellwetError
+
+            raise CellwetError(f"theory: dx_um (--dx-um) = {self.dx_um:g} um gives a grid of "
+                               f"{points:.3g} points for H = {self.height_um:g} um; expected at most "
+                               f"{2 ** 24} (dx_um >= about 0.01 um)")
 
 
 def rectangle_phi(grid: Grid, *, x_c: float, y0: float, length: float, height: float, eps: float):
@@ -143,16 +151,42 @@ def predict_from_run(run_dir) -> dict:
     from cellwet.sim.params import Numerics, PhysicalParams
 
     run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise CellwetError(f"{run_dir}: not a folder (expected a cellwet simulate output folder)")
     try:
-        s = json.loads((run_dir / "summary.json").read_text())
+        s = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CellwetError(f"{run_dir / 'summary.json'}: not a cellwet simulate summary "
+                           f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+    need = ("params", "numerics", "effective_height_um", "speed_um_per_s")
+    missing = [k for k in need if not isinstance(s, dict) or k not in s]
+    if missing:
+        raise CellwetError(f"{run_dir / 'summary.json'}: missing key(s) {', '.join(missing)} "
+                           "(expected the summary of cellwet simulate)")
+    if not isinstance(s["params"], dict) or not isinstance(s["numerics"], dict):
+        raise CellwetError(f"{run_dir / 'summary.json'}: params and numerics must be objects")
+    for k in ("effective_height_um", "speed_um_per_s"):
+        v = s[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise CellwetError(f"{run_dir / 'summary.json'}: {k} = {v!r}; expected a finite number "
+                               "(the run has no steady result to predict)")
+    try:
+        p = PhysicalParams(**s["params"])
+        n = Numerics(**s["numerics"])
+    except TypeError as exc:
+        raise CellwetError(f"{run_dir / 'summary.json'}: params or numerics of another cellwet "
+                           f"version ({exc})") from None
+    try:
         f = np.load(run_dir / "fields.npz")
-    except (OSError, ValueError) as exc:
-        raise CellwetError(f"{run_dir}: not a cellwet simulate output ({exc})") from None
-    p = PhysicalParams(**s["params"])
-    n = Numerics(**s["numerics"])
+        phi = f["phi"]
+        offset = float(f["face_offset_um"]) if "face_offset_um" in f.files else 0.0
+    except Exception as exc:
+        raise CellwetError(f"{run_dir / 'fields.npz'}: missing or unreadable "
+                           f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
     g = Grid(n.nx, n.ny, n.domain_x_um, n.domain_y_um)
-    offset = float(f["face_offset_um"]) if "face_offset_um" in f.files else 0.0
-    pred = front_stress_prediction(f["phi"], g, p, build_geometry(p, n, g, face_offset_um=offset),
+    if phi.shape != g.shape:
+        raise CellwetError(f"{run_dir / 'fields.npz'}: phi is {phi.shape}, the summary's grid {g.shape}")
+    pred = front_stress_prediction(phi, g, p, build_geometry(p, n, g, face_offset_um=offset),
                                    s["effective_height_um"])
     v = pred["predicted_speed_um_per_s"]
     return dict(lambda_beta_pN=pred["lambda_beta_pN"], effective_height_um=s["effective_height_um"],
