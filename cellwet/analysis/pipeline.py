@@ -302,7 +302,9 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
             bad_val |= vals.isna()
         if bad_val.any():
             i = int(np.flatnonzero(bad_val)[0])
-            raise CellwetError(f"manifest {path}, row {i + 2}: {col} = {m[col].iloc[i]!r}; expected a "
+            raw = m[col].iloc[i]
+            shown = raw if isinstance(raw, str) else ("empty" if pd.isna(raw) else f"{float(raw):g}")
+            raise CellwetError(f"manifest {path}, row {i + 2}: {col} = {shown}; expected a "
                                f"finite positive number{'' if col == 'chamber_height_um' else ' (or empty)'}")
         m[col] = vals
     m["path"] = [str((path.parent / p).resolve()) if not Path(p).is_absolute() else p for p in m["path"]]
