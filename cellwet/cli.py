@@ -29,8 +29,11 @@ def _finite(text: str) -> float:
 
 
 def _positive(text: str) -> float:
-    v = _finite(text)
-    if not v > 0:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"expected a finite positive number, got {text!r}")
     return v
 

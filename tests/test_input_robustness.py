@@ -299,8 +299,9 @@ def test_nan_frame_is_named_by_file_and_frame(movie, tmp_path):
     data[7, 10, 10] = np.nan
     p = tmp_path / "nan.tif"
     tifffile.imwrite(p, data, photometric="minisblack")
-    with pytest.raises(CellwetError, match=r"nan\.tif, frame 7: 1 pixel\(s\) hold NaN"):
+    with pytest.raises(CellwetError, match=r"nan\.tif, frame 7: 1 pixel\(s\) hold NaN") as e:
         track_file(p, settings=SETTINGS, pixel_size_um=PX, frame_interval_s=DT)
+    assert str(e.value).count("frame 7") == 1
     top = tmp_path / "top.tif"
     tifffile.imwrite(top, data[7], photometric="minisblack")
     tifffile.imwrite(tmp_path / "bot.tif", movie[7], photometric="minisblack")

@@ -104,8 +104,9 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
         dets = []
         empty_frames = 0
         for t in range(stack.n_frames):
+            frame = checked_frame(stack, t)
             try:
-                lab = segment(checked_frame(stack, t), modality=settings.modality, pixel_size_um=px,
+                lab = segment(frame, modality=settings.modality, pixel_size_um=px,
                               cell_diameter_um=settings.cell_diameter_um)
             except CellwetError as e:
                 raise CellwetError(f"{path}, frame {t}: {e}") from None

@@ -155,6 +155,12 @@ def _simulate_into(scene: Scene, out: Path, *, resume: bool, progress: bool, sho
     state = record = None
     if resume and ckpt.exists():
         try:
+            import zipfile
+
+            with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
+                bad = z.testzip()
+                if bad is not None or "meta.npy" not in z.namelist():
+                    raise ValueError(f"member {bad or 'meta.npy'} is damaged or missing")
             state, record = load_checkpoint(ckpt)
         except Exception as exc:
             raise CellwetError(f"checkpoint {shown / ckpt.name}: corrupt or unreadable "

@@ -1,0 +1,222 @@
+"""No CLI path prints a traceback (issue 17): a battery of bad invocations, run in a separate
+process, each answered with one line naming the file or parameter and exit 2; and the last line
+of defence for what nobody foresaw (one line, the traceback in a log file, exit 1)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tifffile
+
+ROOT = Path(__file__).resolve().parents[1]
+
+HARNESS = r"""
+import contextlib, io, json, sys
+cases = json.loads(sys.stdin.read())
+from cellwet.cli import main
+out = []
+for argv, block in cases:
+    saved = {m: sys.modules.get(m) for m in block}
+    for m in block:
+        sys.modules[m] = None  # as if not installed
+    err, std = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        try:
+            rc = main(argv)
+        except SystemExit as e:
+            rc = e.code
+    for m, v in saved.items():
+        if v is None:
+            sys.modules.pop(m, None)
+        else:
+            sys.modules[m] = v
+    out.append({"argv": argv, "rc": rc, "err": err.getvalue(), "out": std.getvalue()})
+print(json.dumps(out))
+"""
+
+
+def run_battery(cases, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), CELLWET_LOG_DIR=str(tmp_path / "logs"))
+    p = subprocess.run([sys.executable, "-c", HARNESS], input=json.dumps(cases), cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "Traceback" not in p.stderr, p.stderr[-2000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    rng = np.random.default_rng(0)
+    movie = rng.integers(0, 1000, (6, 40, 50)).astype(np.uint16)
+    tifffile.imwrite(d / "m.tif", movie, photometric="minisblack")
+    nan = movie.astype(np.float32)
+    nan[4, 3, 3] = np.nan
+    tifffile.imwrite(d / "nan.tif", nan, photometric="minisblack")
+    tifffile.imwrite(d / "nan2d.tif", nan[4], photometric="minisblack")
+    tifffile.imwrite(d / "m2d.tif", movie[0], photometric="minisblack")
+    tifffile.imwrite(d / "rgb.tif", rng.integers(0, 255, (6, 40, 50, 3)).astype(np.uint8), photometric="rgb")
+    data = (d / "m.tif").read_bytes()
+    (d / "cut.tif").write_bytes(data[: len(data) // 2])
+    (d / "ambiguous").mkdir()
+    for n in ("a_1.tif", "b_2.tif"):
+        tifffile.imwrite(d / "ambiguous" / n, movie[0], photometric="minisblack")
+    (d / "scan.nd2").write_bytes(bytes(64))
+    (d / "notatiff.tif").write_bytes(b"hello")
+    head = "path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,frame_interval_s\n"
+    for name, rows in {"m_day": "m.tif,dic,,5,PDMS,,1,15\n", "m_path": ",dic,1,5,PDMS,,1,15\n",
+                       "m_dup": "m.tif,dic,1,5,PDMS,,1,15\nm.tif,dic,2,5,PDMS,,1,15\n",
+                       "m_neg": "m.tif,dic,1,-6,PDMS,,1,15\n", "m_inf": "m.tif,dic,1,inf,PDMS,,1,15\n",
+                       "m_kind": "m.tif,brightfield,1,5,PDMS,,1,15\n"}.items():
+        (d / f"{name}.csv").write_text(head + rows)
+    (d / "empty.csv").write_text("")
+    (d / "binary.csv").write_bytes(bytes(range(256)) * 4)
+    (d / "p3.toml").write_text('name = "x"\nparams = 3\n')
+    (d / "nabc.toml").write_text('numerics = "abc"\n')
+    (d / "bin.toml").write_bytes(bytes(range(256)))
+    (d / "bad.toml").write_text("[params\n")
+    ck = d / "resume"
+    ck.mkdir()
+    (ck / "checkpoint.npz").write_bytes(b"\x00" * 100)
+    (d / "nosummary").mkdir()
+    (d / "nosummary" / "summary.json").write_text('{"speed_um_per_s": 0.1}')
+    (d / "badjson").mkdir()
+    (d / "badjson" / "summary.json").write_text("{not json")
+    (d / "exp").mkdir()
+    (d / "exp" / "cells.csv").write_text("day,chamber_height_um,bottom_coating\n1,5,PDMS\n")
+    (d / "exp_empty").mkdir()
+    (d / "exp_empty" / "cells.csv").write_text("")
+    (d / "model.csv").write_text("chamber_height_um,bottom_coating,speed_um_per_s\n5,PDMS,0.1\n")
+    (d / "afile").write_text("x")
+    return d
+
+
+def cases(d: Path, out: Path):
+    o = lambda n: ["--out", str(out / n)]  # noqa: E731
+    f = lambda n: str(d / n)  # noqa: E731
+    trk = ["--pixel-size-um", "1", "--frame-interval-s", "15"]
+    return [
+        # (argv, word the one line must hold, modules to block)
+        (["track", f("m.tif"), "--pixel-size-um", "inf", *o("t1")], "--pixel-size-um", []),
+        (["track", f("m.tif"), "--pixel-size-um", "nan", *o("t1")], "--pixel-size-um", []),
+        (["track", f("m.tif"), "--pixel-size-um", "1e-6", "--frame-interval-s", "15", *o("t1")],
+         "pixel size 1e-06 um", []),
+        (["track", f("m.tif"), *trk, "--cell-diameter-um", "inf", *o("t1")], "--cell-diameter-um", []),
+        (["track", f("m.tif"), *trk, "--frame-interval-s", "-3", *o("t1")], "--frame-interval-s", []),
+        (["track", f("nan.tif"), *trk, *o("t1")], "nan.tif, frame 4", []),
+        (["track", f("rgb.tif"), *trk, *o("t1")], "--channel", []),
+        (["track", f("rgb.tif"), *trk, "--channel", "7", *o("t1")], "--channel 7", []),
+        (["track", f("m.tif"), *trk, "--series", "2", *o("t1")], "--series 2", []),
+        (["track", f("cut.tif"), *trk, *o("t1")], "truncated", []),
+        (["track", f("ambiguous"), *trk, *o("t1")], "ambiguous", []),
+        (["track", f("scan.nd2"), *trk, *o("t1")], "cellwet[vendor]", []),
+        (["track", f("notatiff.tif"), *trk, *o("t1")], "notatiff.tif", []),
+        (["track", f("missing.tif"), *trk, *o("t1")], "missing.tif", []),
+        (["track", f("m2d.tif"), *trk, *o("t1")], "at least 2 frames", []),
+        (["track", f("m.tif"), *trk, "--out", f("afile")], "afile", []),
+        (["track", f("m.tif"), "--modality", "xray", *o("t1")], "--modality", []),
+        (["track", f("m.tif"), *trk, "--lag-s", "0", *o("t1")], "--lag-s", []),
+        (["contact", f("nan2d.tif"), f("m2d.tif"), "--pixel-size-um", "1", *o("c1")], "nan2d.tif, frame 0", []),
+        (["contact", f("m.tif"), f("m2d.tif"), "--pixel-size-um", "1", *o("c1")], "same frames", []),
+        (["analyze", f("m_day.csv"), *o("a1")], "day is empty", []),
+        (["analyze", f("m_path.csv"), *o("a1")], "path is empty", []),
+        (["analyze", f("m_dup.csv"), *o("a1")], "listed once", []),
+        (["analyze", f("m_neg.csv"), *o("a1")], "chamber_height_um = -6", []),
+        (["analyze", f("m_inf.csv"), *o("a1")], "chamber_height_um = inf", []),
+        (["analyze", f("m_kind.csv"), *o("a1")], "brightfield", []),
+        (["analyze", f("empty.csv"), *o("a1")], "empty.csv", []),
+        (["analyze", f("binary.csv"), *o("a1")], "binary.csv", []),
+        (["analyze", f("nothere.csv"), *o("a1")], "nothere.csv", []),
+        (["simulate", "single_substrate", "--set", "grid=200000", *o("s1")], "GiB", []),
+        (["simulate", "single_substrate", "--set", "max_time_s=1e-9", *o("s1")], "max_time_s", []),
+        (["simulate", "single_substrate", "--set", "sample_every_s=1e9", *o("s1")], "sample_every_s", []),
+        (["simulate", "single_substrate", "--set", "dt_s=nan", *o("s1")], "dt_s", []),
+        (["simulate", "single_substrate", "--set", "grid=abc", *o("s1")], "grid", []),
+        (["simulate", "single_substrate", "--set", "bogus=1", *o("s1")], "bogus", []),
+        (["simulate", "single_substrate", "--set", "novalue", *o("s1")], "KEY=VALUE", []),
+        (["simulate", f("p3.toml"), *o("s1")], "params = 3", []),
+        (["simulate", f("nabc.toml"), *o("s1")], "numerics = 'abc'", []),
+        (["simulate", f("bin.toml"), *o("s1")], "bin.toml", []),
+        (["simulate", f("bad.toml"), *o("s1")], "bad.toml", []),
+        (["simulate", "nosuchscene", *o("s1")], "nosuchscene", []),
+        (["simulate", "single_substrate", "--preset", "draft", "--resume", "--out", f("resume")],
+         "checkpoint.npz: corrupt", []),
+        (["simulate", "single_substrate", "--preset", "huge", *o("s1")], "preset", []),
+        (["reproduce", "fig2", "--scheduler", "tcp://127.0.0.1:1", *o("r1")], "distributed", ["distributed"]),
+        (["reproduce", "fig99", *o("r1")], "fig99", []),
+        (["theory", "point", "--height-um", "nan"], "height_um", []),
+        (["theory", "point", "--height-um", "inf"], "height_um", []),
+        (["theory", "point", "--height-um", "4", "--band-width-um", "-2"], "band_width_um", []),
+        (["theory", "point", "--height-um", "4", "--stress-pN-per-um", "nan"], "stress_pN_per_um", []),
+        (["theory", "two-rect", "--h1-um", "4", "--h2-um", "8", "--viscosity-pN-s-per-um", "nan"],
+         "viscosity", []),
+        (["theory", "two-rect", "--h1-um", "4", "--h2-um", "inf"], "h2_um", []),
+        (["theory", "check", "--dx-um", "1e-6", *o("th")], "dx_um", []),
+        (["theory", "predict", f("nosummary")], "missing key", []),
+        (["theory", "predict", f("badjson")], "summary.json", []),
+        (["theory", "predict", f("nothere")], "nothere", []),
+        (["compare", "--experiment", f("exp"), "--model", f("model.csv"), *o("cmp")], "vx_um_per_s", []),
+        (["compare", "--experiment", f("exp_empty"), "--model", f("model.csv"), *o("cmp")], "empty", []),
+        (["compare", "--experiment", f("nothere"), "--model", f("model.csv"), *o("cmp")], "nothere", []),
+        (["track"], "required", []),
+        ([], "required", []),
+        (["nosuchcommand"], "nosuchcommand", []),
+        (["synth", "--seed", "-1", *o("sy")], "--seed", []),
+        (["bench", "--suite", "sim", "--window-s", "inf", *o("b")], "--window-s", []),
+    ]
+
+
+def test_no_bad_invocation_prints_a_traceback(files, tmp_path):
+    battery = cases(files, tmp_path)
+    res = run_battery([[a, b] for a, _, b in battery], tmp_path)
+    problems = []
+    for (argv, word, _), r in zip(battery, res):
+        lines = r["err"].strip().splitlines()
+        if r["rc"] != 2 or "Traceback" in r["err"] or len(lines) != 1 or word not in lines[0]:
+            problems.append(f"{argv}: rc={r['rc']} err={r['err'][-300:]!r}")
+    assert not problems, "\n".join(problems)
+    # nothing was left behind by the refusals
+    assert not [p for p in tmp_path.iterdir() if p.name not in ("logs",)]
+
+
+def test_console_entry_point_in_a_real_process(files, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    for argv, word in ((["track", str(files / "cut.tif"), "--pixel-size-um", "1", "--out",
+                         str(tmp_path / "x")], "truncated"),
+                       (["track", str(files / "m.tif"), "--pixel-size-um", "inf", "--out",
+                         str(tmp_path / "x")], "--pixel-size-um")):
+        p = subprocess.run([sys.executable, "-m", "cellwet.cli", *argv], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2 and "Traceback" not in p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1 and word in p.stderr
+
+
+def test_unexpected_exception_is_one_line_with_a_log(tmp_path, monkeypatch, capsys):
+    import cellwet.cli as cli
+
+    def boom(args):
+        raise RuntimeError("boom in the scenes listing")
+
+    monkeypatch.setattr(cli, "_cmd_scenes", boom)
+    monkeypatch.setenv("CELLWET_LOG_DIR", str(tmp_path))
+    rc = cli.main(["scenes"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1
+    assert "internal error (RuntimeError: boom in the scenes listing), details in" in err[0]
+    log = Path(err[0].rsplit("details in ", 1)[1])
+    assert log.parent == tmp_path and "Traceback" in log.read_text() and "boom" in log.read_text()
+
+
+def test_library_warnings_are_one_line(monkeypatch):
+    import warnings
+
+    import cellwet.cli as cli
+
+    monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)  # restored after
+    cli._one_line_warnings()
+    text = warnings.formatwarning("something\nodd", RuntimeWarning, "x.py", 1, "source line")
+    assert text == "cellwet: warning: something odd (RuntimeWarning)\n"
