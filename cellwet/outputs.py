@@ -37,7 +37,9 @@ KNOWN_OUTPUTS = {
     "run.json", "contact.csv", "outlines.csv", "conditions.csv", "days.csv", "stats.csv",
     "report.md", "zprofiles.csv", "compare.csv", "compare.png", "theory_check.csv",
     "theory_check.png", "claims.json", "claims.md", "timings.csv", "theory_vs_simulation.csv",
-    "theory_vs_simulation.png", "figures", "cache", "REPORT.md", MARKER,
+    "theory_vs_simulation.png", "figures", "cache", "REPORT.md", "images", "truth", "manifest.csv",
+    "experiment", "analysis", "model", "compare", "analysis_vs_truth.csv", "speed_vs_height.png",
+    "superplot.png", "speed_vs_gradient.png", "area_ratio.png", "qc_tracks.png", MARKER,
 }
 
 

@@ -28,7 +28,7 @@ import pandas as pd
 
 from cellwet import CellwetError
 from cellwet.analysis.io import write_ome_tiff
-from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import OutDir, provenance, write_csv, write_json
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,11 @@ def write_experiment(out: str | Path, cfg: SynthConfig | None = None, *, seed: i
     if not (isinstance(seed, (int, np.integer)) and seed >= 0):
         raise CellwetError(f"--seed: expected an integer >= 0, got {seed!r}")
     rng = np.random.default_rng(seed)
-    outp = prepare_out_dir(out, force=force)
+    with OutDir(out, force=force, command="synth") as outp:
+        return _write_experiment(outp, cfg, rng=rng, seed=seed)
+
+
+def _write_experiment(outp: Path, cfg: SynthConfig, *, rng, seed: int) -> dict:
     (outp / "images").mkdir(exist_ok=True)
     truth_dir = outp / "truth"
     truth_dir.mkdir(exist_ok=True)
