@@ -372,3 +372,18 @@ def test_empty_manifest_and_empty_file_are_named(tmp_path):
         read_manifest(empty)
     with pytest.raises(CellwetError, match="holds no rows"):
         read_manifest(_manifest(tmp_path, []))
+
+
+def test_manifest_channel_column_chooses_the_channel(movie, tmp_path):
+    rgb = np.stack([np.zeros_like(movie), movie, np.full_like(movie, 7)], axis=-1)
+    tifffile.imwrite(tmp_path / "rgb.tif", rgb, photometric="rgb")
+    head = ("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
+            "frame_interval_s,channel")
+    m = read_manifest(_manifest(tmp_path, [f"rgb.tif,dic,1,5,PDMS,,{PX},{DT},1"], header=head))
+    assert m["channel"].tolist() == [1]
+    from cellwet.analysis.pipeline import _analyze_dic_row
+
+    tracks, _, _, info = _analyze_dic_row(m.to_dict("records")[0], SETTINGS)
+    assert info["channel"] == 1 and tracks["particle"].nunique() == 3
+    with pytest.raises(CellwetError, match="row 2: channel = '-1'|row 2: channel = -1"):
+        read_manifest(_manifest(tmp_path, [f"rgb.tif,dic,1,5,PDMS,,{PX},{DT},-1"], header=head))

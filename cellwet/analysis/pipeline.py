@@ -170,11 +170,13 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
 
 def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,
                   cell_diameter_um: float = 10.0, outlines_out: list | None = None,
-                  channel: int | None = None) -> pd.DataFrame:
+                  channel: int | None = None, channel_bottom: int | None = None) -> pd.DataFrame:
     """Matched contact areas for one top/bottom pair of files (2D images or T x Y x X); the
-    outlines of the matched cells are appended to ``outlines_out`` when given."""
+    outlines of the matched cells are appended to ``outlines_out`` when given. ``channel``
+    (and ``channel_bottom``, default the same) choose a channel of multi-channel files."""
+    cb = channel if channel_bottom is None else channel_bottom
     with open_stack(top_path, pixel_size_um=pixel_size_um, channel=channel) as st, \
-            open_stack(bottom_path, pixel_size_um=pixel_size_um, channel=channel) as sb:
+            open_stack(bottom_path, pixel_size_um=pixel_size_um, channel=cb) as sb:
         for s_ in (st, sb):
             if s_.n_slices > 1:
                 raise CellwetError(f"{s_.path}: holds {s_.n_slices} z slices (axes {s_.axes}); a "
@@ -325,6 +327,25 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
                                f"({Path(m['path'].iloc[j]).name}, {Path(p).name}); each image must be "
                                "listed once (its cells would be counted twice)")
         seen[key] = i
+    for col in ("channel", "series"):  # optional: which channel / series of the file to read
+        if col not in m:
+            m[col] = None
+            continue
+        vals = []
+        for i, v in enumerate(m[col]):
+            if _blank(v):
+                vals.append(None)
+                continue
+            try:
+                f = float(v)
+                ok = f.is_integer() and f >= 0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise CellwetError(f"manifest {path}, row {i + 2}: {col} = {v!r}; expected an "
+                                   "integer >= 0 (or empty)")
+            vals.append(int(f))
+        m[col] = pd.Series(vals, index=m.index, dtype=object)
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
     if "sample" not in m:
@@ -339,7 +360,8 @@ def _opt(v):
 
 def _analyze_dic_row(row: dict, settings: TrackSettings):
     tracks, info = track_file(row["path"], settings=settings, pixel_size_um=_opt(row["pixel_size_um"]),
-                              frame_interval_s=_opt(row["frame_interval_s"]))
+                              frame_interval_s=_opt(row["frame_interval_s"]),
+                              channel=row.get("channel"), series=row.get("series"))
     seg, cells = filter_and_measure(tracks, settings=settings, frame_interval_s=info["frame_interval_s"],
                                     chamber_x0_um=_opt(row.get("chamber_x0_um")) or 0.0,
                                     chamber_length_um=_opt(row["chamber_length_um"]))
@@ -388,7 +410,8 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
         rt, rb = tops.iloc[0], bots.iloc[0]
         lines: list = []
         pairs = contact_table(rt["path"], rb["path"], pixel_size_um=_opt(rt["pixel_size_um"]),
-                              outlines_out=lines)
+                              outlines_out=lines, channel=rt.get("channel"),
+                              channel_bottom=rb.get("channel"))
         all_outlines.append(lines[0].assign(day=day, sample=sample, file=Path(rt["path"]).name))
         cells = average_over_time_points(pairs)
         if len(cells):
@@ -397,7 +420,7 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
     zrows = []
     for _, r in m[m["kind"] == "zstack"].iterrows():
         with open_stack(r["path"], pixel_size_um=_opt(r["pixel_size_um"]), require_pixel=False,
-                        sequence_axis="Z") as st:
+                        sequence_axis="Z", channel=r.get("channel"), series=r.get("series")) as st:
             if st.n_frames > 1:
                 raise CellwetError(f"{r['path']}: a zstack row holds {st.n_frames} time points "
                                    f"(axes {st.axes}); expected one z-stack")
