@@ -174,13 +174,16 @@ def _cmd_demo(args) -> int:
 
 
 def _positive_int(text: str) -> int:
-    """argparse type of --jobs: an integer >= 1."""
+    """argparse type of --jobs: an integer >= 1 (and not absurdly many processes)."""
     try:
         v = int(text)
     except ValueError:
         v = 0
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    cap = max(64, 4 * (os.cpu_count() or 1))
+    if v > cap:
+        raise argparse.ArgumentTypeError(f"expected at most {cap} processes on this machine, got {v}")
     return v
 
 
@@ -464,28 +467,38 @@ def main(argv: list[str] | None = None) -> int:
         command = args.command
         return int(args.func(args) or 0)
     except CellwetError as exc:
-        print(f"cellwet {command}: error: {_first_line(exc)}", file=sys.stderr)
+        _say(f"cellwet {command}: error: {_first_line(exc)}")
         return 2
     except KeyboardInterrupt:
-        print(f"cellwet {command}: interrupted", file=sys.stderr)
+        _say(f"cellwet {command}: interrupted")
         return 130
     except SystemExit:
         raise
     except MemoryError:
         log = _log_internal_error(command, argv)
-        print(f"cellwet {command}: error: out of memory; details in {log}", file=sys.stderr)
+        _say(f"cellwet {command}: error: out of memory; details in {log}")
         return 2
     except (OSError, UnicodeDecodeError) as exc:
         # file-system problems (permissions, a full disk): still one line, still non-zero
         name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        print(f"cellwet {command}: error:{name} {type(exc).__name__}: "
-              f"{getattr(exc, 'strerror', None) or _first_line(exc)}", file=sys.stderr)
+        _say(f"cellwet {command}: error:{name} {type(exc).__name__}: "
+             f"{getattr(exc, 'strerror', None) or _first_line(exc)}")
         return 2
     except Exception as exc:  # the last line of defence
         log = _log_internal_error(command, argv)
-        print(f"cellwet {command}: internal error ({type(exc).__name__}: {_first_line(exc)[:200]}), "
-              f"details in {log}", file=sys.stderr)
+        _say(f"cellwet {command}: internal error ({type(exc).__name__}: {_first_line(exc)[:200]}), "
+             f"details in {log}")
         return 1
+
+
+def _say(text: str) -> None:
+    """Print one line to stderr, whatever the terminal's encoding (file names may not be UTF-8)."""
+    try:
+        print(text, file=sys.stderr)
+    except UnicodeEncodeError:
+        sys.stderr.flush()
+        sys.stderr.buffer.write((text + "\n").encode("utf-8", "backslashreplace"))
+        sys.stderr.flush()
 
 
 def _first_line(exc: BaseException) -> str:

@@ -160,7 +160,9 @@ _HELD_LOCKS: set[Path] = set()
 
 
 def _lock_path(p: Path) -> Path:
-    return p.parent / f".{p.name}.cellwet.lock"
+    # the parent resolved: two spellings of one folder (a symlink, "..") share one lock
+    parent = p.parent.resolve() if p.parent.exists() else p.parent
+    return parent / f".{p.name}.cellwet.lock"
 
 
 def _pid_alive(pid: int) -> bool:

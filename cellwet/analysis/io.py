@@ -752,6 +752,10 @@ def _build_tiff_stack(path: Path, tf, log, *, channel, series, sequence_axis) ->
         reader.close()
         raise CellwetError(f"{path}: axes {axes}: the order {data_axes} is not supported "
                            "(expected time before z before the plane)")
+    if np.dtype(s.dtype).kind not in "uifb":
+        reader.close()
+        raise CellwetError(f"{path}: pixel type {np.dtype(s.dtype)} is not an intensity image "
+                           "(expected integer or float pixels)")
     meta = _file_meta(tf, si, str(path))
     st = Stack(path, data_axes, tuple(shape[i] for i in keep), np.dtype(s.dtype).newbyteorder("="),
                meta.get("pixel_size_um"), meta.get("frame_interval_s"), meta.get("z_step_um"),

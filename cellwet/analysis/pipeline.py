@@ -66,6 +66,9 @@ def check_scale(stack, *, cell_diameter_um: float, what: str = "") -> None:
     px = stack.pixel_size_um
     d_px = cell_diameter_um / px
     src = stack.pixel_size_source or "the file metadata"
+    if min(stack.frame_shape) < 8:
+        raise CellwetError(f"{stack.path}: frames of {stack.frame_shape[1]}x{stack.frame_shape[0]} px "
+                           "are too small to segment (expected at least 8 px each way)")
     if d_px < 3:
         raise CellwetError(f"{stack.path}: a {cell_diameter_um:g} um cell spans {d_px:.3g} px at the "
                            f"pixel size {px:g} um (from {src}); expected at least 3 px: check the "

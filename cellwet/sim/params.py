@@ -404,9 +404,17 @@ def check_memory(numerics: Numerics) -> None:
                            "use a smaller grid (--set grid=NX,NY) or a coarser preset")
 
 
+MAX_STEPS = 1e8  # the paper's numerics take 1.5e5 steps to 300 s
+
+
 def check_run_length(numerics: Numerics) -> None:
     """Refuse a time limit that cannot give a speed: a speed needs at least two samples after the
     start (``sample_every_s`` rounded to whole steps of ``dt_s``)."""
+    steps = numerics.max_time_s / numerics.dt_s
+    if steps > MAX_STEPS:
+        raise CellwetError(f"numerics dt_s = {numerics.dt_s:g} s: {steps:.3g} steps to max_time_s = "
+                           f"{numerics.max_time_s:g} s; expected at most {MAX_STEPS:.0e} (raise dt_s or "
+                           "lower max_time_s)")
     every = max(1, int(round(numerics.sample_every_s / numerics.dt_s))) * numerics.dt_s
     if numerics.max_time_s < max(numerics.dt_s, 2 * every) - 1e-12:
         raise CellwetError(f"numerics max_time_s = {numerics.max_time_s:g} s: a speed needs at least "
