@@ -289,7 +289,9 @@ def test_imagej_and_metaseries_calibration_with_their_source(tmp_path):
 def test_vendor_formats_name_the_missing_extra(tmp_path):
     p = tmp_path / "scan.czi"
     p.write_bytes(b"ZISRAWFILE" + bytes(100))
-    with pytest.raises(CellwetError, match=r"scan\.czi: Zeiss CZI.*cellwet\[vendor\]"):
+    # without bioio: the extra named; with bioio but no CZI plugin: the plugin named
+    with pytest.raises(CellwetError, match=r"scan\.czi: (Zeiss CZI.*cellwet\[vendor\]|bioio cannot "
+                                           r"read it.*bioio-czi)"):
         open_stack(p)
 
 
@@ -387,3 +389,28 @@ def test_manifest_channel_column_chooses_the_channel(movie, tmp_path):
     assert info["channel"] == 1 and tracks["particle"].nunique() == 3
     with pytest.raises(CellwetError, match="row 2: channel = '-1'|row 2: channel = -1"):
         read_manifest(_manifest(tmp_path, [f"rgb.tif,dic,1,5,PDMS,,{PX},{DT},-1"], header=head))
+
+
+def test_bioio_reader_keeps_cellwets_own_checks(movie, tmp_path):
+    """The vendor path (bioio), exercised on an OME-TIFF through bioio-ome-tiff when installed."""
+    pytest.importorskip("bioio")
+    pytest.importorskip("bioio_ome_tiff")
+    import warnings
+
+    warnings.simplefilter("ignore", DeprecationWarning)  # bioio-ome-tiff's own, inside pytest's catch
+    from cellwet.analysis.io import _settle_physical, open_with_bioio
+
+    p = tmp_path / "v.ome.tif"
+    write_ome_tiff(p, movie[:5], axes="TYX", pixel_size_um=PX, frame_interval_s=DT)
+    st = open_with_bioio(p)
+    assert st.axes == "TYX" and st.n_frames == 5 and st.pixel_size_um == pytest.approx(PX)
+    assert st.pixel_size_source == "bioio physical_pixel_sizes"
+    np.testing.assert_array_equal(st.frame(4), movie[4])
+    with pytest.raises(CellwetError, match="pixel size"):
+        _settle_physical(st, 0.5, None, require_time=False, require_pixel=True)
+    rgb = tmp_path / "c.ome.tif"
+    tifffile.imwrite(rgb, np.stack([movie[:3], movie[:3] // 2]), ome=True, photometric="minisblack",
+                     metadata={"axes": "CTYX", "PhysicalSizeX": PX, "PhysicalSizeY": PX})
+    with pytest.raises(CellwetError, match="2 channels; pass --channel"):
+        open_with_bioio(rgb)
+    np.testing.assert_array_equal(open_with_bioio(rgb, channel=1).frame(2), movie[2] // 2)

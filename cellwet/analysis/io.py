@@ -47,7 +47,7 @@ _TIME_TO_S = {"s": 1.0, "sec": 1.0, "second": 1.0, "seconds": 1.0, "ms": 1e-3, "
 VENDOR_SUFFIXES = {".czi": ("Zeiss CZI", "bioio-czi"), ".nd2": ("Nikon ND2", "bioio-nd2"),
                    ".lif": ("Leica LIF", "bioio-lif"), ".oib": ("Olympus OIB", "bioio-bioformats"),
                    ".oir": ("Olympus OIR", "bioio-bioformats"), ".vsi": ("Olympus VSI", "bioio-bioformats"),
-                   ".ims": ("Imaris IMS", "bioio-imaris"), ".lsm_raw": ("", "")}
+                   ".ims": ("Imaris IMS", "bioio-imaris")}
 _CORRUPT_HINTS = ("invalid page offset", "invalid value offset", "corrupted", "failed to reshape",
                   "truncated", "invalid tag", "unexpected end", "not enough")
 
@@ -235,10 +235,10 @@ def _exc_line(exc: BaseException) -> str:
 
 
 @contextmanager
-def _tifffile_log():
-    """Collect what tifffile logs (it reports truncated and corrupt files there) instead of letting
-    it reach the user's terminal as extra lines."""
-    logger = logging.getLogger("tifffile")
+def _tifffile_log(name: str = "tifffile"):
+    """Collect what tifffile (or ``name``) logs (tifffile reports truncated and corrupt files
+    there) instead of letting it reach the user's terminal as extra lines."""
+    logger = logging.getLogger(name)
     records: list[str] = []
 
     class _H(logging.Handler):
@@ -489,8 +489,9 @@ def open_stack(path: str | Path, *, pixel_size_um: float | None = None,
         stack = _open_folder(path, channel=channel, series=series)
     else:
         if path.suffix.lower() in VENDOR_SUFFIXES:
-            _vendor_format(path)
-        stack = _open_tiff(path, channel=channel, series=series, sequence_axis=sequence_axis)
+            stack = open_with_bioio(path, channel=channel, series=series)
+        else:
+            stack = _open_tiff(path, channel=channel, series=series, sequence_axis=sequence_axis)
     try:
         _settle_physical(stack, pixel_size_um, frame_interval_s, require_time=require_time,
                          require_pixel=require_pixel)
@@ -521,6 +522,7 @@ def _settle_physical(stack: Stack, pixel_size_um, frame_interval_s, *, require_t
 
 
 def _vendor_format(path: Path) -> None:
+    """Refuse a vendor file when the optional extra is missing (one line naming it)."""
     name, plugin = VENDOR_SUFFIXES[path.suffix.lower()]
     try:
         import bioio  # noqa: F401
@@ -528,8 +530,95 @@ def _vendor_format(path: Path) -> None:
         raise CellwetError(f"{path}: {name} files need the optional extra 'vendor' "
                            f"(pip install 'cellwet[vendor]': bioio and {plugin}); or convert the "
                            "file to OME-TIFF (e.g. with Fiji's Bio-Formats)") from None
-    raise CellwetError(f"{path}: reading {name} files through bioio is not supported by this "
-                       "release; convert the file to OME-TIFF (e.g. bfconvert or Fiji's Bio-Formats)")
+
+
+class _BioioReader:
+    """Planes of one scene through a ``bioio.BioImage`` (vendor formats)."""
+
+    def __init__(self, img, sample_axis: bool, channel: int):
+        self.img, self.sample_axis, self.channel = img, sample_axis, channel
+
+    def plane(self, t: int, z: int) -> np.ndarray:
+        if self.sample_axis:
+            a = self.img.get_image_data("YXS", T=t, Z=z, C=0)
+            return np.asarray(a[..., self.channel])
+        return np.asarray(self.img.get_image_data("YX", T=t, C=self.channel, Z=z))
+
+    def close(self) -> None:
+        self.img = None
+
+
+def _bioio_seconds(v) -> float | None:
+    """A bioio time interval (a pint quantity or a timedelta) in s, else None."""
+    import datetime
+
+    try:
+        if isinstance(v, datetime.timedelta):
+            return _positive(v.total_seconds())
+        if hasattr(v, "to") and hasattr(v, "magnitude"):
+            return _positive(v.to("s").magnitude)
+    except Exception:
+        return None
+    return None
+
+
+def open_with_bioio(path: Path, *, channel=None, series=None) -> Stack:
+    """Read a vendor file (CZI, ND2, LIF, ...) through bioio and its plugin; axes T, C, Z, Y, X
+    (and S, colour samples) come from bioio, channels and scenes are chosen as for a TIFF
+    (``channel``, ``series``), and the pixel size and frame interval it reports go through
+    cellwet's own checks (square pixels, reconciliation with given values)."""
+    _vendor_format(path) if path.suffix.lower() in VENDOR_SUFFIXES else None
+    from bioio import BioImage
+
+    import warnings
+
+    name = VENDOR_SUFFIXES.get(path.suffix.lower(), (path.suffix, "a bioio plugin for it"))
+    try:
+        with _tifffile_log("bioio"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # plugins' own deprecations
+            img = BioImage(path)
+            scenes = list(img.scenes)
+    except Exception as exc:
+        raise CellwetError(f"{path}: bioio cannot read it ({_exc_line(exc)[:160]}); is "
+                           f"{name[1]} installed?") from None
+    if series is None and len(scenes) > 1:
+        raise CellwetError(f"{path}: holds {len(scenes)} scenes (series); pass --series "
+                           f"0..{len(scenes) - 1}")
+    si = series or 0
+    if si >= len(scenes):
+        raise CellwetError(f"{path}: --series {si}: the file holds {len(scenes)} scenes "
+                           f"(0..{len(scenes) - 1})")
+    try:
+        img.set_scene(scenes[si])
+        dims = {a: int(n) for a, n in zip(img.dims.order, img.shape)}
+        sizes = img.physical_pixel_sizes
+    except Exception as exc:
+        raise CellwetError(f"{path}: bioio cannot read scene {si} ({_exc_line(exc)})") from None
+    for a, n in dims.items():
+        if a not in "TCZYXS" and n > 1:
+            raise CellwetError(f"{path}: axis {a!r} of length {n} is not supported")
+    sample_axis = dims.get("S", 1) > 1
+    if sample_axis and dims.get("C", 1) > 1:
+        raise CellwetError(f"{path}: holds both channels and colour samples; split them first")
+    n_ch = dims.get("S", 1) if sample_axis else dims.get("C", 1)
+    if n_ch > 1 and channel is None:
+        raise CellwetError(f"{path}: holds {n_ch} channels; pass --channel 0..{n_ch - 1}")
+    if channel is not None and channel >= n_ch:
+        raise CellwetError(f"{path}: --channel {channel}: the file holds {n_ch} channel(s) "
+                           f"(0..{n_ch - 1})")
+    axes = "".join(a for a in "TZ" if dims.get(a, 1) > 1) + "YX"
+    shape = tuple(dims[a] for a in axes)
+    px, py = _positive(getattr(sizes, "X", None)), _positive(getattr(sizes, "Y", None))
+    reader = _BioioReader(img, sample_axis, channel or 0)
+    st = Stack(path, axes, shape, np.dtype(img.dtype), px,
+               _bioio_seconds(getattr(img, "time_interval", None)), _positive(getattr(sizes, "Z", None)),
+               "bioio physical_pixel_sizes" if px else None, None,
+               channel=channel if n_ch > 1 else None, n_channels=n_ch, series=si, _reader=reader)
+    if st.frame_interval_s is not None:
+        st.frame_interval_source = "bioio time_interval"
+    st.notes.append(f"read through bioio ({type(img.reader).__module__.split('.')[0]})")
+    _check_square(st, {"pixel_size_y_um": py})
+    return st
 
 
 def _open_folder(path: Path, *, channel, series) -> Stack:
