@@ -435,6 +435,24 @@ def _one_line_warnings() -> None:
     warnings.formatwarning = fmt
 
 
+def _terminate_cleanly() -> None:
+    """SIGTERM (a scheduler's kill, a closed session) unwinds like an interrupt, so staged output
+    folders are removed and output-folder claims released."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(signum, frame):
+        raise SystemExit(128 + signum)
+
+    try:
+        signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):
+        pass
+
+
 def _log_internal_error(command: str, argv) -> str:
     """Save the traceback of an unexpected exception to a log file; return its path."""
     import tempfile
@@ -460,6 +478,7 @@ def main(argv: list[str] | None = None) -> int:
     exception (a bug): one line ``internal error ..., details in FILE`` with the traceback saved to
     FILE (in ``$CELLWET_LOG_DIR`` or the temporary folder), exit 1. Never a traceback."""
     _one_line_warnings()
+    _terminate_cleanly()
     command = "cellwet"
     try:
         parser = build_parser()

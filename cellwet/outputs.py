@@ -130,7 +130,7 @@ def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tupl
     if not p.is_file():
         raise CellwetError(f"{what} {p}: not found")
     try:
-        df = pd.read_csv(p)
+        df = pd.read_csv(p, encoding="utf-8-sig")  # a BOM (Excel's "CSV UTF-8") is not a column name
     except pd.errors.EmptyDataError:
         raise CellwetError(f"{what} {p}: the file is empty (expected a CSV with a header row)") from None
     except UnicodeDecodeError:
@@ -138,9 +138,13 @@ def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tupl
     except (pd.errors.ParserError, ValueError, OSError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CellwetError(f"{what} {p}: not a readable CSV ({msg})") from None
+    df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in required if c not in df.columns]
     if missing:
-        raise CellwetError(f"{what} {p}: missing column(s) {', '.join(missing)}")
+        hint = ""
+        if len(df.columns) == 1 and any(d in str(df.columns[0]) for d in ";\t"):
+            hint = " (the file looks ';'- or tab-separated; cellwet reads comma-separated CSV)"
+        raise CellwetError(f"{what} {p}: missing column(s) {', '.join(missing)}{hint}")
     return df
 
 

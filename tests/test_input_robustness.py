@@ -414,3 +414,15 @@ def test_bioio_reader_keeps_cellwets_own_checks(movie, tmp_path):
     with pytest.raises(CellwetError, match="2 channels; pass --channel"):
         open_with_bioio(rgb)
     np.testing.assert_array_equal(open_with_bioio(rgb, channel=1).frame(2), movie[2] // 2)
+
+
+def test_manifest_from_excel_with_a_bom_and_capital_kind(movie, tmp_path):
+    write_ome_tiff(tmp_path / "a.ome.tif", movie[:6], axes="TYX", pixel_size_um=PX, frame_interval_s=DT)
+    m = tmp_path / "excel.csv"
+    m.write_bytes(("\ufeffpath,kind,day,chamber_height_um,bottom_coating,chamber_length_um,"
+                   "pixel_size_um,frame_interval_s\na.ome.tif,DIC,1,5,PDMS,,,\n").encode("utf-8"))
+    assert read_manifest(m)["kind"].tolist() == ["dic"]
+    semi = tmp_path / "semi.csv"
+    semi.write_text("path;kind;day\na.ome.tif;dic;1\n")
+    with pytest.raises(CellwetError, match="';'- or tab-separated"):
+        read_manifest(semi)

@@ -256,3 +256,19 @@ def test_scheduler_without_distributed_is_one_line(tmp_path, monkeypatch):
     with pytest.raises(CellwetError, match="needs the `distributed` package"):
         reproduce(["fig2"], out=tmp_path / "r", preset="draft", scheduler="tcp://127.0.0.1:1")
     assert not (tmp_path / "r").exists()
+
+
+def test_sigterm_leaves_no_staging_and_no_claim(tmp_path):
+    import signal
+
+    out = tmp_path / "run"
+    a = cli("simulate", "single_substrate", "--preset", "draft", "--set", "max_time_s=200", "--quiet",
+            "--out", out)
+    t0 = time.time()
+    while not list(tmp_path.glob(".run.cellwet-tmp-*")) and a.poll() is None and time.time() - t0 < 30:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    a.send_signal(signal.SIGTERM)
+    _, err = a.communicate(timeout=60)
+    assert a.returncode == 128 + signal.SIGTERM and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []

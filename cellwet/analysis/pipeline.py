@@ -291,7 +291,7 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
         if blank:
             raise CellwetError(f"manifest {path}, row {blank[0] + 2}: {col} is empty")
     m["path"] = m["path"].astype(str).str.strip()
-    m["kind"] = m["kind"].astype(str).str.strip()
+    m["kind"] = m["kind"].astype(str).str.strip().str.lower()
     m["bottom_coating"] = m["bottom_coating"].astype(str).str.strip()
     bad = m[~m["kind"].isin(KINDS)]
     if len(bad):
@@ -351,6 +351,13 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
         m[col] = pd.Series(vals, index=m.index, dtype=object)
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
+    x0 = pd.to_numeric(m["chamber_x0_um"], errors="coerce")
+    bad_x0 = (m["chamber_x0_um"].notna() & x0.isna()) | (x0.notna() & ~np.isfinite(x0))
+    if bad_x0.any():
+        i = int(np.flatnonzero(bad_x0)[0])
+        raise CellwetError(f"manifest {path}, row {i + 2}: chamber_x0_um = {m['chamber_x0_um'].iloc[i]!s}; "
+                           "expected a finite number (or empty)")
+    m["chamber_x0_um"] = x0
     if "sample" not in m:
         m["sample"] = ""
     m["sample"] = m["sample"].fillna("").astype(str)
