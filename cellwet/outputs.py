@@ -258,6 +258,11 @@ def _foreign_entries(p: Path) -> list[str]:
     return sorted(n for n in names if n not in KNOWN_OUTPUTS and not n.startswith("."))
 
 
+def _require_path(path) -> None:
+    if path is None or not str(path).strip():
+        raise CellwetError("--out: expected an output folder, got an empty path")
+
+
 def _check_target(p: Path, *, force: bool, resume: bool) -> None:
     if p.exists() and not p.is_dir():
         raise CellwetError(f"output {p}: exists and is not a folder")
@@ -281,6 +286,7 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
     """Claim ``path`` and create it, writing in place; refuse a non-empty existing folder unless
     ``force`` (or ``resume``). Used by the commands that resume from what a folder holds
     (caches, checkpoints) or nest other commands' folders; the others use :class:`OutDir`."""
+    _require_path(path)
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise CellwetError(f"output {p}: exists and is not a folder")
@@ -306,6 +312,7 @@ class OutDir:
 
     def __init__(self, path: str | os.PathLike, *, force: bool = False, command: str = "",
                  keep_on: tuple[type[BaseException], ...] = ()):
+        _require_path(path)
         self.path = Path(path)
         self.force = force
         self.command = command

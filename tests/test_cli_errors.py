@@ -92,6 +92,20 @@ def files(tmp_path_factory):
     (d / "exp_empty" / "cells.csv").write_text("")
     (d / "model.csv").write_text("chamber_height_um,bottom_coating,speed_um_per_s\n5,PDMS,0.1\n")
     (d / "afile").write_text("x")
+    tifffile.imwrite(d / "o.ome.tif", movie, ome=True, photometric="minisblack",
+                     metadata={"axes": "TYX", "PhysicalSizeX": 1.0})
+    b = bytearray((d / "o.ome.tif").read_bytes())
+    i = b.find(b"<Pixels")
+    b[i:i + 7] = b"<Pixelz"
+    (d / "badxml.ome.tif").write_bytes(bytes(b))
+    (d / "model_text.csv").write_text("chamber_height_um,bottom_coating,speed_um_per_s\nfive,PDMS,0.1\n")
+    (d / "exp_ok").mkdir()
+    (d / "exp_ok" / "cells.csv").write_text("day,chamber_height_um,bottom_coating,vx_um_per_s\n1,5,PDMS,0.1\n")
+    (d / "m_short.csv").write_text(head + "o.ome.tif,dic,1,5,PDMS,40,,15\n")
+    (d / "huge.tif").write_bytes((d / "m.tif").read_bytes())
+    big = movie.astype(np.float64)
+    big[2, 1, 1] = 1e300
+    tifffile.imwrite(d / "big.tif", big, photometric="minisblack")
     return d
 
 
@@ -162,6 +176,12 @@ def cases(d: Path, out: Path):
         (["compare", "--experiment", f("exp"), "--model", f("model.csv"), *o("cmp")], "vx_um_per_s", []),
         (["compare", "--experiment", f("exp_empty"), "--model", f("model.csv"), *o("cmp")], "empty", []),
         (["compare", "--experiment", f("nothere"), "--model", f("model.csv"), *o("cmp")], "nothere", []),
+        (["track", f("m.tif"), *trk, "--out", ""], "--out", []),
+        (["track", f("badxml.ome.tif"), "--frame-interval-s", "15", *o("t1")], "OME-XML metadata is malformed", []),
+        (["track", f("big.tif"), *trk, *o("t1")], "big.tif, frame 2", []),
+        (["analyze", f("m_short.csv"), *o("a1")], "row 2: chamber_length_um = 40", []),
+        (["compare", "--experiment", f("exp_ok"), "--model", f("model_text.csv"), *o("cmp")],
+         "chamber_height_um = five", []),
         (["track"], "required", []),
         ([], "required", []),
         (["nosuchcommand"], "nosuchcommand", []),

@@ -278,11 +278,11 @@ def _read_plain(path: Path, expected_shape=None) -> np.ndarray:
 def _ome_metadata(xml: str, series_index: int = 0, source: str = "") -> dict:
     try:
         root = ET.fromstring(xml)
-    except ET.ParseError:
-        return {}
+    except ET.ParseError as exc:
+        return {"problem": f"its OME-XML metadata is malformed ({exc})"}
     pixels = [el for el in root.iter() if el.tag.endswith("}Pixels") or el.tag == "Pixels"]
     if not pixels:
-        return {}
+        return {"problem": "its OME-XML metadata holds no Pixels element"}
     pix = pixels[series_index] if series_index < len(pixels) else pixels[0]
     out: dict = {}
     sx, sy = _positive(pix.get("PhysicalSizeX")), _positive(pix.get("PhysicalSizeY"))
@@ -385,9 +385,32 @@ def _metamorph_metadata(tf, source: str) -> dict:
     return out
 
 
+def _lsm_metadata(tf) -> dict:
+    md = tf.lsm_metadata or {}
+    out: dict = {}
+    x, y = _positive(md.get("VoxelSizeX")), _positive(md.get("VoxelSizeY"))
+    if x is not None:  # metres
+        out["pixel_size_um"], out["pixel_size_source"] = x * 1e6, "Zeiss LSM VoxelSizeX"
+        if y is not None:
+            out["pixel_size_y_um"] = y * 1e6
+    z = _positive(md.get("VoxelSizeZ"))
+    if z is not None:
+        out["z_step_um"] = z * 1e6
+    t = _positive(md.get("TimeIntervall"))
+    if t is not None and md.get("DimensionTime", 1) > 1:
+        out["frame_interval_s"], out["frame_interval_source"] = t, "Zeiss LSM TimeIntervall"
+    return out
+
+
 def _file_meta(tf, series_index: int, source: str) -> dict:
+    problem = None
     if tf.is_ome and tf.ome_metadata:
         m = _ome_metadata(tf.ome_metadata, series_index, source)
+        problem = m.pop("problem", None)
+        if m:
+            return m
+    if tf.is_lsm:
+        m = _lsm_metadata(tf)
         if m:
             return m
     if tf.is_imagej:
@@ -403,6 +426,8 @@ def _file_meta(tf, series_index: int, source: str) -> dict:
     m = re.search(r'"pixel_size_um":\s*([0-9.eE+-]+)', desc)
     if m and _positive(m.group(1)) is not None:
         out["pixel_size_um"], out["pixel_size_source"] = float(m.group(1)), "TIFF description"
+    if problem:
+        out["problem"] = problem
     return out
 
 
@@ -515,10 +540,12 @@ def _settle_physical(stack: Stack, pixel_size_um, frame_interval_s, *, require_t
         if given is not None:
             setattr(stack, f"{attr}_source",
                     f"{arg}" + (f" (agrees with {src})" if from_file is not None else ""))
+    why = next((n.split("metadata: ", 1)[1] for n in stack.notes if n.startswith("metadata: ")), None)
+    why = f" ({why})" if why else ""
     if require_pixel and stack.pixel_size_um is None:
-        raise CellwetError(f"{path}: no pixel size in the file metadata; pass --pixel-size-um")
+        raise CellwetError(f"{path}: no pixel size in the file metadata{why}; pass --pixel-size-um")
     if require_time and stack.n_frames > 1 and stack.frame_interval_s is None:
-        raise CellwetError(f"{path}: no frame interval in the file metadata; pass --frame-interval-s")
+        raise CellwetError(f"{path}: no frame interval in the file metadata{why}; pass --frame-interval-s")
 
 
 def _vendor_format(path: Path) -> None:
@@ -850,7 +877,8 @@ def _build_tiff_stack(path: Path, tf, log, *, channel, series, sequence_axis) ->
                meta.get("pixel_size_um"), meta.get("frame_interval_s"), meta.get("z_step_um"),
                meta.get("pixel_size_source"), meta.get("frame_interval_source"),
                channel=channel, n_channels=n_ch, series=0 if series is None else series,
-               notes=notes, _reader=reader)
+               notes=notes + ([f"metadata: {meta['problem']}"] if meta.get("problem") else []),
+               _reader=reader)
     if tf.pages[0].compression != 1 and offset is None:
         st.notes.append(f"compressed ({tf.pages[0].compression.name}); one open file for all frames")
     try:

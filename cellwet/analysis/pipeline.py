@@ -83,10 +83,14 @@ def check_scale(stack, *, cell_diameter_um: float, what: str = "") -> None:
 def checked_frame(stack, t: int, z: int = 0) -> np.ndarray:
     """Frame ``t`` of ``stack``, refused with the file and frame named when it holds NaN or inf."""
     a = stack.frame(t, z)
-    if a.dtype.kind == "f" and not np.isfinite(a).all():
-        n = int((~np.isfinite(a)).sum())
-        raise CellwetError(f"{stack.path}, frame {t}{f', z {z}' if z else ''}: {n} pixel(s) hold NaN "
-                           "or infinite values")
+    where = f"{stack.path}, frame {t}{f', z {z}' if z else ''}"
+    if a.dtype.kind == "f":
+        if not np.isfinite(a).all():
+            n = int((~np.isfinite(a)).sum())
+            raise CellwetError(f"{where}: {n} pixel(s) hold NaN or infinite values")
+        if a.size and float(np.abs(a).max()) > 1e30:
+            raise CellwetError(f"{where}: pixel values up to {float(np.abs(a).max()):.3g}, beyond what the "
+                               "segmentation's float32 arithmetic holds (expected at most 1e30)")
     return a
 
 
@@ -369,6 +373,15 @@ def _opt(v):
 
 
 def _analyze_dic_row(row: dict, settings: TrackSettings):
+    try:
+        return _analyze_dic_row_unnamed(row, settings)
+    except CellwetError as e:
+        if str(row["path"]) in str(e):
+            raise
+        raise CellwetError(f"{row['path']}: {e}") from None
+
+
+def _analyze_dic_row_unnamed(row: dict, settings: TrackSettings):
     tracks, info = track_file(row["path"], settings=settings, pixel_size_um=_opt(row["pixel_size_um"]),
                               frame_interval_s=_opt(row["frame_interval_s"]),
                               channel=row.get("channel"), series=row.get("series"))
@@ -396,6 +409,12 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
     from cellwet.report.experiment import write_report
 
     cond_cols = ["day", "chamber_height_um", "bottom_coating", "chamber_length_um"]
+    short = m[(m["kind"] == "dic") & (m["chamber_length_um"] <= 2 * settings.end_margin_um)]
+    if len(short):
+        i = short.index[0]
+        raise CellwetError(f"manifest {manifest}, row {i + 2}: chamber_length_um = "
+                           f"{short['chamber_length_um'].iloc[0]:g} is not longer than twice the "
+                           f"{settings.end_margin_um:g} um end margin the analysis excludes")
     dic_rows = m[m["kind"] == "dic"].to_dict("records")
     all_tracks, all_cells, infos, all_outlines = [], [], [], []
     if jobs > 1 and len(dic_rows) > 1:

@@ -24,7 +24,19 @@ def read_model(path: str | Path) -> pd.DataFrame:
     m = read_table(f, what="model", required=MODEL_COLUMNS)
     if m.empty:
         raise CellwetError(f"model {f}: holds no rows")
-    return m
+    return _numeric(m, f, "model", ["chamber_height_um", "speed_um_per_s"])
+
+
+def _numeric(df: pd.DataFrame, f, what: str, cols: list[str]) -> pd.DataFrame:
+    df = df.copy()
+    for c in cols:
+        v = pd.to_numeric(df[c], errors="coerce")
+        bad = df[c].notna() & v.isna()
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise CellwetError(f"{what} {f}, row {i + 2}: {c} = {df[c].iloc[i]!s} is not a number")
+        df[c] = v
+    return df
 
 
 EXPERIMENT_COLUMNS = ["vx_um_per_s", "bottom_coating", "chamber_height_um", "day"]
@@ -39,7 +51,8 @@ def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force
     exp = Path(experiment)
     if not (exp / "cells.csv").is_file():
         raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")
-    cells = read_table(exp / "cells.csv", what="experiment", required=EXPERIMENT_COLUMNS)
+    cells = _numeric(read_table(exp / "cells.csv", what="experiment", required=EXPERIMENT_COLUMNS),
+                     exp / "cells.csv", "experiment", ["vx_um_per_s", "chamber_height_um"])
     if cells["vx_um_per_s"].notna().sum() == 0:
         raise CellwetError(f"experiment {exp / 'cells.csv'}: no cell has a V_x (vx_um_per_s); "
                            "nothing to compare")
