@@ -160,7 +160,7 @@ def read_json_file(path: str | os.PathLike, *, what: str) -> Any:
 
 
 # ------------------------------------------------------------------------------------ claims
-_HELD_LOCKS: set[Path] = set()
+_HELD_LOCKS: dict[Path, int] = {}  # lock -> claims by this process (nested claims of one folder)
 
 
 def _lock_path(p: Path) -> Path:
@@ -186,6 +186,7 @@ def claim(path: str | os.PathLike) -> Path:
     p = Path(path).absolute()
     lock = _lock_path(p)
     if lock in _HELD_LOCKS:
+        _HELD_LOCKS[lock] += 1
         return lock
     if not p.parent.is_dir():
         try:
@@ -216,7 +217,7 @@ def claim(path: str | os.PathLike) -> Path:
             raise CellwetError(f"output {p}: cannot create the lock {lock} ({exc.strerror})") from None
         with os.fdopen(fd, "w") as fh:
             fh.write(info)
-        _HELD_LOCKS.add(lock)
+        _HELD_LOCKS[lock] = 1
         return lock
     raise CellwetError(f"output folder {p}: cannot claim it ({lock} keeps reappearing)")
 
@@ -232,7 +233,10 @@ def _read_lock(lock: Path) -> dict | None:
 def release(path: str | os.PathLike) -> None:
     lock = _lock_path(Path(path).absolute())
     if lock in _HELD_LOCKS:
-        _HELD_LOCKS.discard(lock)
+        _HELD_LOCKS[lock] -= 1
+        if _HELD_LOCKS[lock] > 0:
+            return
+        del _HELD_LOCKS[lock]
         try:
             lock.unlink()
         except OSError:
@@ -308,15 +312,17 @@ class OutDir:
     """``with OutDir(path, force=...) as out:`` claims ``path``, yields a temporary sibling folder
     to write into, and on success moves it into place (replacing a previous cellwet folder with
     ``force``, as a whole). On an exception the temporary folder is removed (``keep_on`` lists
-    exception types after which it is committed anyway, e.g. a stopped simulation's diagnosis)."""
+    exception types after which it is committed anyway, e.g. a stopped simulation's diagnosis;
+    ``keep_if(tmp)`` decides for an interrupt, e.g. keep a checkpoint to resume from)."""
 
     def __init__(self, path: str | os.PathLike, *, force: bool = False, command: str = "",
-                 keep_on: tuple[type[BaseException], ...] = ()):
+                 keep_on: tuple[type[BaseException], ...] = (), keep_if=None):
         _require_path(path)
         self.path = Path(path)
         self.force = force
         self.command = command
         self.keep_on = keep_on
+        self.keep_if = keep_if
         self.tmp: Path | None = None
 
     def __enter__(self) -> Path:
@@ -336,7 +342,9 @@ class OutDir:
 
     def __exit__(self, etype, exc, tb) -> bool:
         try:
-            if etype is None or (self.keep_on and issubclass(etype, self.keep_on)):
+            interrupted = etype is not None and issubclass(etype, (KeyboardInterrupt, SystemExit))
+            if (etype is None or (self.keep_on and issubclass(etype, self.keep_on))
+                    or (interrupted and self.keep_if is not None and self.keep_if(self.tmp))):
                 self.commit()
             else:
                 shutil.rmtree(self.tmp, ignore_errors=True)

@@ -258,17 +258,26 @@ def test_scheduler_without_distributed_is_one_line(tmp_path, monkeypatch):
     assert not (tmp_path / "r").exists()
 
 
-def test_sigterm_leaves_no_staging_and_no_claim(tmp_path):
+def test_sigterm_leaves_no_staging_and_no_claim_but_the_checkpoint(tmp_path):
     import signal
 
     out = tmp_path / "run"
     a = cli("simulate", "single_substrate", "--preset", "draft", "--set", "max_time_s=200", "--quiet",
             "--out", out)
     t0 = time.time()
-    while not list(tmp_path.glob(".run.cellwet-tmp-*")) and a.poll() is None and time.time() - t0 < 30:
+    while (not list(tmp_path.glob(".run.cellwet-tmp-*/checkpoint.npz")) and a.poll() is None
+           and time.time() - t0 < 60):
         time.sleep(0.02)
-    time.sleep(0.3)
+    assert a.poll() is None, "the run ended before its first checkpoint"
     a.send_signal(signal.SIGTERM)
     _, err = a.communicate(timeout=60)
     assert a.returncode == 128 + signal.SIGTERM and "Traceback" not in err
-    assert list(tmp_path.iterdir()) == []
+    # no staging, no claim: only the checkpoint, in place, to --resume from
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "checkpoint.npz"]
+    b = cli("simulate", "single_substrate", "--preset", "draft", "--set", "max_time_s=30",
+            "--quiet", "--resume", "--out", out)
+    _, err = b.communicate(timeout=300)
+    assert b.returncode == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["sim_time_s"] == pytest.approx(30, abs=0.1) or s["steady"]

@@ -143,7 +143,9 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     if resume:
         return _simulate_into(scene, prepare_out_dir(out, force=force, resume=True), resume=True,
                               progress=progress, shown=Path(out))
-    with OutDir(out, force=force, command="simulate", keep_on=(SimulationError,)) as tmp:
+    # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from)
+    with OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
+                keep_if=lambda tmp: (tmp / "checkpoint.npz").exists()) as tmp:
         return _simulate_into(scene, tmp, resume=False, progress=progress, shown=Path(out))
 
 
