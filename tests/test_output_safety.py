@@ -110,14 +110,27 @@ def test_force_never_deletes_files_cellwet_did_not_write(stacks, tmp_path):
     assert (out / "my_notes.txt").read_text() == "precious\n" and (out / "tracks.csv").read_text() == "old\n"
 
 
-def test_a_failed_analyze_leaves_no_folder(stacks, tmp_path):
+def test_a_failed_analyze_leaves_no_folder(stacks, tmp_path, monkeypatch):
     bad = tmp_path / "cut.tif"
     data = (stacks / "b.ome.tif").read_bytes()
     bad.write_bytes(data[: len(data) // 2])
     m = tmp_path / "manifest.csv"
-    m.write_text("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
-                 f"frame_interval_s\n{stacks / 'a.ome.tif'},dic,1,5,PDMS,,,\n{bad},dic,2,5,PDMS,{PX},{DT}\n")
-    with pytest.raises(CellwetError, match="truncated"):
+    head = ("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
+            "frame_interval_s\n")
+    m.write_text(head + f"{stacks / 'a.ome.tif'},dic,1,5,PDMS,,,\n{bad},dic,2,5,PDMS,,{PX},{DT}\n")
+    with pytest.raises(CellwetError, match="cut.tif: file is truncated"):
+        analyze_manifest(str(m), out=str(tmp_path / "analysis"))
+    assert not (tmp_path / "analysis").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".analysis")]
+    # a failure after the tables were written (the report) leaves nothing either
+    import cellwet.report.experiment as rep
+
+    def broken_report(*a, **k):
+        raise CellwetError("report: disk full")
+
+    monkeypatch.setattr(rep, "write_report", broken_report)
+    m.write_text(head + f"{stacks / 'a.ome.tif'},dic,1,5,PDMS,,,\n")
+    with pytest.raises(CellwetError, match="disk full"):
         analyze_manifest(str(m), out=str(tmp_path / "analysis"))
     assert not (tmp_path / "analysis").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".analysis")]
