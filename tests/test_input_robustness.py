@@ -387,6 +387,10 @@ def test_manifest_channel_column_chooses_the_channel(movie, tmp_path):
 
     tracks, _, _, info = _analyze_dic_row(m.to_dict("records")[0], SETTINGS)
     assert info["channel"] == 1 and tracks["particle"].nunique() == 3
+    from cellwet.analysis.pipeline import analyze_manifest
+
+    res = analyze_manifest(str(tmp_path / "manifest.csv"), out=str(tmp_path / "an"), settings=SETTINGS)
+    assert res["n_cells"] == 3 and (tmp_path / "an" / "report.md").exists()
     with pytest.raises(CellwetError, match="row 2: channel = '-1'|row 2: channel = -1"):
         read_manifest(_manifest(tmp_path, [f"rgb.tif,dic,1,5,PDMS,,{PX},{DT},-1"], header=head))
 

@@ -107,8 +107,11 @@ def plot_track_overlay(tracks: pd.DataFrame, manifest: pd.DataFrame, path: Path)
     if dic.empty or tracks.empty:
         return
     row = dic.iloc[0]
-    st = open_stack(row["path"], pixel_size_um=None if pd.isna(row["pixel_size_um"]) else row["pixel_size_um"])
-    img = st.frame(0)
+    opt = lambda k: None if k not in row or pd.isna(row[k]) else row[k]  # noqa: E731
+    with open_stack(row["path"], pixel_size_um=opt("pixel_size_um"), require_pixel=False,
+                    channel=None if opt("channel") is None else int(opt("channel")),
+                    series=None if opt("series") is None else int(opt("series"))) as st:
+        img = st.frame(0)
     t = tracks[tracks.file == Path(row["path"]).name]
     fig, ax = plt.subplots(figsize=(8, 8 * img.shape[0] / img.shape[1]))
     ax.imshow(img, cmap="gray")
