@@ -26,7 +26,9 @@ def summarize_conditions(cells: pd.DataFrame, *, keys: list[str] | None = None) 
     keys = [k for k in (keys or CONDITION_KEYS) if k in cells]
     rows = []
     speed = cells[cells["vx_um_per_s"].notna()] if "vx_um_per_s" in cells else cells.iloc[0:0]
-    for cond, g in speed.groupby(keys, sort=True):
+    # dropna=False: cells of a condition with an unknown key (a DIC row without a chamber length)
+    # form a condition of their own instead of vanishing from the table
+    for cond, g in speed.groupby(keys, sort=True, dropna=False):
         cond = cond if isinstance(cond, tuple) else (cond,)
         v = g["vx_um_per_s"]
         day_means = g.groupby("day")["vx_um_per_s"].mean() if "day" in g else pd.Series(dtype=float)
@@ -53,7 +55,7 @@ def summarize_conditions(cells: pd.DataFrame, *, keys: list[str] | None = None) 
 def summarize_days(cells: pd.DataFrame, *, keys: list[str] | None = None) -> pd.DataFrame:
     """Per condition and day: N, mean V_x, SEM (the replicate level)."""
     keys = [k for k in (keys or CONDITION_KEYS) if k in cells] + ["day"]
-    g = cells.groupby(keys, sort=True)["vx_um_per_s"]
+    g = cells.groupby(keys, sort=True, dropna=False)["vx_um_per_s"]
     out = g.agg(n_cells="size", mean_vx_um_per_s="mean", sd="std").reset_index()
     out["sem_vx_um_per_s"] = out["sd"] / np.sqrt(out["n_cells"])
     return out.drop(columns="sd")
@@ -112,7 +114,12 @@ def compare_conditions(cells: pd.DataFrame, *, keys: list[str] | None = None,
     the family of pairs.
     """
     keys = [k for k in (keys or CONDITION_KEYS) if k in cells]
-    groups = {(c if isinstance(c, tuple) else (c,)): g for c, g in cells.groupby(keys, sort=True)}
+    # a condition with an unknown key (NaN, e.g. no chamber length) is kept when it holds speeds
+    # (DIC cells), as before it is not when it holds only confocal cells (which carry no length)
+    groups = {(c if isinstance(c, tuple) else (c,)): g
+              for c, g in cells.groupby(keys, sort=True, dropna=False)
+              if not pd.isna(list(c if isinstance(c, tuple) else (c,))).any()
+              or ("vx_um_per_s" in g and g["vx_um_per_s"].notna().any())}
     pairs = pairs or list(combinations(sorted(groups), 2))
     rows = []
     for a, b in pairs:

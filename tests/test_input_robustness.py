@@ -430,3 +430,24 @@ def test_manifest_from_excel_with_a_bom_and_capital_kind(movie, tmp_path):
     semi.write_text("path;kind;day\na.ome.tif;dic;1\n")
     with pytest.raises(CellwetError, match="';'- or tab-separated"):
         read_manifest(semi)
+
+
+def test_cells_of_a_row_without_chamber_length_are_not_dropped_from_the_statistics():
+    """A manifest's chamber_length_um is optional: its cells once vanished from conditions.csv,
+    days.csv and stats.csv (pandas drops NaN group keys)."""
+    from cellwet import stats
+
+    c = pd.DataFrame({"chamber_height_um": [5.0] * 6, "bottom_coating": ["PDMS"] * 6,
+                      "chamber_length_um": [np.nan] * 3 + [200.0] * 3, "day": [1, 2, 3] * 2,
+                      "vx_um_per_s": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]})
+    cond = stats.summarize_conditions(c).sort_values("mean_vx_um_per_s")
+    assert cond["n_cells"].tolist() == [3, 3]
+    np.testing.assert_allclose(cond["mean_vx_um_per_s"], [0.2, 0.5])
+    assert stats.summarize_days(c)["n_cells"].sum() == 6
+    cmp = stats.compare_conditions(c)
+    assert len(cmp) == 1 and sorted([cmp.n_cells_a[0], cmp.n_cells_b[0]]) == [3, 3]
+    # a confocal-only condition (no speeds, no length) is still not compared
+    conf = pd.DataFrame({"chamber_height_um": [5.0] * 2, "bottom_coating": ["PDMS"] * 2,
+                         "chamber_length_um": [np.nan] * 2, "day": [1, 2], "vx_um_per_s": [np.nan] * 2,
+                         "area_ratio_bottom_over_top": [1.2, 1.4]})
+    assert len(stats.compare_conditions(pd.concat([c.iloc[3:], conf], ignore_index=True))) == 0
