@@ -259,7 +259,8 @@ def _foreign_entries(p: Path) -> list[str]:
     marker = p / MARKER
     if marker.is_file():
         return []  # the whole folder was committed by an OutDir
-    return sorted(n for n in names if n not in KNOWN_OUTPUTS and not n.startswith("."))
+    return sorted(n for n in names if n not in KNOWN_OUTPUTS and n not in (".DS_Store",)
+                  and not (n.startswith(".") and n.endswith(".tmp")))  # leftovers of atomic writes
 
 
 def _require_path(path) -> None:
