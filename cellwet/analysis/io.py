@@ -698,10 +698,14 @@ def _check_square(st: Stack, meta: dict) -> None:
 
 
 def _check_page_bounds(path: Path, tf, pages) -> None:
-    size = os.path.getsize(path)
+    own = os.path.getsize(path)
     for i, p in enumerate(pages):
         if p is None:
             raise CellwetError(f"{path}: file is truncated (page {i} is missing)")
+        try:  # a multi-file OME series: each page against its own file
+            size = int(p.parent.filehandle.size)
+        except (AttributeError, TypeError, ValueError):
+            size = own
         for off, cnt in zip(p.dataoffsets, p.databytecounts):
             if off + cnt > size:
                 raise CellwetError(f"{path}: file is truncated (the data of page {i} end at byte "
