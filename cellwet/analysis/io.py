@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from cellwet import CellwetError
+from cellwet.outputs import atomic_write_bytes
 
 _UNIT_TO_UM = {"um": 1.0, "µm": 1.0, "μm": 1.0, "micron": 1.0, "microns": 1.0, "\\u00b5m": 1.0,
                "micrometer": 1.0, "nm": 1e-3, "nanometer": 1e-3, "pm": 1e-6, "å": 1e-4, "a": 1e-4,
@@ -789,7 +790,6 @@ def _build_tiff_stack(path: Path, tf, log, *, channel, series, sequence_axis) ->
     if "Y" not in axes or "X" not in axes:
         raise CellwetError(f"{path}: no image plane (axes {axes}, shape {shape})")
     # ---- what each axis means
-    page0 = s.keyframe
     interleaved = axes.endswith("S")
     notes: list[str] = []
     mapped = list(axes)
@@ -899,8 +899,6 @@ def write_ome_tiff(path: str | Path, data: np.ndarray, *, axes: str, pixel_size_
     import io
 
     import tifffile
-
-    from cellwet.outputs import atomic_write_bytes
 
     meta = {"axes": axes, "PhysicalSizeX": pixel_size_um, "PhysicalSizeXUnit": "µm",
             "PhysicalSizeY": pixel_size_um, "PhysicalSizeYUnit": "µm"}

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
@@ -43,11 +44,6 @@ EXPERIMENT_COLUMNS = ["vx_um_per_s", "bottom_coating", "chamber_height_um", "day
 
 
 def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force: bool = False) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     exp = Path(experiment)
     if not (exp / "cells.csv").is_file():
         raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")

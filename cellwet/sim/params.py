@@ -3,7 +3,7 @@
 Both are frozen dataclasses: build a new one with :func:`dataclasses.replace` or
 :func:`with_overrides`, never mutate. Units are in the field names.
 
-Unit system of the 2D cross-section (see paper/NOTES.md, item 6): lengths in um, time in s,
+Unit system of the 2D cross-section (docs/model.md, "Readings at a glance"): lengths in um, time in s,
 tension and adhesion are energies per length (pN), 2D stresses pN/um, force densities pN/um^2,
 friction pN s/um^3 (= Pa s/um), viscosity pN s/um. Table S1 lists ``eta_a`` in pN um^2, which does
 not match the stress formula ``sigma = -eta_a G(psi) phi rho eps |grad phi|^2 n n`` dimensionally;
@@ -21,6 +21,10 @@ from cellwet import CellwetError
 
 FRICTION_LAWS = ("constant", "linear", "exponential")
 PROTRUSION_MODES = ("band", "band_fraction", "whole_front", "none")
+# how the bottom and top faces' protrusion bands combine in a chamber (geometry.combine_bands)
+BAND_RULES = ("max", "sum", "nearest", "bottom")
+# readings of the oscillating protrusion's factor (terms.active.oscillation_amplitude)
+OSCILLATION_FORMS = ("raised", "sin", "rectified")
 STOKES_METHODS = ("richardson", "cg")
 
 
@@ -67,8 +71,13 @@ class PhysicalParams:
     # "whole_front" (factor (1-chi), Fig. S8), "none" (static scene)
     protrusion_mode: str = "band"
     band_fraction: float = 0.5
-    # oscillating active stress sin(2 pi t / T) (Fig. S12); None: constant
+    # oscillating active stress (Fig. S12); None: constant. oscillation_form: the factor's
+    # reading, "raised" (1 + sin(2 pi t/T))/2, "sin" the literal sin(2 pi t/T), "rectified"
+    # max(0, sin(2 pi t/T)) (terms.active.oscillation_amplitude)
     oscillation_period_s: float | None = None
+    oscillation_form: str = "raised"
+    # a chamber's two protrusion bands: "max", "sum", "nearest", "bottom" (geometry.combine_bands)
+    band_rule: str = "max"
 
     def __post_init__(self) -> None:
         positive = (
@@ -113,6 +122,11 @@ class PhysicalParams:
             if self.chamber_height_um is None:
                 raise CellwetError("parameter protrusion_mode='band_fraction' needs chamber_height_um")
             _require("band_fraction", self.band_fraction, lambda v: 0 < v <= 1, "a number in (0, 1]")
+        if self.band_rule not in BAND_RULES:
+            raise CellwetError(f"parameter band_rule: expected one of {BAND_RULES}, got {self.band_rule!r}")
+        if self.oscillation_form not in OSCILLATION_FORMS:
+            raise CellwetError(f"parameter oscillation_form: expected one of {OSCILLATION_FORMS}, "
+                               f"got {self.oscillation_form!r}")
         if self.oscillation_period_s is not None:
             _require("oscillation_period_s", self.oscillation_period_s, lambda v: v > 0,
                      "a positive number")
@@ -149,6 +163,7 @@ class PhysicalParams:
 SUBSTRATE_SAMPLING = ("point", "cell_average")
 FRAMES = ("lab", "comoving", "constant")
 PRECONDITIONERS = ("spectral", "rows")
+CHAMBER_STARTS = ("bottom_loaded", "symmetric")
 
 
 @dataclass(frozen=True)
@@ -165,7 +180,7 @@ class Numerics:
     effective height and cell length over the window; the shape's tolerance is tighter because
     the shape is smooth in time while the speed carries grid-crossing noise, and a shape still
     relaxing at 2e-3 per 20 s moved the steady speed of refined rows by 1.3% after a stop:
-    README, "Performance"); ``sample_every_s`` the
+    docs/performance.md); ``sample_every_s`` the
     observable sampling interval; ``dtype`` "float64" or "float32"; ``substrate_sampling``
     how the substrate's y-profiles (chi, the adhesion well, the repulsion slab, the band) are put on
     the grid: "point" (the value at each row) or "cell_average" (the mean over each row's cell,
@@ -184,7 +199,7 @@ class Numerics:
     them, are carried upward across one grid row relative to the grid, the cell with them
     (:meth:`cellwet.sim.model.CellModel.face_offset_um`): a steady window of whole periods then
     averages over where the faces fall between rows, which on uniform rows is the dominant error
-    of one placement (README, "Performance"); uniform rows only, rounded to whole steps (>= 4).
+    of one placement (docs/performance.md); uniform rows only, rounded to whole steps (>= 4).
     """
 
     nx: int = 128
@@ -216,6 +231,12 @@ class Numerics:
     frame_velocity_um_per_s: float = 0.0
     stokes_preconditioner: str = "spectral"
     face_sweep_period_s: float = 0.0
+    # a fixed upward translation of the substrates (and the initial cell) relative to the grid
+    # rows, for placement studies (cellwet bench --suite placement)
+    face_offset_um: float = 0.0
+    # a chamber's initial cell: "bottom_loaded" (top contact 0.7 of the bottom one) or
+    # "symmetric" (geometry.initial_cell)
+    chamber_start: str = "bottom_loaded"
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
@@ -257,6 +278,8 @@ class Numerics:
         if self.frame_velocity_um_per_s != 0.0 and self.frame != "constant":
             raise CellwetError(f"numerics frame_velocity_um_per_s = {self.frame_velocity_um_per_s:g}: "
                                f"expected 0 unless frame = constant (frame is {self.frame!r})")
+        _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.domain_y_um,
+                 "a number (um) within the box height", prefix="")
         _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,
                  "a number >= 0 (s; 0: no sweep)", prefix="")
         if self.face_sweep_period_s > 0:
@@ -267,6 +290,12 @@ class Numerics:
                 raise CellwetError(f"numerics face_sweep_period_s = {self.face_sweep_period_s:g} s with "
                                    "face_refinement / repulsion_refinement: mapped rows are tied to the "
                                    "faces and cannot sweep; set face_sweep_period_s=0")
+        if self.face_offset_um != 0.0 and (self.face_refinement != 1.0 or self.repulsion_refinement != 1.0):
+            raise CellwetError(f"numerics face_offset_um = {self.face_offset_um:g} um with face_refinement / "
+                               "repulsion_refinement: mapped rows are tied to the faces; set face_offset_um=0")
+        if self.chamber_start not in CHAMBER_STARTS:
+            raise CellwetError(f"numerics chamber_start: expected one of {CHAMBER_STARTS}, "
+                               f"got {self.chamber_start!r}")
         if self.dtype not in ("float64", "float32"):
             raise CellwetError(f"numerics dtype: expected float64 or float32, got {self.dtype!r}")
         for name in ("face_refinement", "repulsion_refinement"):
@@ -298,7 +327,7 @@ class Numerics:
         return dataclasses.asdict(self)
 
 
-# Presets: each a measured choice (README, "Convergence" and "Performance").
+# Presets: each a measured choice (docs/performance.md).
 PRESETS: dict[str, dict[str, Any]] = {
     # the paper's numerics: 256 x 256 on 50 x 50 um, dt 2e-3 s, fixed-point iteration with the
     # printed stopping rule (relative change < 0.1, at most 20 iterations)
@@ -309,7 +338,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # iteration, phi advanced in the co-moving frame (its steady state does not depend on dt:
     # dt 1e-2 / 2e-2 / 5e-2 s give 0.1921 / 0.1924 / 0.1933 um/s), dt 2e-2, the faces swept
     # across a row every 10 s (two sweeps per steady window: the placement error of one
-    # placement, +/-5%, averaged out) (README, "Performance")
+    # placement, +/-5%, averaged out) (docs/performance.md)
     "standard": dict(nx=128, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=2e-2,
                      stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10,
                      frame="comoving", face_sweep_period_s=10.0),
@@ -322,7 +351,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # refined-rows reference at 252x less wall time per simulated second than paper (128
     # columns: -0.4% at 190x, 96: +0.4% at 202x; the 64 x 32 grid of earlier releases was 38-83%
     # off and never steady; at dt 5e-2 the 6 um chamber's first step exceeds the advective CFL
-    # limit, 0.58) (README, "Performance")
+    # limit, 0.58) (docs/performance.md)
     "draft": dict(nx=80, ny=64, domain_x_um=50.0, domain_y_um=25.0, dt_s=4e-2,
                   stokes_method="richardson", stokes_tol=1e-2, stokes_max_iter=10, steady_tol=5e-3,
                   steady_shape_tol=1.25e-3, frame="comoving", face_sweep_period_s=10.0),

@@ -1,0 +1,101 @@
+"""synth -> analyze -> statistics -> report on the bundled synthetic experiment, and the demo: what
+the image analysis recovers of the ground truth (opt-in: ``-m e2e``; the designed null over seeds:
+``-m slow``). The default tier's end-to-end run is tests/workflows/test_small_chain.py."""
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cellwet import CellwetError
+from cellwet.synth.experiment import SynthConfig, write_experiment
+from cellwet.workflows.analyze import analyze_manifest
+
+
+@pytest.mark.e2e
+def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
+    """Measured on this bundle (cellwet demo prints the table): the image analysis is within 1.5%
+    of the true V_x of the segments it kept in every condition (the issue's 5%); against every
+    cell in the chamber the condition means are 1.0-9.0% off, because the paper's filters drop
+    fast cells more often (selection, present with perfect images too). Area ratio within 0.04."""
+    from cellwet.synth.evaluate import evaluate_recovery
+
+    rec = evaluate_recovery(bundled, analysed)
+    m = rec["conditions"]
+    assert len(m) == 6 and (m.n_segments >= 30).all()
+    assert m.error_vs_same_segments.abs().max() < 0.05
+    assert m.error_vs_all_cells.abs().max() < 0.10
+    cond = pd.read_csv(analysed / "conditions.csv")
+    tc = pd.read_csv(bundled / "truth" / "contact.csv").groupby(
+        ["chamber_height_um", "bottom_coating"]).area_ratio_bottom_over_top.median().rename("t").reset_index()
+    m = cond.merge(tc, on=["chamber_height_um", "bottom_coating"])
+    assert len(m) == 6
+    assert (m.median_area_ratio_bottom_over_top - m.t).abs().max() < 0.05
+
+
+@pytest.mark.e2e
+def test_filters_select_against_fast_cells_even_on_true_tracks(bundled, analysed):
+    """The paper's filters applied to the true tracks keep cells whose designed speed is lower
+    than that of the cells they drop (measured on the bundle: 66% kept, dropped 6.2% faster)."""
+    from cellwet.synth.evaluate import evaluate_recovery
+
+    sel = evaluate_recovery(bundled, analysed)["selection"]
+    assert 0.3 < sel["fraction_of_cells_kept"] < 0.9
+    assert sel["dropped_over_kept_speed"] > 1.0
+
+
+@pytest.mark.e2e
+def test_statistics_find_the_designed_height_effect(analysed):
+    s = pd.read_csv(analysed / "stats.csv")
+    row = s[(s.condition_a.str.contains("height_um=5.0 \\| bottom_coating=PDMS"))
+            & (s.condition_b.str.contains("height_um=10.0 \\| bottom_coating=PDMS"))].iloc[0]
+    assert row.p_t_welch_cells < 1e-3 and row.p_mixed_model_day < 1e-3
+    assert row.mean_vx_a_um_per_s > row.mean_vx_b_um_per_s
+    assert (analysed / "report.md").exists() and (analysed / "superplot.png").exists()
+
+
+@pytest.mark.slow
+def test_designed_null_is_not_found_over_seeds(tmp_path):
+    """Two conditions with the same true speed (PDMS and PEG at one height, null_condition=True):
+    the replicate-level tests find no difference in most seeds (measured: see below)."""
+    cfg = SynthConfig(heights_um=(7.0,), lengths_um=(220.0,), days=3, cells_per_chamber=10,
+                      n_frames=21, confocal_cells=2, confocal_time_points=1, null_condition=True)
+    positives_mixed = positives_days = 0
+    seeds = range(5)
+    for seed in seeds:
+        exp = tmp_path / f"e{seed}"
+        write_experiment(exp, cfg, seed=seed)
+        out = tmp_path / f"a{seed}"
+        analyze_manifest(exp / "manifest.csv", out=out)
+        s = pd.read_csv(out / "stats.csv").iloc[0]
+        positives_mixed += s.p_mixed_model_day < 0.05
+        positives_days += s.p_t_day_means < 0.05
+    assert positives_days <= 1 and positives_mixed <= 1
+
+
+@pytest.mark.e2e
+def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
+    """Measured: all 4731 true links inside the filtered tracks are linked correctly; of the 8977
+    true links with both ends detected in the raw (unfiltered) tracks, 96.1% (the misses are where
+    segmentation merged or split cells)."""
+    from cellwet.synth.evaluate import evaluate_recovery, raw_link_agreement
+
+    links = evaluate_recovery(bundled, analysed)["links"]
+    assert links["true_links_in_filtered_tracks"] > 3000 and links["link_agreement_filtered"] >= 0.95
+    raw = raw_link_agreement(bundled)
+    assert raw["true_links_with_both_ends_detected"] > 8000 and raw["link_agreement_raw"] >= 0.95
+
+
+@pytest.mark.e2e
+def test_demo_writes_one_report_with_the_truth_check(tmp_path):
+    """The demo's chain with a short model side (draft, 5 s per chamber run)."""
+    from cellwet.workflows.demo import run_demo
+
+    res = run_demo(tmp_path / "demo", preset="draft", prediction_max_time_s=5.0)
+    text = Path(res["report"]).read_text()
+    assert "## Model vs experiment" in text and "## Analysis vs ground truth" in text
+    assert "| 5 | PDMS |" in text and "`draft` preset" in text
+    rec = pd.read_csv(tmp_path / "demo" / "analysis_vs_truth.csv")
+    assert len(rec) == 6 and rec.error_vs_same_segments.abs().max() < 0.05
+    with pytest.raises(CellwetError, match="not empty"):
+        run_demo(tmp_path / "demo")
