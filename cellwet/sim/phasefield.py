@@ -3,9 +3,9 @@
 ``dphi/dt = -u . grad(phi) + Gamma (eps lap(phi) - G'(phi)/eps + c eps |grad phi|)``,
 ``c = -div(grad phi / |grad phi|)``.
 
-``eps lap(phi) + c eps |grad phi| = eps n.(Hess phi).n`` (docs/model.md, "Readings at a glance"): the relaxation keeps the
-tanh profile along the normal without curvature-driven motion. We evaluate the normal second
-derivative directly,
+``eps lap(phi) + c eps |grad phi| = eps n.(Hess phi).n`` (docs/model.md, "Readings at a glance"):
+the relaxation keeps the tanh profile along the normal without curvature-driven motion. We
+evaluate the normal second derivative directly,
 
 ``n.H.n = (phi_x^2 phi_xx + 2 phi_x phi_y phi_xy + phi_y^2 phi_yy) / (|grad phi|^2 + floor)``,
 

@@ -18,6 +18,7 @@ from cellwet import CellwetError
 from cellwet.outputs import provenance
 from cellwet.sim import observables as obs
 from cellwet.sim.model import CellModel, State
+from cellwet.sim.params import check_memory
 from cellwet.sim.run import RunRecord, run, whole_period_window, window_speed
 from cellwet.sim.scene import Scene
 
@@ -123,6 +124,7 @@ def run_scene(scene: Scene, start: State | None = None, *, fft=None
     """Run a scene in memory (no files): for tests, sweeps and benchmarks. ``start`` continues
     from another run's final state (continuation; its clock is reset to 0); ``fft`` is the FFT
     backend (default scipy.fft). ``record.wall_s`` times the run loop alone."""
+    check_memory(scene.numerics)
     model = CellModel(scene.params, scene.numerics, fft=fft)
     t0 = time.perf_counter()
     if start is not None:

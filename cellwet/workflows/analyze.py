@@ -14,9 +14,9 @@ import pandas as pd
 from cellwet import CellwetError, stats
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis.io import open_stack
-from cellwet.analysis.pipeline import (TrackSettings, average_over_time_points, contact_table,
+from cellwet.analysis.pipeline import (TrackSettings, average_over_time_points, checked_frame, contact_table,
                                        filter_and_measure, read_manifest, track_file)
-from cellwet.outputs import prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import OutDir, provenance, write_csv, write_json
 from cellwet.report.experiment import write_report
 
 
@@ -25,8 +25,18 @@ def _opt(v):
 
 
 def _analyze_dic_row(row: dict, settings: TrackSettings):
+    try:
+        return _analyze_dic_row_unnamed(row, settings)
+    except CellwetError as e:
+        if str(row["path"]) in str(e):
+            raise
+        raise CellwetError(f"{row['path']}: {e}") from None
+
+
+def _analyze_dic_row_unnamed(row: dict, settings: TrackSettings):
     tracks, info = track_file(row["path"], settings=settings, pixel_size_um=_opt(row["pixel_size_um"]),
-                              frame_interval_s=_opt(row["frame_interval_s"]))
+                              frame_interval_s=_opt(row["frame_interval_s"]),
+                              channel=row.get("channel"), series=row.get("series"))
     seg, cells = filter_and_measure(tracks, settings=settings, frame_interval_s=info["frame_interval_s"],
                                     chamber_x0_um=_opt(row.get("chamber_x0_um")) or 0.0,
                                     chamber_length_um=_opt(row["chamber_length_um"]))
@@ -38,8 +48,19 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
     """``cellwet analyze``: cells.csv, conditions.csv, days.csv, stats.csv, report.md + figures."""
     settings = settings or TrackSettings()
     m = read_manifest(manifest)
-    outp = prepare_out_dir(out, force=force)
+    with OutDir(out, force=force, command="analyze") as outp:
+        return _analyze(m, manifest, outp, Path(out), jobs=jobs, settings=settings)
+
+
+def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
+             settings: TrackSettings) -> dict:
     cond_cols = ["day", "chamber_height_um", "bottom_coating", "chamber_length_um"]
+    short = m[(m["kind"] == "dic") & (m["chamber_length_um"] <= 2 * settings.end_margin_um)]
+    if len(short):
+        i = short.index[0]
+        raise CellwetError(f"manifest {manifest}, row {i + 2}: chamber_length_um = "
+                           f"{short['chamber_length_um'].iloc[0]:g} is not longer than twice the "
+                           f"{settings.end_margin_um:g} um end margin the analysis excludes")
     dic_rows = m[m["kind"] == "dic"].to_dict("records")
     all_tracks, all_cells, infos, all_outlines = [], [], [], []
     if jobs > 1 and len(dic_rows) > 1:
@@ -64,7 +85,8 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
         rt, rb = tops.iloc[0], bots.iloc[0]
         lines: list = []
         pairs = contact_table(rt["path"], rb["path"], pixel_size_um=_opt(rt["pixel_size_um"]),
-                              outlines_out=lines)
+                              outlines_out=lines, channel=rt.get("channel"),
+                              channel_bottom=rb.get("channel"))
         all_outlines.append(lines[0].assign(day=day, sample=sample, file=Path(rt["path"]).name))
         cells = average_over_time_points(pairs)
         if len(cells):
@@ -72,9 +94,12 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
                                           **{c: rt[c] for c in cond_cols}))
     zrows = []
     for _, r in m[m["kind"] == "zstack"].iterrows():
-        st = open_stack(r["path"], pixel_size_um=_opt(r["pixel_size_um"]), require_pixel=False)
-        zs = np.stack([st.frame(0, z) for z in range(st.n_slices)]) if "Z" in st.axes else \
-            np.stack(list(st.frames()))
+        with open_stack(r["path"], pixel_size_um=_opt(r["pixel_size_um"]), require_pixel=False,
+                        sequence_axis="Z", channel=r.get("channel"), series=r.get("series")) as st:
+            if st.n_frames > 1:
+                raise CellwetError(f"{r['path']}: a zstack row holds {st.n_frames} time points "
+                                   f"(axes {st.axes}); expected one z-stack")
+            zs = np.stack([checked_frame(st, 0, z) for z in range(st.n_slices)])
         prof = contact_mod.z_profile(zs)
         step = st.z_step_um or np.nan
         zrows.append(prof.assign(z_um=prof["z_index"] * step, file=Path(r["path"]).name,
@@ -104,4 +129,4 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
                           tracks=tracks, manifest=m, settings=asdict(settings),
                           zprofiles=pd.concat(zrows, ignore_index=True) if zrows else None)
     return dict(n_cells=int(cells["vx_um_per_s"].notna().sum() + cells["area_ratio_bottom_over_top"].notna().sum()),
-                n_conditions=len(conditions), report=str(report))
+                n_conditions=len(conditions), report=str(final / Path(report).name))

@@ -5,6 +5,7 @@ effective height, lengths, contact angle, steady flag, provenance), ``timeseries
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -12,9 +13,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from cellwet import CellwetError
-from cellwet.outputs import atomic_write_bytes, prepare_out_dir, save_figure, write_csv, write_json
+from cellwet.outputs import OutDir, atomic_write_bytes, prepare_out_dir, save_figure, write_csv, write_json
 from cellwet.report.sim_plots import plot_shape
 from cellwet.sim.model import CellModel
+from cellwet.sim.params import check_memory, check_run_length
 from cellwet.sim.results import fields_npz, summarise, timeseries_frame
 from cellwet.sim.run import SimulationError, default_observers, load_checkpoint, run
 from cellwet.sim.scene import Scene
@@ -22,22 +24,45 @@ from cellwet.sim.scene import Scene
 
 def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume: bool = False,
                    progress: bool = True) -> dict[str, Any]:
-    """Run a scene to steady state (or its time limit) and write the outputs to ``out``."""
-    out = prepare_out_dir(out, force=force, resume=resume)
+    """Run a scene to steady state (or its time limit) and write the outputs to ``out``.
+
+    A fresh run writes into a staged folder moved into place at the end (a stopped run's
+    diagnosis too); ``resume`` continues in place from ``out/checkpoint.npz``."""
+    check_run_length(scene.numerics)
+    check_memory(scene.numerics)
+    if resume:
+        return _simulate_into(scene, prepare_out_dir(out, force=force, resume=True), resume=True,
+                              progress=progress, shown=Path(out))
+    # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from)
+    with OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
+                keep_if=lambda tmp: (tmp / "checkpoint.npz").exists()) as tmp:
+        return _simulate_into(scene, tmp, resume=False, progress=progress, shown=Path(out))
+
+
+def _simulate_into(scene: Scene, out: Path, *, resume: bool, progress: bool, shown: Path) -> dict[str, Any]:
     model = CellModel(scene.params, scene.numerics)
     ckpt = out / "checkpoint.npz"
     state = record = None
     if resume and ckpt.exists():
-        state, record = load_checkpoint(ckpt)
+        try:
+            with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
+                bad = z.testzip()
+                if bad is not None or "meta.npy" not in z.namelist():
+                    raise ValueError(f"member {bad or 'meta.npy'} is damaged or missing")
+            state, record = load_checkpoint(ckpt)
+        except Exception as exc:
+            raise CellwetError(f"checkpoint {shown / ckpt.name}: corrupt or unreadable "
+                               f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
+                               "delete it to start again, or run without --resume") from None
         if state.phi.shape != model.grid.shape:
-            raise CellwetError(f"checkpoint {ckpt}: grid {state.phi.shape} does not match the scene's "
-                               f"{model.grid.shape}")
+            raise CellwetError(f"checkpoint {shown / ckpt.name}: grid {state.phi.shape} does not "
+                               f"match the scene's {model.grid.shape}")
     observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
     try:
         state, record = run(model, state, observers, record)
     except SimulationError as exc:
         written = write_stopped_run(out, model, exc)
-        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {out})") from None
+        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {shown})") from None
     summary = summarise(model, state, record, scene)
     write_csv(out / "timeseries.csv", timeseries_frame(record))
     atomic_write_bytes(out / "fields.npz", fields_npz(model, state))
