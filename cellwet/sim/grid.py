@@ -68,7 +68,7 @@ class FaceRefinedAxis:
     ``m = 1/Y' = C rho(Y)``, ``m_s = rho'(Y)/rho(Y)``. Row positions are found by Newton's method
     on the closed form of ``int rho`` (erf), exact to rounding. The map itself must be resolved
     by the rows: the bump spans ``w C r_f / ds`` rows in s (about 5 at the settings measured); the
-    spectral accuracy of d/dy on it is tested (``tests/test_sim_rows.py``).
+    spectral accuracy of d/dy on it is tested (``tests/sim/test_face_refined_rows.py``).
     """
 
     def __init__(self, length_um: float, n: int, faces_um, *, refinement: float, width_um: float):

@@ -105,7 +105,8 @@ def test_bad_refinement_is_refused(kw, word):
 
 def test_mapped_chamber_keeps_its_wells_area_and_symmetry():
     sc = build_scene("chamber", preset_name="standard",
-                     sets={"chamber_height_um": 6.0, "face_refinement": 3.0, "ny": 40, "max_time_s": 2.0})
+                     sets={"chamber_height_um": 6.0, "face_refinement": 3.0, "ny": 40, "max_time_s": 2.0,
+                           "chamber_start": "symmetric"})
     model = CellModel(sc.params, sc.numerics)
     g, geo = model.grid, model.geometry
     faces = [geo.bottom_y_um, geo.top_y_um]
@@ -135,12 +136,13 @@ def test_rows_crowd_at_the_adhesive_and_repulsion_faces_asked_for():
     p = PhysicalParams(chamber_height_um=6.0, adhesion_top_pN=20.0)
     n = preset("standard", domain_y_um=12.5, ny=32)
     assert row_map(p, n) is None
+    # the chamber's faces stand symmetrically in the 12.5 um box: (12.5 - 6) / 2 = 3.25 and 9.25 um
     ax = row_map(p, preset("standard", domain_y_um=12.5, ny=32, face_refinement=4.0))
-    np.testing.assert_allclose(ax.faces, [3.0, 9.0])
+    np.testing.assert_allclose(ax.faces, [3.25, 9.25])
     ax = row_map(p, preset("standard", domain_y_um=12.5, ny=32, face_refinement=4.0,
                            repulsion_refinement=2.0))
     eps = p.interface_width_um
-    np.testing.assert_allclose(ax.faces, [3.0, 3.0 - eps, 9.0, 9.0 + eps])
+    np.testing.assert_allclose(ax.faces, [3.25, 3.25 - eps, 9.25, 9.25 + eps])
     # the density at each face is its refinement, plus the tail of the bump eps away (0.4%/1%)
     np.testing.assert_allclose(ax.density(ax.faces), [4.0, 2.0, 4.0, 2.0], rtol=0.01)
 
