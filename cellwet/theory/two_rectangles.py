@@ -18,7 +18,7 @@ and F = kappa (v_a - (H1-H2) v_c)/alpha from S12 and putting them in the closure
 
 The printed Eq. S14 has ``+ kappa v_a (1-beta)`` in the numerator: a sign slip. The two agree at
 beta = 1 and to leading order in alpha (S15); the finite-difference solve of the composite problem
-agrees with the corrected form (tests/test_theory.py), not with the printed one.
+agrees with the corrected form (tests/theory/test_rectangle_theory.py), not with the printed one.
 
 and for alpha >> 1 (S15) ``v_c ~ v_a/(H1+H2) - 2 pi_a / (kappa alpha (1+beta)(H1+H2))``.
 """
