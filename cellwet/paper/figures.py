@@ -78,13 +78,6 @@ class Figure:
     series: str | None = None
 
 
-def _g(df: pd.DataFrame, **sel) -> pd.DataFrame:
-    m = np.ones(len(df), bool)
-    for k, v in sel.items():
-        m &= df[k].to_numpy() == v
-    return df[m].sort_values(df.columns[0])
-
-
 def fig2_specs(p):
     return [spec("single_substrate", p, {"panel": "b", "adhesion_pN": a}, adhesion_pN=a) for a in A_SWEEP]
 

@@ -32,11 +32,6 @@ def centre_of_mass_x(phi: np.ndarray, grid: Grid) -> float:
     return float(xc0 + (d * col).sum() / total)
 
 
-def centre_of_mass_y(phi: np.ndarray, grid: Grid) -> float:
-    row = phi.sum(axis=1, dtype=np.float64) * grid.row_width
-    return float((grid.y * row).sum() / row.sum())
-
-
 def _length_above_half(profile: np.ndarray, spacing: float) -> float:
     """Length of the run of ``profile > 1/2`` around its maximum, ends linearly interpolated."""
     n = profile.size

@@ -1,7 +1,8 @@
 """Parameter sweeps: one runner for every figure.
 
 Runs go to a process pool (``jobs``); each finished run is cached as JSON under a hash of its
-resolved parameters, numerics and the cellwet version, so an interrupted sweep resumes without
+resolved parameters and numerics, the cellwet version, a hash of the simulator's source
+(:func:`model_code_hash`) and the numpy and scipy versions, so an interrupted sweep resumes without
 recomputing and a repeated one costs nothing. A failed run (a blow-up, a cell that spreads out of
 the box) is cached too, with its message: it is a result, not a crash.
 """
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy
 
 from cellwet import CellwetError, __version__
 from cellwet.outputs import write_json
@@ -27,12 +29,19 @@ from cellwet.sim.results import run_scene
 from cellwet.sim.run import SimulationError
 from cellwet.sim.scene import build_scene
 
-# bumped whenever a change alters simulation results without changing a parameter (so that
-# cached runs made by the older discretisation are not reused); 2: grid-normalised adhesion wells
-# and the repulsion slab's far side kept in place (chamber symmetry); 3: H_eff and L over the
-# cell-averaged accessible space, not a chi < 1/2 row mask; 4: chambers mirror-symmetric on the
-# grid without a face sweep, bands combined by band_rule, steady rule over three half-windows
-MODEL_REVISION = 4
+def model_code_hash() -> str:
+    """A hash of the simulator's source (every module of ``cellwet.sim``): a cached run is reused
+    only by the code that made it, so no revision number has to be bumped by hand when a change
+    alters results without changing a parameter."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")) + sorted(root.rglob("*.toml")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+_CODE_HASH = model_code_hash()
 
 
 @dataclass(frozen=True)
@@ -50,7 +59,8 @@ class RunSpec:
     def key(self) -> str:
         sc = self.resolved()
         blob = json.dumps({"params": asdict(sc.params), "numerics": asdict(sc.numerics),
-                           "version": __version__, "model_revision": MODEL_REVISION}, sort_keys=True)
+                           "version": __version__, "model_code": _CODE_HASH,
+                           "numpy": np.__version__, "scipy": scipy.__version__}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 

@@ -60,3 +60,13 @@ def test_sweep_result_carries_the_eq6_prediction_and_contact_ratio(tmp_path):
     assert r["lambda_beta_pN"] > 0 and r["predicted_speed_um_per_s"] > 0
     assert r["contact_ratio_bottom_over_top"] == pytest.approx(
         r["contact_length_bottom_um"] / r["contact_length_top_um"])
+
+
+def test_cache_key_follows_the_simulator_source_not_a_revision_number(tmp_path, monkeypatch):
+    import cellwet.sim.sweep as sweep
+
+    s = spec("single_substrate", "draft", adhesion_pN=20.0)
+    before = s.key()
+    monkeypatch.setattr(sweep, "_CODE_HASH", "another-simulator")
+    assert s.key() != before
+    assert len(sweep.model_code_hash()) == 16
