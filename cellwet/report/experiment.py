@@ -37,6 +37,14 @@ def plot_speed_vs_height(conditions: pd.DataFrame, path: Path) -> None:
 
 
 def plot_superplot(cells: pd.DataFrame, path: Path) -> None:
+    fig = superplot_figure(cells)
+    save_figure(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def superplot_figure(cells: pd.DataFrame):
+    """The SuperPlot (V_x in um/min): cells as dots and day means as large dots, coloured by day,
+    with a legend naming each day's colour."""
     v = cells[cells["vx_um_per_s"].notna()]
     conds = v.groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist()
     days = sorted(v["day"].astype(str).unique())
@@ -52,9 +60,12 @@ def plot_superplot(cells: pd.DataFrame, path: Path) -> None:
     ax.set_xticks(range(len(conds)), [f"{c}\n{h:g} um" for c, h in conds])
     ax.set_ylabel("V_x (um/min)")
     ax.set_title("SuperPlot: cells (dots) and day means (large), colour = day")
+    handles = [plt.Line2D([], [], ls="", marker="o", markersize=7, markerfacecolor=colors[d],
+                          markeredgecolor="k", label=f"day {d}") for d in days]
+    if handles:
+        ax.legend(handles=handles, title="day", fontsize=7, title_fontsize=7, loc="best")
     fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def plot_area_ratio(cells: pd.DataFrame, path: Path) -> None:
@@ -110,15 +121,31 @@ def plot_track_overlay(tracks: pd.DataFrame, manifest: pd.DataFrame, path: Path)
     plt.close(fig)
 
 
+def md_cell(v, floatfmt: str = ".4g") -> str:
+    """One markdown table cell: a float formatted, a ``|`` escaped (``\\|``) so that a label such
+    as ``chamber_height_um=5.0 | bottom_coating=PEG`` stays one cell, a line break made a space."""
+    text = format(v, floatfmt) if isinstance(v, (float, np.floating)) else str(v)
+    return " ".join(text.split()).replace("|", "\\|")
+
+
 def _md_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
     if df.empty:
         return "(none)\n"
-    cols = list(df.columns)
+    cols = [md_cell(c) for c in df.columns]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for _, r in df.iterrows():
-        cells = [format(v, floatfmt) if isinstance(v, (float, np.floating)) else str(v) for v in r]
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append("| " + " | ".join(md_cell(v, floatfmt) for v in r) + " |")
     return "\n".join(lines) + "\n"
+
+
+def speeds_per_min(df: pd.DataFrame) -> pd.DataFrame:
+    """A copy of ``df`` with every ``*_um_per_s`` column in um/min (renamed ``*_um_per_min``), in
+    place of the original column: the report's tables give speeds in one unit, um/min."""
+    out = df.copy()
+    for c in [c for c in out.columns if c.endswith("_um_per_s")]:
+        out[c] = 60 * out[c]
+    return out.rename(columns={c: c[: -len("_um_per_s")] + "_um_per_min"
+                               for c in out.columns if c.endswith("_um_per_s")})
 
 
 def write_report(out: Path, *, cells: pd.DataFrame, conditions: pd.DataFrame,
@@ -137,13 +164,12 @@ def write_report(out: Path, *, cells: pd.DataFrame, conditions: pd.DataFrame,
     plot_track_overlay(tracks, manifest, out / "qc_tracks.png")
     if (out / "qc_tracks.png").exists():
         figs.append("qc_tracks.png")
-    show = conditions.copy()
-    for c in [c for c in show.columns if c.endswith("_um_per_s")]:
-        show[c.replace("_um_per_s", "_um_per_min")] = 60 * show.pop(c)
+    show = speeds_per_min(conditions)
     key = ["condition_a", "condition_b", "n_cells_a", "n_cells_b", "n_days_a", "n_days_b",
            "mean_vx_a_um_per_s", "mean_vx_b_um_per_s", "p_t_student_cells", "p_t_welch_cells",
            "p_t_day_means", "p_mixed_model_day", "p_t_day_means_holm", "hedges_g_cells"]
-    comp = comparisons[[c for c in key if c in comparisons]] if len(comparisons) else comparisons
+    comp = speeds_per_min(comparisons[[c for c in key if c in comparisons]] if len(comparisons)
+                          else comparisons)
     text = [
         "# cellwet experiment report\n",
         f"{int(cells['vx_um_per_s'].notna().sum())} tracked cells (DIC) and "
@@ -157,8 +183,9 @@ def write_report(out: Path, *, cells: pd.DataFrame, conditions: pd.DataFrame,
         "as independent and overstate the evidence when days differ; the day-level t-test and the "
         "mixed model (day as random intercept) do not. Holm-adjusted p-values correct for the "
         "number of comparisons.\n",
+        "Speeds in every table below are in um/min (the CSV files keep um/s).\n",
         "## Conditions (speeds in um/min)\n", _md_table(show),
-        "## Comparisons\n",
+        "## Comparisons (speeds in um/min)\n",
         "Speeds: unpaired t-test on cells (Student and Welch), Welch t-test on day means, linear "
         "mixed model with day as random effect; Hedges' g on cells. Area ratios "
         "(bottom/top): Wilcoxon rank-sum on cells and on day medians (see stats.csv).\n",

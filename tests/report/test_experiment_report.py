@@ -1,0 +1,104 @@
+"""The experiment report (``cellwet analyze``'s report.md): well-formed markdown tables whose cells
+sit under their headings, speeds in one unit (um/min) in every table, a SuperPlot legend of days."""
+
+import re
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+
+from cellwet.report.experiment import md_cell, speeds_per_min, superplot_figure
+from cellwet.synth.experiment import SynthConfig, write_experiment
+from cellwet.workflows.analyze import analyze_manifest
+
+# 2 heights x 2 coatings, 2 days, 10 frames: 8 DIC files of a few cells, one confocal pair per day
+TINY = SynthConfig(heights_um=(5.0, 10.0), coatings=("PDMS", "PEG"), lengths_um=(120.0,), days=2,
+                   cells_per_chamber=4, n_frames=10, confocal_cells=2, confocal_time_points=1)
+
+
+def split_row(line: str) -> list[str]:
+    """The cells of a markdown table row: split at ``|`` not preceded by a backslash (GFM)."""
+    inner = line.strip()
+    assert inner.startswith("|") and inner.endswith("|"), line
+    return [c.strip() for c in re.split(r"(?<!\\)\|", inner[1:-1])]
+
+
+def md_tables(text: str) -> list[list[list[str]]]:
+    """Every table of a markdown text: runs of lines starting with ``|``, as rows of cells."""
+    tables, cur = [], []
+    for line in text.splitlines() + [""]:
+        if line.lstrip().startswith("|"):
+            cur.append(split_row(line))
+        elif cur:
+            tables.append(cur)
+            cur = []
+    return tables
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory):
+    exp = tmp_path_factory.mktemp("tiny") / "experiment"
+    write_experiment(exp, TINY, seed=3)
+    out = tmp_path_factory.mktemp("tiny_analysis") / "analysis"
+    analyze_manifest(exp / "manifest.csv", out=out)
+    return out
+
+
+def test_every_report_table_row_has_its_headers_cells(report_dir):
+    tables = md_tables((report_dir / "report.md").read_text())
+    assert len(tables) == 2  # conditions, comparisons
+    for rows in tables:
+        header, rule, body = rows[0], rows[1], rows[2:]
+        assert all(set(c) == {"-"} for c in rule) and len(rule) == len(header)
+        assert body
+        for r in body:
+            assert len(r) == len(header), (header, r)
+
+
+def test_comparisons_table_holds_the_stats_numbers_under_their_headings(report_dir):
+    stats = pd.read_csv(report_dir / "stats.csv")
+    comp = md_tables((report_dir / "report.md").read_text())[1]
+    header, body = comp[0], comp[2:]
+    assert len(body) == len(stats) == 6  # 4 conditions, all pairs
+    assert stats.p_t_welch_cells.notna().sum() >= 2  # numbers, not only NaN, are compared
+    col = {h: i for i, h in enumerate(header)}
+    assert "mean_vx_a_um_per_min" in col and not any(h.endswith("_um_per_s") for h in header)
+    for r, (_, s) in zip(body, stats.iterrows()):
+        assert r[col["condition_a"]].replace("\\|", "|") == s.condition_a
+        assert "\\|" in r[col["condition_a"]]  # the label's | kept, escaped
+        assert float(r[col["mean_vx_a_um_per_min"]]) == pytest.approx(60 * s.mean_vx_a_um_per_s, rel=1e-3, nan_ok=True)
+        assert float(r[col["p_t_welch_cells"]]) == pytest.approx(s.p_t_welch_cells, rel=1e-3, nan_ok=True)
+        assert float(r[col["hedges_g_cells"]]) == pytest.approx(s.hedges_g_cells, rel=1e-3, nan_ok=True)
+
+
+def test_conditions_table_speeds_are_per_minute(report_dir):
+    cond = pd.read_csv(report_dir / "conditions.csv")
+    rows = md_tables((report_dir / "report.md").read_text())[0]
+    header, body = rows[0], rows[2:]
+    assert not any(h.endswith("_um_per_s") for h in header)
+    i = header.index("mean_vx_um_per_min")
+    np.testing.assert_allclose([float(r[i]) for r in body], 60 * cond.mean_vx_um_per_s, rtol=1e-3)
+
+
+def test_md_cell_and_speed_units():
+    assert md_cell("a=1 | b=PEG") == "a=1 \\| b=PEG"
+    assert md_cell(0.123456) == "0.1235"
+    df = pd.DataFrame({"mean_vx_um_per_s": [0.1], "n_cells": [3]})
+    shown = speeds_per_min(df)
+    assert list(shown.columns) == ["mean_vx_um_per_min", "n_cells"]
+    assert shown.mean_vx_um_per_min.iloc[0] == pytest.approx(6.0)
+    assert df.mean_vx_um_per_s.iloc[0] == 0.1  # the caller's frame is untouched
+
+
+def test_superplot_has_a_legend_of_days():
+    cells = pd.DataFrame({"vx_um_per_s": [0.1, 0.12, 0.2, 0.22, 0.15, 0.16],
+                          "day": [1, 2, 1, 2, 1, 3], "bottom_coating": ["PDMS"] * 4 + ["PEG"] * 2,
+                          "chamber_height_um": [5.0] * 6})
+    fig = superplot_figure(cells)
+    try:
+        leg = fig.axes[0].get_legend()
+        assert leg is not None
+        assert [t.get_text() for t in leg.get_texts()] == ["day 1", "day 2", "day 3"]
+    finally:
+        plt.close(fig)
