@@ -124,8 +124,9 @@ def _cmd_track(args) -> int:
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
-                      channel=args.channel, series=args.series)
-    print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv")
+                      channel=args.channel, series=args.series, masks=args.masks)
+    print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
+          "labels.tif")
     return 0
 
 
@@ -367,6 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="channel (or colour sample) to read, from 0 (needed when the file has several)")
     sp.add_argument("--series", type=_index, default=None,
                     help="series (position) of a multi-series file to read, from 0")
+    sp.add_argument("--masks", metavar="LABELS", default=None,
+                    help="track these objects instead of segmenting: a label TIFF (T x Y x X, 0 = "
+                    "background, the stack's shape) or a folder of per-frame label TIFFs")
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
     sp.add_argument("--lag-s", type=_positive, default=45.0,
                     help="time between the positions that give V_x (paper: 45 s)")

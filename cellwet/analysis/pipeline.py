@@ -15,7 +15,7 @@ import pandas as pd
 from cellwet import CellwetError
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis import tracking
-from cellwet.analysis.io import open_stack, reconcile
+from cellwet.analysis.io import Stack, open_stack, reconcile, write_ome_tiff
 from cellwet.analysis.segment import MODALITIES, segment
 from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
 
@@ -91,10 +91,58 @@ def checked_frame(stack, t: int, z: int = 0) -> np.ndarray:
     return a
 
 
+def open_masks(path: str | Path, *, like: Stack) -> Stack:
+    """Open a label image (T x Y x X TIFF, or a folder of per-frame label TIFFs in natural order;
+    0 = background, one integer id per object) to track instead of segmenting the stack ``like``.
+
+    Refused in one line naming the file: a shape other than the stack's, z slices, a non-integer
+    (float or boolean) image, a pixel size in its metadata that disagrees with the stack's."""
+    path = Path(path)
+    ms = open_stack(path, require_pixel=False, sequence_axis="T")
+    try:
+        if ms.dtype.kind not in "iu":
+            raise CellwetError(f"{path}: a {ms.dtype} image is not a label image; expected "
+                               "integers (0 = background, one id per object)")
+        want = (like.n_frames,) + tuple(like.frame_shape)
+        got = (ms.n_frames,) + tuple(ms.frame_shape)
+        if ms.n_slices > 1 or got != want:
+            raise CellwetError(f"{path}: the label image is {' x '.join(map(str, ms.shape))} "
+                               f"(axes {ms.axes}); expected the stack's T x Y x X = "
+                               f"{' x '.join(map(str, want))} ({like.path})")
+        if ms.pixel_size_um is not None and like.pixel_size_um is not None:
+            reconcile("pixel size (um)", ms.pixel_size_um, like.pixel_size_um,
+                      f"{path} (labels) vs {like.path}")
+    except BaseException:
+        ms.close()
+        raise
+    return ms
+
+
+def mask_frame(masks, t: int) -> np.ndarray:
+    """Frame ``t`` of a label image opened by :func:`open_masks`, as uint32 (negative ids and
+    ids beyond uint32 refused, naming the file and frame)."""
+    a = masks.frame(t)
+    if a.size and (int(a.min()) < 0 or int(a.max()) > np.iinfo(np.uint32).max):
+        raise CellwetError(f"{masks.path}, frame {t}: labels range {int(a.min())}..{int(a.max())}; "
+                           "expected ids 0 (background) to 4294967295")
+    return a.astype(np.uint32)
+
+
+def label_stack(frames: list[np.ndarray]) -> np.ndarray:
+    """Per-frame label images as one T x Y x X array: uint16 when every id fits, else uint32."""
+    top = max((int(f.max()) for f in frames if f.size), default=0)
+    dtype = np.uint16 if top <= np.iinfo(np.uint16).max else np.uint32
+    return np.stack([np.asarray(f).astype(dtype) for f in frames])
+
+
 def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: float | None = None,
                frame_interval_s: float | None = None, channel: int | None = None,
-               series: int | None = None) -> tuple[pd.DataFrame, dict]:
-    """Segment every frame of a stack and link the cells. Returns (tracks, info)."""
+               series: int | None = None, masks: str | Path | None = None,
+               labels_out: list | None = None) -> tuple[pd.DataFrame, dict]:
+    """Segment every frame of a stack (or take the objects of ``masks``, a label image of the
+    stack's shape: see :func:`open_masks`) and link the cells. Returns (tracks, info); the tracks'
+    ``label`` is each detection's id in its frame of the label image. The label frames used are
+    appended to ``labels_out`` when given."""
     with open_stack(path, pixel_size_um=pixel_size_um, frame_interval_s=frame_interval_s,
                     require_time=True, channel=channel, series=series) as stack:
         if stack.n_slices > 1:
@@ -107,18 +155,30 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
         px = stack.pixel_size_um
         dets = []
         empty_frames = 0
-        for t in range(stack.n_frames):
-            frame = checked_frame(stack, t)
-            try:
-                lab = segment(frame, modality=settings.modality, pixel_size_um=px,
-                              cell_diameter_um=settings.cell_diameter_um)
-            except CellwetError as e:
-                raise CellwetError(f"{path}, frame {t}: {e}") from None
-            d = tracking.detect(lab, t)
-            empty_frames += d.empty
-            dets.append(d)
+        ms = open_masks(masks, like=stack) if masks is not None else None
+        try:
+            for t in range(stack.n_frames):
+                if ms is not None:
+                    lab = mask_frame(ms, t)
+                else:
+                    frame = checked_frame(stack, t)
+                    try:
+                        lab = segment(frame, modality=settings.modality, pixel_size_um=px,
+                                      cell_diameter_um=settings.cell_diameter_um)
+                    except CellwetError as e:
+                        raise CellwetError(f"{path}, frame {t}: {e}") from None
+                d = tracking.detect(lab, t)
+                empty_frames += d.empty
+                dets.append(d)
+                if labels_out is not None:
+                    labels_out.append(lab)
+        finally:
+            if ms is not None:
+                ms.close()
         info = dict(stack.info(), path=str(path), n_frames=stack.n_frames, pixel_size_um=px,
-                    frame_interval_s=stack.frame_interval_s, frame_shape=list(stack.frame_shape))
+                    frame_interval_s=stack.frame_interval_s, frame_shape=list(stack.frame_shape),
+                    masks=None if masks is None else str(masks),
+                    objects="masks" if masks is not None else f"segmented ({settings.modality})")
     det = pd.concat(dets, ignore_index=True)
     try:
         tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
@@ -150,21 +210,30 @@ def filter_and_measure(tracks: pd.DataFrame, *, settings: TrackSettings, frame_i
     return seg, cells
 
 
+TRACK_COLUMNS = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", "area_px"]
+
+
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
-                series: int | None = None) -> dict:
-    """``cellwet track``: tracks.csv (trackpy columns + physical), cells.csv, run.json."""
+                series: int | None = None, masks: str | None = None) -> dict:
+    """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
+    label image used, T x Y x X), cells.csv, run.json. ``masks``: a label image to track instead
+    of segmenting (:func:`open_masks`)."""
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
                              encounter_distance_um=max(12.0, 1.2 * cell_diameter_um))
     with OutDir(out, force=force, command="track") as outp:
+        frames: list = []
         tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
-                                  frame_interval_s=frame_interval_s, channel=channel, series=series)
+                                  frame_interval_s=frame_interval_s, channel=channel, series=series,
+                                  masks=masks, labels_out=frames)
         seg, cells = filter_and_measure(tracks, settings=settings,
                                         frame_interval_s=info["frame_interval_s"])
-        cols = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "area_px"]
-        write_csv(outp / "tracks.csv", tracks[cols])
+        write_csv(outp / "tracks.csv", tracks.reindex(columns=TRACK_COLUMNS))
+        write_ome_tiff(outp / "labels.tif", label_stack(frames), axes="TYX",
+                       pixel_size_um=info["pixel_size_um"], frame_interval_s=info["frame_interval_s"])
+        del frames
         write_csv(outp / "cells.csv", cells)
         write_json(outp / "run.json", provenance(command="track", input=info,
                                                  settings=asdict(settings)))
@@ -350,6 +419,20 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
                                    "integer >= 0 (or empty)")
             vals.append(int(f))
         m[col] = pd.Series(vals, index=m.index, dtype=object)
+    masks = []  # optional: a label image per DIC stack, tracked instead of segmenting
+    for i, v in enumerate(m["masks"] if "masks" in m else [None] * len(m)):
+        if _blank(v):
+            masks.append(None)
+            continue
+        if m["kind"].iloc[i] != "dic":
+            raise CellwetError(f"manifest {path}, row {i + 2}: masks given for a {m['kind'].iloc[i]} "
+                               "row; expected masks only on dic rows (the stacks that are tracked)")
+        mp = Path(str(v).strip())
+        mp = mp if mp.is_absolute() else (path.parent / mp).resolve()
+        if not mp.exists():
+            raise CellwetError(f"manifest {path}, row {i + 2}: masks file {mp} not found")
+        masks.append(str(mp))
+    m["masks"] = pd.Series(masks, index=m.index, dtype=object)
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
     x0 = pd.to_numeric(m["chamber_x0_um"], errors="coerce")

@@ -36,7 +36,8 @@ def _analyze_dic_row(row: dict, settings: TrackSettings):
 def _analyze_dic_row_unnamed(row: dict, settings: TrackSettings):
     tracks, info = track_file(row["path"], settings=settings, pixel_size_um=_opt(row["pixel_size_um"]),
                               frame_interval_s=_opt(row["frame_interval_s"]),
-                              channel=row.get("channel"), series=row.get("series"))
+                              channel=row.get("channel"), series=row.get("series"),
+                              masks=row.get("masks"))
     seg, cells = filter_and_measure(tracks, settings=settings, frame_interval_s=info["frame_interval_s"],
                                     chamber_x0_um=_opt(row.get("chamber_x0_um")) or 0.0,
                                     chamber_length_um=_opt(row["chamber_length_um"]))

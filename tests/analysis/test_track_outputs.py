@@ -1,0 +1,159 @@
+"""What ``cellwet track`` writes for other tools and what it reads from them: the object ``label``
+per row of tracks.csv and the label stack ``labels.tif`` it refers to; tracking a user's own masks
+(``--masks``, and the manifest's ``masks`` column); tracks.xml in TrackMate's format. Tiny
+constructed stacks with known answers."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import tifffile
+
+from cellwet.analysis.io import open_stack, write_ome_tiff
+from cellwet.cli import main
+from cellwet.synth.experiment import render_dic
+
+PX, DT = 0.8, 15.0
+SHAPE = (100, 160)
+N_T = 12
+
+
+def run(*args) -> int:
+    return main([str(a) for a in args])
+
+
+# ------------------------------------------------------------------ segmented: label + labels.tif
+def test_label_column_points_into_labels_tif(tmp_path):
+    rng = np.random.default_rng(7)
+    yy, xx = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
+    frames = []
+    for t in range(10):
+        opl = np.zeros(SHAPE)
+        for x, y in ((40 + 1.3 * t, 30.0), (110 - 0.9 * t, 70.0)):
+            opl += np.sqrt(np.clip(1 - ((xx - x) ** 2 + (yy - y) ** 2) / 8.0 ** 2, 0, None)) * 10
+        frames.append(render_dic(opl, rng=rng, pixel_size_um=1.0, background=np.ones(SHAPE)))
+    stack = tmp_path / "discs.ome.tif"
+    write_ome_tiff(stack, np.stack(frames), axes="TYX", pixel_size_um=PX, frame_interval_s=DT)
+    assert run("track", stack, "--out", tmp_path / "out", "--cell-diameter-um", 12.8) == 0
+    tr = pd.read_csv(tmp_path / "out" / "tracks.csv")
+    assert list(tr.columns[:8]) == ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label"]
+    assert len(tr) == 20 and tr.particle.nunique() == 2
+    labels = tifffile.imread(tmp_path / "out" / "labels.tif")
+    assert labels.shape == (10,) + SHAPE and labels.dtype == np.uint16
+    at = labels[tr.frame, np.round(tr.y).astype(int), np.round(tr.x).astype(int)]
+    np.testing.assert_array_equal(at, tr.label)
+    assert (tr.label > 0).all()
+    with open_stack(tmp_path / "out" / "labels.tif") as st:  # physical metadata travel with it
+        assert st.pixel_size_um == pytest.approx(PX) and st.frame_interval_s == pytest.approx(DT)
+
+
+# ------------------------------------------------------------------ bring your own masks
+# three objects (an ellipse, a rectangle, a triangle) moving by whole pixels per frame, with ids a
+# tracker might give (not sequential; one beyond uint16)
+MOVES = {7: (1, 0), 42: (2, 1), 70000: (-1, 0)}  # px per frame (x, y)
+
+
+def base_shapes():
+    yy, xx = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
+    return {7: ((xx - 50.5) / 7.0) ** 2 + ((yy - 20.0) / 4.5) ** 2 <= 1,
+            42: (xx >= 55) & (xx <= 63) & (yy >= 40) & (yy <= 45),
+            70000: (yy >= 70) & (yy <= 84) & (xx >= 110) & (xx - 110 <= (yy - 70))}
+
+
+def known_masks():
+    shapes = base_shapes()
+    lab = np.zeros((N_T,) + SHAPE, dtype=np.uint32)
+    for t in range(N_T):
+        for k, m in shapes.items():
+            dx, dy = MOVES[k]
+            lab[t][np.roll(m, (t * dy, t * dx), axis=(0, 1))] = k
+    return lab
+
+
+def expected_centroids(lab):
+    """(frame, label) -> (x, y) in px, as the mean of the object's pixel coordinates."""
+    out = {}
+    for t in range(lab.shape[0]):
+        for k in np.unique(lab[t])[1:]:
+            y, x = np.nonzero(lab[t] == k)
+            out[(t, int(k))] = (x.mean(), y.mean())
+    return out
+
+
+@pytest.fixture
+def masked(tmp_path):
+    noise = np.random.default_rng(0).integers(90, 110, (N_T,) + SHAPE).astype(np.uint16)
+    stack = tmp_path / "cells.ome.tif"
+    write_ome_tiff(stack, noise, axes="TYX", pixel_size_um=PX, frame_interval_s=DT)
+    lab = known_masks()
+    tifffile.imwrite(tmp_path / "masks.tif", lab)
+    return stack, tmp_path / "masks.tif", lab
+
+
+def check_centroids(tr, lab):
+    exp = expected_centroids(lab)
+    assert len(tr) == len(exp) == 3 * N_T
+    got = {(int(r.frame), int(r.label)): (r.x, r.y, r.x_um, r.y_um) for r in tr.itertuples()}
+    assert set(got) == set(exp)
+    for key, (x, y) in exp.items():
+        gx, gy, gxu, gyu = got[key]
+        assert gx == pytest.approx(x, abs=1e-9) and gy == pytest.approx(y, abs=1e-9)
+        assert gxu == pytest.approx(x * PX, abs=1e-9) and gyu == pytest.approx(y * PX, abs=1e-9)
+    assert tr.groupby("label").particle.nunique().eq(1).all()  # one track per object
+    assert tr.groupby("particle").label.nunique().eq(1).all()
+
+
+def test_masks_are_tracked_with_their_exact_centroids(masked, tmp_path):
+    stack, masks, lab = masked
+    assert run("track", stack, "--masks", masks, "--out", tmp_path / "out") == 0
+    tr = pd.read_csv(tmp_path / "out" / "tracks.csv")
+    check_centroids(tr, lab)
+    written = tifffile.imread(tmp_path / "out" / "labels.tif")
+    assert written.dtype == np.uint32  # an id beyond uint16
+    np.testing.assert_array_equal(written, lab)
+    cells = pd.read_csv(tmp_path / "out" / "cells.csv").sort_values("vx_um_per_s")
+    np.testing.assert_allclose(cells.vx_um_per_s, np.array([-1, 1, 2]) * PX / DT, atol=1e-12)
+
+
+def test_masks_from_a_folder_of_frames_in_natural_order(masked, tmp_path):
+    stack, _, lab = masked
+    folder = tmp_path / "mask_frames"
+    folder.mkdir()
+    for t in range(N_T):  # t1 ... t12: natural order puts t10 after t9
+        tifffile.imwrite(folder / f"mask_t{t + 1}.tif", lab[t])
+    assert run("track", stack, "--masks", folder, "--out", tmp_path / "out") == 0
+    check_centroids(pd.read_csv(tmp_path / "out" / "tracks.csv"), lab)
+
+
+@pytest.mark.parametrize("bad, words", [
+    (lambda lab: lab[:-1], "expected the stack's T x Y x X = 12 x 100 x 160"),
+    (lambda lab: lab[:, :, :-4], "expected the stack's T x Y x X = 12 x 100 x 160"),
+    (lambda lab: lab.astype(np.float32), "float32 image is not a label image"),
+])
+def test_bad_masks_are_refused_in_one_line(masked, tmp_path, capsys, bad, words):
+    stack, _, lab = masked
+    path = tmp_path / "bad_masks.tif"
+    tifffile.imwrite(path, bad(lab))
+    assert run("track", stack, "--masks", path, "--out", tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and words in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_analyze_uses_the_manifest_masks_column(masked, tmp_path):
+    stack, masks, lab = masked
+    (tmp_path / "sub").mkdir()
+    man = tmp_path / "sub" / "manifest.csv"
+    man.write_text("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
+                   f"frame_interval_s,masks\n../{stack.name},dic,1,5,PDMS,128,,,../{masks.name}\n")
+    assert run("analyze", man, "--out", tmp_path / "an") == 0
+    cells = pd.read_csv(tmp_path / "an" / "cells.csv").sort_values("vx_um_per_s")
+    assert len(cells) == 3
+    np.testing.assert_allclose(cells.vx_um_per_s, np.array([-1, 1, 2]) * PX / DT, atol=1e-12)
+    tr = pd.read_csv(tmp_path / "an" / "tracks.csv")
+    assert len(tr) == 3 * N_T and set(tr.label) == set(MOVES)
+    exp = expected_centroids(lab)
+    for r in tr.itertuples():  # the kept positions are the masks' centroids
+        assert (r.x, r.y) == pytest.approx(exp[(r.frame, r.label)], abs=1e-9)
+    man.write_text("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
+                   f"frame_interval_s,masks\n../{stack.name},dic,1,5,PDMS,128,,,../missing.tif\n")
+    assert run("analyze", man, "--out", tmp_path / "an2") == 2
