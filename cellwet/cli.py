@@ -126,7 +126,7 @@ def _cmd_track(args) -> int:
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
                       channel=args.channel, series=args.series, masks=args.masks)
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
-          "labels.tif")
+          "labels.tif, tracks.xml")
     return 0
 
 

@@ -17,6 +17,7 @@ from cellwet.analysis import contact as contact_mod
 from cellwet.analysis import tracking
 from cellwet.analysis.io import Stack, open_stack, reconcile, write_ome_tiff
 from cellwet.analysis.segment import MODALITIES, segment
+from cellwet.analysis.trackmate import write_trackmate_xml
 from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
 
 MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating",
@@ -218,7 +219,7 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
                 series: int | None = None, masks: str | None = None) -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
-    label image used, T x Y x X), cells.csv, run.json. ``masks``: a label image to track instead
+    label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label image to track instead
     of segmenting (:func:`open_masks`)."""
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
@@ -234,6 +235,10 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
         write_ome_tiff(outp / "labels.tif", label_stack(frames), axes="TYX",
                        pixel_size_um=info["pixel_size_um"], frame_interval_s=info["frame_interval_s"])
         del frames
+        write_trackmate_xml(outp / "tracks.xml", tracks, pixel_size_um=info["pixel_size_um"],
+                            frame_interval_s=info["frame_interval_s"],
+                            frame_shape=tuple(info["frame_shape"]), n_frames=info["n_frames"],
+                            image_path=stack)
         write_csv(outp / "cells.csv", cells)
         write_json(outp / "run.json", provenance(command="track", input=info,
                                                  settings=asdict(settings)))

@@ -157,3 +157,81 @@ def test_analyze_uses_the_manifest_masks_column(masked, tmp_path):
     man.write_text("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
                    f"frame_interval_s,masks\n../{stack.name},dic,1,5,PDMS,128,,,../missing.tif\n")
     assert run("analyze", man, "--out", tmp_path / "an2") == 2
+
+
+# ------------------------------------------------------------------ TrackMate XML
+def test_tracks_xml_reads_back_as_trackmate(masked, tmp_path):
+    import xml.etree.ElementTree as ET
+
+    stack, _, lab = masked
+    lab = lab.copy()
+    lab[5][lab[5] == 42] = 0  # object 42 is missed in frame 5: the linker bridges the gap
+    tifffile.imwrite(tmp_path / "gap.tif", lab)
+    assert run("track", stack, "--masks", tmp_path / "gap.tif", "--out", tmp_path / "out") == 0
+    tr = pd.read_csv(tmp_path / "out" / "tracks.csv")
+    assert len(tr) == 3 * N_T - 1 and tr.particle.nunique() == 3
+
+    root = ET.parse(tmp_path / "out" / "tracks.xml").getroot()
+    assert root.tag == "TrackMate" and root.get("version")
+    model = root.find("Model")
+    assert model.get("spatialunits") == "micron" and model.get("timeunits") == "sec"
+    all_spots = model.find("AllSpots")
+    spots = {}
+    for sif in all_spots.findall("SpotsInFrame"):
+        for sp in sif.findall("Spot"):
+            assert sp.get("FRAME") == sif.get("frame")
+            assert sp.get("POSITION_Z") == "0" and sp.get("VISIBILITY") == "1"
+            assert float(sp.get("RADIUS")) > 0 and sp.get("QUALITY") is not None and sp.get("name")
+            spots[int(sp.get("ID"))] = (int(sp.get("FRAME")), float(sp.get("POSITION_X")),
+                                        float(sp.get("POSITION_Y")), float(sp.get("POSITION_T")))
+    assert int(all_spots.get("nspots")) == len(spots) == len(tr)
+    # each spot is one row of tracks.csv, in um and s
+    row_of = {}
+    for sid, (f, x, y, t) in spots.items():
+        hit = tr[(tr.frame == f) & np.isclose(tr.x_um, x, rtol=0, atol=1e-9)
+                 & np.isclose(tr.y_um, y, rtol=0, atol=1e-9)]
+        assert len(hit) == 1 and hit.t_s.iloc[0] == pytest.approx(t)
+        row_of[sid] = hit.index[0]
+    assert sorted(row_of.values()) == list(tr.index)
+    # one track per particle, its edges linking the particle's consecutive spots
+    tracks_el = model.find("AllTracks").findall("Track")
+    assert len(tracks_el) == 3
+    for el in tracks_el:
+        edges = [(int(e.get("SPOT_SOURCE_ID")), int(e.get("SPOT_TARGET_ID"))) for e in el.findall("Edge")]
+        pids = {tr.particle[row_of[s]] for e in edges for s in e}
+        assert pids == {int(el.get("TRACK_ID"))} and el.get("name")
+        rows = tr[tr.particle == int(el.get("TRACK_ID"))].sort_values("frame")
+        assert len(edges) == len(rows) - 1
+        chain = [(tr.frame[row_of[a]], tr.frame[row_of[b]]) for a, b in edges]
+        assert sorted(chain) == list(zip(rows.frame[:-1], rows.frame[1:]))
+        if tr.label[row_of[edges[0][0]]] == 42:
+            assert (4, 6) in chain  # the bridged gap is one edge
+    filtered = {int(e.get("TRACK_ID")) for e in model.find("FilteredTracks").findall("TrackID")}
+    assert filtered == {int(el.get("TRACK_ID")) for el in tracks_el}
+    img = root.find("Settings").find("ImageData")
+    assert float(img.get("pixelwidth")) == pytest.approx(PX) == float(img.get("pixelheight"))
+    assert float(img.get("timeinterval")) == pytest.approx(DT)
+    assert (int(img.get("width")), int(img.get("height")), int(img.get("nframes"))) == (160, 100, N_T)
+
+
+def test_trackmate_tree_leaves_the_table_alone_and_takes_an_empty_one():
+    from cellwet.analysis.trackmate import trackmate_tree
+
+    tr = pd.DataFrame({"frame": [1, 0, 0], "particle": [0, 0, 1], "x_um": [2.0, 1.0, 9.0],
+                       "y_um": [0.5, 0.5, 3.0], "t_s": [15.0, 0.0, 0.0], "area_px": [50.0, 50.0, 20.0]})
+    before = tr.copy()
+    root = trackmate_tree(tr, pixel_size_um=0.5, frame_interval_s=15.0, frame_shape=(20, 30),
+                          n_frames=2).getroot()
+    pd.testing.assert_frame_equal(tr, before)
+    assert root.find("Model/AllSpots").get("nspots") == "3"
+    (track,) = root.findall("Model/AllTracks/Track")  # particle 1, one spot, makes no track
+    (edge,) = track.findall("Edge")
+    src = root.find(f".//Spot[@ID='{edge.get('SPOT_SOURCE_ID')}']")
+    dst = root.find(f".//Spot[@ID='{edge.get('SPOT_TARGET_ID')}']")
+    assert (src.get("FRAME"), dst.get("FRAME")) == ("0", "1")
+    # RADIUS: the circle of the object's area, 50 px at 0.5 um
+    assert float(src.get("RADIUS")) == pytest.approx(np.sqrt(50 * 0.25 / np.pi))
+    empty = trackmate_tree(tr.iloc[0:0], pixel_size_um=0.5, frame_interval_s=15.0,
+                           frame_shape=(20, 30), n_frames=2).getroot()
+    assert empty.find("Model/AllSpots").get("nspots") == "0"
+    assert empty.findall("Model/AllTracks/Track") == []
