@@ -94,7 +94,8 @@ def test_force_replaces_an_old_cellwet_folder_as_a_whole(stacks, tmp_path):
     with pytest.raises(CellwetError, match="not empty"):
         track_stack(str(stacks / "a.ome.tif"), out=str(out), cell_diameter_um=12.8, lag_s=15.0)
     track_stack(str(stacks / "a.ome.tif"), out=str(out), cell_diameter_um=12.8, lag_s=15.0, force=True)
-    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "cells.csv", "run.json", "tracks.csv"])
+    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "cells.csv", "run.json", "tracks.csv",
+                                                        "labels.tif", "tracks.xml"])
     assert (out / "tracks.csv").read_text().startswith("frame,x,y,particle")
     # and a committed cellwet folder is replaced again as a whole
     track_stack(str(stacks / "b.ome.tif"), out=str(out), cell_diameter_um=12.8, lag_s=15.0, force=True)
