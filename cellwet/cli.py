@@ -124,7 +124,8 @@ def _cmd_track(args) -> int:
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
-                      channel=args.channel, series=args.series, masks=args.masks)
+                      channel=args.channel, series=args.series, masks=args.masks,
+                      linker=args.linker)
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
           "labels.tif, tracks.xml")
     return 0
@@ -371,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--masks", metavar="LABELS", default=None,
                     help="track these objects instead of segmenting: a label TIFF (T x Y x X, 0 = "
                     "background, the stack's shape) or a folder of per-frame label TIFFs")
+    sp.add_argument("--linker", choices=("trackpy", "laptrack"), default="trackpy",
+                    help="trackpy (default) or laptrack (global LAP linker; the optional extra "
+                    "cellwet[laptrack])")
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
     sp.add_argument("--lag-s", type=_positive, default=45.0,
                     help="time between the positions that give V_x (paper: 45 s)")

@@ -37,13 +37,16 @@ class TrackSettings:
     min_frames: int = 5  # keep cells that moved more than this many frames without encounters
     lag_s: float = 45.0
     end_margin_um: float = 30.0
+    linker: str = "trackpy"  # or "laptrack" (the optional extra)
 
     def __post_init__(self):
         if self.modality not in MODALITIES:
             raise CellwetError(f"modality {self.modality!r}: expected one of {', '.join(MODALITIES)}")
+        if self.linker not in tracking.LINKERS:
+            raise CellwetError(f"--linker {self.linker!r}: expected one of {', '.join(tracking.LINKERS)}")
         flag = {"cell_diameter_um": "--cell-diameter-um", "lag_s": "--lag-s"}
         for k, v in asdict(self).items():
-            if k == "modality":
+            if k in ("modality", "linker"):
                 continue
             name = flag.get(k, f"analysis setting {k}")
             if k in ("gap_frames", "min_frames"):
@@ -183,7 +186,7 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
     det = pd.concat(dets, ignore_index=True)
     try:
         tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
-                               memory=settings.gap_frames)
+                               memory=settings.gap_frames, linker=settings.linker)
     except CellwetError as e:
         raise CellwetError(f"{path}: {e}") from None
     tracks = tracking.add_physical(tracks, pixel_size_um=px, frame_interval_s=info["frame_interval_s"])
@@ -217,13 +220,13 @@ TRACK_COLUMNS = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", 
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
-                series: int | None = None, masks: str | None = None) -> dict:
+                series: int | None = None, masks: str | None = None, linker: str = "trackpy") -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
     label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label image to track instead
     of segmenting (:func:`open_masks`)."""
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
-                             encounter_distance_um=max(12.0, 1.2 * cell_diameter_um))
+                             encounter_distance_um=max(12.0, 1.2 * cell_diameter_um), linker=linker)
     with OutDir(out, force=force, command="track") as outp:
         frames: list = []
         tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,

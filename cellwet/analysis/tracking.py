@@ -32,20 +32,32 @@ def detect(labels: np.ndarray, frame: int) -> pd.DataFrame:
                         columns=DETECTION_COLUMNS)
 
 
-def link(detections: pd.DataFrame, *, search_range_px: float, memory: int = 2) -> pd.DataFrame:
-    """Link detections into tracks with trackpy; deterministic ids by first appearance.
+LINKERS = ("trackpy", "laptrack")
 
-    Where a crowded subnetwork is too large to solve exactly, trackpy's adaptive search shrinks
-    the search range for that subnetwork (down to 0.2 of it) rather than give up; if even that
-    fails the error names the range to lower.
+
+def link(detections: pd.DataFrame, *, search_range_px: float, memory: int = 2,
+         linker: str = "trackpy") -> pd.DataFrame:
+    """Link detections into tracks with trackpy (or laptrack); deterministic ids by first
+    appearance.
+
+    trackpy: where a crowded subnetwork is too large to solve exactly, trackpy's adaptive search
+    shrinks the search range for that subnetwork (down to 0.2 of it) rather than give up; if even
+    that fails the error names the range to lower. laptrack (``linker="laptrack"``, the optional
+    extra ``laptrack``): the global linear-assignment linker of Jaqaman et al. 2008, frame to frame
+    within ``search_range_px`` and gap closing over up to ``memory`` missing frames within the same
+    range, no splitting or merging.
     """
+    if linker not in LINKERS:
+        raise CellwetError(f"--linker {linker!r}: expected one of {', '.join(LINKERS)}")
+    if detections.empty:
+        return detections.assign(particle=pd.Series(dtype=int))
+    det = detections.sort_values(["frame", "y", "x"]).reset_index(drop=True)
+    if linker == "laptrack":
+        return _renumber(_link_laptrack(det, search_range_px=search_range_px, memory=memory))
     import trackpy
     from trackpy.linking.utils import SubnetOversizeException
 
     trackpy.quiet()
-    if detections.empty:
-        return detections.assign(particle=pd.Series(dtype=int))
-    det = detections.sort_values(["frame", "y", "x"]).reset_index(drop=True)
     with warnings.catch_warnings():
         # trackpy 0.7 sorts in place, which pandas >= 3.1 deprecates; that is trackpy's affair
         warnings.filterwarnings("ignore", message=".*inplace keyword.*", module="trackpy")
@@ -57,10 +69,40 @@ def link(detections: pd.DataFrame, *, search_range_px: float, memory: int = 2) -
             raise CellwetError(f"linking: too many candidate links ({e}); the search range "
                                f"{search_range_px:.1f} px is too large for this density of "
                                f"detections (lower the maximum step)") from None
+    return _renumber(linked)
+
+
+def _renumber(linked: pd.DataFrame) -> pd.DataFrame:
+    """Particle ids 0, 1, ... by first appearance (frame, then y, then x); rows by particle, frame."""
     first = linked.sort_values(["frame", "y", "x"]).drop_duplicates("particle")
     remap = {p: i for i, p in enumerate(first["particle"])}
     linked = linked.assign(particle=linked["particle"].map(remap).astype(int))
     return linked.sort_values(["particle", "frame"]).reset_index(drop=True)
+
+
+def _link_laptrack(det: pd.DataFrame, *, search_range_px: float, memory: int) -> pd.DataFrame:
+    try:
+        from laptrack import LapTrack
+    except ImportError:
+        raise CellwetError("--linker laptrack: laptrack is not installed; install the optional extra "
+                           "(pip install 'cellwet[laptrack]') or use --linker trackpy") from None
+    r2 = float(search_range_px) ** 2
+    # laptrack's gap_closing_max_frame_count is the largest frame difference it bridges (2: one
+    # missing frame); trackpy's memory is the number of missing frames (memory + 1 frames apart)
+    lt = LapTrack(metric="sqeuclidean", cutoff=r2, gap_closing_metric="sqeuclidean",
+                  gap_closing_cutoff=r2 if memory > 0 else False,
+                  gap_closing_max_frame_count=max(memory + 1, 1), splitting_cutoff=False,
+                  merging_cutoff=False)
+    coords = det[["frame", "y", "x"]].assign(_row=np.arange(len(det)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # laptrack's and its dependencies' deprecations
+        track_df, _, _ = lt.predict_dataframe(coords, coordinate_cols=["y", "x"], frame_col="frame",
+                                              only_coordinate_cols=False)
+    pid = pd.Series(track_df["track_id"].to_numpy(), index=track_df["_row"].to_numpy())
+    if len(pid) != len(det) or pid.index.duplicated().any():
+        raise CellwetError(f"--linker laptrack: returned {len(pid)} linked detections for "
+                           f"{len(det)}; expected each detection once")
+    return det.assign(particle=pid.sort_index().to_numpy().astype(int))
 
 
 def add_physical(tracks: pd.DataFrame, *, pixel_size_um: float, frame_interval_s: float) -> pd.DataFrame:

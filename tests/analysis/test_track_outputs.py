@@ -235,3 +235,36 @@ def test_trackmate_tree_leaves_the_table_alone_and_takes_an_empty_one():
                            frame_shape=(20, 30), n_frames=2).getroot()
     assert empty.find("Model/AllSpots").get("nspots") == "0"
     assert empty.findall("Model/AllTracks/Track") == []
+
+
+# ------------------------------------------------------------------ --linker laptrack
+def test_laptrack_linker_gives_the_trackpy_tracks_on_known_masks(masked, tmp_path):
+    pytest.importorskip("laptrack")
+    stack, _, lab = masked
+    lab = lab.copy()
+    lab[5][lab[5] == 42] = 0  # a missed frame: both linkers bridge it (gap_frames = 2)
+    lab[6:9][lab[6:9] == 7] = 0  # three missed frames: more than either bridges
+    tifffile.imwrite(tmp_path / "gaps.tif", lab)
+    out = {}
+    for linker in ("trackpy", "laptrack"):
+        assert run("track", stack, "--masks", tmp_path / "gaps.tif", "--linker", linker,
+                   "--out", tmp_path / linker) == 0
+        out[linker] = pd.read_csv(tmp_path / linker / "tracks.csv")
+    lt = out["laptrack"]
+    assert lt.particle.nunique() == 4  # 42 bridged, 7 split in two, 70000 whole
+    assert lt[lt.label == 42].particle.nunique() == 1 and lt[lt.label == 7].particle.nunique() == 2
+    pd.testing.assert_frame_equal(lt, out["trackpy"])
+    import json
+
+    assert json.loads((tmp_path / "laptrack" / "run.json").read_text())["settings"]["linker"] == "laptrack"
+
+
+def test_laptrack_missing_is_one_line(masked, tmp_path, capsys, monkeypatch):
+    import sys
+
+    stack, masks, _ = masked
+    monkeypatch.setitem(sys.modules, "laptrack", None)  # import laptrack -> ImportError
+    assert run("track", stack, "--masks", masks, "--linker", "laptrack", "--out", tmp_path / "o") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pip install 'cellwet[laptrack]'" in err
+    assert not (tmp_path / "o").exists()
