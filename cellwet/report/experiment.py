@@ -59,7 +59,7 @@ def superplot_figure(cells: pd.DataFrame):
             ax.scatter([i], [60 * gd.vx_um_per_s.mean()], s=70, color=colors[d], edgecolor="k", zorder=3)
     ax.set_xticks(range(len(conds)), [f"{c}\n{h:g} um" for c, h in conds])
     ax.set_ylabel("V_x (um/min)")
-    ax.set_title("SuperPlot: cells (dots) and day means (large), colour = day")
+    ax.set_title("SuperPlot: cells (dots), day means (large dots)", fontsize=10)
     handles = [plt.Line2D([], [], ls="", marker="o", markersize=7, markerfacecolor=colors[d],
                           markeredgecolor="k", label=f"day {d}") for d in days]
     if handles:
