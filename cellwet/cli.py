@@ -131,6 +131,17 @@ def _cmd_track(args) -> int:
     return 0
 
 
+def _cmd_segment(args) -> int:
+    from cellwet.analysis.pipeline import segment_stack
+
+    res = segment_stack(args.stack, out=args.out, modality=args.modality, pixel_size_um=args.pixel_size_um,
+                        cell_diameter_um=args.cell_diameter_um, force=args.force, channel=args.channel,
+                        series=args.series)
+    print(f"segmented {res['n_objects']} objects in {res['n_frames']} frames; wrote {args.out}/labels.tif, "
+          "objects.csv")
+    return 0
+
+
 def _cmd_contact(args) -> int:
     from cellwet.analysis.pipeline import contact_pair
 
@@ -380,6 +391,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="time between the positions that give V_x (paper: 45 s)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_track)
+
+    sp = sub.add_parser("segment", help="segment the cells of an image or stack (labels.tif)")
+    sp.add_argument("stack", help="TIFF/OME-TIFF image or stack, or a folder of per-frame TIFFs")
+    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic")
+    sp.add_argument("--pixel-size-um", type=_positive, default=None)
+    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
+    sp.add_argument("--series", type=_index, default=None, help="series of a multi-series file, from 0")
+    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_segment)
 
     sp = sub.add_parser("contact", help="top/bottom contact areas from confocal images")
     sp.add_argument("top")

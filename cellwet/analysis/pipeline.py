@@ -139,6 +139,16 @@ def label_stack(frames: list[np.ndarray]) -> np.ndarray:
     return np.stack([np.asarray(f).astype(dtype) for f in frames])
 
 
+def segment_frame(stack: Stack, t: int, *, settings: TrackSettings) -> np.ndarray:
+    """The classical segmentation's labels of frame ``t`` (errors name the file and frame)."""
+    frame = checked_frame(stack, t)
+    try:
+        return segment(frame, modality=settings.modality, pixel_size_um=stack.pixel_size_um,
+                       cell_diameter_um=settings.cell_diameter_um)
+    except CellwetError as e:
+        raise CellwetError(f"{stack.path}, frame {t}: {e}") from None
+
+
 def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: float | None = None,
                frame_interval_s: float | None = None, channel: int | None = None,
                series: int | None = None, masks: str | Path | None = None,
@@ -165,12 +175,7 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
                 if ms is not None:
                     lab = mask_frame(ms, t)
                 else:
-                    frame = checked_frame(stack, t)
-                    try:
-                        lab = segment(frame, modality=settings.modality, pixel_size_um=px,
-                                      cell_diameter_um=settings.cell_diameter_um)
-                    except CellwetError as e:
-                        raise CellwetError(f"{path}, frame {t}: {e}") from None
+                    lab = segment_frame(stack, t, settings=settings)
                 d = tracking.detect(lab, t)
                 empty_frames += d.empty
                 dets.append(d)
@@ -247,6 +252,37 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                                                  settings=asdict(settings)))
     return dict(n_tracks=int(tracks["particle"].nunique()) if len(tracks) else 0,
                 n_frames=info["n_frames"], n_cells=len(cells))
+
+
+OBJECT_COLUMNS = ["frame", "x", "y", "label", "area_px", "x_um", "y_um", "area_um2"]
+
+
+def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
+                  cell_diameter_um: float = 10.0, force: bool = False, channel: int | None = None,
+                  series: int | None = None) -> dict:
+    """``cellwet segment``: labels.tif (the classical segmentation, T x Y x X; a 2D image is one
+    frame), objects.csv (one row per object: centroid in px and um, label, area), run.json. The
+    labels.tif is what ``cellwet track --masks`` reads."""
+    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um)
+    with OutDir(out, force=force, command="segment") as outp:
+        with open_stack(stack, pixel_size_um=pixel_size_um, channel=channel, series=series) as st:
+            if st.n_slices > 1:
+                raise CellwetError(f"{stack}: holds {st.n_slices} z slices per time point (axes "
+                                   f"{st.axes}); segment reads one plane per frame")
+            check_scale(st, cell_diameter_um=cell_diameter_um)
+            frames = [segment_frame(st, t, settings=settings) for t in range(st.n_frames)]
+            info = dict(st.info(), path=str(stack), frame_shape=list(st.frame_shape))
+        px = info["pixel_size_um"]
+        det = pd.concat([tracking.detect(f, t) for t, f in enumerate(frames)], ignore_index=True)
+        det = det.assign(x_um=det["x"] * px, y_um=det["y"] * px, area_um2=det["area_px"] * px ** 2)
+        write_ome_tiff(outp / "labels.tif", label_stack(frames), axes="TYX", pixel_size_um=px,
+                       frame_interval_s=info["frame_interval_s"])
+        write_csv(outp / "objects.csv", det[OBJECT_COLUMNS])
+        write_json(outp / "run.json", provenance(command="segment", input=info, n_objects=len(det),
+                                                 settings=dict(modality=modality,
+                                                               cell_diameter_um=cell_diameter_um,
+                                                               segmenter="classical")))
+    return dict(n_objects=len(det), n_frames=len(frames))
 
 
 def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,

@@ -22,7 +22,8 @@ def run(*args) -> int:
 
 
 # ------------------------------------------------------------------ segmented: label + labels.tif
-def test_label_column_points_into_labels_tif(tmp_path):
+def disc_movie(tmp_path):
+    """Two DIC-like discs (radius 8 px) crossing a 100 x 160 frame over 10 frames."""
     rng = np.random.default_rng(7)
     yy, xx = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
     frames = []
@@ -33,6 +34,11 @@ def test_label_column_points_into_labels_tif(tmp_path):
         frames.append(render_dic(opl, rng=rng, pixel_size_um=1.0, background=np.ones(SHAPE)))
     stack = tmp_path / "discs.ome.tif"
     write_ome_tiff(stack, np.stack(frames), axes="TYX", pixel_size_um=PX, frame_interval_s=DT)
+    return stack
+
+
+def test_label_column_points_into_labels_tif(tmp_path):
+    stack = disc_movie(tmp_path)
     assert run("track", stack, "--out", tmp_path / "out", "--cell-diameter-um", 12.8) == 0
     tr = pd.read_csv(tmp_path / "out" / "tracks.csv")
     assert list(tr.columns[:8]) == ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label"]
@@ -44,6 +50,26 @@ def test_label_column_points_into_labels_tif(tmp_path):
     assert (tr.label > 0).all()
     with open_stack(tmp_path / "out" / "labels.tif") as st:  # physical metadata travel with it
         assert st.pixel_size_um == pytest.approx(PX) and st.frame_interval_s == pytest.approx(DT)
+
+
+def test_segment_writes_the_labels_track_masks_reads(tmp_path, capsys):
+    stack = disc_movie(tmp_path)
+    assert run("segment", stack, "--cell-diameter-um", 12.8, "--out", tmp_path / "seg") == 0
+    assert "segmented 20 objects in 10 frames" in capsys.readouterr().out
+    obj = pd.read_csv(tmp_path / "seg" / "objects.csv")
+    labels = tifffile.imread(tmp_path / "seg" / "labels.tif")
+    assert labels.shape == (10,) + SHAPE and len(obj) == 20
+    assert obj.groupby("frame").size().eq(2).all()
+    np.testing.assert_allclose(obj.x_um, obj.x * PX)
+    np.testing.assert_allclose(obj.area_um2, obj.area_px * PX ** 2)
+    for r in obj.itertuples():
+        assert (labels[r.frame] == r.label).sum() == r.area_px
+    # tracking segment's labels as --masks gives the same tracks as segmenting inside track
+    assert run("track", stack, "--cell-diameter-um", 12.8, "--out", tmp_path / "direct") == 0
+    assert run("track", stack, "--cell-diameter-um", 12.8, "--masks", tmp_path / "seg" / "labels.tif",
+               "--out", tmp_path / "via_masks") == 0
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "via_masks" / "tracks.csv"),
+                                  pd.read_csv(tmp_path / "direct" / "tracks.csv"))
 
 
 # ------------------------------------------------------------------ bring your own masks
