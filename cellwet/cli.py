@@ -124,8 +124,21 @@ def _cmd_track(args) -> int:
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
-                      channel=args.channel, series=args.series)
-    print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv")
+                      channel=args.channel, series=args.series, masks=args.masks,
+                      linker=args.linker)
+    print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
+          "labels.tif, tracks.xml")
+    return 0
+
+
+def _cmd_segment(args) -> int:
+    from cellwet.analysis.pipeline import segment_stack
+
+    res = segment_stack(args.stack, out=args.out, modality=args.modality, pixel_size_um=args.pixel_size_um,
+                        cell_diameter_um=args.cell_diameter_um, force=args.force, channel=args.channel,
+                        series=args.series)
+    print(f"segmented {res['n_objects']} objects in {res['n_frames']} frames; wrote {args.out}/labels.tif, "
+          "objects.csv")
     return 0
 
 
@@ -367,11 +380,27 @@ def build_parser() -> argparse.ArgumentParser:
                     help="channel (or colour sample) to read, from 0 (needed when the file has several)")
     sp.add_argument("--series", type=_index, default=None,
                     help="series (position) of a multi-series file to read, from 0")
+    sp.add_argument("--masks", metavar="LABELS", default=None,
+                    help="track these objects instead of segmenting: a label TIFF (T x Y x X, 0 = "
+                    "background, the stack's shape) or a folder of per-frame label TIFFs")
+    sp.add_argument("--linker", choices=("trackpy", "laptrack"), default="trackpy",
+                    help="trackpy (default) or laptrack (global LAP linker; the optional extra "
+                    "cellwet[laptrack])")
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
     sp.add_argument("--lag-s", type=_positive, default=45.0,
                     help="time between the positions that give V_x (paper: 45 s)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_track)
+
+    sp = sub.add_parser("segment", help="segment the cells of an image or stack (labels.tif)")
+    sp.add_argument("stack", help="TIFF/OME-TIFF image or stack, or a folder of per-frame TIFFs")
+    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic")
+    sp.add_argument("--pixel-size-um", type=_positive, default=None)
+    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
+    sp.add_argument("--series", type=_index, default=None, help="series of a multi-series file, from 0")
+    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
+    out_arg(sp)
+    sp.set_defaults(func=_cmd_segment)
 
     sp = sub.add_parser("contact", help="top/bottom contact areas from confocal images")
     sp.add_argument("top")
