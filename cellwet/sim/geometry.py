@@ -180,7 +180,8 @@ def combine_bands(bands: list[np.ndarray], rule: str, *, nearest_first: np.ndarr
     - ``sum``: ``G_B + G_T``: the two stresses add (the stress on the mid-plane of a 6 um chamber
       is doubled);
     - ``nearest``: each point takes the band of the nearer face (``nearest_first``: True where
-      the bottom face is the nearer), so each band acts only in its own half of the chamber;
+      the bottom face is the nearer), so each band acts only in its own half of the chamber (with
+      equal bands this equals ``max`` for h >= 2 (eps + lambda/2) = 6 um and differs below);
     - ``bottom``: the bottom face's band only (the face the cells are loaded on).
 
     With one substrate every rule gives its one band. Each rule's integral over y is documented in
@@ -326,8 +327,9 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry, *, chamber_sta
     that int phi = A0.
 
     In a chamber (``Numerics.chamber_start``): ``"symmetric"``, a mirror-symmetric bridge that
-    favours neither face; ``"bottom_loaded"`` (default), a bridge whose top contact is
-    :data:`BOTTOM_LOADED_TOP_FRACTION` of its bottom one, as for cells loaded on the bottom
+    favours neither face; ``"bottom_loaded"`` (default), a bridge whose straight top side is
+    :data:`BOTTOM_LOADED_TOP_FRACTION` of its bottom one (contacts 13.3 / 16.8 um for the 6 um
+    chamber at draft, with the rounded ends), as for cells loaded on the bottom
     substrate that "cannot fully attach to the top" (paper, Results). In a symmetric chamber the
     mirror-symmetric steady state is unstable (docs/investigations/2026-12-16-chamber-symmetry.md):
     a symmetric start sits on it for ~250 s until roundoff has grown, then turns lopsided; the
@@ -347,7 +349,7 @@ def initial_cell(params: PhysicalParams, geometry: SceneGeometry, *, chamber_sta
     a0 = params.area_um2
 
     def shape(r: float) -> np.ndarray:
-        if top is not None:  # a chamber: a symmetric bridge, so neither face is favoured
+        if top is not None:  # a chamber: a bridge (Numerics.chamber_start)
             frac = 1.0 if chamber_start == "symmetric" else BOTTOM_LOADED_TOP_FRACTION
             return bridge_profile(grid, x_c=grid.lx_um / 2, base_y=base, top_y=top, half_length=r, eps=eps,
                                   top_fraction=frac)

@@ -159,7 +159,8 @@ def fit_circle(points: np.ndarray) -> tuple[float, float, float]:
 
 
 def cell_contact_line_y(phi: np.ndarray, grid: Grid, face_y_um: float) -> float:
-    """Height of the cell's own contact line: where its phi = 1/2 outline meets the substrate.
+    """Height of the cell's own contact line on a face below it (a bottom substrate): where the
+    cell's phi = 1/2 outline meets the substrate.
 
     The diffuse cell reaches into the substrate's field, so its phi = 1/2 base lies below the
     chi = 1/2 face line (about 0.5 um at eps = 2 um). Taken in the column through the centre of

@@ -176,8 +176,9 @@ class Numerics:
     ``stokes_tol`` the relative stopping tolerance (for richardson the paper's
     max|u_{k+1}-u_k|/max|u_k|, for cg the relative residual); ``stokes_max_iter`` the cap;
     ``max_time_s`` the time limit; ``steady_tol``, ``steady_shape_tol`` and ``steady_window_s``
-    the steady-state rule (relative change of the speed between the window's halves, and of the
-    effective height and cell length over the window; the shape's tolerance is tighter because
+    the steady-state rule (relative change of the speed between three consecutive half-windows,
+    and of the effective height, the cell length and the contact lengths over the window,
+    :class:`cellwet.sim.run.SteadyState`; the shape's tolerance is tighter because
     the shape is smooth in time while the speed carries grid-crossing noise, and a shape still
     relaxing at 2e-3 per 20 s moved the steady speed of refined rows by 1.3% after a stop:
     docs/performance.md); ``sample_every_s`` the
@@ -234,7 +235,7 @@ class Numerics:
     # a fixed upward translation of the substrates (and the initial cell) relative to the grid
     # rows, for placement studies (cellwet bench --suite placement)
     face_offset_um: float = 0.0
-    # a chamber's initial cell: "bottom_loaded" (top contact 0.7 of the bottom one) or
+    # a chamber's initial cell: "bottom_loaded" (straight top side 0.7 of the bottom one) or
     # "symmetric" (geometry.initial_cell)
     chamber_start: str = "bottom_loaded"
 
@@ -278,8 +279,9 @@ class Numerics:
         if self.frame_velocity_um_per_s != 0.0 and self.frame != "constant":
             raise CellwetError(f"numerics frame_velocity_um_per_s = {self.frame_velocity_um_per_s:g}: "
                                f"expected 0 unless frame = constant (frame is {self.frame!r})")
-        _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.domain_y_um,
-                 "a number (um) within the box height", prefix="")
+        _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.dy_um + 1e-12,
+                 f"a number (um) within one grid row ({self.domain_y_um / self.ny:.4g} um): it places "
+                 "the faces between rows", prefix="")
         _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,
                  "a number >= 0 (s; 0: no sweep)", prefix="")
         if self.face_sweep_period_s > 0:

@@ -19,7 +19,7 @@ from cellwet.outputs import provenance
 from cellwet.sim import observables as obs
 from cellwet.sim.model import CellModel, State
 from cellwet.sim.params import check_memory
-from cellwet.sim.run import RunRecord, run, whole_period_window, window_speed
+from cellwet.sim.run import RunRecord, has_whole_period_halves, run, whole_period_window, window_speed
 from cellwet.sim.scene import Scene
 
 
@@ -34,7 +34,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     speed = window_speed(record.samples, t - w, t) if w > 0 else float("nan")
     static = not p.active
     angle: dict[str, Any] = {}
-    if static:
+    if static and geo.top_y_um is None:  # a cap on one substrate; a bridge has no such angle
         angle = obs.contact_angle(state.phi, g, geo.bottom_y_um, margin_um=p.interface_width_um)
     height = obs.effective_height(state.phi, g, geo.chi_cells)
     half1 = window_speed(record.samples, t - w, t - w / 2) if w > 0 else float("nan")
@@ -77,7 +77,9 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "stop_reason": record.stop_reason,
         "speed_window_s": w,
         "shape_window_s": shape_window,
-        "speed_scatter_um_per_s": abs(half2 - half1),
+        # halves of whole periods only (a run shorter than two periods has none)
+        "speed_scatter_um_per_s": (abs(half2 - half1) if has_whole_period_halves(w, model.averaging_period_s)
+                                   else None),
         "mean_flow_in_cell_frame_um_per_s": flow_cf,
         "shear_variation": shear,
         "shear_variation_cell_frame": shear_cf,

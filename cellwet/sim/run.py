@@ -221,18 +221,36 @@ def window_speed(samples: list[Sample], t0: float, t1: float) -> float:
     return (samples[i1].x_c_um - samples[i0].x_c_um) / (ts[i1] - ts[i0])
 
 
-def whole_period_window(window_s: float, elapsed_s: float, period_s: float | None) -> float:
-    """The averaging window of a summary: ``window_s`` (at most the elapsed time), or with a
-    periodic forcing or a face sweep the whole pairs of periods that fit in it (at least one
-    pair), so that each half of the window, behind ``speed_scatter_um_per_s``, holds whole
-    periods (an oscillating protrusion's push and retract halves are never compared)."""
-    w = min(window_s, elapsed_s)
+def steady_window(window_s: float, period_s: float | None) -> float:
+    """The steady-state window W: ``window_s``, or with a periodic forcing or a face sweep the
+    whole pairs of periods that hold it (at least one pair; within 1%, since a period of whole
+    steps may fall short of the nominal one), so that each half holds whole periods."""
     if period_s is None:
+        return window_s
+    w = max(window_s, 2 * period_s)
+    return 2 * period_s * math.ceil(w / (2 * period_s) - 1e-2)
+
+
+def whole_period_window(window_s: float, elapsed_s: float, period_s: float | None) -> float:
+    """The averaging window of a summary: the steady-state rule's window (:func:`steady_window`),
+    shortened to the whole pairs of periods that fit in the elapsed time, and to the elapsed time
+    itself when not even one pair fits (a run that short has no whole-period halves: its
+    ``speed_scatter_um_per_s`` is then not reported, :func:`has_whole_period_halves`)."""
+    w = steady_window(window_s, period_s)
+    if w <= elapsed_s + 1e-9:
         return w
-    pairs = int(max(w, min(2 * period_s, elapsed_s)) / (2 * period_s) + 1e-2)
-    if pairs >= 1:
-        return 2 * period_s * pairs
-    return period_s * max(1, int(elapsed_s / period_s + 1e-2))  # a run shorter than two periods
+    if period_s is None:
+        return elapsed_s
+    pairs = int(elapsed_s / (2 * period_s) + 1e-9)
+    return 2 * period_s * pairs if pairs >= 1 else elapsed_s
+
+
+def has_whole_period_halves(window_s: float, period_s: float | None) -> bool:
+    """Whether each half of a summary window holds whole periods (always, without a period)."""
+    if period_s is None:
+        return True
+    ratio = window_s / (2 * period_s)
+    return ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6
 
 
 class SteadyState(Observer):
@@ -255,12 +273,7 @@ class SteadyState(Observer):
         self.floor = speed_floor_um_per_s
 
     def start(self, model, state, record):
-        period = model.averaging_period_s
-        if period is not None:
-            # whole pairs of periods, at least the window (within 1%: a period of whole steps
-            # may fall short of the nominal one)
-            self.window = max(self.window, 2 * period)
-            self.window = 2 * period * math.ceil(self.window / (2 * period) - 1e-2)
+        self.window = steady_window(self.window, model.averaging_period_s)
 
     def __call__(self, model, state, info, record):
         t = state.t_s
@@ -270,6 +283,8 @@ class SteadyState(Observer):
         v0 = window_speed(record.samples, t - 1.5 * w, t - w)
         v1 = window_speed(record.samples, t - w, t - w / 2)
         v2 = window_speed(record.samples, t - w / 2, t)
+        if not np.isfinite([v0, v1, v2]).all():  # a half-window without two samples
+            return None
         past = _sample_at(record.samples, t - w)
         now = record.samples[-1]
         dv = max(abs(v2 - v1), abs(v1 - v0))

@@ -103,12 +103,21 @@ def test_oscillation_readings_and_their_cycle_means():
     assert oscillation_amplitude(15.0, 20.0, "raised") == pytest.approx(0.0)
 
 
-def test_summary_window_holds_whole_pairs_of_periods():
+def test_summary_window_is_the_steady_rules_window_of_whole_pairs_of_periods():
+    from cellwet.sim.run import has_whole_period_halves, steady_window
+
     assert whole_period_window(20.0, 300.0, None) == 20.0
     assert whole_period_window(20.0, 300.0, 20.0) == 40.0  # halves of one period each, not push/retract
     assert whole_period_window(20.0, 300.0, 10.0) == 20.0
-    assert whole_period_window(100.0, 300.0, 20.0) == 80.0
-    assert whole_period_window(20.0, 25.0, 20.0) == 20.0  # shorter than two periods: one
+    # the same window as the steady-state rule's (rounded up to whole pairs), not a shorter one
+    for w, p in ((100.0, 20.0), (50.0, 15.0), (20.0, 8.0)):
+        assert whole_period_window(w, 1000.0, p) == pytest.approx(steady_window(w, p))
+    assert steady_window(50.0, 15.0) == pytest.approx(60.0)
+    # never longer than the run; shorter than two periods: the elapsed time, without whole halves
+    assert whole_period_window(20.0, 39.7, 20.0) == pytest.approx(39.7)
+    assert whole_period_window(100.0, 90.0, 20.0) == pytest.approx(80.0)
+    assert not has_whole_period_halves(39.7, 20.0)
+    assert has_whole_period_halves(80.0, 20.0) and has_whole_period_halves(7.0, None)
 
 
 def test_oscillating_run_averages_its_speed_over_whole_periods():

@@ -44,3 +44,13 @@ def oscillation_amplitude(t_s: float, period_s: float | None, form: str = "raise
     if form == "rectified":
         return max(0.0, s)
     raise ValueError(f"oscillation form {form!r}")
+
+
+# the cycle mean of each oscillation form's factor (Fig. S12): (1 + sin)/2 -> 1/2, sin -> 0,
+# max(0, sin) -> 1/pi
+OSCILLATION_CYCLE_MEAN = {"raised": 0.5, "sin": 0.0, "rectified": 1.0 / np.pi}
+
+
+def mean_amplitude(period_s: float | None, form: str = "raised") -> float:
+    """The factor of :func:`oscillation_amplitude` averaged over a cycle (1 without oscillation)."""
+    return 1.0 if period_s is None else OSCILLATION_CYCLE_MEAN[form]
