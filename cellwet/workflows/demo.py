@@ -20,6 +20,30 @@ from cellwet.workflows.predictions import chamber_predictions
 BUNDLED_SEED = 2019
 
 
+def model_notes(pred) -> str:
+    """What the model side's table means: the trend with coating, and each condition whose run did
+    not reach a steady state (docs/investigations/2026-12-16-chamber-symmetry.md)."""
+    lines = []
+    by = pred.set_index(["chamber_height_um", "bottom_coating"]).speed_um_per_s
+    heights = sorted({h for h, _ in by.index})
+    faster = [h for h in heights if ("PEG" in by[h].index and "PDMS" in by[h].index
+                                     and by[h]["PEG"] > by[h]["PDMS"])]
+    if faster:
+        lines.append("The model's PEG-bottom cell is faster than its PDMS-bottom one at h = "
+                     + ", ".join(f"{h:g}" for h in faster) + " um: on the weak (10 pN) bottom it spreads "
+                     "onto the 30 pN top face and crawls there with a small bottom contact or none.")
+    unsteady = pred[~pred.steady.astype(bool)]
+    if len(unsteady):
+        which = "; ".join(f"h = {r.chamber_height_um:g} um {r.bottom_coating}" for _, r in unsteady.iterrows())
+        lines.append(f"Not steady by the run's time limit: {which}. Their speeds are the mean over the last "
+                     "window. In the 30/30 pN chambers the model has no steady state at `standard` near "
+                     "h = 5 um (the contacts rock between the faces; steady at `accurate`) and near h = 7 um "
+                     "(the top contact shrinks until the cell lets go of the top face, then a slow "
+                     "oscillation): docs/investigations/2026-12-16-chamber-symmetry.md in the cellwet "
+                     "sources.")
+    return ("\n" + "\n".join(f"- {x}" for x in lines) + "\n") if lines else ""
+
+
 def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
              prediction_max_time_s: float | None = None) -> dict:
     """The whole chain; ``preset`` and ``prediction_max_time_s`` shorten the model side (tests)."""
@@ -62,7 +86,9 @@ def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
             "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/workflows/predictions.py). The "
             "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
             "so model and experiment agree only as far as those two mappings do. A model bottom/top contact "
-            "of 0 means the simulated cell left the bottom and crawls on the top face alone.\n",
+            "of 0 means the simulated cell left the bottom and crawls on the top face alone; an empty one, "
+            "that it let go of the top face.\n",
+            model_notes(pred),
             "## Analysis vs ground truth\n",
             recovery_section(rec),
             analysis_md]

@@ -1,0 +1,14 @@
+import pandas as pd
+
+from cellwet.workflows.demo import model_notes
+
+
+def test_demo_report_names_each_unsteady_condition_and_the_coating_trend():
+    pred = pd.DataFrame({"chamber_height_um": [5.0, 5.0, 10.0, 10.0],
+                         "bottom_coating": ["PDMS", "PEG", "PDMS", "PEG"],
+                         "speed_um_per_s": [0.23, 0.30, 0.11, 0.10],
+                         "steady": [False, True, True, True]})
+    text = model_notes(pred)
+    assert "faster than its PDMS-bottom one at h = 5 um:" in text  # not at 10, where PEG is slower
+    assert "Not steady by the run's time limit: h = 5 um PDMS." in text
+    assert model_notes(pred.assign(steady=True, speed_um_per_s=[0.3, 0.2, 0.3, 0.2])) == ""
