@@ -165,7 +165,6 @@ def face_positions(params: PhysicalParams, numerics: Numerics) -> list[float]:
     return [y_b, y_b + params.chamber_height_um]
 
 
-
 def combine_bands(bands: list[np.ndarray], rule: str, *, nearest_first: np.ndarray | None = None
                   ) -> np.ndarray:
     """The protrusion band G(psi) of a scene from the band of each face (bottom first).
