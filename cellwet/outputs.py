@@ -253,14 +253,36 @@ def _release_all() -> None:
     _HELD_LOCKS.clear()
 
 
+# names an earlier release wrote that a user's own experiment folder may hold too: without the
+# marker (which lists what cellwet wrote) they are not taken as cellwet's
+_INPUT_LIKE = {"images", "truth", "experiment", "manifest.csv"}
+
+
 def _foreign_entries(p: Path) -> list[str]:
-    """Entries of an existing output folder that cellwet did not write."""
+    """Entries of an existing output folder that cellwet did not write.
+
+    With the marker an :class:`OutDir` commits, every file it lists is cellwet's and anything else
+    is foreign (a user's notes added to a results folder are never deleted by ``--force``).
+    Without it (a folder of an earlier release), only the file names earlier releases wrote are
+    cellwet's, never a folder of the input-like names (``images``, ``truth``, ...), which a user's
+    experiment holds too."""
     names = [e.name for e in p.iterdir()]
+    ignorable = {MARKER, ".DS_Store"}
+
+    def leftover(n: str) -> bool:  # atomic writes' and staged folders' leftovers
+        return n.startswith(".") and (n.endswith(".tmp") or ".cellwet-tmp-" in n)
+
     marker = p / MARKER
     if marker.is_file():
-        return []  # the whole folder was committed by an OutDir
-    return sorted(n for n in names if n not in KNOWN_OUTPUTS and n not in (".DS_Store",)
-                  and not (n.startswith(".") and n.endswith(".tmp")))  # leftovers of atomic writes
+        try:
+            listed = json.loads(marker.read_text()).get("files")
+        except (OSError, ValueError, AttributeError):
+            listed = None
+        if isinstance(listed, list):
+            own = {Path(f).parts[0] for f in listed if isinstance(f, str) and f}
+            return sorted(n for n in names if n not in own and n not in ignorable and not leftover(n))
+    return sorted(n for n in names if (n not in KNOWN_OUTPUTS or n in _INPUT_LIKE)
+                  and n not in ignorable and not leftover(n))
 
 
 def _require_path(path) -> None:

@@ -112,6 +112,26 @@ def test_force_never_deletes_files_cellwet_did_not_write(stacks, tmp_path):
     assert (out / "my_notes.txt").read_text() == "precious\n" and (out / "tracks.csv").read_text() == "old\n"
 
 
+def test_force_keeps_a_users_experiment_folder_whose_names_an_old_release_also_wrote(stacks, tmp_path):
+    # images/ and manifest.csv are names cellwet synth wrote, but without the marker they are the user's
+    out = tmp_path / "userexp"
+    (out / "images").mkdir(parents=True)
+    (out / "images" / "raw_movie.tif").write_bytes(b"movie")
+    (out / "manifest.csv").write_text("path,kind\n")
+    with pytest.raises(CellwetError, match="images, manifest.csv"):
+        track_stack(str(stacks / "a.ome.tif"), out=str(out), cell_diameter_um=12.8, force=True)
+    assert (out / "images" / "raw_movie.tif").read_bytes() == b"movie"
+
+
+def test_force_keeps_what_a_user_added_to_a_committed_cellwet_folder(stacks, tmp_path):
+    out = tmp_path / "res"
+    track_stack(str(stacks / "a.ome.tif"), out=str(out), cell_diameter_um=12.8, lag_s=15.0)
+    (out / "my_analysis_notes.txt").write_text("precious\n")
+    with pytest.raises(CellwetError, match="my_analysis_notes.txt"):
+        track_stack(str(stacks / "b.ome.tif"), out=str(out), cell_diameter_um=12.8, lag_s=15.0, force=True)
+    assert (out / "my_analysis_notes.txt").read_text() == "precious\n"
+
+
 def test_a_failed_analyze_leaves_no_folder(stacks, tmp_path, monkeypatch):
     bad = tmp_path / "cut.tif"
     data = (stacks / "b.ome.tif").read_bytes()
