@@ -805,8 +805,11 @@ def _build_tiff_stack(path: Path, tf, log, *, channel, series, sequence_axis) ->
         elif a in "IQ":
             mapped[i] = "Q"
     if tf.is_imagej and "C" in mapped and "T" not in mapped and "Z" not in mapped:
-        mode = str((tf.imagej_metadata or {}).get("mode", "")).lower()
-        if mode not in ("composite", "color", "colour"):
+        ij = tf.imagej_metadata or {}
+        mode = str(ij.get("mode", "")).lower()
+        # only tifffile's own ImageJ writer (signature 1.11a) calls any 3D stack 'channels'; a file
+        # that ImageJ/Fiji wrote with channels has channels, shown in grayscale or not
+        if mode not in ("composite", "color", "colour") and str(ij.get("ImageJ", "")) == "1.11a":
             ci = mapped.index("C")
             mapped[ci] = "Q"  # tifffile writes any 3D ImageJ stack as 'channels'
             notes.append(f"ImageJ 'channels' without frames, slices or a composite mode read as "
