@@ -399,12 +399,19 @@ class OutDir:
 
 
 # ------------------------------------------------------------------------------------ misc
+def markdown_cell(text: str) -> str:
+    """Text as one markdown table cell: a ``|`` escaped (``\\|``), so that a label or a formula
+    such as ``int |phi u_x| dx`` stays one cell, and line breaks made spaces."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
 def markdown_table(df, columns: dict[str, str]) -> str:
     """A markdown table of ``df``: ``columns`` maps a header to a format string over a row's
-    fields, e.g. ``{"speed (um/s)": "{speed_um_per_s:.4g}"}``."""
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    fields, e.g. ``{"speed (um/s)": "{speed_um_per_s:.4g}"}``; every cell through
+    :func:`markdown_cell`."""
+    lines = ["| " + " | ".join(markdown_cell(c) for c in columns) + " |", "|" + "---|" * len(columns)]
     for _, r in df.iterrows():
-        lines.append("| " + " | ".join(f.format(**r.to_dict()) for f in columns.values()) + " |")
+        lines.append("| " + " | ".join(markdown_cell(f.format(**r.to_dict())) for f in columns.values()) + " |")
     return "\n".join(lines)
 
 

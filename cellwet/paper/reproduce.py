@@ -201,7 +201,7 @@ def claims_markdown(claims: list[dict], *, preset: str) -> str:
     """The claims as a markdown table (figure, claim, holds, evidence)."""
     df = pd.DataFrame([{"figure": c["figure"], "claim": c["claim"],
                         "result": "holds" if c["holds"] else "**fails**",
-                        "evidence": str(c["evidence"]).replace("|", "/")} for c in claims],
+                        "evidence": str(c["evidence"])} for c in claims],
                       columns=["figure", "claim", "result", "evidence"])
     n_ok = sum(bool(c["holds"]) for c in claims)
     table = markdown_table(df, {k: "{" + k + "}" for k in df.columns})

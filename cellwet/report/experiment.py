@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from cellwet.analysis.io import open_stack
-from cellwet.outputs import atomic_write_text, save_figure
+from cellwet.outputs import atomic_write_text, markdown_cell, save_figure
 
 GRADIENT_C0_NM = 100.0  # cAMP at the source channel (paper): gradient = C0 / chamber length
 
@@ -124,8 +124,7 @@ def plot_track_overlay(tracks: pd.DataFrame, manifest: pd.DataFrame, path: Path)
 def md_cell(v, floatfmt: str = ".4g") -> str:
     """One markdown table cell: a float formatted, a ``|`` escaped (``\\|``) so that a label such
     as ``chamber_height_um=5.0 | bottom_coating=PEG`` stays one cell, a line break made a space."""
-    text = format(v, floatfmt) if isinstance(v, (float, np.floating)) else str(v)
-    return " ".join(text.split()).replace("|", "\\|")
+    return markdown_cell(format(v, floatfmt) if isinstance(v, (float, np.floating)) else str(v))
 
 
 def _md_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
