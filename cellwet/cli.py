@@ -7,6 +7,7 @@ import argparse
 import math
 import os
 import sys
+from pathlib import Path
 
 from cellwet import CellwetError, __version__
 
@@ -501,6 +502,36 @@ def _log_internal_error(command: str, argv) -> str:
         return "(no log: cannot write one)"
 
 
+# the arguments that name a command's input files or folders
+_INPUT_ARGS = ("stack", "masks", "top", "bottom", "manifest", "experiment", "model", "run_dir", "summary")
+
+
+def _check_out_against_inputs(args) -> None:
+    """Refuse an ``--out`` that would replace what the command reads or where the user stands: a
+    folder that is, or holds, one of its inputs, the current folder or one above it, or a symbolic
+    link (the folder it points to is what would be written)."""
+    out = getattr(args, "out", None)
+    if not out:
+        return
+    p = Path(out)
+    if p.is_symlink():
+        raise CellwetError(f"--out {out}: a symbolic link; give the folder it points to "
+                           f"({os.path.realpath(out)})")
+    target = p.resolve()
+    here = Path.cwd().resolve()
+    if target == here or target in here.parents:
+        raise CellwetError(f"--out {out}: the current folder or one above it; choose a new folder for the outputs")
+    for name in _INPUT_ARGS:
+        value = getattr(args, name, None)
+        for v in (value if isinstance(value, (list, tuple)) else [value]):
+            if not v or not isinstance(v, (str, os.PathLike)) or not Path(v).exists():
+                continue
+            src = Path(v).resolve()
+            if src == target or target in src.parents:
+                raise CellwetError(f"--out {out}: holds the input {v}; writing the outputs there would "
+                                   "replace it: choose another --out")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command. Bad input: one line naming the file or parameter, exit 2. An unexpected
     exception (a bug): one line ``internal error ..., details in FILE`` with the traceback saved to
@@ -515,6 +546,7 @@ def main(argv: list[str] | None = None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         command = args.command
+        _check_out_against_inputs(args)
         return int(args.func(args) or 0)
     except CellwetError as exc:
         _say(f"cellwet {command}: error: {_first_line(exc)}")

@@ -240,3 +240,27 @@ def test_library_warnings_are_one_line(monkeypatch):
     cli._one_line_warnings()
     text = warnings.formatwarning("something\nodd", RuntimeWarning, "x.py", 1, "source line")
     assert text == "cellwet: warning: something odd (RuntimeWarning)\n"
+
+
+def test_out_that_holds_an_input_the_current_folder_or_a_link_is_refused(tmp_path, monkeypatch, capsys):
+    import numpy as np
+    import tifffile
+
+    from cellwet.cli import main
+
+    data = tmp_path / "data"
+    data.mkdir()
+    tifffile.imwrite(data / "movie.tif", np.zeros((4, 32, 32), np.uint8), photometric="minisblack")
+    (tmp_path / "link").symlink_to(data, target_is_directory=True)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    for argv, word in ((["track", str(data / "movie.tif"), "--out", str(data), "--force"], "holds the input"),
+                       (["track", str(data / "movie.tif"), "--out", str(work), "--force"], "current folder"),
+                       (["track", str(data / "movie.tif"), "--out", str(tmp_path), "--force"], "current folder"),
+                       (["track", str(data / "movie.tif"), "--out", str(tmp_path / "link"), "--force"],
+                        "symbolic link")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert word in err and "\n" not in err
+    assert sorted(p.name for p in data.iterdir()) == ["movie.tif"]  # nothing written, nothing lost
