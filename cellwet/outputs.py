@@ -16,6 +16,7 @@ Nothing a user owns is overwritten or mixed:
 from __future__ import annotations
 
 import atexit
+import contextlib
 import json
 import math
 import os
@@ -317,18 +318,26 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise CellwetError(f"output {p}: exists and is not a folder")
-    claim(p)
-    try:
+    with _claimed_for_setup(p, "cannot create it"):
         if p.is_dir() and not (force or resume) and any(e.name != MARKER for e in p.iterdir()):
             raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
         p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+@contextlib.contextmanager
+def _claimed_for_setup(p: Path, oserror_what: str):
+    """Claim ``p`` for the setup inside the block; a refusal or an OS error there releases the
+    claim again (an OS error is reported as one line: ``output P: <oserror_what> (reason)``)."""
+    claim(p)
+    try:
+        yield
     except CellwetError:
         release(p)
         raise
     except OSError as exc:
         release(p)
-        raise CellwetError(f"output {p}: cannot create it ({exc.strerror})") from None
-    return p
+        raise CellwetError(f"output {p}: {oserror_what} ({exc.strerror})") from None
 
 
 class OutDir:
@@ -350,17 +359,10 @@ class OutDir:
 
     def __enter__(self) -> Path:
         p = self.path
-        claim(p)
-        try:
+        with _claimed_for_setup(p, "cannot create a folder beside it"):
             _check_target(p, force=self.force, resume=False)
             self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
             os.chmod(self.tmp, dir_mode())
-        except CellwetError:
-            release(p)
-            raise
-        except OSError as exc:
-            release(p)
-            raise CellwetError(f"output {p}: cannot create a folder beside it ({exc.strerror})") from None
         return self.tmp
 
     def __exit__(self, etype, exc, tb) -> bool:
