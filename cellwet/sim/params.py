@@ -181,7 +181,9 @@ class Numerics:
     :class:`cellwet.sim.run.SteadyState`; the shape's tolerance is tighter because
     the shape is smooth in time while the speed carries grid-crossing noise, and a shape still
     relaxing at 2e-3 per 20 s moved the steady speed of refined rows by 1.3% after a stop:
-    docs/performance.md); ``sample_every_s`` the
+    docs/performance.md); ``steady_max_period_s`` the longest period of a limit cycle that counts
+    as a steady state when its means over three whole periods agree to the same tolerances
+    (:func:`cellwet.sim.run.limit_cycle`; 0: only a fixed state counts); ``sample_every_s`` the
     observable sampling interval; ``dtype`` "float64" or "float32"; ``substrate_sampling``
     how the substrate's y-profiles (chi, the adhesion well, the repulsion slab, the band) are put on
     the grid: "point" (the value at each row) or "cell_average" (the mean over each row's cell,
@@ -215,6 +217,9 @@ class Numerics:
     steady_tol: float = 2e-3
     steady_shape_tol: float = 5e-4
     steady_window_s: float = 20.0
+    # the longest period (s) of a limit cycle the steady-state rule recognises (0: off;
+    # :func:`cellwet.sim.run.limit_cycle`)
+    steady_max_period_s: float = 60.0
     sample_every_s: float = 0.5
     dtype: str = "float64"
     phase_field_scheme: str = "semi_implicit"
@@ -282,6 +287,8 @@ class Numerics:
         _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.dy_um + 1e-12,
                  f"a number (um) within one grid row ({self.domain_y_um / self.ny:.4g} um): it places "
                  "the faces between rows", prefix="")
+        _require("numerics steady_max_period_s", self.steady_max_period_s, lambda v: v >= 0,
+                 "a number >= 0 (s; 0: no periodic steady state)", prefix="")
         _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,
                  "a number >= 0 (s; 0: no sweep)", prefix="")
         if self.face_sweep_period_s > 0:

@@ -26,11 +26,15 @@ from cellwet.sim.scene import Scene
 def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -> dict[str, Any]:
     """The summary of a finished run. The speed is the mean over the last steady window (whole
     periods of an oscillating protrusion or a face sweep); with a face sweep H_eff, the length
-    and the contact lengths are means over that window's samples too, else the final state's."""
+    and the contact lengths are means over that window's samples too, else the final state's. A run
+    that settled into a limit cycle (``record.period_s``) is summarised like a swept one, over whole
+    pairs of its periods."""
     p, n, g, geo = model.params, model.numerics, model.grid, model.geometry_of(state)
     last = record.samples[-1]
     t = state.t_s
-    w = whole_period_window(n.steady_window_s, t, model.averaging_period_s)
+    # a limit cycle's window is whole pairs of its periods, like a periodic forcing's
+    period = model.averaging_period_s if record.period_s is None else record.period_s
+    w = whole_period_window(n.steady_window_s, t, period)
     speed = window_speed(record.samples, t - w, t) if w > 0 else float("nan")
     static = not p.active
     angle: dict[str, Any] = {}
@@ -50,7 +54,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     length = obs.cell_length(state.phi, g, geo.chi_cells)
     shape_window = 0.0
     window = [s for s in record.samples if s.t_s > t - w + 1e-9]
-    if model.sweep_steps and w > 0 and window:
+    if (model.sweep_steps or record.period_s is not None) and w > 0 and window:
         shape_window = w
         height, length, c_bot = (float(np.mean([getattr(s, k) for s in window])) for k in (
             "effective_height_um", "cell_length_um", "contact_length_bottom_um"))
@@ -78,8 +82,14 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "speed_window_s": w,
         "shape_window_s": shape_window,
         # halves of whole periods only (a run shorter than two periods has none)
-        "speed_scatter_um_per_s": (abs(half2 - half1) if has_whole_period_halves(w, model.averaging_period_s)
-                                   else None),
+        "speed_scatter_um_per_s": (abs(half2 - half1) if has_whole_period_halves(w, period) else None),
+        # "fixed": speed and shape settled; "periodic": a limit cycle of period_s whose means settled
+        # (its speed swings by speed_peak_to_peak_um_per_s within the window); None: not steady
+        "steady_kind": (None if not record.steady else "periodic" if record.period_s is not None else "fixed"),
+        "period_s": record.period_s,
+        "speed_peak_to_peak_um_per_s": (
+            float(np.nanmax(sp) - np.nanmin(sp))
+            if (sp := [s.speed_um_per_s for s in window if np.isfinite(s.speed_um_per_s)]) else None),
         "mean_flow_in_cell_frame_um_per_s": flow_cf,
         "shear_variation": shear,
         "shear_variation_cell_frame": shear_cf,

@@ -57,6 +57,8 @@ class RunRecord:
     max_area_drift: float = 0.0
     stokes_iterations_total: int = 0
     stokes_unconverged_steps: int = 0
+    # the period (s) of the limit cycle the run settled into, when its steady state is periodic
+    period_s: float | None = None
 
 
 class Observer:
@@ -253,6 +255,109 @@ def has_whole_period_halves(window_s: float, period_s: float | None) -> bool:
     return ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6
 
 
+def detect_period(t_s: np.ndarray, y: np.ndarray, *, max_period_s: float,
+                  min_correlation: float = 0.8) -> float | None:
+    """The period of a sampled signal, or None when it has no clear one.
+
+    With ``y'`` the signal less its mean on samples ``dt`` apart, the normalised autocorrelation
+    ``r(k) = <y'_i y'_{i+k}> / <y'^2>`` (mean over the overlapping samples) is searched after its
+    first negative value for peaks at lags up to ``max_period_s`` (and half the record); the
+    period is the first peak at least 0.9 times the highest (the fundamental, not a multiple of
+    it), refined by a parabola through it, if the highest reaches ``min_correlation``. A monotone
+    drift has no negative ``r`` before the lag limit, and noise no peak that high.
+    """
+    t = np.asarray(t_s, dtype=float)
+    yy = np.asarray(y, dtype=float)
+    n = len(yy)
+    if n < 8 or not np.isfinite(yy).all():
+        return None
+    yy = yy - yy.mean()
+    if not np.any(np.abs(yy) > 1e-12 * max(1.0, float(np.abs(np.asarray(y, float)).max()))):
+        return None
+    dt = (t[-1] - t[0]) / (n - 1)
+    ac = np.correlate(yy, yy, "full")[n - 1:] / np.arange(n, 0, -1)
+    ac = ac / ac[0]
+    kmax = min(int(max_period_s / dt) + 1, n // 2)
+    negative = np.nonzero(ac[:kmax] < 0)[0]
+    if not len(negative):
+        return None
+    lags = np.arange(max(int(negative[0]), 1), kmax)
+    peaks = lags[(ac[lags] >= ac[lags - 1]) & (ac[lags] > ac[lags + 1])]
+    if not len(peaks) or ac[peaks].max() < min_correlation:
+        return None
+    # the first peak nearly as high as the highest: the fundamental, not one of its multiples
+    k = int(peaks[np.argmax(ac[peaks] >= max(min_correlation, 0.9 * ac[peaks].max()))])
+    a, b, c = ac[k - 1], ac[k], ac[k + 1]
+    curv = a - 2 * b + c
+    return float((k + (0.5 * (a - c) / curv if curv < 0 else 0.0)) * dt)
+
+
+LIMIT_CYCLE_SIGNALS = ("speed_um_per_s", "contact_length_bottom_um", "contact_length_top_um",
+                       "effective_height_um")
+
+
+def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape_tol: float,
+                speed_floor_um_per_s: float) -> tuple[float, str] | None:
+    """A periodic steady state: ``(period_s, description)``, or None.
+
+    Over the last ``min(t, 4 max_period_s)`` of samples the period P is the longest one found
+    (:func:`detect_period`) in the speed, the contact lengths and H_eff (the contacts of a cell
+    rocking between two faces have the fundamental period, its speed half of it). The state is
+    periodic-steady when three whole periods fit and their means agree as a fixed state's
+    half-windows must (:class:`SteadyState`): the centre-of-mass speed over each period to
+    ``tol |v| + v_floor``, H_eff and L to ``shape_tol`` relative, each contact length to
+    ``shape_tol`` times L. A drift (a contact still creeping, a growing oscillation whose mean moves)
+    fails the means; a transient with no clear period has none.
+    """
+    if max_period_s <= 0 or len(samples) < 16:
+        return None
+    t_now = samples[-1].t_s
+    span = min(t_now - samples[0].t_s, 4 * max_period_s)
+    recent = [s for s in samples if s.t_s >= t_now - span - 1e-9]
+    ts = np.array([s.t_s for s in recent])
+    periods = []
+    for key in LIMIT_CYCLE_SIGNALS:
+        vals = [getattr(s, key) for s in recent]
+        if any(v is None for v in vals):
+            continue
+        y = np.array(vals, dtype=float)
+        if key == "speed_um_per_s":
+            y = y[1:]  # the first sample of a run has no speed
+        found = detect_period(ts[-len(y):], y, max_period_s=max_period_s)
+        if found is not None:
+            periods.append(found)
+    if not periods:
+        return None
+    P = max(periods)
+    if 3 * P > span + 1e-9:
+        return None
+    bounds = [(t_now - (j + 1) * P, t_now - j * P) for j in range(3)]
+    speeds = [window_speed(samples, a, b) for a, b in bounds]
+    if not np.isfinite(speeds).all():
+        return None
+    dv = max(speeds) - min(speeds)
+    length = max(samples[-1].cell_length_um, 1e-9)
+    changes = {}
+    for key, scale in (("effective_height_um", None), ("cell_length_um", None),
+                       ("contact_length_bottom_um", length), ("contact_length_top_um", length)):
+        if getattr(samples[-1], key) is None:
+            continue
+        means = [float(np.mean([getattr(s, key) for s in samples if a < s.t_s <= b + 1e-9])) for a, b in bounds]
+        ref = scale if scale is not None else max(abs(means[0]), 1e-9)
+        changes[key] = (max(means) - min(means)) / ref
+    v = float(np.mean(speeds))
+    if dv > tol * abs(v) + speed_floor_um_per_s or any(c > shape_tol for c in changes.values()):
+        return None
+    window = [s.speed_um_per_s for s in samples if s.t_s > t_now - 3 * P + 1e-9]
+    amplitude = float(np.nanmax(window) - np.nanmin(window))
+    contacts = max([changes[k] for k in ("contact_length_bottom_um", "contact_length_top_um") if k in changes]
+                   or [0.0])
+    return P, (f"steady (periodic, period {P:.1f} s): over the last three periods the mean speed "
+               f"changed {dv:.2e} um/s (peak-to-peak {amplitude:.2e} um/s within a period), H_eff "
+               f"{100 * changes['effective_height_um']:.3f}%, length {100 * changes['cell_length_um']:.3f}%, "
+               f"contacts {100 * contacts:.3f}% of the length (tol {tol:g}, shape {shape_tol:g})")
+
+
 class SteadyState(Observer):
     """Stops when speed and shape are steady: the mean speeds of three consecutive half-windows
     (the last 1.5 W) agree to ``tol |v| + v_floor`` step by step, and over the last W H_eff and L
@@ -262,18 +367,30 @@ class SteadyState(Observer):
 
     Three halves, not two: a run whose speed oscillates with a period near W can show two equal
     halves on its way through an extremum (a symmetric chamber at ``draft`` was called steady at
-    124 s while its speed over successive windows went 0.17 -> 0.09 -> 0.14 um/s)."""
+    124 s while its speed over successive windows went 0.17 -> 0.09 -> 0.14 um/s).
+
+    With ``max_period_s > 0`` (``Numerics.steady_max_period_s``), every tenth check also asks
+    :func:`limit_cycle` whether the run settled into a limit cycle (a 5 um chamber's cell rocks
+    between its faces with a 41 s period at ``standard``): then ``record.period_s`` is set and the
+    summary averages over whole pairs of that period."""
 
     def __init__(self, window_s: float, tol: float, every_steps: int,
-                 speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None):
+                 speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None,
+                 max_period_s: float = 0.0):
         self.window = window_s
         self.tol = tol
         self.shape_tol = tol if shape_tol is None else shape_tol
         self.every = every_steps
         self.floor = speed_floor_um_per_s
+        self.max_period = max_period_s
+        self._checks = 0
 
     def start(self, model, state, record):
         self.window = steady_window(self.window, model.averaging_period_s)
+        # a limit cycle counts for a cell under steady forcing on fixed faces only: an oscillating
+        # protrusion or a face sweep has its own period, and a static drop no speed
+        if model.averaging_period_s is not None or not model.params.active:
+            self.max_period = 0.0
 
     def __call__(self, model, state, info, record):
         t = state.t_s
@@ -303,6 +420,14 @@ class SteadyState(Observer):
             return (f"steady: over the last {1.5 * w:g} s the speed of three half-windows changed "
                     f"{dv:.2e} um/s, over {w:g} s H_eff {100 * dh:.3f}%, length {100 * dl:.3f}%, "
                     f"contacts {100 * dc:.3f}% of the length (tol {self.tol:g}, shape {st:g})")
+        self._checks += 1
+        if self.max_period > 0 and self._checks % 10 == 0:  # every 10th check: ~5 s of model time
+            found = limit_cycle(record.samples, max_period_s=self.max_period, tol=self.tol,
+                                shape_tol=st, speed_floor_um_per_s=self.floor)
+            if found is not None:
+                record.steady = True
+                record.period_s = found[0]
+                return found[1]
         return None
 
 
@@ -391,7 +516,7 @@ def default_observers(model: CellModel, *, progress: bool = False, checkpoint: P
     every = max(1, int(round(n.sample_every_s / n.dt_s)))
     obsv: list[Observer] = [BlowUpGuard(), AreaWatch(), Sampler(every), DomainGuard(every),
                             SteadyState(n.steady_window_s, n.steady_tol, every,
-                                        shape_tol=n.steady_shape_tol)]
+                                        shape_tol=n.steady_shape_tol, max_period_s=n.steady_max_period_s)]
     if progress:
         obsv.append(Progress(label=label))
     if checkpoint is not None:

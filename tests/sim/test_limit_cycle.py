@@ -1,0 +1,80 @@
+"""The steady-state rule's periodic route: a limit cycle whose means over three whole periods
+agree is a steady state; a drift, a transient or a growing mean is not."""
+
+import numpy as np
+import pytest
+
+from cellwet.sim.run import Sample, detect_period, limit_cycle
+
+RULE = dict(max_period_s=60.0, tol=2e-3, shape_tol=5e-4, speed_floor_um_per_s=2e-4)
+
+
+def _samples(t_end_s=300.0, dt_s=0.5, *, v=0.23, period_s=41.3, speed_amp=1e-3, contact_amp=0.5,
+             contact_drift_um_per_s=0.0, speed_drift_per_s=0.0):
+    """A cell rocking between two faces: the contacts swing in antiphase with the period, its
+    speed (the x of its centre) at twice that frequency, as in a 5 um chamber at `standard`."""
+    t = np.arange(0.0, t_end_s + 1e-9, dt_s)
+    w = 2 * np.pi / period_s
+    # x(t) = int v(t) dt with v = v0 (1 + drift t) + a sin(2 w t)
+    x = v * (t + 0.5 * speed_drift_per_s * t ** 2) - speed_amp / (2 * w) * np.cos(2 * w * t)
+    out = []
+    for i, ti in enumerate(t):
+        s = Sample(t_s=float(ti), x_c_um=float(x[i]), area_um2=120.0, effective_height_um=4.567,
+                   cell_length_um=25.0,
+                   contact_length_bottom_um=float(18.45 + contact_amp * np.sin(w * ti) + contact_drift_um_per_s * ti),
+                   contact_length_top_um=float(18.45 - contact_amp * np.sin(w * ti)),
+                   stokes_iterations=5.0, stokes_residual=1e-3, max_flow_um_per_s=1.0)
+        if i:
+            s.speed_um_per_s = float((x[i] - x[i - 1]) / dt_s)
+        out.append(s)
+    return out
+
+
+def test_period_of_a_sine_is_found_to_a_tenth_of_a_sample():
+    t = np.arange(0, 240, 0.5)
+    assert detect_period(t, np.sin(2 * np.pi * t / 41.3), max_period_s=60) == pytest.approx(41.3, abs=0.05)
+
+
+def test_a_monotone_drift_and_white_noise_have_no_period():
+    t = np.arange(0, 240, 0.5)
+    assert detect_period(t, 0.01 * t, max_period_s=60) is None
+    noise = np.random.default_rng(3).standard_normal(len(t))
+    assert detect_period(t, noise, max_period_s=60) is None
+
+
+def test_a_period_longer_than_the_limit_is_not_claimed():
+    t = np.arange(0, 400, 0.5)
+    assert detect_period(t, np.sin(2 * np.pi * t / 90.0), max_period_s=60) is None
+
+
+def test_a_rocking_cell_is_periodic_steady_with_the_contacts_fundamental_period():
+    found = limit_cycle(_samples(), **RULE)
+    assert found is not None
+    period, text = found
+    assert period == pytest.approx(41.3, abs=0.1)  # the contacts' period, not the speed's half
+    assert "periodic" in text
+
+
+def test_a_contact_still_creeping_is_not_steady():
+    # 0.01 um/s over 41 s periods: 0.41 um per period against shape_tol * L = 0.0125 um
+    assert limit_cycle(_samples(contact_drift_um_per_s=0.01), **RULE) is None
+
+
+def test_a_mean_speed_still_rising_is_not_steady():
+    # +0.1% per 10 s: the three period means differ by 0.8% against tol 0.2%
+    assert limit_cycle(_samples(speed_drift_per_s=1e-4), **RULE) is None
+
+
+def test_three_periods_must_fit_in_the_record():
+    assert limit_cycle(_samples(t_end_s=110.0), **RULE) is None
+
+
+def test_limit_cycle_is_off_when_max_period_is_zero():
+    assert limit_cycle(_samples(), **{**RULE, "max_period_s": 0.0}) is None
+
+
+def test_the_fundamental_period_is_taken_not_a_multiple_when_the_swing_grows():
+    # a 17.6 s swing growing 3% per period (a 7 um chamber's cell after it let go of the top face)
+    t = np.arange(0, 240, 0.5)
+    y = np.exp(0.0017 * t) * np.sin(2 * np.pi * t / 17.6)
+    assert detect_period(t, y, max_period_s=60) == pytest.approx(17.6, abs=0.1)
