@@ -33,7 +33,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     last = record.samples[-1]
     t = state.t_s
     # a limit cycle's window is whole pairs of its periods, like a periodic forcing's
-    period = model.averaging_period_s if record.period_s is None else record.period_s
+    period = model.averaging_period_s if record.cycle_window_s is None else record.cycle_window_s
     w = whole_period_window(n.steady_window_s, t, period)
     speed = window_speed(record.samples, t - w, t) if w > 0 else float("nan")
     static = not p.active
@@ -54,7 +54,7 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     length = obs.cell_length(state.phi, g, geo.chi_cells)
     shape_window = 0.0
     window = [s for s in record.samples if s.t_s > t - w + 1e-9]
-    if (model.sweep_steps or record.period_s is not None) and w > 0 and window:
+    if (model.sweep_steps or record.cycle_window_s is not None) and w > 0 and window:
         shape_window = w
         height, length, c_bot = (float(np.mean([getattr(s, k) for s in window])) for k in (
             "effective_height_um", "cell_length_um", "contact_length_bottom_um"))

@@ -57,8 +57,10 @@ class RunRecord:
     max_area_drift: float = 0.0
     stokes_iterations_total: int = 0
     stokes_unconverged_steps: int = 0
-    # the period (s) of the limit cycle the run settled into, when its steady state is periodic
+    # the period (s) of the limit cycle the run settled into, when its steady state is periodic,
+    # and the window (s) its means were taken over: whole cycles (of whole face sweeps, if any)
     period_s: float | None = None
+    cycle_window_s: float | None = None
 
 
 class Observer:
@@ -292,18 +294,36 @@ def detect_period(t_s: np.ndarray, y: np.ndarray, *, max_period_s: float,
     return float((k + (0.5 * (a - c) / curv if curv < 0 else 0.0)) * dt)
 
 
+def cycle_window(period_s: float, unit_s: float | None, *, max_cycles: int = 8,
+                 slack: float = 0.1) -> float | None:
+    """A window of (nearly) whole cycles of ``period_s`` that is whole ``unit_s`` (a face sweep's
+    period) long: ``n unit_s`` for the fewest cycles m <= ``max_cycles`` with
+    ``|n unit_s - m period_s| <= slack period_s``; ``period_s`` itself without a unit; None if
+    no such window exists. The leftover fraction of a cycle moves a window's mean by at most
+    ``slack / m`` of the swing."""
+    if unit_s is None:
+        return period_s
+    for m in range(1, max_cycles + 1):
+        n = max(1, round(m * period_s / unit_s))
+        if abs(n * unit_s - m * period_s) <= slack * period_s + 1e-9:
+            return n * unit_s
+    return None
+
+
 LIMIT_CYCLE_SIGNALS = ("speed_um_per_s", "contact_length_bottom_um", "contact_length_top_um",
                        "effective_height_um")
 
 
 def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape_tol: float,
-                speed_floor_um_per_s: float) -> tuple[float, str] | None:
-    """A periodic steady state: ``(period_s, description)``, or None.
+                speed_floor_um_per_s: float, unit_s: float | None = None
+                ) -> tuple[float, float, str] | None:
+    """A periodic steady state: ``(period_s, window_s, description)``, or None.
 
     Over the last ``min(t, 4 max_period_s)`` of samples the period P is the longest one found
     (:func:`detect_period`) in the speed, the contact lengths and H_eff (the contacts of a cell
     rocking between two faces have the fundamental period, its speed half of it). The state is
-    periodic-steady when three whole periods fit and their means agree as a fixed state's
+    periodic-steady when three windows of whole periods fit (:func:`cycle_window`; under a face
+    sweep of period ``unit_s`` each window is whole sweeps too) and their means agree as a fixed state's
     half-windows must (:class:`SteadyState`): the centre-of-mass speed over each period to
     ``tol |v| + v_floor``, H_eff and L to ``shape_tol`` relative, each contact length to
     ``shape_tol`` times L. A drift (a contact still creeping, a growing oscillation whose mean moves)
@@ -324,14 +344,16 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
         if key == "speed_um_per_s":
             y = y[1:]  # the first sample of a run has no speed
         found = detect_period(ts[-len(y):], y, max_period_s=max_period_s)
-        if found is not None:
+        # the face sweep's own signature (its period or a fraction of it) is the plain rule's business
+        if found is not None and not (unit_s and abs(unit_s / found - round(unit_s / found)) < 0.05 * unit_s / found):
             periods.append(found)
     if not periods:
         return None
     P = max(periods)
-    if 3 * P > span + 1e-9:
+    W = cycle_window(P, unit_s)
+    if W is None or 3 * W > t_now - samples[0].t_s + 1e-9 or 3 * P > span + 1e-9:
         return None
-    bounds = [(t_now - (j + 1) * P, t_now - j * P) for j in range(3)]
+    bounds = [(t_now - (j + 1) * W, t_now - j * W) for j in range(3)]
     speeds = [window_speed(samples, a, b) for a, b in bounds]
     if not np.isfinite(speeds).all():
         return None
@@ -348,11 +370,12 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
     v = float(np.mean(speeds))
     if dv > tol * abs(v) + speed_floor_um_per_s or any(c > shape_tol for c in changes.values()):
         return None
-    window = [s.speed_um_per_s for s in samples if s.t_s > t_now - 3 * P + 1e-9]
+    window = [s.speed_um_per_s for s in samples if s.t_s > t_now - 3 * W + 1e-9]
     amplitude = float(np.nanmax(window) - np.nanmin(window))
     contacts = max([changes[k] for k in ("contact_length_bottom_um", "contact_length_top_um") if k in changes]
                    or [0.0])
-    return P, (f"steady (periodic, period {P:.1f} s): over the last three periods the mean speed "
+    over = "three periods" if W == P else f"three windows of {W:g} s"
+    return P, W, (f"steady (periodic, period {P:.1f} s): over the last {over} the mean speed "
                f"changed {dv:.2e} um/s (peak-to-peak {amplitude:.2e} um/s within a period), H_eff "
                f"{100 * changes['effective_height_um']:.3f}%, length {100 * changes['cell_length_um']:.3f}%, "
                f"contacts {100 * contacts:.3f}% of the length (tol {tol:g}, shape {shape_tol:g})")
@@ -371,8 +394,8 @@ class SteadyState(Observer):
 
     With ``max_period_s > 0`` (``Numerics.steady_max_period_s``), every tenth check also asks
     :func:`limit_cycle` whether the run settled into a limit cycle (a 5 um chamber's cell rocks
-    between its faces with a 41 s period at ``standard``): then ``record.period_s`` is set and the
-    summary averages over whole pairs of that period."""
+    between its faces with a 41 s period at ``standard``): then ``record.period_s`` and
+    ``record.cycle_window_s`` are set and the summary averages over whole pairs of that window."""
 
     def __init__(self, window_s: float, tol: float, every_steps: int,
                  speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None,
@@ -387,9 +410,11 @@ class SteadyState(Observer):
 
     def start(self, model, state, record):
         self.window = steady_window(self.window, model.averaging_period_s)
-        # a limit cycle counts for a cell under steady forcing on fixed faces only: an oscillating
-        # protrusion or a face sweep has its own period, and a static drop no speed
-        if model.averaging_period_s is not None or not model.params.active:
+        # a limit cycle counts for a cell under steady forcing: an oscillating protrusion's
+        # response has the forcing's period (the halves above hold whole ones), a static drop no
+        # speed; under a face sweep the windows are whole sweeps
+        self.unit = model.averaging_period_s
+        if model.params.oscillation_period_s or not model.params.active:
             self.max_period = 0.0
 
     def __call__(self, model, state, info, record):
@@ -423,11 +448,11 @@ class SteadyState(Observer):
         self._checks += 1
         if self.max_period > 0 and self._checks % 10 == 0:  # every 10th check: ~5 s of model time
             found = limit_cycle(record.samples, max_period_s=self.max_period, tol=self.tol,
-                                shape_tol=st, speed_floor_um_per_s=self.floor)
+                                shape_tol=st, speed_floor_um_per_s=self.floor, unit_s=self.unit)
             if found is not None:
                 record.steady = True
-                record.period_s = found[0]
-                return found[1]
+                record.period_s, record.cycle_window_s = found[0], found[1]
+                return found[2]
         return None
 
 

@@ -50,7 +50,8 @@ def test_a_period_longer_than_the_limit_is_not_claimed():
 def test_a_rocking_cell_is_periodic_steady_with_the_contacts_fundamental_period():
     found = limit_cycle(_samples(), **RULE)
     assert found is not None
-    period, text = found
+    period, window, text = found
+    assert window == period
     assert period == pytest.approx(41.3, abs=0.1)  # the contacts' period, not the speed's half
     assert "periodic" in text
 
@@ -78,3 +79,18 @@ def test_the_fundamental_period_is_taken_not_a_multiple_when_the_swing_grows():
     t = np.arange(0, 240, 0.5)
     y = np.exp(0.0017 * t) * np.sin(2 * np.pi * t / 17.6)
     assert detect_period(t, y, max_period_s=60) == pytest.approx(17.6, abs=0.1)
+
+
+def test_under_a_face_sweep_the_windows_are_whole_sweeps_of_nearly_whole_cycles():
+    from cellwet.sim.run import cycle_window
+    assert cycle_window(41.3, 10.0) == 40.0  # one cycle, 1.3 s (3% of it) short
+    assert cycle_window(17.6, 10.0) == 70.0  # four cycles (70.4 s)
+    assert cycle_window(41.3, None) == 41.3
+    found = limit_cycle(_samples(), **RULE, unit_s=10.0)
+    assert found is not None and found[1] == 40.0
+
+
+def test_the_face_sweeps_own_period_is_not_taken_for_a_limit_cycle():
+    # a swept cell whose contacts swing only with the 10 s sweep: not a limit cycle of the model
+    assert limit_cycle(_samples(period_s=10.0), **RULE, unit_s=10.0) is None
+    assert limit_cycle(_samples(period_s=10.0), **RULE) is not None
