@@ -9,9 +9,11 @@ shorthands.
 When a scene sets a domain size but no grid, the grid follows the preset's spacing, so a preset
 means one resolution for every scene. A chamber's box height is sized to the chamber
 (``h + 2 * substrate_thickness_um``, rounded up to whole rows, the faces centred in it) unless
-set. In a chamber the preset's face sweep is off unless ``face_sweep_period_s`` is set: a sweep
-carries both faces the same way across the rows, and a chamber on rows that move under it has
-no discrete mirror, so a symmetric chamber would not stay symmetric (docs/model.md, "Chambers").
+set. A chamber started symmetric (``chamber_start = symmetric``) has the preset's face sweep off
+unless ``face_sweep_period_s`` is set: a sweep carries both faces the same way across the rows, and
+a chamber on rows that move under it has no discrete mirror, so a symmetric chamber would not stay
+symmetric; a bottom-loaded chamber (the default) keeps the preset's sweep, which averages out where
+its faces fall between rows (docs/model.md, "Chambers").
 """
 
 from __future__ import annotations
@@ -183,7 +185,8 @@ def build_scene(name_or_path: str, *, preset_name: str = "standard",
         nraw["ny"] = ny
         if params.chamber_height_um is not None:
             nraw["domain_y_um"] = ny * base.dy_um  # the extra fraction of a cell goes into the slabs
-    if params.chamber_height_um is not None and "face_sweep_period_s" not in nraw:
+    if (params.chamber_height_um is not None and "face_sweep_period_s" not in nraw
+            and nraw.get("chamber_start", base.chamber_start) == "symmetric"):
         nraw["face_sweep_period_s"] = 0.0
     numerics = with_overrides(base, preset_overrides(nraw))
     return Scene(str(table.get("name", Path(source).stem)), str(table.get("description", "")),
