@@ -443,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
     sp.add_argument("--presets", help="placement, rows: comma-separated presets or steady-state "
-                    "variants (cellwet.bench.simulator.PLACEMENT_VARIANTS, e.g. rows8-ny192); the last is "
+                    "variants (cellwet/bench/variants.toml, e.g. rows8-ny192); the last is "
                     "the reference (rows: default the whole study)")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--window-s", type=_positive, help="sim: simulated window per case (default 30, quick 10)")

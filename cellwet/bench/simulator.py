@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
+from cellwet.bench.variants import load_variants
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
 from cellwet.report.bench_plots import plot_pareto, plot_placement, plot_steady_pareto
 from cellwet.sim.grid import NumpyFFT, ScipyFFT
@@ -43,12 +44,13 @@ from cellwet.sim.results import run_scene
 from cellwet.sim.run import window_speed
 from cellwet.sim.scene import build_scene
 
-SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
-          "chamber": ("chamber", {"chamber_height_um": 6.0})}
-
-# tight Stokes solve shared by the reference runs
-_TIGHT = {"stokes_method": "richardson", "stokes_tol": 1e-3, "stokes_max_iter": 100}
-_FIXED = {"face_sweep_period_s": 0.0}  # one placement: the faces stay where they are
+VARIANTS = load_variants()  # cellwet/bench/variants.toml
+SCENES = VARIANTS.scenes
+# steady-state variants beyond the presets: label -> (preset, numerics overrides)
+PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = VARIANTS.placement
+# `cellwet bench --suite rows`: each at the default placement, to its steady state, against the
+# last (the finest)
+ROWS_STUDY = VARIANTS.rows_study
 
 
 @dataclass(frozen=True)
@@ -77,65 +79,6 @@ def scene_numerics(scene: str, preset: str, sets: dict | None = None):
     return build_scene(name, preset_name=preset, sets={**base, **(sets or {})}).numerics
 
 
-def _rows(ny: int, face: float, repulsion: float, **more) -> tuple[str, dict]:
-    return "standard", {"ny": ny, "face_refinement": face, "repulsion_refinement": repulsion,
-                        "dt_s": 1e-2, **_FIXED, **more}
-
-
-# steady-state variants beyond the presets: label -> (preset, numerics overrides). "rows<r>" maps
-# the rows to crowd r-fold at the adhesive face and the repulsion face (Numerics.face_refinement,
-# repulsion_refinement), "rows<r>a" at the adhesive face only; nx = 128 and dt = 1e-2 s unless
-# named; all in the co-moving frame unless "-lab"; the faces fixed (no face sweep) unless named
-# "sweep" or taken from a preset that sweeps (draft, standard, accurate without "-fixed").
-PLACEMENT_VARIANTS: dict[str, tuple[str, dict]] = {
-    # the presets with the faces fixed at one placement (earlier releases)
-    "draft-fixed": ("draft", {"nx": 128, **_FIXED}),
-    "standard-fixed": ("standard", _FIXED),
-    "accurate-fixed": ("accurate", _FIXED),
-    # the sweep's period (halves of the steady window hold whole periods)
-    "standard-sweep5": ("standard", {"face_sweep_period_s": 5.0}),
-    "standard-sweep20": ("standard", {"face_sweep_period_s": 20.0, "steady_window_s": 40.0}),
-    "standard-sweep40": ("standard", {"face_sweep_period_s": 40.0, "steady_window_s": 80.0}),
-    # draft's columns (swept): 128 (the previous release's draft grid), 96; 80 is draft's own
-    "draft-128x64": ("draft", {"nx": 128}),
-    "draft-96x64": ("draft", {"nx": 96}),
-    # phi advanced in the lab frame at dt 1e-2: the standard preset and the rows of earlier releases
-    "standard-lab": ("standard", {"frame": "lab", "dt_s": 1e-2, **_FIXED}),
-    "rows8-ny192-lab": _rows(192, 8.0, 8.0, frame="lab"),
-    "reference-rows-lab": _rows(384, 8.0, 8.0, frame="lab"),
-    "standard-dt1e-2": ("standard", {"dt_s": 1e-2, **_FIXED}),
-    "standard-dt5e-2": ("standard", {"dt_s": 5e-2, **_FIXED}),
-    "uniform-ny128": ("standard", {"ny": 128, "dt_s": 1e-2, **_FIXED}),
-    "uniform-ny256": ("standard", {"ny": 256, "dt_s": 1e-2, **_FIXED}),
-    # dt halved for the advective CFL limit of 0.049 um rows
-    "uniform-ny512": ("standard", {"ny": 512, "dt_s": 5e-3, **_FIXED}),
-    "rows4-ny128": _rows(128, 4.0, 4.0),
-    "rows8-ny128": _rows(128, 8.0, 8.0),
-    "rows4-ny192": _rows(192, 4.0, 4.0),
-    "rows8-ny192": _rows(192, 8.0, 8.0),
-    # neighbouring rows 43% apart: refused since MAX_ROW_STRETCH (cellwet.sim.model), which its
-    # measured speeds (6-38% off, docs/performance.md) set
-    "rows16-ny192": _rows(192, 16.0, 16.0),
-    "rows4-ny256": _rows(256, 4.0, 4.0),
-    "rows8-ny256": _rows(256, 8.0, 8.0),
-    "rows8-ny256-nx256": _rows(256, 8.0, 8.0, nx=256),
-    "rows8a-ny96": _rows(96, 8.0, 1.0),
-    "rows8a-ny128": _rows(128, 8.0, 1.0),
-    "reference-rows": _rows(384, 8.0, 8.0),
-    # larger steps on refined rows (at 3e-2 the 8x rows oscillate unless the Stokes tolerance is
-    # tightened: docs/performance.md)
-    "rows4-ny192-dt4e-2": _rows(192, 4.0, 4.0, dt_s=4e-2),
-    "rows8-ny192-dt2e-2": _rows(192, 8.0, 8.0, dt_s=2e-2),
-}
-
-# `cellwet bench --suite rows`: each at the default placement, to its steady state, against the
-# last (the finest)
-ROWS_STUDY = ("standard-lab", "standard", "uniform-ny128", "uniform-ny256", "uniform-ny512", "accurate",
-              "rows4-ny128", "rows8-ny128", "rows4-ny192", "rows4-ny192-dt4e-2",
-              "rows8-ny192", "rows8-ny256", "rows8-ny256-nx256", "rows8a-ny96", "rows8a-ny128",
-              "reference-rows")
-
-
 def placement_variant(label: str) -> tuple[str, str, dict]:
     """(label, preset, overrides) of a preset name or a :data:`PLACEMENT_VARIANTS` label."""
     if label in PLACEMENT_VARIANTS:
@@ -145,67 +88,32 @@ def placement_variant(label: str) -> tuple[str, str, dict]:
 
 
 def _paper_sets(scene: str) -> dict:
-    """The paper's box for a scene: 50 um tall (a chamber keeps the paper's spacing in it)."""
-    return {"domain_y_um": 50.0, "ny": 256} if scene == "chamber" else {}
+    """The paper's box for a scene (``paper_box`` in ``variants.toml``: a chamber keeps the
+    paper's spacing in a 50 um box)."""
+    return dict(VARIANTS.paper_boxes[scene])
 
 
 def bench_cases(*, quick: bool) -> list[BenchCase]:
+    """The window cases of ``variants.toml``, scene by scene (only the single scene, and no
+    ``full`` case, with ``quick``), each with its overrides worked out."""
     cases = []
-    for sc in (("single",) if quick else ("single", "chamber")):
-        paper_sets = _paper_sets(sc)
-        cases += [
-            BenchCase("reference", sc, "standard", {**_grid_sets(sc, 256, 2e-3), **_TIGHT}, group="reference"),
-            BenchCase("reference-coarse", sc, "standard", {**_grid_sets(sc, 192, 3.5e-3), **_TIGHT},
-                      group="reference"),
-            BenchCase("paper", sc, "paper", paper_sets, group="preset"),
-            BenchCase("accurate", sc, "accurate", {}, group="preset"),
-            BenchCase("standard", sc, "standard", {}, group="preset"),
-            BenchCase("draft", sc, "draft", {}, group="preset"),
-        ]
-        if sc == "single":
-            variants = [
-                ("standard dt 1e-2", {"dt_s": 1e-2}),
-                ("standard dt 5e-2", {"dt_s": 5e-2}),
-                ("standard lab frame dt 1e-2", {"frame": "lab", "dt_s": 1e-2}),
-                ("standard no face sweep", _FIXED),
-                ("draft 128x64", {"nx": 128, "_preset": "draft"}),
-                ("draft 96x64", {"nx": 96, "_preset": "draft"}),
-                ("standard stokes tol 1e-3", {"stokes_tol": 1e-3, "stokes_max_iter": 100}),
-                ("standard stokes tol 1e-1", {"stokes_tol": 1e-1}),
-                ("standard float32", {"dtype": "float32"}),
-                ("standard explicit phi", {"phase_field_scheme": "explicit", "dt_s": 5e-3}),
-                ("standard 50x50 box", {"domain_y_um": 50.0, "ny": 128}),
-                ("standard paper preconditioner", {"precond_phitilde": 2.0, "precond_grad_div": 0.0}),
-                ("rows4-ny192 dt 4e-2", PLACEMENT_VARIANTS["rows4-ny192-dt4e-2"][1]),
-            ]
-            if not quick:
-                variants += [
-                    ("grid 96 (eps/dx 3.8)", _grid_sets(sc, 96, 1e-2)),
-                    ("grid 192 (eps/dx 7.7)", _grid_sets(sc, 192, 5e-3)),
-                    ("standard stokes max_iter 3", {"stokes_max_iter": 3}),
-                    ("standard float32 dt 5e-2", {"dtype": "float32", "dt_s": 5e-2}),
-                    ("draft stokes tol 1e-1", {"stokes_tol": 1e-1, "stokes_max_iter": 5, "_preset": "draft"}),
-                ]
-            for label, sets in variants:
-                sets = dict(sets)
-                pre = sets.pop("_preset", "standard")
-                cases.append(BenchCase(label, sc, pre, sets))
-            cases.append(BenchCase("standard numpy.fft", sc, "standard", {}, fft="numpy"))
-            cases.append(BenchCase("standard numpy.fft float32", sc, "standard", {"dtype": "float32"},
-                                   fft="numpy"))
-            # where the substrate face falls between grid rows (the face moved by a fraction of dy)
-            for shift in (0.1, 0.2, 0.3):
-                cases.append(BenchCase(f"standard face +{shift:g} um", sc, "standard",
-                                       {"substrate_thickness_um": 3.0 + shift}))
-            cases.append(BenchCase("standard face +1 row", sc, "standard",
-                                   {"substrate_thickness_um": 3.0 + scene_numerics(sc, "standard").dy_um}))
-            cases.append(BenchCase("standard cell-averaged substrate", sc, "standard",
-                                   {"substrate_sampling": "cell_average"}))
-            for shift in (0.1, 0.2):
-                cases.append(BenchCase(f"standard cell-averaged face +{shift:g} um", sc, "standard",
-                                       {"substrate_sampling": "cell_average",
-                                        "substrate_thickness_um": 3.0 + shift}))
-            cases.append(BenchCase("accurate dt 1e-2", sc, "accurate", {"dt_s": 1e-2}))
+    for sc in (("single",) if quick else tuple(SCENES)):
+        for w in VARIANTS.window:
+            if sc not in w.scenes or (quick and w.full):
+                continue
+            pre, sets = w.preset, {}
+            if w.variant is not None:
+                pre, vsets = PLACEMENT_VARIANTS[w.variant]
+                sets.update(vsets)
+            if w.grid is not None:
+                sets.update(_grid_sets(sc, w.grid["nx"], float(w.grid["dt_s"])))
+            if w.paper_box:
+                sets.update(_paper_sets(sc))
+            sets.update(w.sets)
+            if w.face_shift_rows:
+                n = scene_numerics(sc, pre)
+                sets["substrate_thickness_um"] = n.substrate_thickness_um + w.face_shift_rows * n.dy_um
+            cases.append(BenchCase(w.label, sc, pre, sets, fft=w.fft, group=w.group))
     return cases
 
 
