@@ -17,16 +17,9 @@ import numpy as np
 from cellwet import CellwetError
 from cellwet.sim.grid import Grid
 from cellwet.sim.params import BAND_RULES, Numerics, PhysicalParams
-
-
-def double_well(a: np.ndarray) -> np.ndarray:
-    """G(a) = 18 a^2 (1 - a)^2, minima at 0 and 1, int G(tanh profile) = width / 2."""
-    return 18.0 * a * a * (1.0 - a) ** 2
-
-
-def double_well_derivative(a: np.ndarray) -> np.ndarray:
-    """G'(a) = 36 a (1 - a) (1 - 2 a)."""
-    return 36.0 * a * (1.0 - a) * (1.0 - 2.0 * a)
+from cellwet.sim.terms.adhesion import substrate_well
+from cellwet.sim.terms.double_well import double_well, double_well_derivative  # noqa: F401 (G' re-exported: phasefield)
+from cellwet.sim.terms.friction import substrate_friction_Pa_s_per_um
 
 
 CELL_AVERAGE_SUBSAMPLES = 32
@@ -130,27 +123,6 @@ class SceneGeometry:
     top_y_um: float | None
 
 
-def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
-    """The adhesive part of W for one face, ``-2 A G(chi)/delta``, normalised on the grid.
-
-    In the continuum ``int -2A G(chi)/delta dy = -A`` (G = chi^2 (1-chi)^2, chi a tanh of width
-    delta/3). The well is narrower than the grid at coarse spacing, so its rectangle-rule integral
-    depends on where the face falls between grid rows: -40 and -11 pN instead of -30 for the two
-    faces of a 6 um chamber on the 64-row draft grid, -29.2 and -31.8 at standard. That breaks the
-    symmetry of a symmetric chamber (the cell left the bottom face for the top one). The well is
-    therefore scaled so that its discrete integral is exactly ``-A``, i.e. ``-A G / (sum_y G dy)``.
-    ``dy_um`` is the row width, a number or one per row (mapped rows).
-    """
-    return adhesion_well_from_double_well(double_well(face_chi), adhesion_pN=adhesion_pN, dy_um=dy_um)
-
-
-def adhesion_well_from_double_well(g: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
-    """``-A G / (sum_y G dy)`` for G(chi) already on the grid (see :func:`adhesion_well`)."""
-    col = g[:, 0] if g.ndim == 2 else g  # W depends on y only
-    norm = float((col * dy_um).sum())
-    return -adhesion_pN * g / norm if norm > 0 else np.zeros_like(g)
-
-
 def face_positions(params: PhysicalParams, numerics: Numerics) -> list[float]:
     """Heights of the adhesive faces (before any face offset or sweep).
 
@@ -207,9 +179,10 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
 
     ``W(chi) = -2 A G(chi)/delta + (g/2) chi(y + eps)`` for the bottom substrate (the top: eps ->
     -eps), so ``int -2A G(chi)/delta dy = -A``: an adhesion energy ``-A`` per contact length (held
-    exactly on the grid by :func:`adhesion_well`). ``face_offset_um`` translates the whole
-    arrangement upward (every profile ``f(y)`` becomes ``f(y - offset)``): the face sweep
-    (``Numerics.face_sweep_period_s``).
+    exactly on the grid; the well is the adhesion term's, :mod:`cellwet.sim.terms.adhesion`, and
+    each substrate's friction coefficient the friction law's, :mod:`cellwet.sim.terms.friction`).
+    ``face_offset_um`` translates the whole arrangement upward (every profile ``f(y)`` becomes
+    ``f(y - offset)``): the face sweep (``Numerics.face_sweep_period_s``).
     """
     eps = params.interface_width_um
     delta = params.substrate_width_um
@@ -230,10 +203,10 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
                 f"substrates {thick:g} um thick needs domain_y_um >= {need:g}, got {ly:g}")
         thick = y_b  # both slabs reach the wrap at y = 0, where they meet (mirror images)
     subs = [Substrate(y_b, +1, params.adhesion_pN,
-                      params.substrate_friction_Pa_s_per_um(params.adhesion_pN), thick)]
+                      substrate_friction_Pa_s_per_um(params, params.adhesion_pN), thick)]
     if y_t is not None:
         subs.append(Substrate(y_t, -1, params.adhesion_top_pN,
-                              params.substrate_friction_Pa_s_per_um(params.adhesion_top_pN),
+                              substrate_friction_Pa_s_per_um(params, params.adhesion_top_pN),
                               ly - y_t))  # the top slab fills the box up to the wrap
     offset = face_offset_um + numerics.face_offset_um
 
@@ -252,8 +225,9 @@ def build_geometry(params: PhysicalParams, numerics: Numerics, grid: Grid, *,
         chi_cells += on_grid(lambda y, s=s: s.chi(y, delta, ly), sampling="cell_average")
         friction += s.friction_Pa_s_per_um * c
         well = on_grid(lambda y, s=s: double_well(s.face_profile(y, delta, ly)))
-        w += (adhesion_well_from_double_well(well, adhesion_pN=s.adhesion_pN, dy_um=grid.row_width)
-              + 0.5 * params.repulsion_pN_per_um * on_grid(lambda y, s=s: s.chi(y, delta, ly, shift=eps)))
+        w += substrate_well(well, on_grid(lambda y, s=s: s.chi(y, delta, ly, shift=eps)),
+                            adhesion_pN=s.adhesion_pN, repulsion_pN_per_um=params.repulsion_pN_per_um,
+                            dy_um=grid.row_width)
         if params.protrusion_mode in ("band", "band_fraction"):
             bands.append(on_grid(lambda y, s=s: double_well(s.band_profile(y, eps, lam, ly))))
     if params.protrusion_mode == "whole_front":

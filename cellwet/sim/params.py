@@ -18,8 +18,8 @@ from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 from cellwet import CellwetError
+from cellwet.sim.terms.friction import FRICTION_LAWS
 
-FRICTION_LAWS = ("constant", "linear", "exponential")
 PROTRUSION_MODES = ("band", "band_fraction", "whole_front", "none")
 # how the bottom and top faces' protrusion bands combine in a chamber (geometry.combine_bands)
 BAND_RULES = ("max", "sum", "nearest", "bottom")
@@ -60,7 +60,7 @@ class PhysicalParams:
     # polarity: +1 moves to +x, -1 to -x
     polarity: int = 1
     # friction tied to adhesion (Fig. 4): constant xi_s, linear xi_b + xi_l A/A_l,
-    # exponential xi_b + xi_e exp(A/A_e)
+    # exponential xi_b + xi_e exp(A/A_e) (terms.friction.substrate_friction_Pa_s_per_um)
     friction_law: str = "constant"
     friction_base_Pa_s_per_um: float = 1.0
     friction_linear_Pa_s_per_um: float = 5.0
@@ -142,19 +142,6 @@ class PhysicalParams:
         if self.protrusion_mode == "band_fraction":
             return self.band_fraction * float(self.chamber_height_um)
         return self.band_width_um
-
-    def substrate_friction_Pa_s_per_um(self, adhesion_pN: float) -> float:
-        """Friction coefficient xi_s of a substrate with adhesion A under the chosen law.
-
-        constant: xi_s; linear: xi_b + xi_l A / A_l; exponential: xi_b + xi_e exp(A / A_e).
-        """
-        if self.friction_law == "constant":
-            return self.friction_Pa_s_per_um
-        if self.friction_law == "linear":
-            return (self.friction_base_Pa_s_per_um
-                    + self.friction_linear_Pa_s_per_um * adhesion_pN / self.friction_linear_scale_pN)
-        return (self.friction_base_Pa_s_per_um
-                + self.friction_exp_Pa_s_per_um * math.exp(adhesion_pN / self.friction_exp_scale_pN))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

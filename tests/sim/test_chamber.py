@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 
 from cellwet.sim import observables as obs
-from cellwet.sim.geometry import cap_profile, double_well
+from cellwet.sim.geometry import cap_profile
 from cellwet.sim.grid import Grid
 from cellwet.sim.model import CellModel
 from cellwet.sim.run import Observer, RunRecord, Sample, SteadyState, default_observers, run, whole_period_window
 from cellwet.sim.scene import build_scene
 from cellwet.sim.terms.active import oscillation_amplitude
+from cellwet.sim.terms.double_well import double_well
 
 
 def _band_integral_continuum(h_um: float, rule: str, eps: float = 2.0, lam: float = 2.0) -> float:

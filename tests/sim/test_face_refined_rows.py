@@ -114,7 +114,7 @@ def test_mapped_chamber_keeps_its_wells_area_and_symmetry():
     for f in faces:
         j = np.argmin(np.abs(g.y - f))
         assert g.row_width[j] < 0.5 * g.row_width.max()
-    from cellwet.sim.geometry import adhesion_well
+    from cellwet.sim.terms.adhesion import adhesion_well
 
     for s in geo.substrates:
         well = adhesion_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um),

@@ -151,7 +151,7 @@ def test_symmetric_chamber_stays_mirror_symmetric(protrusion):
 
 
 def test_adhesion_wells_integrate_to_minus_a_on_any_grid():
-    from cellwet.sim.geometry import adhesion_well
+    from cellwet.sim.terms.adhesion import adhesion_well
 
     for preset_name in ("draft", "standard"):
         sc = build_scene("chamber", preset_name=preset_name, sets={"adhesion_pN": 30.0, "adhesion_top_pN": 10.0})

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cellwet.sim.geometry import double_well_derivative
+from cellwet.sim.terms.double_well import double_well_derivative
 
 
 def tension_potential(phi: np.ndarray, lap_phi: np.ndarray, *, tension_pN: float,
