@@ -19,41 +19,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _finite(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return v
+def _number(convert, ok, expected: str):
+    """An argparse type: ``convert(text)`` (float or int), finite and ``ok``, else a one-line
+    'expected ..., got ...'."""
+    def parse(text: str):
+        try:
+            v = convert(text)
+        except ValueError:
+            v = None
+        if v is None or not (math.isfinite(v) and ok(v)):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return v
+
+    return parse
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite positive number, got {text!r}")
-    return v
-
-
-def _non_negative(text: str) -> float:
-    v = _finite(text)
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
-
-
-def _index(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
+_positive = _number(float, lambda v: v > 0, "a finite positive number")
+_non_negative = _number(float, lambda v: v >= 0, "a finite number >= 0")
+_index = _number(int, lambda v: v >= 0, "an integer >= 0")
+_at_least_one = _number(int, lambda v: v >= 1, "an integer >= 1")
 
 
 def _cmd_scenes(args) -> int:
@@ -189,12 +173,7 @@ def _cmd_demo(args) -> int:
 
 def _positive_int(text: str) -> int:
     """argparse type of --jobs: an integer >= 1 (and not absurdly many processes)."""
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    v = _at_least_one(text)
     cap = max(64, 4 * (os.cpu_count() or 1))
     if v > cap:
         raise argparse.ArgumentTypeError(f"expected at most {cap} processes on this machine, got {v}")
@@ -209,40 +188,20 @@ def _cmd_theory(args) -> int:
                                viscosity_pN_s_per_um=args.viscosity_pN_s_per_um, height_um=args.height_um)
         print(f"v_c = lambda beta / (4 nu H) = {v:.5g} um/s ({60 * v:.4g} um/min)")
     elif args.theory == "two-rect":
-        import numpy as np
+        from cellwet.theory.two_rectangles import two_rectangle_speeds
 
-        from cellwet.theory import two_rectangles as tr
-        from cellwet.theory.rectangle import decay_rate
-
-        tr.require_positive(h1_um=args.h1_um, h2_um=args.h2_um, beta=args.beta,
-                            length_um=args.length_um, band_width_um=args.band_width_um,
-                            friction_Pa_s_per_um=args.friction_Pa_s_per_um,
-                            viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
-                            stress_pN_per_um=args.stress_pN_per_um)
-        k = decay_rate(viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
-                       friction_Pa_s_per_um=args.friction_Pa_s_per_um)
-        alpha = 1 / np.tanh(k * args.length_um / 2)
-        x = np.linspace(0, args.length_um, 4001)
-        width = args.band_width_um
-        stress = -args.stress_pN_per_um * np.exp(-((x - (args.length_um - 2 * width)) / width) ** 2)
-        va, pa = tr.front_boundary_terms(x, stress, length_um=args.length_um,
-                                         viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
-                                         friction_Pa_s_per_um=args.friction_Pa_s_per_um)
-        kw = dict(h1_um=args.h1_um, h2_um=args.h2_um, beta=args.beta, kappa=k, alpha=alpha)
+        v = two_rectangle_speeds(h1_um=args.h1_um, h2_um=args.h2_um, beta=args.beta, length_um=args.length_um,
+                                 band_width_um=args.band_width_um, stress_pN_per_um=args.stress_pN_per_um,
+                                 viscosity_pN_s_per_um=args.viscosity_pN_s_per_um,
+                                 friction_Pa_s_per_um=args.friction_Pa_s_per_um)
         print(f"two rectangles H1={args.h1_um:g}, H2={args.h2_um:g} um, beta={args.beta:g}: "
-              f"v_c = {tr.speed_closed_form(va, pa, **kw):.5g} um/s (S14 corrected), "
-              f"{tr.speed_closed_form(va, pa, as_printed=True, **kw):.5g} (S14 as printed), "
-              f"{tr.speed_large_alpha(va, pa, **kw):.5g} (S15 large-alpha)")
+              f"v_c = {v['s14_corrected_um_per_s']:.5g} um/s (S14 corrected), "
+              f"{v['s14_as_printed_um_per_s']:.5g} (S14 as printed), "
+              f"{v['s15_large_alpha_um_per_s']:.5g} (S15 large-alpha)")
     elif args.theory == "check":
-        from cellwet.outputs import OutDir, provenance, write_csv, write_json
-        from cellwet.paper.check2d import check_table
-        from cellwet.report.theory_plots import plot_check
+        from cellwet.workflows.theory import theory_check
 
-        with OutDir(args.out, force=args.force, command="theory check") as out:
-            df = check_table(dx_um=args.dx_um)
-            write_csv(out / "theory_check.csv", df)
-            plot_check(df, out / "theory_check.png")
-            write_json(out / "run.json", provenance(command="theory check", dx_um=args.dx_um))
+        df = theory_check(args.out, dx_um=args.dx_um, force=args.force)
         print(df[["case", "height_um", "v_2d_um_per_s", "v_theory_um_per_s", "ratio_2d_over_theory"]]
               .to_string(index=False))
     elif args.theory == "predict":
@@ -297,8 +256,6 @@ def _cmd_bench(args) -> int:
         return 0
     from cellwet.bench.simulator import run_sim_bench
 
-    if args.window_s is not None and not args.window_s > 0:
-        raise CellwetError(f"--window-s: expected a positive number of seconds, got {args.window_s:g}")
     res = run_sim_bench(args.out, quick=args.quick, window_s=args.window_s, force=args.force)
     print(res["table"])
     print("\n".join(res["targets"]))

@@ -48,3 +48,31 @@ def test_bad_model_input_is_one_line_not_a_nan(argv, word, capsys, tmp_path):
     rc = main([str(tmp_path / "o") if a == "OUT" else a for a in argv])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and word in err[0]
+
+
+def test_two_rect_prints_the_theory_functions_speeds(capsys):
+    from cellwet.cli import main
+    from cellwet.theory.two_rectangles import two_rectangle_speeds
+
+    assert main(["theory", "two-rect", "--h1-um", "4", "--h2-um", "8", "--beta", "0.5"]) == 0
+    out = capsys.readouterr().out
+    v = two_rectangle_speeds(h1_um=4.0, h2_um=8.0, beta=0.5, length_um=10.0, band_width_um=1.0,
+                             stress_pN_per_um=250.0, viscosity_pN_s_per_um=100.0, friction_Pa_s_per_um=5.0)
+    assert (f"v_c = {v['s14_corrected_um_per_s']:.5g} um/s (S14 corrected), "
+            f"{v['s14_as_printed_um_per_s']:.5g} (S14 as printed), "
+            f"{v['s15_large_alpha_um_per_s']:.5g} (S15 large-alpha)") in out
+
+
+@pytest.mark.parametrize("option, text, expected", [
+    ("--pixel-size-um", "inf", "a finite positive number"), ("--pixel-size-um", "0", "a finite positive number"),
+    ("--channel", "1.5", "an integer >= 0"), ("--channel", "-1", "an integer >= 0"),
+    ("--jobs", "x", "an integer >= 1"),
+])
+def test_number_options_are_refused_in_one_line_naming_the_option(option, text, expected, capsys, tmp_path):
+    from cellwet.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["track" if option != "--jobs" else "analyze", "m.tif", option, text, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1
+    assert f"argument {option}: expected {expected}, got {text!r}" in err[0]

@@ -80,6 +80,45 @@ def speed_large_alpha(v_a: float, pi_a: float, *, h1_um: float, h2_um: float, be
     return float(v_a / hs - 2 * pi_a / (kappa * alpha * (1 + beta) * hs))
 
 
+def front_band_stress(x_um, *, length_um: float, band_width_um: float, stress_pN_per_um: float) -> np.ndarray:
+    """The front rectangle's active stress, pN/um: a Gaussian band of width w centred two widths
+    behind the front, ``sigma~_xx(x) = -beta_s exp(-((x - (L - 2 w)) / w)^2)`` on [0, L]."""
+    x = np.asarray(x_um, float)
+    return -stress_pN_per_um * np.exp(-((x - (length_um - 2 * band_width_um)) / band_width_um) ** 2)
+
+
+def two_rectangle_speeds(*, h1_um: float, h2_um: float, beta: float, length_um: float,
+                         band_width_um: float, stress_pN_per_um: float, viscosity_pN_s_per_um: float,
+                         friction_Pa_s_per_um: float, n_points: int = 4001) -> dict[str, float]:
+    """The speed of the two-rectangle cell (``cellwet theory two-rect``) three ways, um/s.
+
+    The front rectangle carries :func:`front_band_stress`; its boundary terms (v_a, pi_a)
+    (:func:`front_boundary_terms`, the trapezoid rule on ``n_points`` points of [0, L]), with
+    ``kappa = sqrt(xi / (2 nu))`` and ``alpha = coth(kappa L / 2)``, give
+
+    - ``s14_corrected_um_per_s``: Eq. S14 with the sign slip corrected (:func:`speed_closed_form`);
+    - ``s14_as_printed_um_per_s``: Eq. S14 as printed;
+    - ``s15_large_alpha_um_per_s``: the large-alpha limit, Eq. S15 (:func:`speed_large_alpha`).
+
+    A value the model has no meaning for (a height, beta, length, width, stress, viscosity or
+    friction that is not a finite number > 0) raises :class:`~cellwet.CellwetError` naming it.
+    """
+    require_positive(h1_um=h1_um, h2_um=h2_um, beta=beta, length_um=length_um, band_width_um=band_width_um,
+                     friction_Pa_s_per_um=friction_Pa_s_per_um, viscosity_pN_s_per_um=viscosity_pN_s_per_um,
+                     stress_pN_per_um=stress_pN_per_um)
+    k = decay_rate(viscosity_pN_s_per_um=viscosity_pN_s_per_um, friction_Pa_s_per_um=friction_Pa_s_per_um)
+    alpha = 1 / np.tanh(k * length_um / 2)
+    x = np.linspace(0, length_um, n_points)
+    stress = front_band_stress(x, length_um=length_um, band_width_um=band_width_um,
+                               stress_pN_per_um=stress_pN_per_um)
+    va, pa = front_boundary_terms(x, stress, length_um=length_um, viscosity_pN_s_per_um=viscosity_pN_s_per_um,
+                                  friction_Pa_s_per_um=friction_Pa_s_per_um)
+    kw = dict(h1_um=h1_um, h2_um=h2_um, beta=beta, kappa=k, alpha=alpha)
+    return {"s14_corrected_um_per_s": speed_closed_form(va, pa, **kw),
+            "s14_as_printed_um_per_s": speed_closed_form(va, pa, as_printed=True, **kw),
+            "s15_large_alpha_um_per_s": speed_large_alpha(va, pa, **kw)}
+
+
 def speed_from_linear_system(v_a: float, pi_a: float, *, h1_um: float, h2_um: float, beta: float,
                              kappa: float, alpha: float) -> tuple[float, float, float]:
     """Solve S12 and the closure ``u1'(0) = beta u2'(0)`` (with S13) for (v_c, C, F) directly,

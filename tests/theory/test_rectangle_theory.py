@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from cellwet import CellwetError
 from cellwet.theory import two_rectangles as tr
 from cellwet.theory.rectangle import (carlsson_speed, decay_rate, dipole_speed, point_stress_speed,
                                       solve_carlsson_bvp)
@@ -67,3 +68,23 @@ def test_two_rectangles_corrected_s14_matches_finite_differences():
     v_a = tr.speed_closed_form(va2, pa2, h1_um=2, h2_um=6, beta=1.0, kappa=k2, alpha=al2)
     v_b = tr.speed_closed_form(va2, pa2, h1_um=4, h2_um=4, beta=1.0, kappa=k2, alpha=al2)
     assert v_a == pytest.approx(v_b, rel=1e-3)
+
+
+def test_two_rectangle_speeds_of_the_command_are_s14_and_s15_of_its_band():
+    kw = dict(length_um=10.0, band_width_um=1.0, stress_pN_per_um=250.0, viscosity_pN_s_per_um=NU,
+              friction_Pa_s_per_um=XI)
+    x = np.linspace(0.0, 10.0, 4001)
+    stress = tr.front_band_stress(x, length_um=10.0, band_width_um=1.0, stress_pN_per_um=250.0)
+    assert stress.argmin() == 3200 and stress.min() == -250.0  # the peak two widths behind the front
+    k = decay_rate(viscosity_pN_s_per_um=NU, friction_Pa_s_per_um=XI)
+    va, pa = tr.front_boundary_terms(x, stress, length_um=10.0, viscosity_pN_s_per_um=NU, friction_Pa_s_per_um=XI)
+    for beta in (0.5, 1.0, 2.0):
+        v = tr.two_rectangle_speeds(h1_um=4.0, h2_um=8.0, beta=beta, **kw)
+        # S14 is the algebra of S12 and the closure: the same as solving them as a linear system
+        direct = tr.speed_from_linear_system(va, pa, h1_um=4.0, h2_um=8.0, beta=beta, kappa=k,
+                                             alpha=1 / np.tanh(5.0 * k))[0]
+        assert v["s14_corrected_um_per_s"] == pytest.approx(direct, rel=1e-12)
+        printed_off = abs(v["s14_as_printed_um_per_s"] / v["s14_corrected_um_per_s"] - 1)
+        assert printed_off > 0.05 if beta != 1.0 else printed_off < 1e-12
+    with pytest.raises(CellwetError, match="band_width_um"):
+        tr.two_rectangle_speeds(h1_um=4.0, h2_um=8.0, beta=0.5, **{**kw, "band_width_um": 0.0})
