@@ -2,8 +2,9 @@
 
 Nothing a user owns is overwritten or mixed:
 
-* an output folder is claimed exclusively: a lock file beside it (``.NAME.cellwet.lock``, created
-  with ``O_EXCL``) refuses a second cellwet process writing the same folder at the same time;
+* an output folder is claimed exclusively: an ``flock`` on a lock file beside its real path
+  (``.NAME.cellwet.lock``) refuses a second cellwet process writing the same folder at the same
+  time, and is freed by the kernel when its holder ends, however it ends;
 * :class:`OutDir` writes a command's outputs into a temporary sibling folder and moves it into
   place at the end, so a failed run leaves nothing behind and ``--force`` replaces a previous
   cellwet folder as a whole (never mixing old and new files); a folder holding files cellwet did
@@ -17,6 +18,9 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import errno
+import fcntl
+import functools
 import json
 import math
 import os
@@ -161,96 +165,112 @@ def read_json_file(path: str | os.PathLike, *, what: str) -> Any:
 
 
 # ------------------------------------------------------------------------------------ claims
-_HELD_LOCKS: dict[Path, int] = {}  # lock -> claims by this process (nested claims of one folder)
+# lock -> [its open descriptor (holding the flock), claims by this process (nested claims of one
+# folder)]
+_HELD_LOCKS: dict[Path, list[int]] = {}
+# file systems without flock (some network mounts): the claim is then taken without exclusion
+_NO_LOCKING = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL}
 
 
 def _lock_path(p: Path) -> Path:
-    # the parent resolved: two spellings of one folder (a symlink, "..") share one lock
-    parent = p.parent.resolve() if p.parent.exists() else p.parent
-    return parent / f".{p.name}.cellwet.lock"
+    """The lock of an output folder: ``.NAME.cellwet.lock`` beside the folder's real path, every
+    symbolic link on the way (the parent's, or the folder's own) and every ``..`` resolved, so
+    that all spellings of one folder share one lock."""
+    real = Path(os.path.realpath(p))
+    return real.parent / f".{real.name}.cellwet.lock"
 
 
-def _pid_alive(pid: int) -> bool:
+def _same_file(fd: int, path: Path) -> bool:
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        return os.path.samestat(os.fstat(fd), os.stat(path))
+    except OSError:
         return False
-    except PermissionError:
-        return True
-    return True
 
 
 def claim(path: str | os.PathLike) -> Path:
-    """Claim ``path`` (an output folder) for this process: an ``O_EXCL`` lock file beside it.
-    A second claim while the first holder runs is refused with one line; a lock left by a process
-    on this host that no longer runs is taken over. Released by :func:`release` or at exit."""
+    """Claim ``path`` (an output folder) for this process: an exclusive ``flock`` on a lock file
+    beside it, held until :func:`release` (or the process's end; the kernel frees the lock of a
+    process that died, so a crashed run never blocks the folder). A second claim while the first
+    holder runs is refused with one line naming the holder. Nested claims of one folder by one
+    process are counted."""
     p = Path(path).absolute()
-    lock = _lock_path(p)
-    if lock in _HELD_LOCKS:
-        _HELD_LOCKS[lock] += 1
-        return lock
     if not p.parent.is_dir():
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise CellwetError(f"output {p}: cannot create its parent folder ({exc.strerror})") from None
-    info = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()})
-    for attempt in range(2):
+    lock = _lock_path(p)
+    held = _HELD_LOCKS.get(lock)
+    if held is not None:
+        held[1] += 1
+        return lock
+    for _ in range(20):
         try:
-            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            holder = _read_lock(lock)
-            stale = (holder is not None and holder.get("host") == socket.gethostname()
-                     and isinstance(holder.get("pid"), int) and not _pid_alive(holder["pid"]))
-            if stale and attempt == 0:
-                try:  # take over atomically: only one of two racing processes renames it away
-                    os.rename(lock, f"{lock}.stale-{os.getpid()}")
-                    os.unlink(f"{lock}.stale-{os.getpid()}")
-                except OSError:
-                    pass
-                continue
-            who = (f"process {holder.get('pid')} on {holder.get('host')}, since "
-                   f"{time.strftime('%H:%M:%S', time.localtime(holder.get('since', 0)))}"
-                   if holder else "another process")
-            raise CellwetError(f"output folder {p}: in use by another cellwet run ({who}); wait for "
-                               f"it to finish or choose another --out (if none runs, delete {lock})") from None
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
             raise CellwetError(f"output {p}: cannot create the lock {lock} ({exc.strerror})") from None
-        with os.fdopen(fd, "w") as fh:
-            fh.write(info)
-        _HELD_LOCKS[lock] = 1
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno not in _NO_LOCKING:
+                holder = _read_lock(fd)
+                os.close(fd)
+                if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    who = (f"process {holder.get('pid')} on {holder.get('host')}, since "
+                           f"{time.strftime('%H:%M:%S', time.localtime(holder.get('since', 0)))}"
+                           if holder else "another process")
+                    raise CellwetError(f"output folder {p}: in use by another cellwet run ({who}); wait "
+                                       "for it to finish or choose another --out") from None
+                raise CellwetError(f"output {p}: cannot lock {lock} ({exc.strerror})") from None
+        # the holder this process waited for may have removed the file before it was locked here:
+        # only the file that is at the path counts
+        if not _same_file(fd, lock):
+            os.close(fd)
+            continue
+        info = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()})
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, info.encode(), 0)
+        _HELD_LOCKS[lock] = [fd, 1]
         return lock
-    raise CellwetError(f"output folder {p}: cannot claim it ({lock} keeps reappearing)")
+    raise CellwetError(f"output folder {p}: cannot claim it ({lock} keeps being replaced)")
 
 
-def _read_lock(lock: Path) -> dict | None:
+def _read_lock(fd: int) -> dict | None:
     try:
-        d = json.loads(lock.read_text())
+        d = json.loads(os.pread(fd, 4096, 0).decode())
         return d if isinstance(d, dict) else None
     except (OSError, ValueError):
         return None
 
 
-def release(path: str | os.PathLike) -> None:
-    lock = _lock_path(Path(path).absolute())
-    if lock in _HELD_LOCKS:
-        _HELD_LOCKS[lock] -= 1
-        if _HELD_LOCKS[lock] > 0:
-            return
-        del _HELD_LOCKS[lock]
-        try:
+def _drop_lock(lock: Path, fd: int) -> None:
+    """Remove the lock file (if it is still this claim's) while holding it, then let go."""
+    try:
+        if _same_file(fd, lock):
             lock.unlink()
-        except OSError:
-            pass
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def release(path: str | os.PathLike) -> None:
+    """Release one claim of ``path`` by this process (the last one frees the folder)."""
+    lock = _lock_path(Path(path).absolute())
+    held = _HELD_LOCKS.get(lock)
+    if held is None:
+        return
+    held[1] -= 1
+    if held[1] > 0:
+        return
+    del _HELD_LOCKS[lock]
+    _drop_lock(lock, held[0])
 
 
 @atexit.register
 def _release_all() -> None:
-    for lock in list(_HELD_LOCKS):
-        try:
-            lock.unlink()
-        except OSError:
-            pass
+    for lock, (fd, _) in list(_HELD_LOCKS.items()):
+        _drop_lock(lock, fd)
     _HELD_LOCKS.clear()
 
 
@@ -310,10 +330,25 @@ def _check_target(p: Path, *, force: bool, resume: bool) -> None:
                                    "--force replaces only cellwet output folders: choose another --out")
 
 
-def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: bool = False) -> Path:
+class ClaimedDir(type(Path())):
+    """The folder :func:`prepare_out_dir` claimed: a :class:`~pathlib.Path` that, used as
+    ``with prepare_out_dir(out) as outp:``, releases its claim when the block ends (however it
+    ends). Used without ``with``, the claim lasts until :func:`release` or the process's end."""
+
+    def __enter__(self) -> "ClaimedDir":
+        return self
+
+    def __exit__(self, etype, exc, tb) -> bool:
+        release(self)
+        return False
+
+
+def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: bool = False) -> ClaimedDir:
     """Claim ``path`` and create it, writing in place; refuse a non-empty existing folder unless
     ``force`` (or ``resume``). Used by the commands that resume from what a folder holds
-    (caches, checkpoints) or nest other commands' folders; the others use :class:`OutDir`."""
+    (caches, checkpoints) or nest other commands' folders; the others use :class:`OutDir`.
+    ``with prepare_out_dir(...) as outp:`` releases the claim at the block's end (or decorate
+    the caller with :func:`releases_out_dirs`)."""
     _require_path(path)
     p = Path(path)
     if p.exists() and not p.is_dir():
@@ -322,7 +357,29 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
         if p.is_dir() and not (force or resume) and any(e.name != MARKER for e in p.iterdir()):
             raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
         p.mkdir(parents=True, exist_ok=True)
-    return p
+    scope = _SCOPES[-1] if _SCOPES else None
+    if scope is not None:
+        scope.append(p)
+    return ClaimedDir(p)
+
+
+_SCOPES: list[list[Path]] = []  # the folders prepare_out_dir claimed inside each releases_out_dirs call
+
+
+def releases_out_dirs(fn):
+    """Decorator: the folders :func:`prepare_out_dir` claims during a call of ``fn`` are released
+    when the call returns or raises (for the commands that write into a prepared folder over a
+    whole function; a later call, or another process, can then claim them again)."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        _SCOPES.append([])
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            for p in reversed(_SCOPES.pop()):
+                release(p)
+
+    return wrapper
 
 
 @contextlib.contextmanager
@@ -340,12 +397,21 @@ def _claimed_for_setup(p: Path, oserror_what: str):
         raise CellwetError(f"output {p}: {oserror_what} ({exc.strerror})") from None
 
 
+def _has_entries(p: Path) -> bool:
+    return p.is_dir() and any(e.name != MARKER for e in p.iterdir())
+
+
 class OutDir:
     """``with OutDir(path, force=...) as out:`` claims ``path``, yields a temporary sibling folder
     to write into, and on success moves it into place (replacing a previous cellwet folder with
     ``force``, as a whole). On an exception the temporary folder is removed (``keep_on`` lists
     exception types after which it is committed anyway, e.g. a stopped simulation's diagnosis;
-    ``keep_if(tmp)`` decides for an interrupt, e.g. keep a checkpoint to resume from)."""
+    ``keep_if(tmp)`` decides for an interrupt, e.g. keep a checkpoint to resume from).
+
+    Such a partial result never replaces previous results: when ``path`` already holds outputs
+    (``force``), it goes beside them, to :attr:`partial_path` (``NAME.stopped``, or
+    ``NAME.stopped-2``, ... when that one holds files cellwet did not write or is in use),
+    claimed from the start. :attr:`committed_to` says where the outputs went (None: nowhere)."""
 
     def __init__(self, path: str | os.PathLike, *, force: bool = False, command: str = "",
                  keep_on: tuple[type[BaseException], ...] = (), keep_if=None):
@@ -356,34 +422,52 @@ class OutDir:
         self.keep_on = keep_on
         self.keep_if = keep_if
         self.tmp: Path | None = None
+        self.partial_path: Path = self.path
+        self.committed_to: Path | None = None
 
     def __enter__(self) -> Path:
         p = self.path
         with _claimed_for_setup(p, "cannot create a folder beside it"):
             _check_target(p, force=self.force, resume=False)
-            self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
-            os.chmod(self.tmp, dir_mode())
+            if (self.keep_on or self.keep_if is not None) and _has_entries(p):
+                self.partial_path = _claim_aside(p)
+            try:
+                self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
+                os.chmod(self.tmp, dir_mode())
+            except BaseException:
+                self._release_aside()
+                raise
         return self.tmp
 
     def __exit__(self, etype, exc, tb) -> bool:
         try:
             interrupted = etype is not None and issubclass(etype, (KeyboardInterrupt, SystemExit))
-            if (etype is None or (self.keep_on and issubclass(etype, self.keep_on))
-                    or (interrupted and self.keep_if is not None and self.keep_if(self.tmp))):
+            if etype is None:
                 self.commit()
+            elif ((self.keep_on and issubclass(etype, self.keep_on))
+                  or (interrupted and self.keep_if is not None and self.keep_if(self.tmp))):
+                self.commit(self.partial_path)
             else:
                 shutil.rmtree(self.tmp, ignore_errors=True)
         finally:
+            self._release_aside()
             release(self.path)
         return False
 
-    def commit(self) -> None:
-        p, tmp = self.path, self.tmp
+    def _release_aside(self) -> None:
+        if self.partial_path != self.path:
+            release(self.partial_path)
+
+    def commit(self, target: Path | None = None) -> None:
+        """Move the staged folder to ``target`` (default: the output folder), replacing what a
+        previous cellwet run left there as a whole."""
+        p, tmp = (target or self.path), self.tmp
+        force = self.force or p != self.path  # the aside folder was checked to hold only cellwet's
         files = sorted(str(f.relative_to(tmp)) for f in tmp.rglob("*") if f.is_file())
         write_json(tmp / MARKER, {"command": self.command, "files": files, **provenance()})
         old = None
         if p.is_dir():
-            _check_target(p, force=self.force, resume=False)  # again: it may have changed meanwhile
+            _check_target(p, force=force, resume=False)  # again: it may have changed meanwhile
             if any(p.iterdir()):
                 old = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-old-"))
                 os.rename(p, old / p.name)
@@ -398,6 +482,22 @@ class OutDir:
             raise CellwetError(f"output {p}: cannot move the results into place ({exc.strerror})") from None
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+        self.committed_to = p
+
+
+def _claim_aside(p: Path) -> Path:
+    """A folder beside ``p`` for a partial result: the first of ``NAME.stopped``,
+    ``NAME.stopped-2``, ... that holds nothing cellwet did not write and can be claimed."""
+    for i in range(1, 100):
+        c = p.with_name(f"{p.name}.stopped" + (f"-{i}" if i > 1 else ""))
+        if c.exists() and (not c.is_dir() or c.is_symlink() or _foreign_entries(c)):
+            continue
+        try:
+            claim(c)
+        except CellwetError:
+            continue
+        return c
+    raise CellwetError(f"output {p}: no free folder beside it for a partial result ({p.name}.stopped-N)")
 
 
 # ------------------------------------------------------------------------------------ misc

@@ -17,7 +17,8 @@ import pandas as pd
 from cellwet.analysis import tracking
 from cellwet.analysis.io import open_stack
 from cellwet.analysis.segment import segment
-from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_json
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
+                             write_json)
 from cellwet.synth.experiment import render_dic, thickness_map
 
 
@@ -92,6 +93,7 @@ def peak_memory(path: Path) -> dict:
     return r
 
 
+@releases_out_dirs
 def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: bool = False) -> dict:
     """``cellwet bench --suite analysis``: throughput on 121 x 512^2 (quick: 31 frames), and with
     ``large`` the peak memory of tracking a 121 x 2048^2 uint16 stack (1 GB) read lazily."""

@@ -14,8 +14,8 @@ from pathlib import Path
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv,
-                             write_json)
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
+                             write_csv, write_json)
 from cellwet.sim.results import run_scene
 from cellwet.sim.run import SimulationError
 from cellwet.sim.scene import build_scene
@@ -71,6 +71,7 @@ def run_case(scene: str, sets: dict, *, preset: str = "standard", max_time_s: fl
     return row
 
 
+@releases_out_dirs
 def run_extremes(out: str | Path, *, force: bool = False, max_time_s: float = T_CASE_S) -> dict:
     outp = prepare_out_dir(out, force=force)
     rows = []

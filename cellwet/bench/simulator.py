@@ -36,7 +36,7 @@ import pandas as pd
 
 from cellwet import CellwetError
 from cellwet.bench.variants import load_variants
-from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
 from cellwet.report.bench_plots import plot_pareto, plot_placement, plot_steady_pareto
 from cellwet.sim.grid import NumpyFFT, ScipyFFT
 from cellwet.sim.params import PRESETS, preset
@@ -206,6 +206,7 @@ TABLE_COLUMNS = ["scene", "case", "nx", "ny", "dt_s", "stokes_tol", "dtype", "wa
                  "contact_length_bottom_um_rel_error", "error"]
 
 
+@releases_out_dirs
 def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | None = None,
                   force: bool = False, stream=None) -> dict:
     """Run every case (one fresh process each, one at a time), then tabulate and plot."""
@@ -250,6 +251,7 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
     return {"table": table, "targets": lines + ref_unc, "frame": df}
 
 
+@releases_out_dirs
 def run_continuation_study(out: str | Path, *, preset: str = "standard", force: bool = False,
                            neighbours=((30.0, 20.0), (20.0, 30.0), (20.0, 10.0))) -> dict:
     """Continuation: is starting a sweep point from its neighbour's steady state faster at equal
@@ -313,6 +315,7 @@ def _run_placement(job: tuple[str, str, float, float]) -> dict:
     return row
 
 
+@releases_out_dirs
 def run_placement_study(out: str | Path, *, scene: str = "single",
                         presets: tuple[str, ...] = ("draft", "standard", "accurate"),
                         offsets: int = 4, max_time_s: float = 300.0, jobs: int = 2,

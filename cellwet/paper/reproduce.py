@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, save_figure,
-                             write_csv, write_json)
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
+                             save_figure, write_csv, write_json)
 from cellwet.paper.figures import FIGURES, Figure
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
 
@@ -108,6 +108,7 @@ def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) 
     plt.close(f)
 
 
+@releases_out_dirs
 def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jobs: int = 1,
               force: bool = False, resume: bool = True, scheduler=None) -> dict:
     if names == ["all"]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
 from cellwet.sim.observables import young_cap
 from cellwet.sim.params import preset
 from cellwet.sim.results import run_scene
@@ -102,6 +102,7 @@ def young_table(df: pd.DataFrame) -> pd.DataFrame:
 CONVERGENCE_NX = (64, 96, 128, 192, 256)
 
 
+@releases_out_dirs
 def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"), jobs: int = 2,
                    quick: bool = False, force: bool = False, eps_list=None, young_adhesions=None,
                    finest_nx: int | None = None, max_time_s: float | None = None,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, write_csv
+from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, releases_out_dirs, write_csv
 from cellwet.report.compare import compare
 from cellwet.synth.evaluate import evaluate_recovery, recovery_section
 from cellwet.synth.experiment import SynthConfig, write_experiment
@@ -44,6 +44,7 @@ def model_notes(pred) -> str:
     return ("\n" + "\n".join(f"- {x}" for x in lines) + "\n") if lines else ""
 
 
+@releases_out_dirs
 def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
              prediction_max_time_s: float | None = None) -> dict:
     """The whole chain; ``preset`` and ``prediction_max_time_s`` shorten the model side (tests)."""

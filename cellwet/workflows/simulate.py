@@ -5,6 +5,7 @@ effective height, lengths, contact angle, steady flag, provenance), ``timeseries
 
 from __future__ import annotations
 
+import sys
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -27,16 +28,31 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     """Run a scene to steady state (or its time limit) and write the outputs to ``out``.
 
     A fresh run writes into a staged folder moved into place at the end (a stopped run's
-    diagnosis too); ``resume`` continues in place from ``out/checkpoint.npz``."""
+    diagnosis too); ``resume`` continues in place from ``out/checkpoint.npz``. With ``force``
+    over previous results, a run that stops (its diagnosis) or is interrupted (its checkpoint)
+    leaves them as they are and goes beside them, to ``OUT.stopped``
+    (:class:`cellwet.outputs.OutDir`); the message says where."""
     check_run_length(scene.numerics)
     check_memory(scene.numerics)
     if resume:
-        return _simulate_into(scene, prepare_out_dir(out, force=force, resume=True), resume=True,
-                              progress=progress, shown=Path(out))
+        with prepare_out_dir(out, force=force, resume=True) as outp:
+            return _simulate_into(scene, outp, resume=True, progress=progress, shown=Path(out))
     # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from)
-    with OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
-                keep_if=lambda tmp: (tmp / "checkpoint.npz").exists()) as tmp:
-        return _simulate_into(scene, tmp, resume=False, progress=progress, shown=Path(out))
+    od = OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
+                keep_if=lambda tmp: (tmp / "checkpoint.npz").exists())
+    try:
+        with od as tmp:
+            return _simulate_into(scene, tmp, resume=False, progress=progress, shown=od.partial_path)
+    except SimulationError as exc:
+        if od.committed_to is not None and od.committed_to != od.path:
+            raise SimulationError(f"{exc}; the previous results in {out} are kept") from None
+        raise
+    except (KeyboardInterrupt, SystemExit):
+        if od.committed_to is not None and od.committed_to != od.path:
+            print(f"cellwet simulate: the previous results in {out} are kept; the interrupted run's "
+                  f"checkpoint is in {od.committed_to} (continue it with --resume --out {od.committed_to})",
+                  file=sys.stderr, flush=True)
+        raise
 
 
 def _simulate_into(scene: Scene, out: Path, *, resume: bool, progress: bool, shown: Path) -> dict[str, Any]:

@@ -91,6 +91,7 @@ def test_placement_study_moves_the_face_by_fractions_of_a_row(tmp_path):
     s = res["summary"].iloc[0]
     assert s.speed_um_per_s_mean_vs_finest_mean == pytest.approx(0.0)  # draft is its own finest here
     assert (tmp_path / "p" / "placement.md").exists()
+    assert not (tmp_path / ".p.cellwet.lock").exists()  # released when the study returns
     with pytest.raises(CellwetError, match="--jobs"):
         run_placement_study(tmp_path / "q", presets=("draft",), jobs=0)
     ch = run_placement_study(tmp_path / "c", scene="chamber", presets=("draft",), offsets=1,
