@@ -153,17 +153,6 @@ def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tupl
     return df
 
 
-def read_json_file(path: str | os.PathLike, *, what: str) -> Any:
-    p = Path(path)
-    try:
-        return json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CellwetError(f"{what} {p}: not found") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise CellwetError(f"{what} {p}: not readable JSON ({type(exc).__name__}: "
-                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
-
-
 # ------------------------------------------------------------------------------------ claims
 # lock -> [its open descriptor (holding the flock), claims by this process (nested claims of one
 # folder)]

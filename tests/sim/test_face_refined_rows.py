@@ -115,9 +115,10 @@ def test_mapped_chamber_keeps_its_wells_area_and_symmetry():
         j = np.argmin(np.abs(g.y - f))
         assert g.row_width[j] < 0.5 * g.row_width.max()
     from cellwet.sim.terms.adhesion import adhesion_well
+    from cellwet.sim.terms.double_well import double_well
 
     for s in geo.substrates:
-        well = adhesion_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um),
+        well = adhesion_well(double_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um)),
                              adhesion_pN=s.adhesion_pN, dy_um=g.row_width)
         assert (well[:] * g.row_width).sum() == pytest.approx(-s.adhesion_pN, rel=1e-12)
     from cellwet.sim.run import run

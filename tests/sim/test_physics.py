@@ -152,13 +152,15 @@ def test_symmetric_chamber_stays_mirror_symmetric(protrusion):
 
 def test_adhesion_wells_integrate_to_minus_a_on_any_grid():
     from cellwet.sim.terms.adhesion import adhesion_well
+    from cellwet.sim.terms.double_well import double_well
 
     for preset_name in ("draft", "standard"):
         sc = build_scene("chamber", preset_name=preset_name, sets={"adhesion_pN": 30.0, "adhesion_top_pN": 10.0})
         model = CellModel(sc.params, sc.numerics)
         g = model.grid
         for s, a in zip(model.geometry.substrates, (30.0, 10.0)):
-            w = adhesion_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um), adhesion_pN=a, dy_um=g.dy)
+            w = adhesion_well(double_well(s.face_profile(g.y, sc.params.substrate_width_um, g.ly_um)),
+                              adhesion_pN=a, dy_um=g.dy)
             assert w.sum() * g.dy == pytest.approx(-a, rel=1e-12)
 
 

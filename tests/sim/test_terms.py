@@ -10,6 +10,7 @@ from cellwet.sim.model import CellModel
 from cellwet.sim.params import PhysicalParams
 from cellwet.sim.scene import build_scene
 from cellwet.sim.terms.adhesion import adhesion_well, substrate_well
+from cellwet.sim.terms.double_well import double_well
 from cellwet.sim.terms.friction import substrate_friction_Pa_s_per_um
 
 
@@ -40,8 +41,8 @@ def test_a_substrate_well_is_the_normalised_adhesion_plus_the_repulsion():
     dy = y[1] - y[0]
     face = 0.5 - 0.5 * np.tanh(3.0 * (y - 3.0) / 1.0)
     slab = 0.5 - 0.5 * np.tanh(3.0 * (y - 1.0) / 1.0)
-    w = substrate_well(18.0 * face ** 2 * (1.0 - face) ** 2, slab, adhesion_pN=20.0,
+    w = substrate_well(double_well(face), slab, adhesion_pN=20.0,
                        repulsion_pN_per_um=5000.0, dy_um=dy)
-    adh = adhesion_well(face, adhesion_pN=20.0, dy_um=dy)
+    adh = adhesion_well(double_well(face), adhesion_pN=20.0, dy_um=dy)
     assert (adh * dy).sum() == pytest.approx(-20.0, rel=1e-12)
     np.testing.assert_allclose(w, adh + 2500.0 * slab, rtol=1e-13, atol=1e-12)

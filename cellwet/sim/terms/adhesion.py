@@ -15,33 +15,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from cellwet.sim.terms.double_well import double_well
-
 
 def adhesion_potential(phi: np.ndarray, w: np.ndarray) -> np.ndarray:
     """mu_adh = 4 phi (phi - 1)(phi - 2) W, pN/um."""
     return 4.0 * phi * (phi - 1.0) * (phi - 2.0) * w
 
 
-def adhesion_well(face_chi: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
-    """The adhesive part of W for one face, ``-2 A G(chi)/delta``, normalised on the grid.
+def adhesion_well(face_g: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
+    """The adhesive part of W for one face, ``-2 A G(chi)/delta``, normalised on the grid:
+    ``-A G / (sum_y G dy)``, from ``face_g`` = G(chi) of the face on the grid
+    (:func:`~cellwet.sim.terms.double_well.double_well` of its profile).
 
     In the continuum ``int -2A G(chi)/delta dy = -A`` (G = chi^2 (1-chi)^2, chi a tanh of width
     delta/3). The well is narrower than the grid at coarse spacing, so its rectangle-rule integral
     depends on where the face falls between grid rows: -40 and -11 pN instead of -30 for the two
     faces of a 6 um chamber on the 64-row draft grid, -29.2 and -31.8 at standard. That breaks the
     symmetry of a symmetric chamber (the cell left the bottom face for the top one). The well is
-    therefore scaled so that its discrete integral is exactly ``-A``, i.e. ``-A G / (sum_y G dy)``.
-    ``dy_um`` is the row width, a number or one per row (mapped rows).
+    therefore scaled so that its discrete integral is exactly ``-A``. ``dy_um`` is the row width,
+    a number or one per row (mapped rows); W depends on y only (a 2D ``face_g`` is normalised by
+    its first column).
     """
-    return adhesion_well_from_double_well(double_well(face_chi), adhesion_pN=adhesion_pN, dy_um=dy_um)
-
-
-def adhesion_well_from_double_well(g: np.ndarray, *, adhesion_pN: float, dy_um) -> np.ndarray:
-    """``-A G / (sum_y G dy)`` for G(chi) already on the grid (see :func:`adhesion_well`)."""
-    col = g[:, 0] if g.ndim == 2 else g  # W depends on y only
+    col = face_g[:, 0] if face_g.ndim == 2 else face_g
     norm = float((col * dy_um).sum())
-    return -adhesion_pN * g / norm if norm > 0 else np.zeros_like(g)
+    return -adhesion_pN * face_g / norm if norm > 0 else np.zeros_like(face_g)
 
 
 def substrate_well(face_g: np.ndarray, repulsion_chi: np.ndarray, *, adhesion_pN: float,
@@ -51,5 +47,5 @@ def substrate_well(face_g: np.ndarray, repulsion_chi: np.ndarray, *, adhesion_pN
     ``face_g`` is G(chi) of the adhesive face on the grid, ``repulsion_chi`` the substrate's chi
     with its face moved eps into the substrate (``Substrate.chi(..., shift=eps)``).
     """
-    return (adhesion_well_from_double_well(face_g, adhesion_pN=adhesion_pN, dy_um=dy_um)
+    return (adhesion_well(face_g, adhesion_pN=adhesion_pN, dy_um=dy_um)
             + 0.5 * repulsion_pN_per_um * repulsion_chi)
