@@ -199,9 +199,9 @@ def _cmd_theory(args) -> int:
               f"{v['s14_as_printed_um_per_s']:.5g} (S14 as printed), "
               f"{v['s15_large_alpha_um_per_s']:.5g} (S15 large-alpha)")
     elif args.theory == "check":
-        from cellwet.workflows.theory import theory_check
+        from cellwet.paper.check2d import write_check
 
-        df = theory_check(args.out, dx_um=args.dx_um, force=args.force)
+        df = write_check(args.out, dx_um=args.dx_um, force=args.force)
         print(df[["case", "height_um", "v_2d_um_per_s", "v_theory_um_per_s", "ratio_2d_over_theory"]]
               .to_string(index=False))
     elif args.theory == "predict":

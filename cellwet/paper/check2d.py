@@ -24,6 +24,8 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
+from cellwet.outputs import OutDir, provenance, write_csv, write_json
+from cellwet.report.theory_plots import plot_check
 from cellwet.sim.front_stress import front_stress_prediction
 from cellwet.sim.geometry import build_geometry, double_well, polarity_field
 from cellwet.sim.grid import Grid
@@ -168,3 +170,15 @@ def predict_from_run(run_dir) -> dict:
     return dict(lambda_beta_pN=pred["lambda_beta_pN"], effective_height_um=s["effective_height_um"],
                 predicted_speed_um_per_s=v, simulated_speed_um_per_s=s["speed_um_per_s"],
                 ratio_simulated_over_predicted=s["speed_um_per_s"] / v if v else np.nan)
+
+
+def write_check(out: str | Path, *, dx_um: float = 0.25, force: bool = False) -> pd.DataFrame:
+    """``cellwet theory check``: :func:`check_table` at grid spacing ``dx_um``, written to ``out``
+    (refused if not empty unless ``force``) as ``theory_check.csv``, ``theory_check.png`` and
+    ``run.json``; returns the table."""
+    with OutDir(out, force=force, command="theory check") as outp:
+        df = check_table(dx_um=dx_um)
+        write_csv(outp / "theory_check.csv", df)
+        plot_check(df, outp / "theory_check.png")
+        write_json(outp / "run.json", provenance(command="theory check", dx_um=dx_um))
+    return df
