@@ -70,7 +70,7 @@ def test_a_lock_file_naming_a_live_process_is_free_when_nobody_holds_it(tmp_path
 
 
 RACE = """
-import sys, time
+import os, sys, time
 from cellwet.outputs import claim
 from cellwet import CellwetError
 start = float(sys.argv[2])
@@ -82,16 +82,22 @@ except CellwetError:
     print("refused", flush=True)
     sys.exit(0)
 print("won", flush=True)
-time.sleep(1.5)
+t0 = time.time()
+while not os.path.exists(sys.argv[3]) and time.time() - t0 < 60:  # hold until every racer spoke
+    time.sleep(0.01)
 """
 
 
 def test_of_processes_racing_for_a_stale_lock_exactly_one_wins(tmp_path):
     (tmp_path / ".o.cellwet.lock").write_text(json.dumps({"pid": 2 ** 22 + 7, "host": os.uname().nodename,
                                                           "since": 0}))
-    start = time.time() + 2.0
-    procs = [_python(RACE, tmp_path / "o", start) for _ in range(5)]
-    outs = [p.communicate(timeout=60)[0].strip() for p in procs]
+    stop = tmp_path / "stop"
+    start = time.time() + 1.0
+    procs = [_python(RACE, tmp_path / "o", start, stop) for _ in range(5)]
+    outs = [p.stdout.readline().strip() for p in procs]
+    stop.touch()
+    for p in procs:
+        p.communicate(timeout=60)
     assert sorted(outs) == ["refused"] * 4 + ["won"], outs
 
 
