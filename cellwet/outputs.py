@@ -245,7 +245,12 @@ def _drop_lock(lock: Path, fd: int) -> None:
 
 def release(path: str | os.PathLike) -> None:
     """Release one claim of ``path`` by this process (the last one frees the folder)."""
-    lock = _lock_path(Path(path).absolute())
+    _release_lock(_lock_path(Path(path).absolute()))
+
+
+def _release_lock(lock: Path) -> None:
+    """Release one claim by the lock :func:`claim` returned (the folder may have been renamed or
+    replaced since: the lock is what was claimed)."""
     held = _HELD_LOCKS.get(lock)
     if held is None:
         return
@@ -298,6 +303,9 @@ def _foreign_entries(p: Path) -> list[str]:
 def _require_path(path) -> None:
     if path is None or not str(path).strip():
         raise CellwetError("--out: expected an output folder, got an empty path")
+    if Path(path).is_symlink():  # replacing it would replace the link, not the folder it names
+        raise CellwetError(f"output {path}: a symbolic link; give the folder it points to "
+                           f"({os.path.realpath(path)})")
 
 
 def _check_target(p: Path, *, force: bool, resume: bool) -> None:
@@ -322,14 +330,23 @@ def _check_target(p: Path, *, force: bool, resume: bool) -> None:
 class ClaimedDir(type(Path())):
     """The folder :func:`prepare_out_dir` claimed: a :class:`~pathlib.Path` that, used as
     ``with prepare_out_dir(out) as outp:``, releases its claim when the block ends (however it
-    ends). Used without ``with``, the claim lasts until :func:`release` or the process's end."""
+    ends). Used without ``with``, the claim lasts until :meth:`release_claim` or the process's
+    end. A claim is released once, however many times it is asked to be (paths derived from it,
+    ``outp / "x"``, hold none)."""
+
+    _claim_lock: Path | None = None
 
     def __enter__(self) -> "ClaimedDir":
         return self
 
     def __exit__(self, etype, exc, tb) -> bool:
-        release(self)
+        self.release_claim()
         return False
+
+    def release_claim(self) -> None:
+        lock, self._claim_lock = self._claim_lock, None
+        if lock is not None:
+            _release_lock(lock)
 
 
 def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: bool = False) -> ClaimedDir:
@@ -342,17 +359,19 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise CellwetError(f"output {p}: exists and is not a folder")
-    with _claimed_for_setup(p, "cannot create it"):
+    with _claimed_for_setup(p, "cannot create it") as lock:
         if p.is_dir() and not (force or resume) and any(e.name != MARKER for e in p.iterdir()):
             raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
         p.mkdir(parents=True, exist_ok=True)
-    scope = _SCOPES[-1] if _SCOPES else None
-    if scope is not None:
-        scope.append(p)
-    return ClaimedDir(p)
+    out = ClaimedDir(p)
+    out._claim_lock = lock
+    if _SCOPES:
+        _SCOPES[-1].append(out)
+    return out
 
 
-_SCOPES: list[list[Path]] = []  # the folders prepare_out_dir claimed inside each releases_out_dirs call
+# the folders prepare_out_dir claimed inside each releases_out_dirs call, innermost last
+_SCOPES: list[list[ClaimedDir]] = []
 
 
 def releases_out_dirs(fn):
@@ -365,8 +384,8 @@ def releases_out_dirs(fn):
         try:
             return fn(*args, **kwargs)
         finally:
-            for p in reversed(_SCOPES.pop()):
-                release(p)
+            for out in reversed(_SCOPES.pop()):
+                out.release_claim()
 
     return wrapper
 
@@ -375,14 +394,14 @@ def releases_out_dirs(fn):
 def _claimed_for_setup(p: Path, oserror_what: str):
     """Claim ``p`` for the setup inside the block; a refusal or an OS error there releases the
     claim again (an OS error is reported as one line: ``output P: <oserror_what> (reason)``)."""
-    claim(p)
+    lock = claim(p)
     try:
-        yield
+        yield lock
     except CellwetError:
-        release(p)
+        _release_lock(lock)
         raise
     except OSError as exc:
-        release(p)
+        _release_lock(lock)
         raise CellwetError(f"output {p}: {oserror_what} ({exc.strerror})") from None
 
 
@@ -413,19 +432,22 @@ class OutDir:
         self.tmp: Path | None = None
         self.partial_path: Path = self.path
         self.committed_to: Path | None = None
+        self._locks: list[Path] = []
 
     def __enter__(self) -> Path:
         p = self.path
-        with _claimed_for_setup(p, "cannot create a folder beside it"):
+        with _claimed_for_setup(p, "cannot create a folder beside it") as lock:
             _check_target(p, force=self.force, resume=False)
             if (self.keep_on or self.keep_if is not None) and _has_entries(p):
-                self.partial_path = _claim_aside(p)
+                self.partial_path, aside = _claim_aside(p)
+                self._locks.append(aside)
             try:
                 self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
                 os.chmod(self.tmp, dir_mode())
             except BaseException:
-                self._release_aside()
+                self._release()
                 raise
+            self._locks.append(lock)
         return self.tmp
 
     def __exit__(self, etype, exc, tb) -> bool:
@@ -439,13 +461,12 @@ class OutDir:
             else:
                 shutil.rmtree(self.tmp, ignore_errors=True)
         finally:
-            self._release_aside()
-            release(self.path)
+            self._release()
         return False
 
-    def _release_aside(self) -> None:
-        if self.partial_path != self.path:
-            release(self.partial_path)
+    def _release(self) -> None:
+        while self._locks:
+            _release_lock(self._locks.pop())
 
     def commit(self, target: Path | None = None) -> None:
         """Move the staged folder to ``target`` (default: the output folder), replacing what a
@@ -474,18 +495,18 @@ class OutDir:
         self.committed_to = p
 
 
-def _claim_aside(p: Path) -> Path:
-    """A folder beside ``p`` for a partial result: the first of ``NAME.stopped``,
-    ``NAME.stopped-2``, ... that holds nothing cellwet did not write and can be claimed."""
+def _claim_aside(p: Path) -> tuple[Path, Path]:
+    """A folder beside ``p`` for a partial result, and its claim's lock: the first of
+    ``NAME.stopped``, ``NAME.stopped-2``, ... that holds nothing cellwet did not write and can
+    be claimed."""
     for i in range(1, 100):
         c = p.with_name(f"{p.name}.stopped" + (f"-{i}" if i > 1 else ""))
         if c.exists() and (not c.is_dir() or c.is_symlink() or _foreign_entries(c)):
             continue
         try:
-            claim(c)
+            return c, claim(c)
         except CellwetError:
             continue
-        return c
     raise CellwetError(f"output {p}: no free folder beside it for a partial result ({p.name}.stopped-N)")
 
 

@@ -215,3 +215,27 @@ def test_prepared_folders_are_released_by_with_and_by_the_decorated_caller(tmp_p
     assert not lock.exists()
     h = _holder(tmp_path / "a", 0.1)  # free for another process
     h.communicate(timeout=30)
+
+
+def test_a_claim_is_released_once_and_by_what_was_claimed(tmp_path):
+    lock = tmp_path / ".a.cellwet.lock"
+
+    @releases_out_dirs
+    def command(out):
+        outer = claim(out)  # the caller's own claim of the folder, held past the prepared one
+        with prepare_out_dir(out, force=True) as outp:
+            (outp / "x.csv").write_text("1\n")
+        outp.release_claim()  # again: nothing more to release
+        assert lock.exists()  # the caller's claim still holds
+        release(out)
+        return outer
+
+    assert command(tmp_path / "a") == lock and not lock.exists()
+    # an output folder that is a symbolic link is refused (committing would replace the link)
+    target = tmp_path / "target"
+    target.mkdir()
+    (tmp_path / "link").symlink_to(target, target_is_directory=True)
+    for make in (lambda: OutDir(tmp_path / "link").__enter__(), lambda: prepare_out_dir(tmp_path / "link")):
+        with pytest.raises(CellwetError, match=f"a symbolic link; give the folder it points to \\({target}\\)"):
+            make()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".lock")]
