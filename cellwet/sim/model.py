@@ -19,8 +19,9 @@ from cellwet import CellwetError
 from cellwet.sim import observables
 from cellwet.sim.geometry import build_geometry, face_positions, initial_cell, polarity_field
 from cellwet.sim.grid import FaceRefinedAxis, Grid, ScipyFFT
+from cellwet.sim.kernel import FusedStep, fused_supported
 from cellwet.sim.params import Numerics, PhysicalParams
-from cellwet.sim.phasefield import PhiStepper, phi_derivatives, phi_rate
+from cellwet.sim.phasefield import PhiDerivatives, PhiStepper, phi_derivatives, phi_rate
 from cellwet.sim.stokes import (MAPPED_ROWS_PHITILDE, MappedRowsPreconditioner,
                                 SpectralPreconditioner, StokesOperator, solve_cg, solve_richardson)
 from cellwet.sim.terms.active import active_stress, oscillation_amplitude
@@ -63,9 +64,19 @@ class StepInfo:
 
 
 class CellModel:
-    """Phase-field cell on one substrate or in a chamber (paper Eqs. S1, S2)."""
+    """Phase-field cell on one substrate or in a chamber (paper Eqs. S1, S2).
 
-    def __init__(self, params: PhysicalParams, numerics: Numerics, fft=None):
+    ``kernel``: "fused" (default) computes the step with :class:`cellwet.sim.kernel.FusedStep`
+    where it supports the numerics (uniform rows, Richardson, float64, the default scipy.fft
+    backend), else and with "plain" the step as written term by term below; the two agree to
+    round-off (``tests/sim/test_kernel.py``). ``fft_workers``: scipy.fft threads of the fused
+    step.
+    """
+
+    def __init__(self, params: PhysicalParams, numerics: Numerics, fft=None, *,
+                 kernel: str = "fused", fft_workers: int = 1):
+        if kernel not in ("fused", "plain"):
+            raise CellwetError(f"CellModel kernel = {kernel!r}: expected 'fused' or 'plain'")
         self.params = params
         self.numerics = numerics
         dtype = np.float32 if numerics.dtype == "float32" else np.float64
@@ -90,6 +101,10 @@ class CellModel:
         if self.sweep_steps:
             # phi carried up by one sweep step, exp(-i k_y dy/N) (Nyquist row left unshifted)
             self._sweep_shift_hat = np.exp(-self.grid.iky * (self.grid.dy / self.sweep_steps))
+        self._fused = (FusedStep(self, workers=fft_workers)
+                       if kernel == "fused" and fft is None and fused_supported(numerics, self.grid)
+                       else None)
+        self.kernel = "fused" if self._fused is not None else "plain"
 
     # ------------------------------------------------------------------------------------------
     def initial_state(self) -> State:
@@ -193,14 +208,18 @@ class CellModel:
     def step(self, state: State) -> tuple[State, StepInfo]:
         n = self.numerics
         p = self.params
-        res, d, area, x_c = self.solve_velocity(state)
-        x_lab = x_c + state.frame_offset_um
-        frame_u = self.frame_velocity(state, x_lab)
-        rate = phi_rate(state.phi, d, res.ux - frame_u, res.uy,
-                        relaxation_um_per_s=p.relaxation_um_per_s,
-                        interface_width_um=p.interface_width_um, floor=n.grad_floor)
-        phi = self.stepper.step(state.phi, rate,
-                                shift_hat=self._sweep_shift_hat if self.sweep_steps else None)
+        if self._fused is not None:
+            res, x_c, area, phi, frame_u = self._fused_step(state)
+            x_lab = x_c + state.frame_offset_um
+        else:
+            res, d, area, x_c = self.solve_velocity(state)
+            x_lab = x_c + state.frame_offset_um
+            frame_u = self.frame_velocity(state, x_lab)
+            rate = phi_rate(state.phi, d, res.ux - frame_u, res.uy,
+                            relaxation_um_per_s=p.relaxation_um_per_s,
+                            interface_width_um=p.interface_width_um, floor=n.grad_floor)
+            phi = self.stepper.step(state.phi, rate,
+                                    shift_hat=self._sweep_shift_hat if self.sweep_steps else None)
         new = State(phi, res.ux, res.uy, state.t_s + n.dt_s, state.step + 1,
                     state.frame_offset_um + frame_u * n.dt_s, x_lab, state.sweep_step)
         self._advance_sweep(new)
@@ -208,6 +227,31 @@ class CellModel:
         umax = float(np.sqrt((res.ux ** 2 + res.uy ** 2).max()))
         info = StepInfo(res.iterations, res.residual, res.converged, area, x_lab, umax)
         return new, info
+
+    def _fused_step(self, state: State):
+        """(Stokes result, x_c, area, phi^{n+1}, frame velocity) by the fused kernel: the plain step's
+        arithmetic with spectra reused (:mod:`cellwet.sim.kernel`)."""
+        k, n, p = self._fused, self.numerics, self.params
+        phi = state.phi
+        h, phi_x, phi_y, phi_xx, phi_xy, phi_yy = k.derivatives(phi)
+        x_c = observables.centre_of_mass_x(phi, self.grid)
+        geo, drag = self._phase(state)
+        fx_hat, fy_hat, area = k.force_hat(state, phi, phi_x, phi_y, phi_xx, phi_yy, geo, x_c)
+        res = k.solve(fx_hat, fy_hat, state.ux, state.uy,
+                      p.viscosity_pN_s_per_um * np.clip(phi, 0.0, None), drag,
+                      tol=n.stokes_tol, max_iter=n.stokes_max_iter)
+        frame_u = self.frame_velocity(state, x_c + state.frame_offset_um)
+        d = PhiDerivatives(phi_x, phi_y, phi_xx, phi_xy, phi_yy)
+        rate = phi_rate(phi, d, res.ux - frame_u, res.uy, relaxation_um_per_s=p.relaxation_um_per_s,
+                        interface_width_um=p.interface_width_um, floor=n.grad_floor)
+        st = self.stepper
+        shift = self._sweep_shift_hat if self.sweep_steps else None
+        if st.scheme == "semi_implicit":  # phi's spectrum reused: one transform fewer
+            new_hat = h + st.filter * k._r2c(st.dt * rate)
+            new = k._c2r(new_hat if shift is None else shift * new_hat)
+        else:
+            new = st.step(phi, rate, shift_hat=shift)
+        return res, x_c, area, new, frame_u
 
     def frame_velocity(self, state: State, x_lab_um: float) -> float:
         """Velocity U of the grid in the lab (``Numerics.frame``).

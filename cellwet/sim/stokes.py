@@ -114,8 +114,15 @@ class MappedRowsPreconditioner:
         return self._solver.solve(rx, ry)
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum(a b) of two real fields, by numpy's own reduction: ``np.vdot`` goes through OpenBLAS,
+    whose threads took 1-15 ms per call at 256 x 256 on the shared 2-core machine (against 0.05 ms
+    for this; measured, docs/performance.md), which was a third of a ``paper`` step."""
+    return float(np.multiply(a, b).sum())
+
+
 def _norm(ax: np.ndarray, ay: np.ndarray) -> float:
-    return float(np.sqrt(np.vdot(ax, ax).real + np.vdot(ay, ay).real))
+    return float(np.sqrt(_dot(ax, ax) + _dot(ay, ay)))
 
 
 def relative_residual(op: StokesOperator, ux, uy, fx, fy) -> float:
@@ -151,11 +158,11 @@ def solve_cg(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPrecondition
         return StokesResult(ux, uy, 0, res, True)
     zx, zy = precond.apply(rx, ry)
     px, py = zx.copy(), zy.copy()
-    rz = float(np.vdot(rx, zx).real + np.vdot(ry, zy).real)
+    rz = _dot(rx, zx) + _dot(ry, zy)
     it = 0
     for it in range(1, max_iter + 1):
         qx, qy = apply(px, py)
-        pq = float(np.vdot(px, qx).real + np.vdot(py, qy).real)
+        pq = _dot(px, qx) + _dot(py, qy)
         alpha = rz / pq
         ux += alpha * px
         uy += alpha * py
@@ -165,7 +172,7 @@ def solve_cg(op: StokesOperator, fx, fy, ux0, uy0, precond: SpectralPrecondition
         if res < tol:
             break
         zx, zy = precond.apply(rx, ry)
-        rz_new = float(np.vdot(rx, zx).real + np.vdot(ry, zy).real)
+        rz_new = _dot(rx, zx) + _dot(ry, zy)
         beta = rz_new / rz
         rz = rz_new
         px = zx + beta * px

@@ -1,0 +1,62 @@
+"""The fused step (:mod:`cellwet.sim.kernel`) computes the plain step's trajectory to round-off."""
+
+import numpy as np
+import pytest
+
+from cellwet import CellwetError
+from cellwet.sim.grid import NumpyFFT
+from cellwet.sim.model import CellModel
+from cellwet.sim.scene import build_scene
+from cellwet.sim.stokes import _dot
+
+
+def _trajectory(scene, kernel: str, steps: int):
+    model = CellModel(scene.params, scene.numerics, kernel=kernel)
+    state = model.initial_state()
+    iters, res = [], []
+    for _ in range(steps):
+        state, info = model.step(state)
+        iters.append(info.stokes_iterations)
+        res.append(info.stokes_residual)
+    return model, state, iters, res
+
+
+def _rel(a, b):
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+@pytest.mark.parametrize("name,preset,sets,steps", [
+    # one substrate, swept faces, co-moving frame: through a whole 1 s sweep period (50 steps)
+    ("single_substrate", "standard", {"adhesion_pN": 20.0, "face_sweep_period_s": 1.0}, 120),
+    ("chamber", "standard", {"chamber_height_um": 6.0}, 120),
+    # the paper's numerics (explicit phi, lab frame, phitilde 2 without grad-div) on a small box
+    ("single_substrate", "paper", {"adhesion_pN": 20.0, "nx": 64, "ny": 64, "dt_s": 0.02}, 40),
+])
+def test_fused_step_gives_the_plain_trajectory_to_round_off(name, preset, sets, steps):
+    sc = build_scene(name, preset_name=preset, sets=sets)
+    fused, a, it_a, res_a = _trajectory(sc, "fused", steps)
+    plain, b, it_b, res_b = _trajectory(sc, "plain", steps)
+    assert fused.kernel == "fused" and plain.kernel == "plain"
+    assert it_a == it_b
+    np.testing.assert_allclose(res_a, res_b, rtol=1e-9)
+    for f in ("phi", "ux", "uy"):
+        assert _rel(getattr(a, f), getattr(b, f)) < 1e-10, f
+    assert a.frame_offset_um == pytest.approx(b.frame_offset_um, rel=1e-10, abs=1e-12)
+    assert a.sweep_step == b.sweep_step
+    # the trajectory moved: the comparison is not one of two resting states
+    assert _rel(a.phi, fused.initial_state().phi) > 1e-3
+
+
+def test_fused_kernel_falls_back_where_it_does_not_apply():
+    sc = build_scene("single_substrate", preset_name="draft", sets={"stokes_method": "cg"})
+    assert CellModel(sc.params, sc.numerics).kernel == "plain"
+    sc = build_scene("single_substrate", preset_name="draft")
+    assert CellModel(sc.params, sc.numerics, fft=NumpyFFT()).kernel == "plain"
+    assert CellModel(sc.params, sc.numerics).kernel == "fused"
+    with pytest.raises(CellwetError, match="kernel"):
+        CellModel(sc.params, sc.numerics, kernel="fast")
+
+
+def test_dot_is_the_plain_sum_of_products(rng):
+    a, b = rng.normal(size=(2, 33, 17))
+    assert _dot(a, b) == pytest.approx(float(np.sum(a * b)), rel=1e-13)
