@@ -260,6 +260,14 @@ def _cmd_bench(args) -> int:
         res = run_analysis_bench(args.out, quick=args.quick, large=args.large, force=args.force)
         print(res["table"])
         return 0
+    if args.suite in ("profile", "speed"):
+        from cellwet.bench.speed import run_profile_bench, run_speed_bench
+
+        res = (run_profile_bench if args.suite == "profile" else run_speed_bench)(
+            args.out, quick=args.quick, force=args.force)
+        print(res["table"])
+        print("\n".join(res.get("targets", [])))
+        return 0
     if args.suite == "continuation":
         from cellwet.bench.simulator import run_continuation_study
 
@@ -434,8 +442,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_demo)
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
-    sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis"),
-                    default="sim", help="sim: speed for accuracy; placement: steady values as the "
+    sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
+                                         "profile", "speed"),
+                    default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
+                    "speed: issue 20's speed targets with verdicts; placement: steady values as the "
                     "substrate face moves between grid rows; rows: steady values against a "
                     "reference on rows refined at the faces; extremes: stability at extreme "
                     "parameters; continuation: sweep points started from a neighbour's steady state")

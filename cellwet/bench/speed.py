@@ -1,0 +1,401 @@
+"""The simulator's speed (issue 20): ``cellwet bench --suite profile`` and ``--suite speed``.
+
+``profile``: where the time of one ``standard`` step goes (one substrate and the 6 um chamber),
+phase by phase, with the number of FFTs a step makes and their floor: the time of those
+transforms alone, replayed with the same shapes and batching in the same process. Both kernels
+are profiled (``fused``, the default, and ``plain``, the step written term by term).
+
+``speed``: each of issue 20's targets with its verdict, from one run that times the ``paper``
+preset beside the others (wall time and the process's peak resident memory, each case in a fresh
+process, one at a time):
+
+* per step: the fused ``standard`` step within 3x its FFT floor;
+* steady state: the one-substrate ``standard`` run (A = 20 pN) from the initial cap to the
+  steady-state rule, within 1% of the refined-rows reference speed (0.1833 um/s,
+  docs/performance.md) at >= 400x less wall time than ``paper`` needs for 175 s of model time
+  (``paper`` is timed over a short window and scaled, its wall time per simulated second being
+  constant after the first steps);
+* the same steady state from the steady state of a nearby run (A = 15 pN), the option for a
+  better initial shape, against the run from the cap.
+
+``--quick`` shortens every run (a check that the suite runs, not a measurement of the targets).
+"""
+
+from __future__ import annotations
+
+import resource
+import sys
+import time
+import tracemalloc
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.sim import observables
+from cellwet.sim.model import CellModel, State
+from cellwet.sim.phasefield import PhiDerivatives, phi_rate
+from cellwet.sim.run import default_observers, run
+from cellwet.sim.scene import build_scene
+
+SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
+          "chamber": ("chamber", {"chamber_height_um": 6.0})}
+REFERENCE_SPEED_UM_PER_S = 0.1833  # refined rows, docs/performance.md
+MODEL_TIME_S = 175.0  # the model time of one steady run from the cap (issue 20)
+TARGET_SPEEDUP = 400.0
+TARGET_FLOOR_RATIO = 3.0
+TARGET_SPEED_ERROR = 0.01
+
+
+def _model(scene: str, preset: str, kernel: str, sets: dict | None = None) -> CellModel:
+    name, base = SCENES[scene]
+    sc = build_scene(name, preset_name=preset, sets={**base, **(sets or {})})
+    return CellModel(sc.params, sc.numerics, kernel=kernel)
+
+
+class _Recorder:
+    """Wraps transform calls: counts the transforms and keeps (kind, shape) of each call."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, tuple, tuple]] = []
+        self.on = True
+
+    def wrap(self, kind: str, fn):
+        def call(a, *args):
+            if self.on:
+                self.calls.append((kind, a.shape, args))
+            return fn(a, *args)
+        return call
+
+    def transforms(self) -> int:
+        return sum(int(np.prod(shape[:-2])) if len(shape) > 2 else 1 for _, shape, _ in self.calls)
+
+
+def _install(model: CellModel, rec: _Recorder) -> None:
+    if model._fused is not None:
+        k = model._fused
+        k._r2c = rec.wrap("r2c", k._r2c)
+        k._c2r = rec.wrap("c2r", k._c2r)
+    else:
+        fft = model.grid.fft
+
+        class Counting:
+            name = fft.name
+            rfft2 = staticmethod(rec.wrap("r2c", fft.rfft2))
+            irfft2 = staticmethod(rec.wrap("c2r", fft.irfft2))
+
+        model.grid.fft = Counting()
+
+
+def _replay(model: CellModel, calls, rng, repeats: int) -> float:
+    """Seconds per step of the recorded transforms alone (same shapes, same batching)."""
+    import scipy.fft
+
+    g = model.grid
+    inputs = []
+    for kind, shape, args in calls:
+        if kind == "r2c":
+            inputs.append((kind, rng.normal(size=shape), args))
+        else:
+            inputs.append((kind, rng.normal(size=shape) + 1j * rng.normal(size=shape), args))
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        for kind, a, _args in inputs:
+            if kind == "r2c":
+                scipy.fft.rfft2(a, axes=(-2, -1))
+            else:
+                scipy.fft.irfft2(a, s=g.shape, axes=(-2, -1))
+    return (time.perf_counter() - t0) / repeats
+
+
+def _phases_fused(model: CellModel, state: State, t: dict) -> State:
+    """One fused step with each phase timed (the sequence of ``CellModel._fused_step`` and
+    ``CellModel.step``); returns the next state."""
+    k, n, p = model._fused, model.numerics, model.params
+    c = time.perf_counter
+    t0 = c()
+    phi = state.phi
+    h, phi_x, phi_y, phi_xx, phi_xy, phi_yy = k.derivatives(phi)
+    t1 = c()
+    x_c = observables.centre_of_mass_x(phi, model.grid)
+    geo, drag = model._phase(state)
+    t2 = c()
+    fx_hat, fy_hat, area = k.force_hat(state, phi, phi_x, phi_y, phi_xx, phi_yy, geo, x_c)
+    t3 = c()
+    res = k.solve(fx_hat, fy_hat, state.ux, state.uy, p.viscosity_pN_s_per_um * np.clip(phi, 0.0, None),
+                  drag, tol=n.stokes_tol, max_iter=n.stokes_max_iter)
+    t4 = c()
+    x_lab = x_c + state.frame_offset_um
+    frame_u = model.frame_velocity(state, x_lab)
+    d = PhiDerivatives(phi_x, phi_y, phi_xx, phi_xy, phi_yy)
+    rate = phi_rate(phi, d, res.ux - frame_u, res.uy, relaxation_um_per_s=p.relaxation_um_per_s,
+                    interface_width_um=p.interface_width_um, floor=n.grad_floor)
+    st = model.stepper
+    shift = model._sweep_shift_hat if model.sweep_steps else None
+    new_hat = h + st.filter * k._r2c(st.dt * rate)
+    new_phi = k._c2r(new_hat if shift is None else shift * new_hat)
+    t5 = c()
+    new = State(new_phi, res.ux, res.uy, state.t_s + n.dt_s, state.step + 1,
+                state.frame_offset_um + frame_u * n.dt_s, x_lab, state.sweep_step)
+    model._advance_sweep(new)
+    model._recentre(new, x_c)
+    float(np.sqrt((res.ux ** 2 + res.uy ** 2).max()))
+    t6 = c()
+    for key, dt in (("phi derivatives (1 + 5 FFTs)", t1 - t0), ("centre of mass, sweep geometry", t2 - t1),
+                    ("forces: terms and their spectra (5 FFTs)", t3 - t2),
+                    ("Stokes iterations (2 + 10 per iteration FFTs)", t4 - t3),
+                    ("phi rate and update (2 FFTs)", t5 - t4), ("state, recentring, max flow", t6 - t5)):
+        t[key] = t.get(key, 0.0) + dt
+    t["_iterations"] = t.get("_iterations", 0) + res.iterations
+    return new
+
+
+def profile_case(scene: str, *, preset: str = "standard", kernel: str = "fused", steps: int = 500,
+                 warmup: int = 550, repeats: int = 3) -> dict:
+    """Per-step timings of one scene and kernel: the whole step, the observers, the phases (fused
+    only), the FFT count and floor and the step's allocation peak. ``warmup`` steps first (past
+    the first face-sweep period, whose geometries are built once and cached)."""
+    rng = np.random.default_rng(20)
+    model = _model(scene, preset, kernel)
+    state = model.initial_state()
+    for _ in range(warmup):
+        state, _ = model.step(state)
+    rec = _Recorder()
+    _install(model, rec)
+    rec.on = False
+    best = float("inf")
+    its = 0
+    for _ in range(repeats):  # the best of a few: timings on a shared machine are noisy
+        s = state
+        t0 = time.perf_counter()
+        its = 0
+        for _ in range(steps):
+            s, info = model.step(s)
+            its += info.stokes_iterations
+        best = min(best, (time.perf_counter() - t0) / steps)
+    # the observers of a run, per step (amortised over their intervals)
+    obs = default_observers(model)
+    from cellwet.sim.run import RunRecord
+    record = RunRecord()
+    for o in obs:
+        o.start(model, state, record)
+    s = state
+    infos = []
+    for _ in range(2 * steps):
+        s, info = model.step(s)
+        infos.append((s, info))
+    for i, (s_, info) in enumerate(infos):
+        if i == steps:  # the first half untimed: it imports what the observers use
+            t0 = time.perf_counter()
+        for o in obs:
+            if s_.step % o.every == 0:
+                o(model, s_, info, record)
+    obs_s = (time.perf_counter() - t0) / steps
+    # transforms per step: one step recorded, replayed alone
+    rec.on = True
+    rec.calls.clear()
+    s2, info = model.step(state)
+    rec.on = False
+    floor_its = info.stokes_iterations
+    floor = min(_replay(model, rec.calls, rng, 200) for _ in range(repeats))
+    transforms = rec.transforms()
+    calls = len(rec.calls)
+    # the batched floor: the same transforms in one call per direction (no per-call overhead)
+    n_r2c = sum(int(np.prod(sh[:-2])) for k_, sh, _ in rec.calls if k_ == "r2c")
+    n_c2r = transforms - n_r2c
+    ny, nx = model.grid.shape
+    batched = [("r2c", (n_r2c, ny, nx), ()), ("c2r", (n_c2r, ny, nx // 2 + 1), ())]
+    floor_batched = min(_replay(model, batched, rng, 200) for _ in range(repeats))
+    # allocation: the peak of memory traced during one step
+    tracemalloc.start()
+    model.step(state)
+    alloc_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    row = {"scene": scene, "preset": preset, "kernel": model.kernel, "grid": f"{model.grid.nx}x{model.grid.ny}",
+           "step_ms": 1e3 * best, "observers_ms": 1e3 * obs_s,
+           "stokes_iterations_per_step": its / steps,
+           "fft_per_step": transforms, "fft_calls_per_step": calls, "fft_floor_iterations": floor_its,
+           "fft_floor_ms": 1e3 * floor, "fft_floor_batched_ms": 1e3 * floor_batched,
+           "step_over_floor": best / floor, "step_over_batched_floor": best / floor_batched,
+           "alloc_peak_kb_per_step": alloc_peak / 1024.0, "phases": {}}
+    if model._fused is not None:
+        t: dict = {}
+        s = state
+        for _ in range(steps):
+            s = _phases_fused(model, s, t)
+        row["phases"] = {k: 1e3 * v / steps for k, v in t.items() if not k.startswith("_")}
+    return row
+
+
+def profile_table(rows: list[dict]) -> str:
+    """A markdown table: per kernel and scene the step, observers, FFT floor and phases (ms)."""
+    lines = ["| scene | kernel | grid | step ms | observers ms | Stokes its/step | FFTs/step (calls) | "
+             "FFT floor ms, as called / batched | step / floor, as called / batched | alloc peak kB |",
+             "|" + "---|" * 10]
+    for r in rows:
+        lines.append(f"| {r['scene']} | {r['kernel']} | {r['grid']} | {r['step_ms']:.3f} | "
+                     f"{r['observers_ms']:.3f} | {r['stokes_iterations_per_step']:.2f} | "
+                     f"{r['fft_per_step']} ({r['fft_calls_per_step']}) | {r['fft_floor_ms']:.3f} / "
+                     f"{r['fft_floor_batched_ms']:.3f} | {r['step_over_floor']:.2f} / "
+                     f"{r['step_over_batched_floor']:.2f} | {r['alloc_peak_kb_per_step']:.0f} |")
+    out = "\n".join(lines)
+    for r in rows:
+        if r["phases"]:
+            total = sum(r["phases"].values())
+            out += (f"\n\nPhases of the fused step, {r['scene']} ({r['grid']}), ms per step "
+                    f"(timed apart, {total:.3f} ms in all):\n\n| phase | ms | share |\n|---|---|---|\n")
+            out += "\n".join(f"| {k} | {v:.3f} | {100 * v / total:.0f}% |" for k, v in r["phases"].items())
+    return out
+
+
+def _profile_job(job):
+    scene, kernel, quick = job
+    kw = dict(steps=20, warmup=10, repeats=1) if quick else {}
+    row = profile_case(scene, kernel=kernel, **kw)
+    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return row
+
+
+def _fresh(fn, job, *, fresh: bool = True):
+    """``fn(job)`` in a fresh process (clean timing and peak RSS), or here (``fresh=False``:
+    ``--quick``, whose RSS is then this process's)."""
+    if not fresh:
+        return fn(job)
+    with ProcessPoolExecutor(max_workers=1) as ex:
+        return ex.submit(fn, job).result()
+
+
+def run_profile_bench(out: str | Path, *, quick: bool = False, force: bool = False, stream=None) -> dict:
+    """``cellwet bench --suite profile``: :func:`profile_case` for both scenes and kernels."""
+    stream = stream or sys.stderr
+    outp = prepare_out_dir(out, force=force)
+    rows = []
+    for scene in ("single", "chamber"):
+        for kernel in ("fused", "plain"):
+            rows.append(_fresh(_profile_job, (scene, kernel, quick), fresh=not quick))
+            print(f"profile {scene} {kernel}: {rows[-1]['step_ms']:.3f} ms/step", file=stream, flush=True)
+    table = profile_table(rows)
+    write_csv(outp / "profile.csv", pd.DataFrame([{k: v for k, v in r.items() if k != "phases"} for r in rows]))
+    atomic_write_text(outp / "profile.md", f"# cellwet bench --suite profile{' --quick' if quick else ''}\n\n"
+                      + table + "\n")
+    write_json(outp / "run.json", provenance(command="bench --suite profile", quick=quick, rows=rows))
+    return {"table": table, "rows": rows}
+
+
+# --- the steady state ------------------------------------------------------------------------------
+def _steady_job(job):
+    """A run to the steady-state rule (or a timed window): wall, model time, steady values, RSS."""
+    from cellwet.sim.results import summarise
+
+    label, scene, preset, kernel, sets, start_from = job
+    name, base = SCENES[scene]
+    sc = build_scene(name, preset_name=preset, sets={**base, **sets})
+    start = None
+    pre_wall = 0.0
+    if start_from is not None:  # the nearby run's steady state, computed here first (not timed)
+        sc0 = build_scene(name, preset_name=preset, sets={**base, **sets, **start_from})
+        m0 = CellModel(sc0.params, sc0.numerics, kernel=kernel)
+        t0 = time.perf_counter()
+        s0, _ = run(m0)
+        pre_wall = time.perf_counter() - t0
+        start = State(s0.phi.copy(), s0.ux.copy(), s0.uy.copy(),
+                      sweep_step=s0.sweep_step if m0.sweep_steps else 0)
+    model = CellModel(sc.params, sc.numerics, kernel=kernel)
+    t0 = time.perf_counter()
+    state, record = run(model, start)
+    wall = time.perf_counter() - t0
+    record.wall_s = wall
+    s = summarise(model, state, record, sc)
+    return {"case": label, "scene": scene, "preset": preset, "kernel": model.kernel,
+            "start": "cap" if start_from is None else f"steady state of {start_from}",
+            "wall_s": wall, "sim_time_s": state.t_s, "wall_s_per_sim_s": wall / state.t_s,
+            "steady": bool(record.steady), "speed_um_per_s": s["speed_um_per_s"],
+            "effective_height_um": s["effective_height_um"], "start_run_wall_s": pre_wall,
+            "stokes_iterations_per_step": s["stokes_iterations_per_step"],
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+
+
+def speed_cases(*, quick: bool) -> list[tuple]:
+    """(label, scene, preset, kernel, sets, start_from) of the speed suite."""
+    paper_window = 0.02 if quick else 2.0
+    cap = {"max_time_s": 1.0} if quick else {}
+    window = {"max_time_s": paper_window, "steady_window_s": 1e3}
+    cases = [("paper", "single", "paper", "fused", window, None),
+             ("paper-plain", "single", "paper", "plain", window, None),
+             ("standard-plain-window", "single", "standard", "plain",
+              {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}, None),
+             ("standard-window", "single", "standard", "fused",
+              {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}, None),
+             ("standard-steady", "single", "standard", "fused", cap, None)]
+    if not quick:
+        cases.append(("standard-steady-from-A15", "single", "standard", "fused", {},
+                      {"adhesion_pN": 15.0}))
+    return cases
+
+
+def verdicts(steady: pd.DataFrame, profile: list[dict]) -> list[str]:
+    """One line per target: what was measured, the target, met or NOT met."""
+    s = steady.set_index("case")
+    lines = []
+    for r in profile:
+        if r["kernel"] == "fused" and r["preset"] == "standard":
+            ok = r["step_over_batched_floor"] <= TARGET_FLOOR_RATIO
+            lines.append(f"per step, {r['scene']} standard {r['grid']}: {r['step_ms']:.3f} ms, "
+                         f"{r['step_over_batched_floor']:.2f}x its FFT floor ({r['fft_per_step']} "
+                         f"transforms batched, {r['fft_floor_batched_ms']:.3f} ms; as the step calls "
+                         f"them {r['fft_floor_ms']:.3f} ms, {r['step_over_floor']:.2f}x; target "
+                         f"{TARGET_FLOOR_RATIO:g}x): "
+                         + ("met" if ok else "NOT met"))
+    paper = s.loc["paper", "wall_s_per_sim_s"]
+    paper_175 = paper * MODEL_TIME_S
+    for case in [c for c in s.index if c.startswith("standard-steady")]:
+        r = s.loc[case]
+        err = r.speed_um_per_s / REFERENCE_SPEED_UM_PER_S - 1.0
+        ratio = paper_175 / r.wall_s
+        ok = bool(r.steady) and abs(err) <= TARGET_SPEED_ERROR and ratio >= TARGET_SPEEDUP
+        lines.append(f"steady state, {case}: {'steady' if r.steady else 'NOT steady'} after "
+                     f"{r.sim_time_s:.0f} s of model time in {r.wall_s:.1f} s wall "
+                     f"({r.peak_rss_mb:.0f} MB peak), v = {r.speed_um_per_s:.4f} um/s, "
+                     f"{100 * err:+.2f}% against {REFERENCE_SPEED_UM_PER_S} (target 1%); "
+                     f"paper needs {paper_175:.0f} s wall for {MODEL_TIME_S:g} s of model time "
+                     f"({paper:.3g} s per simulated s, {s.loc['paper', 'peak_rss_mb']:.0f} MB): "
+                     f"{ratio:.0f}x less (target {TARGET_SPEEDUP:g}x): " + ("met" if ok else "NOT met"))
+    if "standard-window" in s.index:
+        w, wp = s.loc["standard-window"], s.loc["standard-plain-window"]
+        lines.append(f"wall per simulated second, standard: fused {w.wall_s_per_sim_s:.4f}, plain "
+                     f"{wp.wall_s_per_sim_s:.4f} s/s; paper fused {paper:.3g}, plain "
+                     f"{s.loc['paper-plain', 'wall_s_per_sim_s']:.3g} s/s: "
+                     f"{paper / w.wall_s_per_sim_s:.0f}x per simulated second (fused against fused)")
+    return lines
+
+
+def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False, stream=None) -> dict:
+    """``cellwet bench --suite speed``: the profile, the runs of :func:`speed_cases` (each in a
+    fresh process, one at a time) and the verdict lines."""
+    stream = stream or sys.stderr
+    outp = prepare_out_dir(out, force=force)
+    t0 = time.perf_counter()
+    profile = []
+    for scene in ("single", "chamber"):
+        for kernel in ("fused", "plain"):
+            profile.append(_fresh(_profile_job, (scene, kernel, quick), fresh=not quick))
+    print(f"profile: {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
+    rows = []
+    for i, case in enumerate(cases := speed_cases(quick=quick)):
+        rows.append(_fresh(_steady_job, case, fresh=not quick))
+        r = rows[-1]
+        print(f"[{i + 1}/{len(cases)}] {case[0]}: {r['wall_s']:.1f} s wall for {r['sim_time_s']:.3g} s, "
+              f"v = {r['speed_um_per_s']:.5g} um/s", file=stream, flush=True)
+    df = pd.DataFrame(rows)
+    write_csv(outp / "speed.csv", df)
+    lines = verdicts(df, profile)
+    table = df.to_string(index=False, float_format=lambda v: f"{v:.4g}")
+    text = (f"# cellwet bench --suite speed{' --quick' if quick else ''}\n\n"
+            f"{time.perf_counter() - t0:.0f} s wall in all.\n\n" + profile_table(profile)
+            + f"\n\n```\n{table}\n```\n\n" + "\n".join(f"- {ln}" for ln in lines) + "\n")
+    atomic_write_text(outp / "speed.md", text)
+    write_json(outp / "run.json", provenance(command="bench --suite speed", quick=quick,
+                                             cases=[list(map(str, c)) for c in cases]))
+    return {"table": table, "targets": lines, "frame": df, "profile": profile}
