@@ -142,16 +142,27 @@ class CellModel:
             if not 0 <= j < max(self.sweep_steps, 1):
                 raise CellwetError(f"state sweep_step = {j}: expected 0 <= step < "
                                    f"{max(self.sweep_steps, 1)} (the face sweep's steps per period)")
-            geo = build_geometry(self.params, self.numerics, self.grid,
+            # on two columns: the fields depend on y only (the same values as on the full
+            # grid, tested), and the 500 geometries of standard's first sweep period cost a
+            # tenth of a steady run when built on the whole grid
+            geo = build_geometry(self.params, self.numerics, self._column_grid(),
                                  face_offset_um=self.face_offset_um(state))
             drag = drag_coefficient(geo.friction, damping_Pa_s_per_um=self.params.damping_Pa_s_per_um)
             self._columns[j] = _columns(geo, drag.astype(self.grid.dtype))
         geo, drag = self._columns[j]
         shape = self.grid.shape
         full = lambda col: np.ascontiguousarray(np.broadcast_to(col, shape))  # noqa: E731
-        geo = replace(geo, **{k: full(getattr(geo, k)) for k in _Y_FIELDS})
+        geo = replace(geo, grid=self.grid, **{k: full(getattr(geo, k)) for k in _Y_FIELDS})
         self._current = (j, geo, full(drag))
         return self._current[1:]
+
+    def _column_grid(self) -> Grid:
+        """The grid's rows on two columns (for the fields that depend on y only)."""
+        g = self.grid
+        if getattr(self, "_columns_grid", None) is None:
+            self._columns_grid = Grid(2, g.ny, 2 * g.dx, g.ly_um, dtype=g.dtype, fft=g.fft,
+                                      y_axis=g.y_axis)
+        return self._columns_grid
 
     def _advance_sweep(self, state: State) -> None:
         """The next sweep step; at the end of a period the fields roll back down by one row."""

@@ -60,3 +60,22 @@ def test_fused_kernel_falls_back_where_it_does_not_apply():
 def test_dot_is_the_plain_sum_of_products(rng):
     a, b = rng.normal(size=(2, 33, 17))
     assert _dot(a, b) == pytest.approx(float(np.sum(a * b)), rel=1e-13)
+
+
+@pytest.mark.parametrize("name,sets", [("single_substrate", {"adhesion_pN": 20.0}),
+                                       ("chamber", {"chamber_height_um": 6.0, "face_sweep_period_s": 10.0})])
+def test_sweep_geometries_on_two_columns_equal_those_on_the_grid(name, sets):
+    from cellwet.sim.geometry import build_geometry
+    from cellwet.sim.model import State
+
+    sc = build_scene(name, preset_name="standard", sets=sets)
+    model = CellModel(sc.params, sc.numerics)
+    phi = model.initial_state().phi
+    for j in (1, 137, model.sweep_steps - 1):
+        st = State(phi, phi, phi, sweep_step=j)
+        geo = model.geometry_of(st)
+        ref = build_geometry(sc.params, sc.numerics, model.grid, face_offset_um=model.face_offset_um(st))
+        assert geo.grid is model.grid
+        for f in ("chi", "chi_cells", "friction", "adhesion_potential", "band"):
+            np.testing.assert_array_equal(getattr(geo, f), getattr(ref, f), err_msg=f)
+        assert geo.bottom_y_um == ref.bottom_y_um and geo.top_y_um == ref.top_y_um

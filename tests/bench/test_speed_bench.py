@@ -1,0 +1,58 @@
+"""The speed benchmarks (``cellwet bench --suite profile|speed``): transform counts, verdicts."""
+
+import pandas as pd
+import pytest
+
+from cellwet.bench.speed import _install, _model, _Recorder, run_speed_bench, verdicts
+
+
+@pytest.mark.parametrize("scene,kernel,per_step,per_iteration", [
+    ("single", "fused", 15, 10), ("chamber", "fused", 15, 10),
+    # plain: the swept phi update transforms phi again (3 transforms), the unswept one 2
+    ("single", "plain", 14, 15), ("chamber", "plain", 13, 15)])
+def test_transforms_per_step_are_as_documented(scene, kernel, per_step, per_iteration):
+    model = _model(scene, "standard", kernel)
+    state = model.initial_state()
+    rec = _Recorder()
+    _install(model, rec)
+    for _ in range(3):
+        rec.calls.clear()
+        state, info = model.step(state)
+        assert rec.transforms() == per_step + per_iteration * info.stokes_iterations
+
+
+def _row(case, wall, sim, v, steady=True):
+    return {"case": case, "wall_s": wall, "sim_time_s": sim, "wall_s_per_sim_s": wall / sim,
+            "steady": steady, "speed_um_per_s": v, "peak_rss_mb": 100.0}
+
+
+def _profile(ratio):
+    return [{"kernel": "fused", "preset": "standard", "scene": "single", "grid": "128x64", "step_ms": 2.0,
+             "step_over_batched_floor": ratio, "step_over_floor": ratio, "fft_per_step": 25,
+             "fft_floor_batched_ms": 2.0 / ratio, "fft_floor_ms": 2.0 / ratio}]
+
+
+def test_verdicts_need_accuracy_and_speed_and_a_steady_run():
+    base = [_row("paper", 20.0, 2.0, float("nan")), _row("paper-plain", 20.0, 2.0, float("nan")),
+            _row("standard-window", 2.0, 20.0, 0.18), _row("standard-plain-window", 3.0, 20.0, 0.18)]
+    # paper: 10 s per simulated s -> 1750 s for 175 s; 400x needs <= 4.375 s
+    fast = pd.DataFrame(base + [_row("standard-steady", 4.0, 100.0, 0.1835)])
+    lines = verdicts(fast, _profile(2.5))
+    assert lines[0].endswith(": met") and "2.50x" in lines[0]
+    assert [ln for ln in lines if "standard-steady" in ln][0].endswith(": met")
+    slow = pd.DataFrame(base + [_row("standard-steady", 5.0, 100.0, 0.1835)])
+    assert [ln for ln in verdicts(slow, _profile(3.5)) if "standard-steady" in ln][0].endswith("NOT met")
+    assert verdicts(slow, _profile(3.5))[0].endswith("NOT met")
+    off = pd.DataFrame(base + [_row("standard-steady", 1.0, 100.0, 0.1833 * 1.02)])
+    assert [ln for ln in verdicts(off, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
+    unsteady = pd.DataFrame(base + [_row("standard-steady", 1.0, 100.0, 0.1833, steady=False)])
+    assert [ln for ln in verdicts(unsteady, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
+
+
+def test_quick_speed_suite_writes_its_table_and_verdicts(tmp_path):
+    res = run_speed_bench(tmp_path / "speed", quick=True)
+    assert (tmp_path / "speed" / "speed.md").is_file() and (tmp_path / "speed" / "speed.csv").is_file()
+    assert any(ln.startswith("per step, single") for ln in res["targets"])
+    assert any(ln.startswith("steady state, standard-steady") for ln in res["targets"])
+    assert set(res["frame"].case) >= {"paper", "standard-steady"}
+    assert (res["frame"].peak_rss_mb > 0).all()
