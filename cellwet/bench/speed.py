@@ -15,8 +15,10 @@ process, one at a time):
   docs/performance.md) at >= 400x less wall time than ``paper`` needs for 175 s of model time
   (``paper`` is timed over a short window and scaled, its wall time per simulated second being
   constant after the first steps);
-* the same steady state from the steady state of a nearby run (A = 15 pN), the option for a
-  better initial shape, against the run from the cap.
+* options for the time to steady state, each against the run from the cap (equal accuracy: speed
+  and H_eff within 0.1%): two stages, the approach at twice the time step
+  (:func:`cellwet.sim.accelerate.run_two_stage`), and the start from the steady state of a
+  nearby run (A = 15 pN; not in ``--quick``).
 
 ``--quick`` shortens every run (a check that the suite runs, not a measurement of the targets).
 """
@@ -294,7 +296,7 @@ def _steady_job(job):
     sc = build_scene(name, preset_name=preset, sets={**base, **sets})
     start = None
     pre_wall = 0.0
-    if start_from is not None:  # the nearby run's steady state, computed here first (not timed)
+    if isinstance(start_from, dict):  # the nearby run's steady state, computed here first (not timed)
         sc0 = build_scene(name, preset_name=preset, sets={**base, **sets, **start_from})
         m0 = CellModel(sc0.params, sc0.numerics, kernel=kernel)
         t0 = time.perf_counter()
@@ -302,15 +304,26 @@ def _steady_job(job):
         pre_wall = time.perf_counter() - t0
         start = State(s0.phi.copy(), s0.ux.copy(), s0.uy.copy(),
                       sweep_step=s0.sweep_step if m0.sweep_steps else 0)
-    model = CellModel(sc.params, sc.numerics, kernel=kernel)
-    t0 = time.perf_counter()
-    state, record = run(model, start)
-    wall = time.perf_counter() - t0
+    if start_from == "two-stage":
+        from cellwet.sim.accelerate import run_two_stage
+
+        model, state, record, info = run_two_stage(sc.params, sc.numerics, kernel=kernel)
+        wall = info["wall_s"]
+        sim_time = info["coarse_sim_time_s"] + state.t_s
+        how = (f"two stages: {info['coarse_sim_time_s']:.0f} s at 2 dt "
+               f"({info['coarse_wall_s']:.1f} s wall), then {state.t_s:.0f} s at dt")
+    else:
+        model = CellModel(sc.params, sc.numerics, kernel=kernel)
+        t0 = time.perf_counter()
+        state, record = run(model, start)
+        wall = time.perf_counter() - t0
+        sim_time = state.t_s
+        how = "cap" if start_from is None else f"steady state of {start_from}"
     record.wall_s = wall
     s = summarise(model, state, record, sc)
     return {"case": label, "scene": scene, "preset": preset, "kernel": model.kernel,
-            "start": "cap" if start_from is None else f"steady state of {start_from}",
-            "wall_s": wall, "sim_time_s": state.t_s, "wall_s_per_sim_s": wall / state.t_s,
+            "start": how,
+            "wall_s": wall, "sim_time_s": sim_time, "wall_s_per_sim_s": wall / sim_time,
             "steady": bool(record.steady), "speed_um_per_s": s["speed_um_per_s"],
             "effective_height_um": s["effective_height_um"], "start_run_wall_s": pre_wall,
             "stokes_iterations_per_step": s["stokes_iterations_per_step"],
@@ -329,6 +342,7 @@ def speed_cases(*, quick: bool) -> list[tuple]:
              ("standard-window", "single", "standard", "fused",
               {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}, None),
              ("standard-steady", "single", "standard", "fused", cap, None)]
+    cases.append(("standard-steady-two-stage", "single", "standard", "fused", cap, "two-stage"))
     if not quick:
         cases.append(("standard-steady-from-A15", "single", "standard", "fused", {},
                       {"adhesion_pN": 15.0}))
@@ -362,6 +376,16 @@ def verdicts(steady: pd.DataFrame, profile: list[dict]) -> list[str]:
                      f"paper needs {paper_175:.0f} s wall for {MODEL_TIME_S:g} s of model time "
                      f"({paper:.3g} s per simulated s, {s.loc['paper', 'peak_rss_mb']:.0f} MB): "
                      f"{ratio:.0f}x less (target {TARGET_SPEEDUP:g}x): " + ("met" if ok else "NOT met"))
+    if "standard-steady" in s.index:
+        base = s.loc["standard-steady"]
+        for case in [c for c in s.index if c.startswith("standard-steady-")]:
+            r = s.loc[case]
+            dv = r.speed_um_per_s / base.speed_um_per_s - 1.0
+            dh = r.effective_height_um / base.effective_height_um - 1.0
+            ok = bool(r.steady) and abs(dv) <= 1e-3 and abs(dh) <= 1e-3
+            lines.append(f"option {case} against the run from the cap: speed {100 * dv:+.3f}%, H_eff "
+                         f"{100 * dh:+.3f}% (target 0.1% each), {base.wall_s / r.wall_s:.2f}x less wall: "
+                         + ("equal accuracy" if ok else "NOT equal accuracy"))
     if "standard-window" in s.index:
         w, wp = s.loc["standard-window"], s.loc["standard-plain-window"]
         lines.append(f"wall per simulated second, standard: fused {w.wall_s_per_sim_s:.4f}, plain "

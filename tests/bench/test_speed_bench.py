@@ -23,7 +23,7 @@ def test_transforms_per_step_are_as_documented(scene, kernel, per_step, per_iter
 
 def _row(case, wall, sim, v, steady=True):
     return {"case": case, "wall_s": wall, "sim_time_s": sim, "wall_s_per_sim_s": wall / sim,
-            "steady": steady, "speed_um_per_s": v, "peak_rss_mb": 100.0}
+            "steady": steady, "speed_um_per_s": v, "effective_height_um": 4.0, "peak_rss_mb": 100.0}
 
 
 def _profile(ratio):
