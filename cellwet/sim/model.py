@@ -67,8 +67,8 @@ class CellModel:
     """Phase-field cell on one substrate or in a chamber (paper Eqs. S1, S2).
 
     ``kernel``: "fused" (default) computes the step with :class:`cellwet.sim.kernel.FusedStep`
-    where it supports the numerics (uniform rows, Richardson, float64, the default scipy.fft
-    backend), else and with "plain" the step as written term by term below; the two agree to
+    where it supports the numerics (uniform rows, Richardson, float64, the scipy.fft backend),
+    else and with "plain" the step as written term by term below; the two agree to
     round-off (``tests/sim/test_kernel.py``). ``fft_workers``: scipy.fft threads of the fused
     step.
     """
@@ -101,8 +101,10 @@ class CellModel:
         if self.sweep_steps:
             # phi carried up by one sweep step, exp(-i k_y dy/N) (Nyquist row left unshifted)
             self._sweep_shift_hat = np.exp(-self.grid.iky * (self.grid.dy / self.sweep_steps))
-        self._fused = (FusedStep(self, workers=fft_workers)
-                       if kernel == "fused" and fft is None and fused_supported(numerics, self.grid)
+        # the fused step calls scipy.fft itself: with another backend (NumpyFFT) the plain step
+        scipy_backend = fft is None or type(fft) is ScipyFFT
+        self._fused = (FusedStep(self, workers=fft_workers if fft is None else fft.workers)
+                       if kernel == "fused" and scipy_backend and fused_supported(numerics, self.grid)
                        else None)
         self.kernel = "fused" if self._fused is not None else "plain"
 

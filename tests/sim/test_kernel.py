@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cellwet import CellwetError
-from cellwet.sim.grid import NumpyFFT
+from cellwet.sim.grid import NumpyFFT, ScipyFFT
 from cellwet.sim.model import CellModel
 from cellwet.sim.scene import build_scene
 from cellwet.sim.stokes import _dot
@@ -53,6 +53,8 @@ def test_fused_kernel_falls_back_where_it_does_not_apply():
     sc = build_scene("single_substrate", preset_name="draft")
     assert CellModel(sc.params, sc.numerics, fft=NumpyFFT()).kernel == "plain"
     assert CellModel(sc.params, sc.numerics).kernel == "fused"
+    assert CellModel(sc.params, sc.numerics, fft=ScipyFFT()).kernel == "fused"
+    assert CellModel(sc.params, sc.numerics, kernel="plain").kernel == "plain"
     with pytest.raises(CellwetError, match="kernel"):
         CellModel(sc.params, sc.numerics, kernel="fast")
 
