@@ -17,8 +17,9 @@ process, one at a time):
   constant after the first steps);
 * options for the time to steady state, each against the run from the cap (equal accuracy: speed
   and H_eff within 0.1%): two stages, the approach at twice the time step
-  (:func:`cellwet.sim.accelerate.run_two_stage`), and the start from the steady state of a
-  nearby run (A = 15 pN; not in ``--quick``).
+  (:func:`cellwet.sim.accelerate.run_two_stage`), the start from the steady state of a
+  nearby run (A = 15 pN) and from a cap of the steady contact length, 22.5 um
+  (:func:`cellwet.sim.accelerate.cap_start`) (these two not in ``--quick``).
 
 ``--quick`` shortens every run (a check that the suite runs, not a measurement of the targets).
 """
@@ -314,11 +315,16 @@ def _steady_job(job):
                f"({info['coarse_wall_s']:.1f} s wall), then {state.t_s:.0f} s at dt")
     else:
         model = CellModel(sc.params, sc.numerics, kernel=kernel)
+        if isinstance(start_from, tuple):  # ("cap", contact length): a flatter initial cap
+            from cellwet.sim.accelerate import cap_start
+
+            start = cap_start(model, contact_length_um=start_from[1])
         t0 = time.perf_counter()
         state, record = run(model, start)
         wall = time.perf_counter() - t0
         sim_time = state.t_s
-        how = "cap" if start_from is None else f"steady state of {start_from}"
+        how = ("cap" if start_from is None else f"cap of contact length {start_from[1]:g} um"
+               if isinstance(start_from, tuple) else f"steady state of {start_from}")
     record.wall_s = wall
     s = summarise(model, state, record, sc)
     return {"case": label, "scene": scene, "preset": preset, "kernel": model.kernel,
@@ -346,6 +352,8 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     if not quick:
         cases.append(("standard-steady-from-A15", "single", "standard", "fused", {},
                       {"adhesion_pN": 15.0}))
+        # the steady contact length itself (22.5 um): the best a flatter cap can do
+        cases.append(("standard-steady-flat-cap", "single", "standard", "fused", {}, ("cap", 22.5)))
     return cases
 
 

@@ -1,5 +1,7 @@
 """Shorter ways to a steady state (issue 20), options measured against the plain run from the cap
-(``cellwet bench --suite speed``; docs/performance.md, "Time to steady state").
+(``cellwet bench --suite speed``; docs/performance.md, "Time to steady state"): two stages
+(:func:`run_two_stage`, 1.39x less wall at equal accuracy) and a flatter initial cap
+(:func:`cap_start`, measured not to pay).
 
 :func:`run_two_stage`: the approach at a larger time step, then the scene's own step from there to
 its steady-state rule. In the co-moving frame the steady state barely depends on dt (standard at
@@ -15,7 +17,10 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import numpy as np
+
 from cellwet import CellwetError
+from cellwet.sim import observables
 from cellwet.sim.model import CellModel, State
 from cellwet.sim.run import RunRecord, run
 
@@ -57,3 +62,50 @@ def run_two_stage(params, numerics, *, coarse_dt_factor: int = 2, coarse_steady_
     info = {"coarse_sim_time_s": s1.t_s, "coarse_steps": s1.step, "coarse_wall_s": t1 - t0,
             "coarse_steady": bool(r1.steady), "fine_wall_s": t2 - t1, "wall_s": t2 - t0}
     return fine, state, record, info
+
+
+def cap_start(model: CellModel, *, contact_length_um: float) -> State:
+    """A start state: the circular cap of area A0 whose contact length on the bottom face is
+    ``contact_length_um`` (one substrate), instead of the cap at Young's angle.
+
+    The steady crawler is much flatter than the Young cap it starts from (at standard, A = 20
+    pN: contact length 22.5 against 17.4 um, H_eff 4.05 against 6.35 um). Measured not to pay:
+    from a cap of the steady contact length (22.5 um) the steady-state rule held after 179.5 s of
+    model time, from 21 um after 178 s, against 173.5 s from the Young cap, with the same steady
+    speed to 0.03% (docs/performance.md, "Time to steady state"): the slow part of the approach
+    is not the contact length. The angle is found by bisection (a flatter cap has a longer
+    contact), the radius at each angle by bisection on the area, with the shape of
+    :func:`cellwet.sim.geometry.initial_cell` (the base eps/4 inside the face).
+    """
+    from cellwet.sim.geometry import cap_profile
+
+    geo = model.geometry_of(State(np.zeros(model.grid.shape), None, None))
+    if geo.top_y_um is not None:
+        raise CellwetError("cap_start: one substrate only (a chamber starts as a bridge)")
+    g, p = model.grid, model.params
+    eps = p.interface_width_um
+    base = geo.bottom_y_um - 0.25 * eps
+
+    def shape(theta):
+        def area(r):
+            return g.integrate(cap_profile(g, x_c=g.lx_um / 2, base_y=base, radius=r, angle_rad=theta, eps=eps))
+
+        lo, hi = 0.5, 4.0 * max(g.lx_um, g.ly_um)
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if area(mid) < p.area_um2 else (lo, mid)
+        return cap_profile(g, x_c=g.lx_um / 2, base_y=base, radius=0.5 * (lo + hi), angle_rad=theta, eps=eps)
+
+    def contact(theta):
+        return observables.contact_length(shape(theta), g, geo.bottom_y_um)
+
+    lo, hi = np.radians(10.0), np.radians(170.0)  # contact length falls as the angle rises
+    if not contact(hi) <= contact_length_um <= contact(lo):
+        raise CellwetError(f"cap_start: contact_length_um = {contact_length_um:g} um is outside what a cap "
+                           f"of area {p.area_um2:g} um^2 can have ({contact(hi):.3g}-{contact(lo):.3g} um)")
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if contact(mid) > contact_length_um else (lo, mid)
+    phi = shape(0.5 * (lo + hi)).astype(g.dtype)
+    zeros = np.zeros_like(phi)
+    return State(phi, zeros, zeros.copy())

@@ -45,3 +45,19 @@ def test_two_stage_gives_the_plain_steady_state_within_a_tenth_of_a_percent():
     assert fast["speed_um_per_s"] == pytest.approx(plain["speed_um_per_s"], rel=1e-3)
     assert fast["effective_height_um"] == pytest.approx(plain["effective_height_um"], rel=1e-3)
     assert info["coarse_steps"] + state.step < plain["steps"]
+
+
+def test_cap_start_has_the_contact_length_asked_and_the_area_A0():
+    from cellwet.sim import observables
+    from cellwet.sim.accelerate import cap_start
+
+    sc = build_scene("single_substrate", preset_name="standard", sets={"adhesion_pN": 20.0})
+    model = CellModel(sc.params, sc.numerics)
+    young = observables.contact_length(model.initial_state().phi, model.grid, model.geometry.bottom_y_um)
+    for target in (0.8 * young, 1.3 * young):
+        st = cap_start(model, contact_length_um=target)
+        got = observables.contact_length(st.phi, model.grid, model.geometry.bottom_y_um)
+        assert got == pytest.approx(target, rel=1e-3)
+        assert model.grid.integrate(st.phi) == pytest.approx(sc.params.area_um2, rel=1e-6)
+    with pytest.raises(CellwetError, match="contact_length_um"):
+        cap_start(model, contact_length_um=60.0)
