@@ -31,6 +31,7 @@ import numpy as np
 import scipy.fft
 
 from cellwet.sim.geometry import double_well_derivative, polarity_field
+from cellwet.sim.stokes import StokesResult
 from cellwet.sim.terms.active import oscillation_amplitude
 from cellwet.sim.terms.area import area_potential
 
@@ -150,8 +151,6 @@ class FusedStep:
     def solve(self, fx_hat, fy_hat, ux0, uy0, viscosity, drag, *, tol, max_iter):
         """The Richardson iteration ``L0 u_{k+1} = (L0 - L) u_k + F`` in Fourier space, stopped
         by ``max|u_{k+1} - u_k| / max|u_k| < tol`` (:func:`cellwet.sim.stokes.solve_richardson`)."""
-        from cellwet.sim.stokes import StokesResult
-
         fn = self._norm(fx_hat, fy_hat)
         u_hat = self._r2c(np.stack((ux0, uy0)))
         ux, uy = ux0, uy0
