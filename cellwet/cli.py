@@ -126,7 +126,7 @@ def _cmd_track(args) -> int:
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
                       channel=args.channel, series=args.series, masks=args.masks,
-                      linker=args.linker)
+                      linker=args.linker, segmenter=args.segmenter)
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
           "labels.tif, tracks.xml")
     return 0
@@ -137,7 +137,7 @@ def _cmd_segment(args) -> int:
 
     res = segment_stack(args.stack, out=args.out, modality=args.modality, pixel_size_um=args.pixel_size_um,
                         cell_diameter_um=args.cell_diameter_um, force=args.force, channel=args.channel,
-                        series=args.series)
+                        series=args.series, segmenter=args.segmenter)
     print(f"segmented {res['n_objects']} objects in {res['n_frames']} frames; wrote {args.out}/labels.tif, "
           "objects.csv")
     return 0
@@ -155,9 +155,20 @@ def _cmd_contact(args) -> int:
 def _cmd_analyze(args) -> int:
     from cellwet.workflows.analyze import analyze_manifest
 
-    res = analyze_manifest(args.manifest, out=args.out, force=args.force, jobs=args.jobs)
+    res = analyze_manifest(args.manifest, out=args.out, force=args.force, jobs=args.jobs, config=args.config,
+                           linker=args.linker, scheduler=args.scheduler)
     print(f"analysed {res['n_cells']} cells in {res['n_conditions']} conditions; "
           f"report: {res['report']}")
+    return 0
+
+
+def _cmd_train_segmenter(args) -> int:
+    from cellwet.analysis.pipeline import train_segmenter
+
+    res = train_segmenter(args.images, args.masks, pixel_size_um=args.pixel_size_um, out=args.out,
+                          force=args.force, seed=args.seed)
+    print(f"trained on {res['n_images']} image(s), {res['n_objects']} cells, {res['n_pixels']} sampled "
+          f"pixels; wrote {args.out}/model.joblib, model.json")
     return 0
 
 
@@ -309,7 +320,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cellwet", description="cellwet: phase-field model of crawling "
                                 "cells and analysis of confined-migration experiments")
     p.add_argument("--version", action="version", version=f"cellwet {__version__}")
+    p.add_argument("-v", "--verbose", dest="log_verbose", action="count", default=0,
+                   help="more messages (-vv: debug)")
+    p.add_argument("-q", "--quiet", dest="log_quiet", action="count", default=0,
+                   help="errors only, no progress bars")
     sub = p.add_subparsers(dest="command", required=True)
+
+    def verbosity_args(sp):
+        # the same flags after the command name (cellwet track ... -q); SUPPRESS keeps the top-level value
+        sp.add_argument("-v", "--verbose", dest="log_verbose", action="count", default=argparse.SUPPRESS,
+                        help="more messages (-vv: debug)")
+        sp.add_argument("-q", dest="log_quiet", action="count", default=argparse.SUPPRESS,
+                        help="errors only, no progress bars")
+
+    def segmenter_arg(sp):
+        sp.add_argument("--segmenter", metavar="MODEL_DIR", default="classical",
+                        help="classical (default) or a model folder written by cellwet train-segmenter")
 
     def out_arg(sp, required=True):
         sp.add_argument("--out", required=required, help="output folder (refused if not empty)")
@@ -335,6 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", help="run the sweep on a Dask distributed cluster (tcp://HOST:PORT)")
     sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
     sp.add_argument("--force", action="store_true")
+    verbosity_args(sp)
     sp.set_defaults(func=_cmd_reproduce)
 
     sp = sub.add_parser("validate", help="the simulator's validation study (Young's law, Fig. 2, convergence)")
@@ -387,10 +414,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--linker", choices=("trackpy", "laptrack"), default="trackpy",
                     help="trackpy (default) or laptrack (global LAP linker; the optional extra "
                     "cellwet[laptrack])")
+    segmenter_arg(sp)
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
     sp.add_argument("--lag-s", type=_positive, default=45.0,
                     help="time between the positions that give V_x (paper: 45 s)")
     out_arg(sp)
+    verbosity_args(sp)
     sp.set_defaults(func=_cmd_track)
 
     sp = sub.add_parser("segment", help="segment the cells of an image or stack (labels.tif)")
@@ -399,9 +428,22 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--pixel-size-um", type=_positive, default=None)
     sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
     sp.add_argument("--series", type=_index, default=None, help="series of a multi-series file, from 0")
+    segmenter_arg(sp)
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
     out_arg(sp)
+    verbosity_args(sp)
     sp.set_defaults(func=_cmd_segment)
+
+    sp = sub.add_parser("train-segmenter", help="train a pixel-classifier segmenter on annotated frames")
+    sp.add_argument("--images", nargs="+", required=True, metavar="IMG",
+                    help="2D images or T x Y x X stacks (TIFF, PNG)")
+    sp.add_argument("--masks", nargs="+", required=True, metavar="MASK",
+                    help="their instance masks, in the same order (0 = background, one id per cell)")
+    sp.add_argument("--pixel-size-um", type=_positive, required=True)
+    sp.add_argument("--seed", type=int, default=0, help="seed of the pixel sampling and the forest")
+    out_arg(sp)
+    verbosity_args(sp)
+    sp.set_defaults(func=_cmd_train_segmenter)
 
     sp = sub.add_parser("contact", help="top/bottom contact areas from confocal images")
     sp.add_argument("top")
@@ -413,8 +455,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("analyze", help="analyse a whole experiment from its manifest")
     sp.add_argument("manifest")
+    sp.add_argument("--config", metavar="FILE.toml", help="the analysis settings per kind (modality, "
+                    "segmenter, cell diameter, linking, filters, lag): see analysis/README.md")
+    sp.add_argument("--linker", choices=("trackpy", "laptrack"), default=None,
+                    help="replace every kind's linker (default: the config's, else trackpy)")
     sp.add_argument("--jobs", type=_positive_int, default=1)
+    sp.add_argument("--scheduler", help="run the per-stack work on a Dask distributed cluster (tcp://HOST:PORT)")
     out_arg(sp)
+    verbosity_args(sp)
     sp.set_defaults(func=_cmd_analyze)
 
     sp = sub.add_parser("synth", help="render a synthetic experiment with ground truth")
@@ -503,7 +551,8 @@ def _log_internal_error(command: str, argv) -> str:
 
 
 # the arguments that name a command's input files or folders
-_INPUT_ARGS = ("stack", "masks", "top", "bottom", "manifest", "experiment", "model", "run_dir", "summary")
+_INPUT_ARGS = ("stack", "masks", "top", "bottom", "manifest", "experiment", "model", "run_dir", "summary",
+               "config", "images", "segmenter")
 
 
 def _check_out_against_inputs(args) -> None:
@@ -546,6 +595,12 @@ def main(argv: list[str] | None = None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         command = args.command
+        from cellwet.analysis.provenance import set_command_line
+        from cellwet.progress import configure_logging
+
+        set_command_line(sys.argv[1:] if argv is None else argv)
+
+        configure_logging(-1 if args.log_quiet else min(args.log_verbose, 2))
         _check_out_against_inputs(args)
         return int(args.func(args) or 0)
     except CellwetError as exc:

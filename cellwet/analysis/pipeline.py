@@ -18,11 +18,16 @@ from cellwet.analysis import tracking
 from cellwet.analysis.io import Stack, open_stack, reconcile, write_ome_tiff
 from cellwet.analysis.segment import MODALITIES, segment
 from cellwet.analysis.trackmate import write_trackmate_xml
+from cellwet.analysis.provenance import run_record
 from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
+from cellwet.progress import progress
 
 MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating",
                     "chamber_length_um", "pixel_size_um", "frame_interval_s"]
-KINDS = ("dic", "confocal_top", "confocal_bottom", "zstack")
+# the time-lapse kinds: tracked, each segmented with its own settings (``analyze --config``)
+TRACKED_KINDS = ("dic", "phase", "fluorescence")
+KINDS = TRACKED_KINDS + ("confocal_top", "confocal_bottom", "zstack")
+CLASSICAL = "classical"
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,7 @@ class TrackSettings:
     lag_s: float = 45.0
     end_margin_um: float = 30.0
     linker: str = "trackpy"  # or "laptrack" (the optional extra)
+    segmenter: str = CLASSICAL  # or a model folder of ``cellwet train-segmenter``
 
     def __post_init__(self):
         if self.modality not in MODALITIES:
@@ -46,7 +52,7 @@ class TrackSettings:
             raise CellwetError(f"--linker {self.linker!r}: expected one of {', '.join(tracking.LINKERS)}")
         flag = {"cell_diameter_um": "--cell-diameter-um", "lag_s": "--lag-s"}
         for k, v in asdict(self).items():
-            if k in ("modality", "linker"):
+            if k in ("modality", "linker", "segmenter"):
                 continue
             name = flag.get(k, f"analysis setting {k}")
             if k in ("gap_frames", "min_frames"):
@@ -140,9 +146,16 @@ def label_stack(frames: list[np.ndarray]) -> np.ndarray:
 
 
 def segment_frame(stack: Stack, t: int, *, settings: TrackSettings) -> np.ndarray:
-    """The classical segmentation's labels of frame ``t`` (errors name the file and frame)."""
+    """The labels of frame ``t`` by ``settings.segmenter``: the classical segmentation of
+    ``settings.modality``, or a trained model folder (:mod:`cellwet.analysis.trainable`); errors
+    name the file and frame."""
     frame = checked_frame(stack, t)
     try:
+        if settings.segmenter != CLASSICAL:
+            from cellwet.analysis.trainable import load_model, predict_labels
+
+            return predict_labels(load_model(settings.segmenter), frame, pixel_size_um=stack.pixel_size_um,
+                                  what=f"{stack.path}, frame {t}")
         return segment(frame, modality=settings.modality, pixel_size_um=stack.pixel_size_um,
                        cell_diameter_um=settings.cell_diameter_um)
     except CellwetError as e:
@@ -171,7 +184,8 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
         empty_frames = 0
         ms = open_masks(masks, like=stack) if masks is not None else None
         try:
-            for t in range(stack.n_frames):
+            for t in progress(range(stack.n_frames), total=stack.n_frames,
+                              desc=f"{Path(path).name}: frames"):
                 if ms is not None:
                     lab = mask_frame(ms, t)
                 else:
@@ -225,13 +239,17 @@ TRACK_COLUMNS = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", 
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
-                series: int | None = None, masks: str | None = None, linker: str = "trackpy") -> dict:
+                series: int | None = None, masks: str | None = None, linker: str = "trackpy",
+                segmenter: str = CLASSICAL) -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
-    label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label image to track instead
-    of segmenting (:func:`open_masks`)."""
+    label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label
+    image to track instead of segmenting (:func:`open_masks`); ``segmenter``: ``classical`` or a
+    model folder of ``cellwet train-segmenter``."""
+    segmenter = checked_segmenter(segmenter)
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
-                             encounter_distance_um=max(12.0, 1.2 * cell_diameter_um), linker=linker)
+                             encounter_distance_um=max(12.0, 1.2 * cell_diameter_um), linker=linker,
+                             segmenter=segmenter)
     with OutDir(out, force=force, command="track") as outp:
         frames: list = []
         tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
@@ -248,8 +266,8 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                             frame_shape=tuple(info["frame_shape"]), n_frames=info["n_frames"],
                             image_path=stack)
         write_csv(outp / "cells.csv", cells)
-        write_json(outp / "run.json", provenance(command="track", input=info,
-                                                 settings=asdict(settings)))
+        write_json(outp / "run.json", provenance(command="track", input=info, settings=asdict(settings),
+                                                 **run_record([stack, masks] + _model_inputs(settings))))
     return dict(n_tracks=int(tracks["particle"].nunique()) if len(tracks) else 0,
                 n_frames=info["n_frames"], n_cells=len(cells))
 
@@ -257,20 +275,93 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
 OBJECT_COLUMNS = ["frame", "x", "y", "label", "area_px", "x_um", "y_um", "area_um2"]
 
 
+def checked_segmenter(segmenter: str) -> str:
+    """``classical``, or a model folder of ``cellwet train-segmenter`` (resolved; refused in one
+    line when it is not one)."""
+    if segmenter == CLASSICAL:
+        return segmenter
+    from cellwet.analysis.trainable import read_model_json
+
+    read_model_json(segmenter)
+    return str(Path(segmenter).resolve())
+
+
+def _model_inputs(settings: TrackSettings) -> list:
+    from cellwet.analysis.trainable import MODEL_FILE
+
+    return [] if settings.segmenter == CLASSICAL else [Path(settings.segmenter) / MODEL_FILE]
+
+
+def _read_annotated(path, *, what: str, labels: bool) -> list[np.ndarray]:
+    """The 2D frames of an image or T x Y x X stack (TIFF through :func:`open_stack`; PNG and other
+    formats Pillow reads as one frame)."""
+    p = Path(path)
+    if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"):
+        from PIL import Image
+
+        try:
+            return [np.array(Image.open(p))]
+        except OSError as exc:
+            raise CellwetError(f"{p}: cannot read the {what} ({exc})") from None
+    with open_stack(p, require_pixel=False, sequence_axis="T") as st:
+        if st.n_slices > 1:
+            raise CellwetError(f"{p}: holds {st.n_slices} z slices (axes {st.axes}); expected 2D {what} "
+                               "or a T x Y x X stack")
+        frames = [st.frame(t) for t in range(st.n_frames)]
+    if labels and frames[0].dtype.kind not in "iu":
+        raise CellwetError(f"{p}: a {frames[0].dtype} image is not a label image; expected integers "
+                           "(0 = background, one id per cell)")
+    return frames
+
+
+def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str, force: bool = False,
+                    seed: int = 0) -> dict:
+    """``cellwet train-segmenter``: fit :func:`cellwet.analysis.trainable.train` on images and
+    their instance masks (paired in order; a stack pairs frame by frame) and write the model folder
+    (model.joblib, model.json with the features, pixel size, training files and sha256, versions)."""
+    from cellwet.analysis.provenance import sha256_file
+    from cellwet.analysis import trainable
+
+    if len(images) != len(masks):
+        raise CellwetError(f"train-segmenter: {len(images)} --images but {len(masks)} --masks; expected "
+                           "one mask file per image file, in the same order")
+    imgs, labs = [], []
+    for ip, mp in zip(images, masks):
+        fi = _read_annotated(ip, what="images", labels=False)
+        fm = _read_annotated(mp, what="masks", labels=True)
+        if len(fi) != len(fm) or any(a.shape != b.shape for a, b in zip(fi, fm)):
+            raise CellwetError(f"{mp}: {len(fm)} frame(s) of {fm[0].shape}; expected the image's {len(fi)} "
+                               f"frame(s) of {fi[0].shape} ({ip})")
+        imgs += fi
+        labs += fm
+    with OutDir(out, force=force, command="train-segmenter") as outp:
+        forest, meta = trainable.train(imgs, labs, pixel_size_um=pixel_size_um, rng=np.random.default_rng(seed))
+        meta.update(seed=seed, training=[dict(image=str(Path(i).resolve()), image_sha256=sha256_file(i),
+                                              masks=str(Path(m).resolve()), masks_sha256=sha256_file(m))
+                                         for i, m in zip(images, masks)],
+                    versions=trainable.versions())
+        trainable.save_model(outp, forest, meta)
+    n_obj = sum(int(len(np.unique(m)) - (m.min() == 0)) for m in labs)
+    return dict(n_images=len(imgs), n_objects=n_obj, n_pixels=meta["n_training_pixels"])
+
+
 def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                   cell_diameter_um: float = 10.0, force: bool = False, channel: int | None = None,
-                  series: int | None = None) -> dict:
-    """``cellwet segment``: labels.tif (the classical segmentation, T x Y x X; a 2D image is one
-    frame), objects.csv (one row per object: centroid in px and um, label, area), run.json. The
-    labels.tif is what ``cellwet track --masks`` reads."""
-    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um)
+                  series: int | None = None, segmenter: str = CLASSICAL) -> dict:
+    """``cellwet segment``: labels.tif (T x Y x X; a 2D image is one frame), objects.csv (one row
+    per object: centroid in px and um, label, area), run.json. ``segmenter``: the classical
+    segmentation of ``modality`` or a model folder of ``cellwet train-segmenter``. The labels.tif
+    is what ``cellwet track --masks`` reads."""
+    segmenter = checked_segmenter(segmenter)
+    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, segmenter=segmenter)
     with OutDir(out, force=force, command="segment") as outp:
         with open_stack(stack, pixel_size_um=pixel_size_um, channel=channel, series=series) as st:
             if st.n_slices > 1:
                 raise CellwetError(f"{stack}: holds {st.n_slices} z slices per time point (axes "
                                    f"{st.axes}); segment reads one plane per frame")
             check_scale(st, cell_diameter_um=cell_diameter_um)
-            frames = [segment_frame(st, t, settings=settings) for t in range(st.n_frames)]
+            frames = [segment_frame(st, t, settings=settings)
+                      for t in progress(range(st.n_frames), total=st.n_frames, desc="segment: frames")]
             info = dict(st.info(), path=str(stack), frame_shape=list(st.frame_shape))
         px = info["pixel_size_um"]
         det = pd.concat([tracking.detect(f, t) for t, f in enumerate(frames)], ignore_index=True)
@@ -281,7 +372,8 @@ def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um:
         write_json(outp / "run.json", provenance(command="segment", input=info, n_objects=len(det),
                                                  settings=dict(modality=modality,
                                                                cell_diameter_um=cell_diameter_um,
-                                                               segmenter="classical")))
+                                                               segmenter=segmenter),
+                                                 **run_record([stack] + _model_inputs(settings))))
     return dict(n_objects=len(det), n_frames=len(frames))
 
 
@@ -468,15 +560,34 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
         if _blank(v):
             masks.append(None)
             continue
-        if m["kind"].iloc[i] != "dic":
+        if m["kind"].iloc[i] not in TRACKED_KINDS:
             raise CellwetError(f"manifest {path}, row {i + 2}: masks given for a {m['kind'].iloc[i]} "
-                               "row; expected masks only on dic rows (the stacks that are tracked)")
+                               f"row; expected masks only on {'/'.join(TRACKED_KINDS)} rows (the stacks "
+                               "that are tracked)")
         mp = Path(str(v).strip())
         mp = mp if mp.is_absolute() else (path.parent / mp).resolve()
         if not mp.exists():
             raise CellwetError(f"manifest {path}, row {i + 2}: masks file {mp} not found")
         masks.append(str(mp))
     m["masks"] = pd.Series(masks, index=m.index, dtype=object)
+    segs = []  # optional: the segmenter of a row ('classical' or a trained model folder)
+    for i, v in enumerate(m["segmenter"] if "segmenter" in m else [None] * len(m)):
+        if _blank(v):
+            segs.append(None)
+            continue
+        if m["kind"].iloc[i] not in TRACKED_KINDS:
+            raise CellwetError(f"manifest {path}, row {i + 2}: segmenter given for a {m['kind'].iloc[i]} "
+                               f"row; expected it only on {'/'.join(TRACKED_KINDS)} rows")
+        v = str(v).strip()
+        if v == CLASSICAL:
+            segs.append(v)
+            continue
+        sp = Path(v) if Path(v).is_absolute() else (path.parent / v).resolve()
+        if not sp.is_dir():
+            raise CellwetError(f"manifest {path}, row {i + 2}: segmenter {v!r}: no such model folder "
+                               f"({sp}); expected 'classical' or a folder of cellwet train-segmenter")
+        segs.append(str(sp))
+    m["segmenter"] = pd.Series(segs, index=m.index, dtype=object)
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
     x0 = pd.to_numeric(m["chamber_x0_um"], errors="coerce")
@@ -488,7 +599,7 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
     m["chamber_x0_um"] = x0
     if "sample" not in m:
         m["sample"] = ""
-    m["sample"] = m["sample"].fillna("").astype(str)
+    m["sample"] = pd.Series(["" if _blank(v) else str(v) for v in m["sample"]], index=m.index, dtype=object)
     return m
 
 

@@ -4,8 +4,9 @@
 
 from __future__ import annotations
 
+import logging
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +15,40 @@ import pandas as pd
 from cellwet import CellwetError, stats
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis.io import open_stack
-from cellwet.analysis.pipeline import (TrackSettings, average_over_time_points, checked_frame, contact_table,
-                                       filter_and_measure, read_manifest, track_file)
+from cellwet.analysis.config import default_settings, read_config
+from cellwet.analysis.pipeline import (CLASSICAL, TRACKED_KINDS, TrackSettings, average_over_time_points,
+                                       checked_frame, contact_table, filter_and_measure, read_manifest,
+                                       track_file)
+from cellwet.analysis.provenance import run_record
+from cellwet.analysis.trainable import MODEL_FILE
 from cellwet.outputs import OutDir, provenance, write_csv, write_json
+from cellwet.progress import progress
 from cellwet.report.experiment import write_report
+
+
+log = logging.getLogger(__name__)
+
+
+def require_scheduler_support() -> None:
+    """Refuse ``--scheduler`` before any work when ``distributed`` is not installed."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise CellwetError("--scheduler: running the analysis on a Dask cluster needs the `distributed` "
+                           "package (pip install 'cellwet[dask]')") from None
+
+
+def _dask_client(scheduler):
+    """(client, whether we opened it) for an address, or a ``distributed.Client`` given (tests)."""
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    try:
+        return Client(scheduler, timeout="10s"), True
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CellwetError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler "
+                           f"({' '.join(str(exc).split())})") from None
 
 
 def _opt(v):
@@ -44,38 +75,97 @@ def _analyze_dic_row_unnamed(row: dict, settings: TrackSettings):
     return tracks, seg, cells, info
 
 
+def kind_settings(*, settings: TrackSettings | None = None, config: dict | None = None,
+                  linker: str | None = None) -> dict:
+    """The settings of each tracked kind: the config file's (:func:`cellwet.analysis.config.read_config`),
+    else ``settings`` for ``dic`` (the caller's, default the paper's protocol) and the protocol
+    with the kind's modality for the others; ``linker`` (``analyze --linker``) replaces every
+    kind's linker."""
+    out = {k: default_settings(k) for k in TRACKED_KINDS}
+    if settings is not None:
+        out["dic"] = settings
+    if config is not None:
+        out.update(config["kinds"])
+    if linker is not None:
+        out = {k: replace(v, linker=linker) for k, v in out.items()}
+    return out
+
+
+def _row_settings(row: dict, by_kind: dict) -> TrackSettings:
+    s = by_kind[row["kind"]]
+    return replace(s, segmenter=row["segmenter"]) if row.get("segmenter") else s
+
+
 def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int = 1,
-                     settings: TrackSettings | None = None) -> dict:
-    """``cellwet analyze``: cells.csv, conditions.csv, days.csv, stats.csv, report.md + figures."""
-    settings = settings or TrackSettings()
+                     settings: TrackSettings | None = None, config: str | None = None,
+                     linker: str | None = None, scheduler=None) -> dict:
+    """``cellwet analyze``: cells.csv, conditions.csv, days.csv, stats.csv, report.md + figures.
+
+    ``config``: an analysis configuration file (TOML, :mod:`cellwet.analysis.config`) giving each
+    kind's settings; ``linker`` replaces each kind's linker; ``scheduler`` (``tcp://HOST:PORT`` or
+    a ``distributed.Client``) runs the per-stack work on a Dask cluster instead of ``jobs`` local
+    processes (the stacks' paths must be readable from the workers)."""
+    if scheduler is not None:
+        require_scheduler_support()
+    cfg = read_config(config) if config is not None else None
+    by_kind = kind_settings(settings=settings, config=cfg, linker=linker)
     m = read_manifest(manifest)
     with OutDir(out, force=force, command="analyze") as outp:
-        return _analyze(m, manifest, outp, Path(out), jobs=jobs, settings=settings)
+        return _analyze(m, manifest, outp, Path(out), jobs=jobs, by_kind=by_kind, config=cfg,
+                        scheduler=scheduler)
 
 
-def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
-             settings: TrackSettings) -> dict:
+def _run_rows(rows: list, settings: list, *, jobs: int, scheduler) -> list:
+    """The per-stack work, in the order of ``rows``: here, on ``jobs`` processes, or on a Dask
+    cluster; a progress bar says where."""
+    if scheduler is not None and rows:
+        client, own = _dask_client(scheduler)
+        from distributed import as_completed as dask_completed
+
+        where = f"on the Dask cluster {client.scheduler_info().get('address', scheduler)}"
+        log.info("analyze: %d stack(s) %s", len(rows), where)
+        try:
+            futs = [client.submit(_analyze_dic_row, r, s, pure=False) for r, s in zip(rows, settings)]
+            index = {f.key: i for i, f in enumerate(futs)}
+            results: list = [None] * len(rows)
+            for fut in progress(dask_completed(futs), total=len(futs), desc=f"stacks {where}"):
+                results[index[fut.key]] = fut.result()
+            return results
+        finally:
+            if own:
+                client.close()
+    n = jobs if jobs > 1 and len(rows) > 1 else 1
+    where = f"on {n} process(es)"
+    log.info("analyze: %d stack(s) %s", len(rows), where)
+    if n > 1:
+        with ProcessPoolExecutor(max_workers=n) as ex:
+            return list(progress(ex.map(_analyze_dic_row, rows, settings), total=len(rows),
+                                 desc=f"stacks {where}"))
+    return [_analyze_dic_row(r, s) for r, s in progress(list(zip(rows, settings)), total=len(rows),
+                                                         desc=f"stacks {where}")]
+
+
+def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, by_kind: dict,
+             config: dict | None, scheduler) -> dict:
     cond_cols = ["day", "chamber_height_um", "bottom_coating", "chamber_length_um"]
-    short = m[(m["kind"] == "dic") & (m["chamber_length_um"] <= 2 * settings.end_margin_um)]
-    if len(short):
-        i = short.index[0]
-        raise CellwetError(f"manifest {manifest}, row {i + 2}: chamber_length_um = "
-                           f"{short['chamber_length_um'].iloc[0]:g} is not longer than twice the "
-                           f"{settings.end_margin_um:g} um end margin the analysis excludes")
-    dic_rows = m[m["kind"] == "dic"].to_dict("records")
+    tracked = m[m["kind"].isin(TRACKED_KINDS)]
+    for i, r in tracked.iterrows():
+        margin = by_kind[r["kind"]].end_margin_um
+        if r["chamber_length_um"] <= 2 * margin:
+            raise CellwetError(f"manifest {manifest}, row {i + 2}: chamber_length_um = "
+                               f"{r['chamber_length_um']:g} is not longer than twice the "
+                               f"{margin:g} um end margin the analysis excludes")
+    dic_rows = tracked.to_dict("records")
+    row_settings = [_row_settings(r, by_kind) for r in dic_rows]
     all_tracks, all_cells, infos, all_outlines = [], [], [], []
-    if jobs > 1 and len(dic_rows) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
-            results = list(ex.map(_analyze_dic_row, dic_rows, [settings] * len(dic_rows)))
-    else:
-        results = [_analyze_dic_row(r, settings) for r in dic_rows]
+    results = _run_rows(dic_rows, row_settings, jobs=jobs, scheduler=scheduler)
     for row, (tracks, seg, cells, info) in zip(dic_rows, results):
         meta = {c: row[c] for c in cond_cols}
         infos.append(info)
         if len(seg):
             all_tracks.append(seg.assign(file=Path(row["path"]).name, **meta))
         if len(cells):
-            all_cells.append(cells.assign(file=Path(row["path"]).name, source="dic", **meta))
+            all_cells.append(cells.assign(file=Path(row["path"]).name, source=row["kind"], **meta))
     # confocal pairs: same day and sample
     conf = m[m["kind"].isin(["confocal_top", "confocal_bottom"])]
     for (day, sample), g in conf.groupby(["day", "sample"], sort=True):
@@ -123,11 +213,20 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int,
         write_csv(outp / "zprofiles.csv", pd.concat(zrows, ignore_index=True))
     if all_outlines:
         write_csv(outp / "outlines.csv", pd.concat(all_outlines, ignore_index=True))
+    used = sorted(set(m["kind"]) & set(TRACKED_KINDS))
+    inputs = [manifest] + list(m["path"]) + [p for p in m["masks"] if p]
+    inputs += [Path(s.segmenter) / MODEL_FILE for s in row_settings if s.segmenter != CLASSICAL]
+    if config is not None:
+        inputs.append(config["path"])
     run_info = provenance(command="analyze", manifest=str(Path(manifest).resolve()),
-                          settings=asdict(settings), inputs=infos)
+                          settings=asdict(by_kind["dic"] if "dic" in used or not used else by_kind[used[0]]),
+                          settings_by_kind={k: asdict(by_kind[k]) for k in used},
+                          config=None if config is None else dict(path=config["path"], sha256=config["sha256"]),
+                          scheduler=None if scheduler is None else str(scheduler),
+                          inputs=infos, **run_record(inputs))
     write_json(outp / "run.json", run_info)
     report = write_report(outp, cells=cells, conditions=conditions, comparisons=comparisons,
-                          tracks=tracks, manifest=m, settings=asdict(settings),
+                          tracks=tracks, manifest=m, settings=run_info["settings"],
                           zprofiles=pd.concat(zrows, ignore_index=True) if zrows else None)
     return dict(n_cells=int(cells["vx_um_per_s"].notna().sum() + cells["area_ratio_bottom_over_top"].notna().sum()),
                 n_conditions=len(conditions), report=str(final / Path(report).name))

@@ -1,0 +1,236 @@
+"""A segmenter a lab trains on a few annotated frames: a pixel classifier on multiscale features
+(as ilastik does) with a random forest, then a seeded watershed that separates touching cells.
+
+Training (:func:`train`): each image is normalised (its 1st-99th percentile to 0-1) and rescaled
+to the model's pixel size; :func:`skimage.feature.multiscale_basic_features` gives per pixel the
+Gaussian-smoothed intensity, gradient magnitude and Hessian eigenvalues at scales
+``sigma = sigma_min_um ... sigma_max_um`` (in um, so the features mean the same at any pixel
+size). Each pixel of an instance mask is labelled background (0), cell interior (1) or cell
+boundary (2: the object's pixels within ``boundary_um`` of another label), and a random forest
+learns the class from the features on a class-balanced random sample of pixels.
+
+Prediction (:func:`predict_labels`): the class probabilities ``p_0, p_1, p_2`` per pixel; cells are
+the pixels with ``p_1 + p_2 > 1/2``; seeds are the connected regions with ``p_1 > 1/2`` (larger
+than ``seed_fraction`` of the median training cell); a watershed of ``p_2 - p_1`` from the seeds
+within the cell pixels draws the boundaries between touching cells; objects smaller than
+``min_area_fraction`` of the median training cell are dropped.
+
+A model folder holds ``model.joblib`` (the forest) and ``model.json`` (features, pixel size,
+training files and their sha256, library versions).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage as ndi
+
+from cellwet import CellwetError, __version__
+
+MODEL_FILE = "model.joblib"
+MODEL_JSON = "model.json"
+CLASSES = ("background", "interior", "boundary")
+# the pixel size of an image may differ from the model's by this factor at most (it is rescaled)
+MAX_RESCALE = 4.0
+
+
+def normalise(image: np.ndarray) -> np.ndarray:
+    """float32 copy of ``image`` with its 1st and 99th percentiles at 0 and 1."""
+    a = np.asarray(image, dtype=np.float32)
+    lo, hi = np.percentile(a, [1, 99])
+    return (a - lo) / (hi - lo) if hi > lo else a - lo
+
+
+def features(image: np.ndarray, *, pixel_size_um: float, feature_params: dict) -> np.ndarray:
+    """Per-pixel multiscale features (Y x X x F, float32) of a normalised image at the model's
+    pixel size."""
+    from skimage.feature import multiscale_basic_features
+
+    fp = feature_params
+    return multiscale_basic_features(
+        image, intensity=True, edges=True, texture=True,
+        sigma_min=max(0.5, fp["sigma_min_um"] / pixel_size_um), sigma_max=fp["sigma_max_um"] / pixel_size_um,
+        num_sigma=fp["num_sigma"], workers=1).astype(np.float32)
+
+
+def pixel_classes(labels: np.ndarray, *, boundary_px: int) -> np.ndarray:
+    """0 background, 1 interior, 2 boundary (object pixels within ``boundary_px`` of another label,
+    background included) of an instance label image."""
+    from skimage.segmentation import find_boundaries
+
+    lab = np.asarray(labels)
+    edge = find_boundaries(lab, mode="inner")
+    if boundary_px > 1:
+        edge = ndi.binary_dilation(edge, iterations=boundary_px - 1) & (lab > 0)
+    out = (lab > 0).astype(np.uint8)
+    out[edge] = 2
+    return out
+
+
+def _rescale(image: np.ndarray, factor: float, *, order: int) -> np.ndarray:
+    import cv2
+
+    if abs(factor - 1) < 1e-6:
+        return image
+    h, w = image.shape
+    size = (max(1, int(round(w * factor))), max(1, int(round(h * factor))))
+    interp = cv2.INTER_NEAREST if order == 0 else (cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
+    return cv2.resize(image, size, interpolation=interp)
+
+
+def _to_model_scale(image: np.ndarray, *, pixel_size_um: float, model_pixel_size_um: float,
+                    what: str) -> tuple[np.ndarray, float]:
+    factor = pixel_size_um / model_pixel_size_um
+    if not (1 / MAX_RESCALE <= factor <= MAX_RESCALE):
+        raise CellwetError(f"{what}: pixel size {pixel_size_um:g} um, the segmenter was trained at "
+                           f"{model_pixel_size_um:g} um: more than {MAX_RESCALE:g}x apart to rescale; "
+                           "train a model at this pixel size")
+    return _rescale(normalise(image), factor, order=1), factor
+
+
+def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Generator,
+          sigma_min_um: float | None = None, sigma_max_um: float | None = None, num_sigma: int = 5,
+          boundary_um: float | None = None, samples_per_class: int = 20000, n_estimators: int = 60,
+          max_depth: int = 16):
+    """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
+
+    Scales default from the median training cell's equivalent diameter ``d``: features from
+    ``d/20`` to ``d/3`` (at least the pixel size), boundary width ``max(pixel, d/25)``. Returns
+    ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
+    from sklearn.ensemble import RandomForestClassifier
+
+    if len(images) != len(masks) or not images:
+        raise CellwetError(f"train-segmenter: {len(images)} image(s) and {len(masks)} mask(s); expected "
+                           "one mask per image, at least one")
+    areas = []
+    for m in masks:
+        counts = np.bincount(np.asarray(m).ravel().astype(np.int64))[1:]
+        areas += list(counts[counts > 0])
+    if not areas:
+        raise CellwetError("train-segmenter: the masks hold no objects (expected labelled cells, 0 = background)")
+    median_area_um2 = float(np.median(areas)) * pixel_size_um ** 2
+    d_um = 2 * np.sqrt(median_area_um2 / np.pi)
+    fp = dict(sigma_min_um=sigma_min_um or max(pixel_size_um, d_um / 20),
+              sigma_max_um=sigma_max_um or max(4 * pixel_size_um, d_um / 3), num_sigma=int(num_sigma))
+    bpx = max(1, int(round((boundary_um or max(pixel_size_um, d_um / 25)) / pixel_size_um)))
+    X, y = [], []
+    for img, m in zip(images, masks):
+        f = features(normalise(img), pixel_size_um=pixel_size_um, feature_params=fp)
+        cls = pixel_classes(m, boundary_px=bpx).ravel()
+        f = f.reshape(-1, f.shape[-1])
+        for c in range(len(CLASSES)):
+            idx = np.flatnonzero(cls == c)
+            if idx.size > samples_per_class:
+                idx = rng.choice(idx, samples_per_class, replace=False)
+            X.append(f[idx])
+            y.append(np.full(idx.size, c, np.uint8))
+    X, y = np.concatenate(X), np.concatenate(y)
+    forest = RandomForestClassifier(n_estimators=n_estimators, max_depth=max_depth, n_jobs=1,
+                                    class_weight="balanced", random_state=int(rng.integers(2 ** 31)))
+    forest.fit(X, y)
+    meta = dict(classes=list(CLASSES), pixel_size_um=float(pixel_size_um), features=dict(
+        function="skimage.feature.multiscale_basic_features", intensity=True, edges=True, texture=True,
+        normalisation="1st-99th percentile to 0-1", **fp), boundary_px=bpx,
+        median_cell_area_um2=median_area_um2, seed_fraction=0.05, min_area_fraction=0.15,
+        n_training_pixels=int(len(y)), forest=dict(n_estimators=n_estimators, max_depth=max_depth))
+    return forest, meta
+
+
+def probabilities(forest, meta: dict, image: np.ndarray, *, pixel_size_um: float, what: str = "image"):
+    """Class probabilities (Y x X x 3 at the model's pixel size) and the rescale factor used."""
+    a, factor = _to_model_scale(image, pixel_size_um=pixel_size_um,
+                                model_pixel_size_um=meta["pixel_size_um"], what=what)
+    f = features(a, pixel_size_um=meta["pixel_size_um"], feature_params=meta["features"])
+    p = forest.predict_proba(f.reshape(-1, f.shape[-1])).astype(np.float32)
+    return p.reshape(a.shape + (p.shape[1],)), factor
+
+
+def labels_from_probabilities(p: np.ndarray, *, meta: dict) -> np.ndarray:
+    """Seeded watershed of the class probabilities into an instance label image (int32)."""
+    from skimage.segmentation import relabel_sequential, watershed
+
+    px2 = meta["pixel_size_um"] ** 2
+    cell_px = meta["median_cell_area_um2"] / px2
+    fg = (p[..., 1] + p[..., 2]) > 0.5
+    seeds, n = ndi.label(p[..., 1] > 0.5)
+    if n:
+        sizes = np.bincount(seeds.ravel())
+        small = sizes < max(1.0, meta["seed_fraction"] * cell_px)
+        small[0] = False
+        seeds[small[seeds]] = 0
+    if not seeds.any():
+        return np.zeros(p.shape[:2], np.int32)
+    lab = watershed(p[..., 2] - p[..., 1], seeds, mask=fg)
+    sizes = np.bincount(lab.ravel())
+    drop = sizes < meta["min_area_fraction"] * cell_px
+    drop[0] = False
+    lab[drop[lab]] = 0
+    return relabel_sequential(lab.astype(np.int32))[0]
+
+
+def predict_labels(model: tuple, image: np.ndarray, *, pixel_size_um: float, what: str = "image") -> np.ndarray:
+    """Instance labels (int32, the image's shape) of one frame by a model from :func:`load_model`."""
+    forest, meta = model
+    a = np.asarray(image)
+    if a.ndim != 2:
+        raise CellwetError(f"{what}: expected a 2D frame, got shape {a.shape}")
+    if a.max() == a.min():
+        return np.zeros(a.shape, np.int32)
+    p, factor = probabilities(forest, meta, a, pixel_size_um=pixel_size_um, what=what)
+    lab = labels_from_probabilities(p, meta=meta)
+    if lab.shape != a.shape:
+        import cv2
+
+        lab = cv2.resize(lab, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_NEAREST)
+        from skimage.segmentation import relabel_sequential
+
+        lab = relabel_sequential(lab)[0]
+    return lab
+
+
+def save_model(folder: Path, forest, meta: dict) -> None:
+    """Write model.joblib and model.json into ``folder`` (an OutDir's staging folder)."""
+    import joblib
+
+    folder = Path(folder)
+    joblib.dump(forest, folder / MODEL_FILE, compress=3)
+    (folder / MODEL_JSON).write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+
+
+def read_model_json(folder: str | Path) -> dict:
+    folder = Path(folder)
+    f = folder / MODEL_JSON
+    if not folder.is_dir() or not f.is_file() or not (folder / MODEL_FILE).is_file():
+        raise CellwetError(f"--segmenter {folder}: not a model folder (expected {MODEL_FILE} and {MODEL_JSON} "
+                           "written by cellwet train-segmenter)")
+    try:
+        meta = json.loads(f.read_text(encoding="utf-8"))
+        for k in ("pixel_size_um", "features", "median_cell_area_um2", "seed_fraction", "min_area_fraction"):
+            meta[k]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise CellwetError(f"{f}: not a cellwet model description ({type(exc).__name__}: {exc})") from None
+    return meta
+
+
+@functools.lru_cache(maxsize=4)
+def _load(folder: str, mtime: float):
+    import joblib
+
+    meta = read_model_json(folder)
+    return joblib.load(Path(folder) / MODEL_FILE), meta
+
+
+def load_model(folder: str | Path) -> tuple:
+    """(forest, meta) of a model folder, cached per folder (and its model file's time stamp)."""
+    folder = Path(folder).resolve()
+    read_model_json(folder)
+    return _load(str(folder), (folder / MODEL_FILE).stat().st_mtime)
+
+
+def versions() -> dict:
+    from cellwet.analysis.provenance import library_versions
+
+    return dict(cellwet=__version__, **library_versions())
