@@ -17,6 +17,22 @@ from collections.abc import Iterable
 _STATE = {"bars": True}
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to whatever ``sys.stderr`` is when a message is emitted (not the stream
+    of the moment it was made: a redirected or captured stderr gets the messages)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
 def configure_logging(verbosity: int = 0) -> None:
     """Set the ``cellwet`` logger's level (and whether progress bars show) from a verbosity:
     ``-1`` quiet (errors, no bars), ``0`` warnings, ``1`` info, ``>= 2`` debug. Messages go to
@@ -25,10 +41,9 @@ def configure_logging(verbosity: int = 0) -> None:
              else logging.INFO if verbosity == 1 else logging.DEBUG)
     log = logging.getLogger("cellwet")
     log.setLevel(level)
-    if not any(getattr(h, "_cellwet", False) for h in log.handlers):
-        h = logging.StreamHandler(sys.stderr)
+    if not any(isinstance(h, _StderrHandler) for h in log.handlers):
+        h = _StderrHandler()
         h.setFormatter(logging.Formatter("cellwet: %(message)s"))
-        h._cellwet = True
         log.addHandler(h)
         log.propagate = False
     _STATE["bars"] = verbosity >= 0

@@ -1,7 +1,7 @@
 """Segmentation and tracking quality on the real sets and on a synthetic experiment.
 
-``python3 -m cellwet.analysis.quality [--real DIR] [--synthetic EXPERIMENT]`` prints the numbers the
-README quotes: per-object F1 at IoU 0.5 and mean IoU on the real phase-contrast sets with manual
+``python3 -m cellwet.analysis.quality [--real DIR] [--synthetic EXPERIMENT] [--trained]`` prints the
+numbers the docs quote (``--trained``: only the trainable segmenter on held-out frames): per-object F1 at IoU 0.5 and mean IoU on the real phase-contrast sets with manual
 masks, the T98G tracks against Usiigaci's, and F1 / mean IoU of synthetic DIC (every 8th frame)
 against the experiment's true masks (``truth/masks``).
 """
@@ -40,6 +40,41 @@ def real_phase_quality(real: Path) -> list[dict]:
     return rows
 
 
+def trained_segmenter_quality(real: Path, *, seed: int = 0) -> list[dict]:
+    """F1 at IoU 0.5 / mean IoU of the trainable segmenter (:mod:`cellwet.analysis.trainable`)
+    on held-out annotations: trained on T98G sets 1 and 2, evaluated on set 3; trained on C2C12
+    frames 0-4, evaluated on frames 5-9 (mean over the frames). Also the classical segmenter on
+    the same evaluation frames, and the seconds each step took."""
+    import time
+
+    import tifffile
+    from PIL import Image
+
+    from cellwet.analysis import trainable
+
+    rows = []
+    base = real / "usiigaci-t98g-phase" / "train"
+    imgs = [tifffile.imread(base / s / "raw.tif") for s in ("set1", "set2", "set3")]
+    masks = [np.array(Image.open(base / s / "instances_ids.png")) for s in ("set1", "set2", "set3")]
+    z = np.load(real / "laptrack-c2c12-phase" / "data_small.npz")
+    cases = [("T98G set 3 (trained on sets 1, 2)", imgs[:2], masks[:2], imgs[2:], masks[2:], 0.87, 50.0),
+             ("C2C12 frames 5-9 (trained on 0-4)", list(z["images"][:5]), list(z["labels"][:5]),
+              list(z["images"][5:]), list(z["labels"][5:]), 1.0, 15.0)]
+    for name, ti, tm, ei, em, px, d in cases:
+        t0 = time.perf_counter()
+        model = trainable.train(ti, tm, pixel_size_um=px, rng=np.random.default_rng(seed))
+        t1 = time.perf_counter()
+        rr = [match_instances(trainable.predict_labels(model, a, pixel_size_um=px), m) for a, m in zip(ei, em)]
+        t2 = time.perf_counter()
+        cc = [match_instances(segment(a, modality="phase", pixel_size_um=px, cell_diameter_um=d), m)
+              for a, m in zip(ei, em)]
+        rows.append(dict(set=name, f1=float(np.mean([r["f1"] for r in rr])),
+                         mean_iou=float(np.mean([r["mean_iou"] for r in rr])),
+                         f1_classical=float(np.mean([r["f1"] for r in cc])), train_s=t1 - t0,
+                         predict_s_per_frame=(t2 - t1) / len(ei)))
+    return rows
+
+
 def t98g_track_agreement(real: Path) -> dict:
     """Our T98G tracks against Usiigaci's automated ones (30 px pairing)."""
     base = real / "usiigaci-t98g-phase"
@@ -71,7 +106,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python3 -m cellwet.analysis.quality", description=__doc__)
     ap.add_argument("--real", type=Path, default=Path("../shared/data/real"))
     ap.add_argument("--synthetic", type=Path, help="a cellwet synth output folder")
+    ap.add_argument("--trained", action="store_true", help="only the trainable segmenter on held-out "
+                    "annotations of the real sets (a few minutes)")
     args = ap.parse_args(argv)
+    if args.trained:
+        for r in trained_segmenter_quality(args.real):
+            print(f"{r['set']}: trained F1 {r['f1']:.3f}, mean IoU {r['mean_iou']:.3f} (classical F1 "
+                  f"{r['f1_classical']:.3f}); training {r['train_s']:.0f} s, {r['predict_s_per_frame']:.2f} "
+                  "s per frame")
+        return 0
     if args.real.exists():
         for r in real_phase_quality(args.real):
             print(f"{r['set']}: F1 {r['f1']:.3f}, mean IoU {r['mean_iou']:.3f}")

@@ -98,7 +98,9 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
 
     Scales default from the median training cell's equivalent diameter ``d``: features from
-    ``d/20`` to ``d/3`` (at least the pixel size), boundary width ``max(pixel, d/25)``. Returns
+    ``d/20`` (at least 1 px) to ``d/3`` (at least 8 px), boundary width ``max(1 px, d/25)``.
+    These scales and the watershed's seed and size fractions (0.1, 0.2) were chosen on validation
+    splits of the real sets, never on their evaluation frames (docs/analysis.md). Returns
     ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
     from sklearn.ensemble import RandomForestClassifier
 
@@ -113,8 +115,8 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
         raise CellwetError("train-segmenter: the masks hold no objects (expected labelled cells, 0 = background)")
     median_area_um2 = float(np.median(areas)) * pixel_size_um ** 2
     d_um = 2 * np.sqrt(median_area_um2 / np.pi)
-    fp = dict(sigma_min_um=sigma_min_um or max(pixel_size_um, d_um / 20),
-              sigma_max_um=sigma_max_um or max(4 * pixel_size_um, d_um / 3), num_sigma=int(num_sigma))
+    fp = dict(sigma_min_um=float(sigma_min_um or max(pixel_size_um, d_um / 20)),
+              sigma_max_um=float(sigma_max_um or max(8 * pixel_size_um, d_um / 3)), num_sigma=int(num_sigma))
     bpx = max(1, int(round((boundary_um or max(pixel_size_um, d_um / 25)) / pixel_size_um)))
     X, y = [], []
     for img, m in zip(images, masks):
@@ -134,7 +136,7 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     meta = dict(classes=list(CLASSES), pixel_size_um=float(pixel_size_um), features=dict(
         function="skimage.feature.multiscale_basic_features", intensity=True, edges=True, texture=True,
         normalisation="1st-99th percentile to 0-1", **fp), boundary_px=bpx,
-        median_cell_area_um2=median_area_um2, seed_fraction=0.05, min_area_fraction=0.15,
+        median_cell_area_um2=median_area_um2, seed_fraction=0.1, min_area_fraction=0.2,
         n_training_pixels=int(len(y)), forest=dict(n_estimators=n_estimators, max_depth=max_depth))
     return forest, meta
 

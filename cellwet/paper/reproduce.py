@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -13,6 +14,7 @@ from cellwet import CellwetError
 from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, save_figure,
                              write_csv, write_json)
 from cellwet.paper.figures import FIGURES, Figure
+from cellwet.progress import progress
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
 
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
@@ -121,7 +123,9 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     all_claims = []
     tables = {}
     timings = []
-    for n in names:
+    where = f"on the Dask cluster {scheduler}" if scheduler is not None else f"on {jobs} process(es)"
+    logging.getLogger(__name__).info("reproduce: %d figure(s) %s", len(names), where)
+    for n in progress(names, total=len(names), desc=f"reproduce {where}: figures"):
         fig = FIGURES[n]
         specs = fig.specs(preset)
         results = run_sweep(specs, outp / "cache", jobs=jobs, scheduler=scheduler)
