@@ -1,9 +1,10 @@
 """Segmentation and tracking quality on the real sets and on a synthetic experiment.
 
 ``python3 -m cellwet.analysis.quality [--real DIR] [--synthetic EXPERIMENT] [--trained]`` prints the
-numbers the docs quote (``--trained``: only the trainable segmenter on held-out frames): per-object F1 at IoU 0.5 and mean IoU on the real phase-contrast sets with manual
-masks, the T98G tracks against Usiigaci's, and F1 / mean IoU of synthetic DIC (every 8th frame)
-against the experiment's true masks (``truth/masks``).
+numbers the docs quote: per-object F1 at IoU 0.5 and mean IoU on the real phase-contrast sets with
+manual masks, the T98G tracks against Usiigaci's, and F1 / mean IoU of synthetic DIC (every 8th
+frame) against the experiment's true masks (``truth/masks``). ``--trained``: only the trainable
+segmenter, trained and evaluated on separate annotations of the real sets.
 """
 
 from __future__ import annotations
