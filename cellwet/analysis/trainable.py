@@ -70,34 +70,48 @@ def pixel_classes(labels: np.ndarray, *, boundary_px: int) -> np.ndarray:
     return out
 
 
-def _rescale(image: np.ndarray, factor: float, *, order: int) -> np.ndarray:
+def _rescale(image: np.ndarray, factor: float) -> np.ndarray:
+    """A float image resized by ``factor`` (area averaging down, linear up)."""
     import cv2
 
     if abs(factor - 1) < 1e-6:
         return image
     h, w = image.shape
     size = (max(1, int(round(w * factor))), max(1, int(round(h * factor))))
-    interp = cv2.INTER_NEAREST if order == 0 else (cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
-    return cv2.resize(image, size, interpolation=interp)
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
 
 
-def _to_model_scale(image: np.ndarray, *, pixel_size_um: float, model_pixel_size_um: float,
-                    what: str) -> tuple[np.ndarray, float]:
-    factor = pixel_size_um / model_pixel_size_um
-    if not (1 / MAX_RESCALE <= factor <= MAX_RESCALE):
+def resize_labels(labels: np.ndarray, shape: tuple) -> np.ndarray:
+    """Nearest-neighbour resize of a label image to ``shape`` (pixel centres mapped; ids kept)."""
+    lab = np.asarray(labels)
+    if lab.shape == tuple(shape):
+        return lab
+    rows = np.minimum(((np.arange(shape[0]) + 0.5) * lab.shape[0] / shape[0]).astype(int), lab.shape[0] - 1)
+    cols = np.minimum(((np.arange(shape[1]) + 0.5) * lab.shape[1] / shape[1]).astype(int), lab.shape[1] - 1)
+    return lab[np.ix_(rows, cols)]
+
+
+def to_work_scale(image: np.ndarray, *, pixel_size_um: float, meta: dict, what: str) -> np.ndarray:
+    """The normalised image at the model's working pixel size; refused in one line when its pixel
+    size is more than :data:`MAX_RESCALE` times from the training pixel size."""
+    ratio = pixel_size_um / meta["pixel_size_um"]
+    if not (1 / MAX_RESCALE <= ratio <= MAX_RESCALE):
         raise CellwetError(f"{what}: pixel size {pixel_size_um:g} um, the segmenter was trained at "
-                           f"{model_pixel_size_um:g} um: more than {MAX_RESCALE:g}x apart to rescale; "
+                           f"{meta['pixel_size_um']:g} um: more than {MAX_RESCALE:g}x apart to rescale; "
                            "train a model at this pixel size")
-    return _rescale(normalise(image), factor, order=1), factor
+    return _rescale(normalise(image), pixel_size_um / meta["work_pixel_size_um"])
 
 
 def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Generator,
           sigma_min_um: float | None = None, sigma_max_um: float | None = None, num_sigma: int = 5,
-          boundary_um: float | None = None, samples_per_class: int = 20000, n_estimators: int = 60,
-          max_depth: int = 16):
+          boundary_um: float | None = None, cell_px: float | None = 32.0, samples_per_class: int = 20000,
+          n_estimators: int = 60, max_depth: int = 16, seed_fraction: float = 0.1,
+          min_area_fraction: float = 0.2):
     """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
 
-    Scales default from the median training cell's equivalent diameter ``d``: features from
+    The classifier works at the pixel size where ``d`` spans ``cell_px`` pixels, or the images'
+    own when that is finer (large cells are segmented on a downsampled copy: the same boundaries,
+    several times faster). Scales default from the median training cell's equivalent diameter ``d``: features from
     ``d/20`` (at least 1 px) to ``d/3`` (at least 8 px), boundary width ``max(1 px, d/25)``.
     These scales and the watershed's seed and size fractions (0.1, 0.2) were chosen on validation
     splits of the real sets, never on their evaluation frames (docs/analysis.md). Returns
@@ -115,13 +129,16 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
         raise CellwetError("train-segmenter: the masks hold no objects (expected labelled cells, 0 = background)")
     median_area_um2 = float(np.median(areas)) * pixel_size_um ** 2
     d_um = 2 * np.sqrt(median_area_um2 / np.pi)
-    fp = dict(sigma_min_um=float(sigma_min_um or max(pixel_size_um, d_um / 20)),
-              sigma_max_um=float(sigma_max_um or max(8 * pixel_size_um, d_um / 3)), num_sigma=int(num_sigma))
-    bpx = max(1, int(round((boundary_um or max(pixel_size_um, d_um / 25)) / pixel_size_um)))
+    work = float(max(pixel_size_um, d_um / cell_px) if cell_px else pixel_size_um)
+    fp = dict(sigma_min_um=float(sigma_min_um or max(work, d_um / 20)),
+              sigma_max_um=float(sigma_max_um or max(8 * work, d_um / 3)), num_sigma=int(num_sigma))
+    bpx = max(1, int(round((boundary_um or max(work, d_um / 25)) / work)))
+    meta0 = dict(pixel_size_um=float(pixel_size_um), work_pixel_size_um=work)
     X, y = [], []
     for img, m in zip(images, masks):
-        f = features(normalise(img), pixel_size_um=pixel_size_um, feature_params=fp)
-        cls = pixel_classes(m, boundary_px=bpx).ravel()
+        a = to_work_scale(img, pixel_size_um=pixel_size_um, meta=meta0, what="training image")
+        f = features(a, pixel_size_um=work, feature_params=fp)
+        cls = pixel_classes(resize_labels(m, a.shape), boundary_px=bpx).ravel()
         f = f.reshape(-1, f.shape[-1])
         for c in range(len(CLASSES)):
             idx = np.flatnonzero(cls == c)
@@ -133,28 +150,29 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     forest = RandomForestClassifier(n_estimators=n_estimators, max_depth=max_depth, n_jobs=1,
                                     class_weight="balanced", random_state=int(rng.integers(2 ** 31)))
     forest.fit(X, y)
-    meta = dict(classes=list(CLASSES), pixel_size_um=float(pixel_size_um), features=dict(
+    meta = dict(classes=list(CLASSES), **meta0, features=dict(
         function="skimage.feature.multiscale_basic_features", intensity=True, edges=True, texture=True,
         normalisation="1st-99th percentile to 0-1", **fp), boundary_px=bpx,
-        median_cell_area_um2=median_area_um2, seed_fraction=0.1, min_area_fraction=0.2,
+        median_cell_area_um2=median_area_um2, seed_fraction=seed_fraction,
+        min_area_fraction=min_area_fraction,
         n_training_pixels=int(len(y)), forest=dict(n_estimators=n_estimators, max_depth=max_depth))
     return forest, meta
 
 
-def probabilities(forest, meta: dict, image: np.ndarray, *, pixel_size_um: float, what: str = "image"):
-    """Class probabilities (Y x X x 3 at the model's pixel size) and the rescale factor used."""
-    a, factor = _to_model_scale(image, pixel_size_um=pixel_size_um,
-                                model_pixel_size_um=meta["pixel_size_um"], what=what)
-    f = features(a, pixel_size_um=meta["pixel_size_um"], feature_params=meta["features"])
+def probabilities(forest, meta: dict, image: np.ndarray, *, pixel_size_um: float,
+                  what: str = "image") -> np.ndarray:
+    """Class probabilities (Y x X x 3, float32) at the model's working pixel size."""
+    a = to_work_scale(image, pixel_size_um=pixel_size_um, meta=meta, what=what)
+    f = features(a, pixel_size_um=meta["work_pixel_size_um"], feature_params=meta["features"])
     p = forest.predict_proba(f.reshape(-1, f.shape[-1])).astype(np.float32)
-    return p.reshape(a.shape + (p.shape[1],)), factor
+    return p.reshape(a.shape + (p.shape[1],))
 
 
 def labels_from_probabilities(p: np.ndarray, *, meta: dict) -> np.ndarray:
     """Seeded watershed of the class probabilities into an instance label image (int32)."""
     from skimage.segmentation import relabel_sequential, watershed
 
-    px2 = meta["pixel_size_um"] ** 2
+    px2 = meta["work_pixel_size_um"] ** 2
     cell_px = meta["median_cell_area_um2"] / px2
     fg = (p[..., 1] + p[..., 2]) > 0.5
     seeds, n = ndi.label(p[..., 1] > 0.5)
@@ -181,15 +199,12 @@ def predict_labels(model: tuple, image: np.ndarray, *, pixel_size_um: float, wha
         raise CellwetError(f"{what}: expected a 2D frame, got shape {a.shape}")
     if a.max() == a.min():
         return np.zeros(a.shape, np.int32)
-    p, factor = probabilities(forest, meta, a, pixel_size_um=pixel_size_um, what=what)
+    p = probabilities(forest, meta, a, pixel_size_um=pixel_size_um, what=what)
     lab = labels_from_probabilities(p, meta=meta)
     if lab.shape != a.shape:
-        import cv2
-
-        lab = cv2.resize(lab, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_NEAREST)
         from skimage.segmentation import relabel_sequential
 
-        lab = relabel_sequential(lab)[0]
+        lab = relabel_sequential(resize_labels(lab, a.shape))[0]
     return lab
 
 
@@ -210,7 +225,8 @@ def read_model_json(folder: str | Path) -> dict:
                            "written by cellwet train-segmenter)")
     try:
         meta = json.loads(f.read_text(encoding="utf-8"))
-        for k in ("pixel_size_um", "features", "median_cell_area_um2", "seed_fraction", "min_area_fraction"):
+        for k in ("pixel_size_um", "work_pixel_size_um", "features", "median_cell_area_um2", "seed_fraction",
+                  "min_area_fraction"):
             meta[k]
     except (ValueError, KeyError, TypeError) as exc:
         raise CellwetError(f"{f}: not a cellwet model description ({type(exc).__name__}: {exc})") from None

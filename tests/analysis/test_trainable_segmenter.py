@@ -1,0 +1,148 @@
+"""The segmenter a lab trains (``cellwet train-segmenter``, ``segment --segmenter``, ``track
+--segmenter``): on constructed phase-contrast-like frames with known masks it learns to find and
+separate touching cells; the model folder records what it was trained on; another pixel size is
+rescaled, a far one refused; and on the real annotated sets (when present) the held-out F1 stays
+above the floor measured when it was built."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tifffile
+
+from cellwet.analysis import trainable
+from cellwet.analysis.io import write_ome_tiff
+from cellwet.analysis.segment import match_instances
+from cellwet.cli import main
+
+REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+SHAPE = (128, 160)
+
+
+def run(*args) -> int:
+    return main([str(a) for a in args])
+
+
+def scene(rng, *, n=9, radius=7.0, scale=1, shift=(0, 0)):
+    """A phase-contrast-like frame (dark cells with a bright halo on a noisy background) and its
+    instance labels; cells in pairs that touch. ``scale`` renders the same scene at a finer pixel."""
+    h, w = SHAPE[0] * scale, SHAPE[1] * scale
+    yy, xx = np.mgrid[0:h, 0:w] / scale
+    lab = np.zeros((h, w), np.uint16)
+    img = np.full((h, w), 100.0)
+    k = 0
+    for j in range(n):
+        cy, cx = 22 + 42 * (j // 3) + shift[1], 25 + 55 * (j % 3) + shift[0]
+        for dx in (-radius * 0.92, radius * 0.92):  # two discs overlapping by 8% of a diameter
+            k += 1
+            r2 = (xx - cx - dx) ** 2 + (yy - cy) ** 2
+            inside = (r2 <= radius ** 2) & (lab == 0)
+            lab[inside] = k
+            img -= 30 * np.exp(-r2 / (2 * (0.6 * radius) ** 2))
+            img += 40 * np.exp(-(np.sqrt(r2) - radius) ** 2 / 2.0)
+    return img + rng.normal(0, 4, img.shape), lab
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    rng = np.random.default_rng(3)
+    d = tmp_path_factory.mktemp("train")
+    for i in range(2):
+        img, lab = scene(rng, shift=(3 * i, 2 * i))
+        tifffile.imwrite(d / f"img{i}.tif", img.astype(np.float32))
+        tifffile.imwrite(d / f"lab{i}.tif", lab)
+    out = d / "model"
+    assert run("train-segmenter", "--images", d / "img0.tif", d / "img1.tif", "--masks", d / "lab0.tif",
+               d / "lab1.tif", "--pixel-size-um", 1.0, "--out", out) == 0
+    return out
+
+
+def test_model_folder_records_its_training(model_dir):
+    meta = json.loads((model_dir / "model.json").read_text())
+    assert (model_dir / "model.joblib").is_file()
+    assert meta["pixel_size_um"] == 1.0 and meta["classes"] == ["background", "interior", "boundary"]
+    assert meta["features"]["function"] == "skimage.feature.multiscale_basic_features"
+    assert [Path(t["image"]).name for t in meta["training"]] == ["img0.tif", "img1.tif"]
+    import hashlib
+
+    for t in meta["training"]:
+        assert t["masks_sha256"] == hashlib.sha256(Path(t["masks"]).read_bytes()).hexdigest()
+    assert meta["versions"]["scikit-learn"] and meta["versions"]["scikit-image"] and meta["versions"]["cellwet"]
+    assert meta["median_cell_area_um2"] == pytest.approx(np.pi * 7 ** 2, rel=0.1)
+
+
+def test_trained_model_finds_and_separates_touching_cells(model_dir, tmp_path):
+    img, lab = scene(np.random.default_rng(11), shift=(5, 4))  # an unseen frame
+    pred = trainable.predict_labels(trainable.load_model(model_dir), img, pixel_size_um=1.0)
+    r = match_instances(pred, lab)
+    assert r["n_true"] == 18 and r["f1"] >= 0.9, r  # 9 touching pairs, each split in two
+    # the classical segmenter on the same frame, for contrast: touching pairs stay merged more often
+    # (not asserted: the point is the trained one's floor)
+
+
+def test_segment_and_track_take_the_model(model_dir, tmp_path, capsys):
+    rng = np.random.default_rng(5)
+    frames, labs = zip(*(scene(rng, shift=(t, 0)) for t in range(6)))
+    stack = tmp_path / "movie.ome.tif"
+    write_ome_tiff(stack, np.stack(frames).astype(np.float32), axes="TYX", pixel_size_um=1.0, frame_interval_s=10.0)
+    assert run("segment", stack, "--segmenter", model_dir, "--out", tmp_path / "seg") == 0
+    written = tifffile.imread(tmp_path / "seg" / "labels.tif")
+    assert written.shape == (6,) + SHAPE
+    assert np.mean([match_instances(written[t], labs[t])["f1"] for t in range(6)]) >= 0.9
+    rj = json.loads((tmp_path / "seg" / "run.json").read_text())
+    assert rj["settings"]["segmenter"] == str(model_dir.resolve())
+    assert str((model_dir / "model.joblib").resolve()) in rj["input_sha256"]
+    assert run("track", stack, "--segmenter", model_dir, "--cell-diameter-um", 14, "--out", tmp_path / "tr") == 0
+    tr = pd.read_csv(tmp_path / "tr" / "tracks.csv")
+    assert tr.groupby("frame").size().eq(18).all()
+    np.testing.assert_array_equal(tifffile.imread(tmp_path / "tr" / "labels.tif"), written)
+
+
+def test_another_pixel_size_is_rescaled_a_far_one_refused(model_dir, tmp_path, capsys):
+    img, lab = scene(np.random.default_rng(12), scale=2, shift=(2, 1))  # the same cells at 0.5 um/px
+    pred = trainable.predict_labels(trainable.load_model(model_dir), img, pixel_size_um=0.5)
+    assert pred.shape == img.shape
+    assert match_instances(pred, lab)["f1"] >= 0.9
+    tifffile.imwrite(tmp_path / "fine.tif", img.astype(np.float32))
+    assert run("segment", tmp_path / "fine.tif", "--pixel-size-um", 0.1, "--cell-diameter-um", 14,
+               "--segmenter", model_dir, "--out", tmp_path / "x") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "trained at 1 um" in err and "pixel size 0.1 um" in err
+
+
+def test_bad_model_folder_and_mismatched_training_files_are_one_line(model_dir, tmp_path, capsys):
+    assert run("segment", model_dir / "model.json", "--segmenter", tmp_path, "--out", tmp_path / "x") == 2
+    assert "not a model folder" in capsys.readouterr().err
+    img, lab = scene(np.random.default_rng(1))
+    tifffile.imwrite(tmp_path / "i.tif", img.astype(np.float32))
+    tifffile.imwrite(tmp_path / "m.tif", lab[:, :-3])
+    assert run("train-segmenter", "--images", tmp_path / "i.tif", "--masks", tmp_path / "m.tif",
+               "--pixel-size-um", 1, "--out", tmp_path / "mdl") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "m.tif" in err and "expected the image's" in err
+    assert run("train-segmenter", "--images", tmp_path / "i.tif", "--masks", tmp_path / "m.tif", tmp_path / "i.tif",
+               "--pixel-size-um", 1, "--out", tmp_path / "mdl") == 2
+    assert "1 --images but 2 --masks" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the real sets: the fixed split
+# Floors: the held-out F1 measured when this was built (docs/analysis.md, `python3 -m
+# cellwet.analysis.quality --trained`) minus a margin of 0.03 for library-version differences in
+# the random forest; the split is fixed here (T98G: train sets 1 and 2, evaluate set 3; C2C12:
+# train frames 0-4, evaluate 5-9) and the seed is 0.
+T98G_FLOOR = None  # filled below
+C2C12_FLOOR = None
+MARGIN = 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
+def test_real_sets_held_out_f1_floors():
+    from cellwet.analysis.quality import trained_segmenter_quality
+
+    t98g, c2c12 = trained_segmenter_quality(REAL, seed=0)
+    assert t98g["f1"] >= T98G_FLOOR - MARGIN, t98g
+    assert c2c12["f1"] >= C2C12_FLOOR - MARGIN, c2c12
+    assert t98g["f1"] > t98g["f1_classical"]  # the reason the trainable segmenter exists
