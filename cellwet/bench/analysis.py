@@ -21,8 +21,9 @@ from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, 
 from cellwet.synth.experiment import render_dic, thickness_map
 
 
-def _dic_frames(*, n_frames: int, size: int, n_cells: int, pixel_size_um: float, rng):
-    """Frames of ``size``^2 with ``n_cells`` cells drifting up +x at 0.15 um/s."""
+def _dic_frames(*, n_frames: int, size: int, n_cells: int, pixel_size_um: float, rng, with_labels: bool = False):
+    """Frames of ``size``^2 with ``n_cells`` cells drifting up +x at 0.15 um/s (with their true
+    labels: ``(frame, labels)`` pairs)."""
     pos = rng.uniform(20, size * pixel_size_um - 20, (n_cells, 2))
     vel = rng.normal(0, 0.1, (n_cells, 2)) + [0.15, 0]
     angles = rng.uniform(0, np.pi, n_cells)
@@ -31,9 +32,10 @@ def _dic_frames(*, n_frames: int, size: int, n_cells: int, pixel_size_um: float,
     for t in range(n_frames):
         p = pos + t * 15.0 * vel
         cells = pd.DataFrame({"x_um": p[:, 0], "y_um": p[:, 1]})
-        opl, _ = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
-                               diameter_um=10.0, angles=angles, elong=elong)
-        yield render_dic(opl, rng=rng, pixel_size_um=pixel_size_um, background=bg)
+        opl, lab = thickness_map((size, size), cells, pixel_size_um=pixel_size_um, origin_um=(0, 0),
+                                 diameter_um=10.0, angles=angles, elong=elong)
+        img = render_dic(opl, rng=rng, pixel_size_um=pixel_size_um, background=bg)
+        yield (img, lab) if with_labels else img
 
 
 def make_dic_stack(path: Path, *, n_frames: int = 121, size: int = 512, n_cells: int = 20,
@@ -77,6 +79,35 @@ def throughput(path: Path) -> dict:
                 total_s=t_seg + t_link)
 
 
+def segmenter_throughput(path: Path, *, n_frames: int | None = None, seed: int = 1) -> list[dict]:
+    """Frames per second of each segmenter on the stack at ``path`` (its first ``n_frames``): the
+    classical ``dic`` segmentation, and the trainable one (:mod:`cellwet.analysis.trainable`)
+    trained on two other rendered frames of the same kind with their true labels (its training
+    time reported apart)."""
+    from cellwet.analysis import trainable
+
+    st = open_stack(path, frame_interval_s=15.0)
+    n = st.n_frames if n_frames is None else min(n_frames, st.n_frames)
+    px = st.pixel_size_um
+    rng = np.random.default_rng(seed)
+    pairs = list(_dic_frames(n_frames=2, size=st.frame_shape[0], n_cells=20, pixel_size_um=px, rng=rng,
+                             with_labels=True))
+    t0 = time.perf_counter()
+    model = trainable.train([p[0] for p in pairs], [p[1] for p in pairs], pixel_size_um=px, rng=rng)
+    t_train = time.perf_counter() - t0
+    rows = []
+    for name, fn in (("classical (dic)", lambda a: segment(a, modality="dic", pixel_size_um=px,
+                                                           cell_diameter_um=10.0)),
+                     ("trained (random forest)", lambda a: trainable.predict_labels(model, a, pixel_size_um=px))):
+        t0 = time.perf_counter()
+        n_obj = sum(int(fn(st.frame(t)).max()) for t in range(n))
+        dt = time.perf_counter() - t0
+        rows.append(dict(segmenter=name, frames=n, frame_shape="x".join(map(str, st.frame_shape)),
+                         objects_per_frame=n_obj / n, seconds=dt, fps=n / dt,
+                         training_s=t_train if name.startswith("trained") else None))
+    return rows
+
+
 def _child_peak(path: str) -> None:
     r = throughput(Path(path))
     r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -102,6 +133,7 @@ def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: 
     p = outp / "stack512.ome.tif"
     make_dic_stack(p, n_frames=31 if quick else 121)
     res["stack_512"] = peak_memory(p)
+    seg_rows = segmenter_throughput(p)
     p.unlink()
     if large:
         p = outp / "stack2048.ome.tif"
@@ -114,6 +146,13 @@ def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: 
         "stack": "{stack}", "frames": "{frames}", "detections": "{detections}",
         "segmentation fps": "{segmentation_fps:.1f}", "linking fps": "{linking_fps:.1f}",
         "total s": "{total_s:.1f}", "peak RSS MB": "{peak_rss_mb:.0f}", "file MB": "{file_mb:.0f}"})
+    seg_table = markdown_table(pd.DataFrame(seg_rows), {
+        "segmenter": "{segmenter}", "frames": "{frames}", "frame": "{frame_shape}",
+        "objects per frame": "{objects_per_frame:.1f}", "frames/s": "{fps:.2f}", "s": "{seconds:.1f}"})
+    t_train = next(r["training_s"] for r in seg_rows if r["training_s"] is not None)
+    table += (f"\n\nSegmentation per segmenter (one process; the trained model's training on two "
+              f"frames took {t_train:.1f} s):\n\n{seg_table}")
     atomic_write_text(outp / "bench_analysis.md", table + "\n")
-    write_json(outp / "bench_analysis.json", provenance(command="bench analysis", results=res))
+    write_json(outp / "bench_analysis.json", provenance(command="bench analysis", results=res,
+                                                        segmenters=seg_rows))
     return {"table": table}
