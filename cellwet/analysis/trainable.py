@@ -105,7 +105,7 @@ def to_work_scale(image: np.ndarray, *, pixel_size_um: float, meta: dict, what: 
 def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Generator,
           sigma_min_um: float | None = None, sigma_max_um: float | None = None, num_sigma: int = 5,
           boundary_um: float | None = None, cell_px: float | None = 32.0, samples_per_class: int = 20000,
-          n_estimators: int = 60, max_depth: int = 16, seed_fraction: float = 0.1,
+          n_estimators: int = 60, max_depth: int = 16, seed_fraction: float = 0.2,
           min_area_fraction: float = 0.2):
     """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
 
@@ -113,8 +113,9 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     own when that is finer (large cells are segmented on a downsampled copy: the same boundaries,
     several times faster). Scales default from the median training cell's equivalent diameter ``d``: features from
     ``d/20`` (at least 1 px) to ``d/3`` (at least 8 px), boundary width ``max(1 px, d/25)``.
-    These scales and the watershed's seed and size fractions (0.1, 0.2) were chosen on validation
-    splits of the real sets, never on their evaluation frames (docs/analysis.md). Returns
+    These scales and the watershed's seed and size fractions (0.2, 0.2) were chosen by cross-validation
+    within the training annotations of the real sets, never on their evaluation frames
+    (docs/analysis.md). Returns
     ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
     from sklearn.ensemble import RandomForestClassifier
 

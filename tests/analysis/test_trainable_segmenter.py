@@ -78,8 +78,6 @@ def test_trained_model_finds_and_separates_touching_cells(model_dir, tmp_path):
     pred = trainable.predict_labels(trainable.load_model(model_dir), img, pixel_size_um=1.0)
     r = match_instances(pred, lab)
     assert r["n_true"] == 18 and r["f1"] >= 0.9, r  # 9 touching pairs, each split in two
-    # the classical segmenter on the same frame, for contrast: touching pairs stay merged more often
-    # (not asserted: the point is the trained one's floor)
 
 
 def test_segment_and_track_take_the_model(model_dir, tmp_path, capsys):
@@ -129,11 +127,11 @@ def test_bad_model_folder_and_mismatched_training_files_are_one_line(model_dir, 
 
 # ------------------------------------------------------------------ the real sets: the fixed split
 # Floors: the held-out F1 measured when this was built (docs/analysis.md, `python3 -m
-# cellwet.analysis.quality --trained`) minus a margin of 0.03 for library-version differences in
-# the random forest; the split is fixed here (T98G: train sets 1 and 2, evaluate set 3; C2C12:
-# train frames 0-4, evaluate 5-9) and the seed is 0.
-T98G_FLOOR = None  # filled below
-C2C12_FLOOR = None
+# cellwet.analysis.quality --trained`: T98G set 3 0.458, C2C12 frames 5-9 0.327) minus a margin of
+# 0.03 for library-version differences in the random forest and the resampling; the split is fixed
+# here (T98G: train sets 1 and 2, evaluate set 3; C2C12: train frames 0-4, evaluate 5-9), seed 0.
+# Slow (about 90 s on 2 cores): opt in with -m slow.
+T98G_MEASURED, C2C12_MEASURED = 0.458, 0.327
 MARGIN = 0.03
 
 
@@ -143,6 +141,6 @@ def test_real_sets_held_out_f1_floors():
     from cellwet.analysis.quality import trained_segmenter_quality
 
     t98g, c2c12 = trained_segmenter_quality(REAL, seed=0)
-    assert t98g["f1"] >= T98G_FLOOR - MARGIN, t98g
-    assert c2c12["f1"] >= C2C12_FLOOR - MARGIN, c2c12
+    assert t98g["f1"] >= T98G_MEASURED - MARGIN, t98g
+    assert c2c12["f1"] >= C2C12_MEASURED - MARGIN, c2c12
     assert t98g["f1"] > t98g["f1_classical"]  # the reason the trainable segmenter exists
