@@ -126,7 +126,7 @@ def _cmd_track(args) -> int:
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
                       channel=args.channel, series=args.series, masks=args.masks,
-                      linker=args.linker, segmenter=args.segmenter)
+                      linker=args.linker, segmenter=args.segmenter, cellpose_model=args.cellpose_model)
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
           "labels.tif, tracks.xml")
     return 0
@@ -137,7 +137,7 @@ def _cmd_segment(args) -> int:
 
     res = segment_stack(args.stack, out=args.out, modality=args.modality, pixel_size_um=args.pixel_size_um,
                         cell_diameter_um=args.cell_diameter_um, force=args.force, channel=args.channel,
-                        series=args.series, segmenter=args.segmenter)
+                        series=args.series, segmenter=args.segmenter, cellpose_model=args.cellpose_model)
     print(f"segmented {res['n_objects']} objects in {res['n_frames']} frames; wrote {args.out}/labels.tif, "
           "objects.csv")
     return 0
@@ -335,7 +335,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     def segmenter_arg(sp):
         sp.add_argument("--segmenter", metavar="MODEL_DIR", default="classical",
-                        help="classical (default) or a model folder written by cellwet train-segmenter")
+                        help="classical (default), a model folder written by cellwet train-segmenter, or "
+                        "cellpose (with --cellpose-model; the optional extra cellwet[cellpose])")
+        sp.add_argument("--cellpose-model", metavar="PATH", default=None,
+                        help="--segmenter cellpose: the Cellpose weights file (none is downloaded)")
 
     def out_arg(sp, required=True):
         sp.add_argument("--out", required=required, help="output folder (refused if not empty)")
@@ -552,7 +555,7 @@ def _log_internal_error(command: str, argv) -> str:
 
 # the arguments that name a command's input files or folders
 _INPUT_ARGS = ("stack", "masks", "top", "bottom", "manifest", "experiment", "model", "run_dir", "summary",
-               "config", "images", "segmenter")
+               "config", "images", "segmenter", "cellpose_model")
 
 
 def _check_out_against_inputs(args) -> None:

@@ -7,7 +7,8 @@ default, the paper's protocol)::
 
     [dic]
     modality = "dic"                 # dic | phase | fluorescence
-    segmenter = "classical"          # or a model folder of `cellwet train-segmenter` (relative to this file)
+    segmenter = "classical"          # a model folder of `cellwet train-segmenter` (relative to this file),
+                                     # or "cellpose" with cellpose_model = "weights file"
     cell_diameter_um = 10.0
     lag_s = 45.0
     [dic.linking]
@@ -30,18 +31,18 @@ from dataclasses import replace
 from pathlib import Path
 
 from cellwet import CellwetError
-from cellwet.analysis.pipeline import TRACKED_KINDS, TrackSettings
+from cellwet.analysis.pipeline import CELLPOSE, TRACKED_KINDS, TrackSettings
 from cellwet.analysis.provenance import sha256_file
 
 # config key -> TrackSettings field, per table ("" = the kind's own table)
 KEYS = {
     "": {"modality": "modality", "segmenter": "segmenter", "cell_diameter_um": "cell_diameter_um",
-         "lag_s": "lag_s"},
+         "lag_s": "lag_s", "cellpose_model": "cellpose_model"},
     "linking": {"linker": "linker", "search_range_um": "max_step_um", "memory_frames": "gap_frames"},
     "filters": {"encounter_distance_um": "encounter_distance_um", "min_frames": "min_frames",
                 "end_margin_um": "end_margin_um"},
 }
-_STRINGS = {"modality", "segmenter", "linker"}
+_STRINGS = {"modality", "segmenter", "linker", "cellpose_model"}
 _INTEGERS = {"memory_frames", "min_frames"}
 
 
@@ -92,7 +93,16 @@ def _kind_settings(path: Path, kind: str, table: dict) -> TrackSettings:
             raise CellwetError(f"{path}: unknown key {kind}.{key}; expected one of "
                                f"{', '.join(list(KEYS['']) + ['linking', 'filters'])}")
     seg = values.get("segmenter")
-    if seg is not None and seg != "classical":
+    if values.get("cellpose_model") is not None:
+        cp = Path(values["cellpose_model"])
+        values["cellpose_model"] = str(cp if cp.is_absolute() else (path.parent / cp).resolve())
+        if seg != CELLPOSE:
+            raise CellwetError(f"{path}: {kind}.cellpose_model is only for {kind}.segmenter = 'cellpose'")
+    if seg == CELLPOSE:
+        if values.get("cellpose_model") is None:
+            raise CellwetError(f"{path}: {kind}.segmenter = 'cellpose' needs {kind}.cellpose_model, the "
+                               "path of a Cellpose weights file")
+    elif seg is not None and seg != "classical":
         p = Path(seg) if Path(seg).is_absolute() else (path.parent / seg).resolve()
         if not p.is_dir():
             raise CellwetError(f"{path}: {kind}.segmenter = {seg!r}: no such model folder ({p}); expected "

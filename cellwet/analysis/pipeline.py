@@ -28,6 +28,7 @@ MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating"
 TRACKED_KINDS = ("dic", "phase", "fluorescence")
 KINDS = TRACKED_KINDS + ("confocal_top", "confocal_bottom", "zstack")
 CLASSICAL = "classical"
+CELLPOSE = "cellpose"
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,8 @@ class TrackSettings:
     lag_s: float = 45.0
     end_margin_um: float = 30.0
     linker: str = "trackpy"  # or "laptrack" (the optional extra)
-    segmenter: str = CLASSICAL  # or a model folder of ``cellwet train-segmenter``
+    segmenter: str = CLASSICAL  # or a model folder of ``cellwet train-segmenter``, or "cellpose"
+    cellpose_model: str | None = None  # the weights file of segmenter = "cellpose"
 
     def __post_init__(self):
         if self.modality not in MODALITIES:
@@ -52,7 +54,7 @@ class TrackSettings:
             raise CellwetError(f"--linker {self.linker!r}: expected one of {', '.join(tracking.LINKERS)}")
         flag = {"cell_diameter_um": "--cell-diameter-um", "lag_s": "--lag-s"}
         for k, v in asdict(self).items():
-            if k in ("modality", "linker", "segmenter"):
+            if k in ("modality", "linker", "segmenter", "cellpose_model"):
                 continue
             name = flag.get(k, f"analysis setting {k}")
             if k in ("gap_frames", "min_frames"):
@@ -151,6 +153,11 @@ def segment_frame(stack: Stack, t: int, *, settings: TrackSettings) -> np.ndarra
     name the file and frame."""
     frame = checked_frame(stack, t)
     try:
+        if settings.segmenter == CELLPOSE:
+            from cellwet.analysis.cellpose_seg import cellpose_labels
+
+            return cellpose_labels(frame, model_path=settings.cellpose_model, pixel_size_um=stack.pixel_size_um,
+                                   cell_diameter_um=settings.cell_diameter_um)
         if settings.segmenter != CLASSICAL:
             from cellwet.analysis.trainable import load_model, predict_labels
 
@@ -240,16 +247,17 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
                 series: int | None = None, masks: str | None = None, linker: str = "trackpy",
-                segmenter: str = CLASSICAL) -> dict:
+                segmenter: str = CLASSICAL, cellpose_model: str | None = None) -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
     label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label
     image to track instead of segmenting (:func:`open_masks`); ``segmenter``: ``classical`` or a
-    model folder of ``cellwet train-segmenter``."""
-    segmenter = checked_segmenter(segmenter)
+    model folder of ``cellwet train-segmenter``, or ``cellpose`` with the weights file
+    ``cellpose_model``."""
+    segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
                              encounter_distance_um=max(12.0, 1.2 * cell_diameter_um), linker=linker,
-                             segmenter=segmenter)
+                             segmenter=segmenter, cellpose_model=cellpose_model)
     with OutDir(out, force=force, command="track") as outp:
         frames: list = []
         tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
@@ -275,20 +283,29 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
 OBJECT_COLUMNS = ["frame", "x", "y", "label", "area_px", "x_um", "y_um", "area_um2"]
 
 
-def checked_segmenter(segmenter: str) -> str:
-    """``classical``, or a model folder of ``cellwet train-segmenter`` (resolved; refused in one
-    line when it is not one)."""
+def checked_segmenter(segmenter: str, cellpose_model: str | None = None) -> tuple[str, str | None]:
+    """(segmenter, cellpose weights) checked: ``classical``; ``cellpose`` with an existing weights
+    file and the package installed; or a model folder of ``cellwet train-segmenter`` (resolved).
+    Refused in one line otherwise."""
+    if segmenter == CELLPOSE:
+        from cellwet.analysis.cellpose_seg import check_cellpose
+
+        return segmenter, check_cellpose(cellpose_model)
+    if cellpose_model is not None:
+        raise CellwetError(f"--cellpose-model: only with --segmenter cellpose, not {segmenter!r}")
     if segmenter == CLASSICAL:
-        return segmenter
+        return segmenter, None
     from cellwet.analysis.trainable import read_model_json
 
     read_model_json(segmenter)
-    return str(Path(segmenter).resolve())
+    return str(Path(segmenter).resolve()), None
 
 
 def _model_inputs(settings: TrackSettings) -> list:
     from cellwet.analysis.trainable import MODEL_FILE
 
+    if settings.segmenter == CELLPOSE:
+        return [settings.cellpose_model]
     return [] if settings.segmenter == CLASSICAL else [Path(settings.segmenter) / MODEL_FILE]
 
 
@@ -347,13 +364,15 @@ def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str
 
 def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                   cell_diameter_um: float = 10.0, force: bool = False, channel: int | None = None,
-                  series: int | None = None, segmenter: str = CLASSICAL) -> dict:
+                  series: int | None = None, segmenter: str = CLASSICAL,
+                  cellpose_model: str | None = None) -> dict:
     """``cellwet segment``: labels.tif (T x Y x X; a 2D image is one frame), objects.csv (one row
     per object: centroid in px and um, label, area), run.json. ``segmenter``: the classical
     segmentation of ``modality`` or a model folder of ``cellwet train-segmenter``. The labels.tif
     is what ``cellwet track --masks`` reads."""
-    segmenter = checked_segmenter(segmenter)
-    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, segmenter=segmenter)
+    segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
+    settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, segmenter=segmenter,
+                             cellpose_model=cellpose_model)
     with OutDir(out, force=force, command="segment") as outp:
         with open_stack(stack, pixel_size_um=pixel_size_um, channel=channel, series=series) as st:
             if st.n_slices > 1:
@@ -372,7 +391,8 @@ def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um:
         write_json(outp / "run.json", provenance(command="segment", input=info, n_objects=len(det),
                                                  settings=dict(modality=modality,
                                                                cell_diameter_um=cell_diameter_um,
-                                                               segmenter=segmenter),
+                                                               segmenter=segmenter,
+                                                               cellpose_model=cellpose_model),
                                                  **run_record([stack] + _model_inputs(settings))))
     return dict(n_objects=len(det), n_frames=len(frames))
 

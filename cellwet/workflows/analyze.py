@@ -16,9 +16,9 @@ from cellwet import CellwetError, stats
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis.io import open_stack
 from cellwet.analysis.config import default_settings, read_config
-from cellwet.analysis.pipeline import (CLASSICAL, TRACKED_KINDS, TrackSettings, average_over_time_points,
-                                       checked_frame, contact_table, filter_and_measure, read_manifest,
-                                       track_file)
+from cellwet.analysis.pipeline import (CELLPOSE, CLASSICAL, TRACKED_KINDS, TrackSettings,
+                                       average_over_time_points, checked_frame, checked_segmenter,
+                                       contact_table, filter_and_measure, read_manifest, track_file)
 from cellwet.analysis.provenance import run_record
 from cellwet.analysis.trainable import MODEL_FILE
 from cellwet.outputs import OutDir, provenance, write_csv, write_json
@@ -157,6 +157,8 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
                                f"{margin:g} um end margin the analysis excludes")
     dic_rows = tracked.to_dict("records")
     row_settings = [_row_settings(r, by_kind) for r in dic_rows]
+    for seg in {(s.segmenter, s.cellpose_model) for s in row_settings if s.segmenter == CELLPOSE}:
+        checked_segmenter(*seg)  # the package and the weights, before any stack is read
     all_tracks, all_cells, infos, all_outlines = [], [], [], []
     results = _run_rows(dic_rows, row_settings, jobs=jobs, scheduler=scheduler)
     for row, (tracks, seg, cells, info) in zip(dic_rows, results):
@@ -215,7 +217,8 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
         write_csv(outp / "outlines.csv", pd.concat(all_outlines, ignore_index=True))
     used = sorted(set(m["kind"]) & set(TRACKED_KINDS))
     inputs = [manifest] + list(m["path"]) + [p for p in m["masks"] if p]
-    inputs += [Path(s.segmenter) / MODEL_FILE for s in row_settings if s.segmenter != CLASSICAL]
+    inputs += [Path(s.segmenter) / MODEL_FILE for s in row_settings if s.segmenter not in (CLASSICAL, CELLPOSE)]
+    inputs += [s.cellpose_model for s in row_settings if s.segmenter == CELLPOSE]
     if config is not None:
         inputs.append(config["path"])
     run_info = provenance(command="analyze", manifest=str(Path(manifest).resolve()),

@@ -172,6 +172,8 @@ def test_analyze_linker_replaces_every_kinds(experiment, tmp_path):
     ("[dic]\nmodality = 'brightfield'\n", "modality 'brightfield'"),
     ("[dic.linking]\nlinker = 'nearest'\n", "'nearest'"),
     ("[dic]\nsegmenter = 'no_such_model'\n", "no such model folder"),
+    ("[dic]\nsegmenter = 'cellpose'\n", "needs dic.cellpose_model"),
+    ("[dic]\ncellpose_model = 'w.pth'\n", "dic.cellpose_model is only for dic.segmenter = 'cellpose'"),
     ("[dic\n", "not a valid TOML file"),
 ])
 def test_a_bad_config_is_one_line_naming_file_and_key(experiment, tmp_path, capsys, text, words):
