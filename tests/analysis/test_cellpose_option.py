@@ -85,7 +85,8 @@ def test_config_selects_cellpose_for_a_kind(fake_cellpose, movie, tmp_path):
         "path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,frame_interval_s\n"
         f"{path.name},fluorescence,1,5,PDMS,200,,\n")
     (tmp_path / "c.toml").write_text(f"[fluorescence]\nsegmenter = 'cellpose'\ncellpose_model = '{weights.name}'\n"
-                                     "cell_diameter_um = 6\n[fluorescence.filters]\nmin_frames = 2\nend_margin_um = 0\n")
+                                     "cell_diameter_um = 6\n[fluorescence.filters]\nmin_frames = 2\n"
+                                     "end_margin_um = 0\n")
     assert run("analyze", tmp_path / "manifest.csv", "--config", tmp_path / "c.toml", "--out", tmp_path / "an") == 0
     assert len(fake_cellpose["eval"]) == 5
     cells = pd.read_csv(tmp_path / "an" / "cells.csv")
