@@ -175,7 +175,12 @@ def labels_from_probabilities(p: np.ndarray, *, meta: dict) -> np.ndarray:
 
     px2 = meta["work_pixel_size_um"] ** 2
     cell_px = meta["median_cell_area_um2"] / px2
+    sm = float(meta.get("smooth_px", 0.0))
+    if sm > 0:  # smoothed probabilities: fewer fragments from pixel-wise noise
+        p = np.stack([ndi.gaussian_filter(p[..., c], sm) for c in range(p.shape[-1])], axis=-1)
     fg = (p[..., 1] + p[..., 2]) > 0.5
+    if meta.get("fill_holes", False):
+        fg = ndi.binary_fill_holes(fg)
     seeds, n = ndi.label(p[..., 1] > 0.5)
     if n:
         sizes = np.bincount(seeds.ravel())

@@ -93,7 +93,9 @@ def kind_settings(*, settings: TrackSettings | None = None, config: dict | None 
 
 def _row_settings(row: dict, by_kind: dict) -> TrackSettings:
     s = by_kind[row["kind"]]
-    return replace(s, segmenter=row["segmenter"]) if row.get("segmenter") else s
+    if not row.get("segmenter"):
+        return s
+    return replace(s, segmenter=row["segmenter"], cellpose_model=None)  # the row's own segmenter
 
 
 def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int = 1,

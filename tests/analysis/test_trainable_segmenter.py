@@ -144,3 +144,24 @@ def test_real_sets_held_out_f1_floors():
     assert t98g["f1"] >= T98G_MEASURED - MARGIN, t98g
     assert c2c12["f1"] >= C2C12_MEASURED - MARGIN, c2c12
     assert t98g["f1"] > t98g["f1_classical"]  # the reason the trainable segmenter exists
+
+
+def test_manifest_segmenter_column_selects_the_model(model_dir, tmp_path, capsys):
+    rng = np.random.default_rng(8)
+    frames = [scene(rng, shift=(t, 0))[0] for t in range(8)]
+    write_ome_tiff(tmp_path / "movie.ome.tif", np.stack(frames).astype(np.float32), axes="TYX",
+                   pixel_size_um=1.0, frame_interval_s=10.0)
+    head = "path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,frame_interval_s,segmenter\n"
+    man = tmp_path / "manifest.csv"
+    man.write_text(head + f"movie.ome.tif,phase,1,5,PDMS,300,,,{model_dir}\n")
+    (tmp_path / "c.toml").write_text("[phase]\ncell_diameter_um = 14\n[phase.filters]\nend_margin_um = 0\n"
+                                     "encounter_distance_um = 5\n")
+    assert run("analyze", man, "--config", tmp_path / "c.toml", "--out", tmp_path / "an") == 0
+    tr = pd.read_csv(tmp_path / "an" / "tracks.csv")
+    assert tr.groupby("frame").size().eq(18).all()  # every touching cell found and kept, in each frame
+    rj = json.loads((tmp_path / "an" / "run.json").read_text())
+    assert str((model_dir / "model.joblib").resolve()) in rj["input_sha256"]
+    man.write_text(head + "movie.ome.tif,phase,1,5,PDMS,300,,,no_model\n")
+    assert run("analyze", man, "--out", tmp_path / "an2") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "row 2: segmenter 'no_model': no such model folder" in err
