@@ -166,7 +166,7 @@ def _cmd_train_segmenter(args) -> int:
     from cellwet.analysis.pipeline import train_segmenter
 
     res = train_segmenter(args.images, args.masks, pixel_size_um=args.pixel_size_um, out=args.out,
-                          force=args.force, seed=args.seed)
+                          force=args.force, seed=args.seed, smooth_px=args.smooth_px)
     print(f"trained on {res['n_images']} image(s), {res['n_objects']} cells, {res['n_pixels']} sampled "
           f"pixels; wrote {args.out}/model.joblib, model.json")
     return 0
@@ -444,6 +444,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="their instance masks, in the same order (0 = background, one id per cell)")
     sp.add_argument("--pixel-size-um", type=_positive, required=True)
     sp.add_argument("--seed", type=int, default=0, help="seed of the pixel sampling and the forest")
+    sp.add_argument("--smooth-px", type=_non_negative, default=0.0,
+                    help="smooth the class probabilities by a Gaussian of this many (working) pixels before "
+                    "the watershed: fewer fragments on noisy images, but thin boundaries between small "
+                    "touching cells may vanish (default 0)")
     out_arg(sp)
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_train_segmenter)

@@ -41,11 +41,12 @@ def real_phase_quality(real: Path) -> list[dict]:
     return rows
 
 
-def trained_segmenter_quality(real: Path, *, seed: int = 0) -> list[dict]:
+def trained_segmenter_quality(real: Path, *, seed: int = 0, **train_kw) -> list[dict]:
     """F1 at IoU 0.5 / mean IoU of the trainable segmenter (:mod:`cellwet.analysis.trainable`)
     on held-out annotations: trained on T98G sets 1 and 2, evaluated on set 3; trained on C2C12
     frames 0-4, evaluated on frames 5-9 (mean over the frames). Also the classical segmenter on
-    the same evaluation frames, and the seconds each step took."""
+    the same evaluation frames, and the seconds each step took. ``train_kw`` go to
+    :func:`cellwet.analysis.trainable.train` (e.g. ``smooth_px``)."""
     import time
 
     import tifffile
@@ -63,7 +64,7 @@ def trained_segmenter_quality(real: Path, *, seed: int = 0) -> list[dict]:
               list(z["images"][5:]), list(z["labels"][5:]), 1.0, 15.0)]
     for name, ti, tm, ei, em, px, d in cases:
         t0 = time.perf_counter()
-        model = trainable.train(ti, tm, pixel_size_um=px, rng=np.random.default_rng(seed))
+        model = trainable.train(ti, tm, pixel_size_um=px, rng=np.random.default_rng(seed), **train_kw)
         t1 = time.perf_counter()
         rr = [match_instances(trainable.predict_labels(model, a, pixel_size_um=px), m) for a, m in zip(ei, em)]
         t2 = time.perf_counter()
@@ -109,9 +110,10 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", type=Path, help="a cellwet synth output folder")
     ap.add_argument("--trained", action="store_true", help="only the trainable segmenter on held-out "
                     "annotations of the real sets (a few minutes)")
+    ap.add_argument("--smooth-px", type=float, default=0.0, help="--trained: the model's probability smoothing")
     args = ap.parse_args(argv)
     if args.trained:
-        for r in trained_segmenter_quality(args.real):
+        for r in trained_segmenter_quality(args.real, smooth_px=args.smooth_px):
             print(f"{r['set']}: trained F1 {r['f1']:.3f}, mean IoU {r['mean_iou']:.3f} (classical F1 "
                   f"{r['f1_classical']:.3f}); training {r['train_s']:.0f} s, {r['predict_s_per_frame']:.2f} "
                   "s per frame")

@@ -9,7 +9,8 @@ size). Each pixel of an instance mask is labelled background (0), cell interior 
 boundary (2: the object's pixels within ``boundary_um`` of another label), and a random forest
 learns the class from the features on a class-balanced random sample of pixels.
 
-Prediction (:func:`predict_labels`): the class probabilities ``p_0, p_1, p_2`` per pixel; cells are
+Prediction (:func:`predict_labels`): the class probabilities ``p_0, p_1, p_2`` per pixel (smoothed
+by a Gaussian of ``smooth_px`` working pixels when the model was trained with one); cells are
 the pixels with ``p_1 + p_2 > 1/2``; seeds are the connected regions with ``p_1 > 1/2`` (larger
 than ``seed_fraction`` of the median training cell); a watershed of ``p_2 - p_1`` from the seeds
 within the cell pixels draws the boundaries between touching cells; objects smaller than
@@ -106,14 +107,14 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
           sigma_min_um: float | None = None, sigma_max_um: float | None = None, num_sigma: int = 5,
           boundary_um: float | None = None, cell_px: float | None = 32.0, samples_per_class: int = 20000,
           n_estimators: int = 60, max_depth: int = 16, seed_fraction: float = 0.2,
-          min_area_fraction: float = 0.2):
+          min_area_fraction: float = 0.2, smooth_px: float = 0.0):
     """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
 
     The classifier works at the pixel size where ``d`` spans ``cell_px`` pixels, or the images'
     own when that is finer (large cells are segmented on a downsampled copy: the same boundaries,
     several times faster). Scales default from the median training cell's equivalent diameter ``d``: features from
     ``d/20`` (at least 1 px) to ``d/3`` (at least 8 px), boundary width ``max(1 px, d/25)``.
-    These scales and the watershed's seed and size fractions (0.2, 0.2) were chosen by cross-validation
+    These scales and the watershed's seed and size fractions were chosen by cross-validation
     within the training annotations of the real sets, never on their evaluation frames
     (docs/analysis.md). Returns
     ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
@@ -155,7 +156,7 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
         function="skimage.feature.multiscale_basic_features", intensity=True, edges=True, texture=True,
         normalisation="1st-99th percentile to 0-1", **fp), boundary_px=bpx,
         median_cell_area_um2=median_area_um2, seed_fraction=seed_fraction,
-        min_area_fraction=min_area_fraction,
+        min_area_fraction=min_area_fraction, smooth_px=float(smooth_px),
         n_training_pixels=int(len(y)), forest=dict(n_estimators=n_estimators, max_depth=max_depth))
     return forest, meta
 
@@ -179,8 +180,6 @@ def labels_from_probabilities(p: np.ndarray, *, meta: dict) -> np.ndarray:
     if sm > 0:  # smoothed probabilities: fewer fragments from pixel-wise noise
         p = np.stack([ndi.gaussian_filter(p[..., c], sm) for c in range(p.shape[-1])], axis=-1)
     fg = (p[..., 1] + p[..., 2]) > 0.5
-    if meta.get("fill_holes", False):
-        fg = ndi.binary_fill_holes(fg)
     seeds, n = ndi.label(p[..., 1] > 0.5)
     if n:
         sizes = np.bincount(seeds.ravel())

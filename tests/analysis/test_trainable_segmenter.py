@@ -63,6 +63,7 @@ def test_model_folder_records_its_training(model_dir):
     meta = json.loads((model_dir / "model.json").read_text())
     assert (model_dir / "model.joblib").is_file()
     assert meta["pixel_size_um"] == 1.0 and meta["classes"] == ["background", "interior", "boundary"]
+    assert meta["smooth_px"] == 0.0 and meta["seed"] == 0
     assert meta["features"]["function"] == "skimage.feature.multiscale_basic_features"
     assert [Path(t["image"]).name for t in meta["training"]] == ["img0.tif", "img1.tif"]
     import hashlib
