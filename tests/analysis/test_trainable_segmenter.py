@@ -131,7 +131,7 @@ def test_bad_model_folder_and_mismatched_training_files_are_one_line(model_dir, 
 # cellwet.analysis.quality --trained`: T98G set 3 0.458, C2C12 frames 5-9 0.327) minus a margin of
 # 0.03 for library-version differences in the random forest and the resampling; the split is fixed
 # here (T98G: train sets 1 and 2, evaluate set 3; C2C12: train frames 0-4, evaluate 5-9), seed 0.
-# Slow (about 90 s on 2 cores): opt in with -m slow.
+# Slow (30-80 s on the shared 2-core machine): opt in with -m slow.
 T98G_MEASURED, C2C12_MEASURED = 0.458, 0.327
 MARGIN = 0.03
 
