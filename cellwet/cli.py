@@ -162,10 +162,27 @@ def _cmd_analyze(args) -> int:
 
 
 def _cmd_synth(args) -> int:
+    if args.from_run:
+        from cellwet.synth.from_run import write_from_run
+
+        res = write_from_run(args.from_run, args.out, seed=args.seed, force=args.force)
+        print(f"wrote {', '.join(res['files'])} and a manifest to {args.out} ({res['note']})")
+        return 0
     from cellwet.synth.experiment import SynthConfig, write_experiment
+    from cellwet.synth.model_stage import BUNDLED_TABLE, read_table, run_model_stage, table_differences
 
     cfg = SynthConfig.small() if args.small else SynthConfig()
-    res = write_experiment(args.out, cfg, seed=args.seed, force=args.force)
+    model = None
+    if args.cache:
+        print(f"model stage: one {args.preset} chamber simulation per height and coating "
+              f"(cache {args.cache}) ...", flush=True)
+        model, _ = run_model_stage(cfg.heights_um, cfg.coatings, preset=args.preset, cache_dir=args.cache,
+                                   jobs=args.jobs)
+        diff = table_differences(model, read_table(BUNDLED_TABLE))
+        print("model stage: " + ("reproduces the committed model table" if not diff else
+                                 "differs from the committed model table: " + "; ".join(diff)), flush=True)
+    print("rendering ...", flush=True)
+    res = write_experiment(args.out, cfg, seed=args.seed, model=model, force=args.force)
     print(f"wrote {res['n_files']} image files and a manifest to {args.out} "
           f"(ground truth in {args.out}/truth)")
     return 0
@@ -420,6 +437,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("synth", help="render a synthetic experiment with ground truth")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--small", action="store_true", help="the small bundled-size experiment")
+    sp.add_argument("--cache", help="run the model stage (or read it from this sweep cache) instead of "
+                    "rendering from the committed model table")
+    sp.add_argument("--preset", default="standard", help="the model stage's preset (with --cache)")
+    sp.add_argument("--jobs", type=_positive_int, default=1, help="model-stage processes (with --cache)")
+    sp.add_argument("--from-run", metavar="RUN_DIR", help="render one `cellwet simulate` output folder")
     out_arg(sp)
     sp.set_defaults(func=_cmd_synth)
 

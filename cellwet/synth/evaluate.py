@@ -193,3 +193,27 @@ def recovery_section(recovery: dict) -> str:
         f"Selection: on the true tracks the filters keep {sel['fraction_of_cells_kept']:.0%} of the "
         f"cells; the dropped cells' designed speed is {sel['dropped_over_kept_speed'] - 1:+.1%} "
         "relative to the kept ones.", ""])
+
+
+def closed_loop(experiment: str | Path, analysis: str | Path) -> pd.DataFrame:
+    """Per condition, what the analysis recovered beside the model values the experiment was
+    rendered from (``truth/conditions.csv``): ``recovered_vx_um_per_s`` (the analysis's condition
+    mean V_x) against ``model_speed_um_per_s`` (``speed_error`` = recovered / model - 1) and
+    ``recovered_area_ratio`` (the median bottom/top area ratio) against
+    ``model_contact_ratio_bottom_over_top`` (``ratio_error`` = recovered - model; NaN where either
+    is missing)."""
+    experiment, analysis = Path(experiment), Path(analysis)
+    truth = pd.read_csv(experiment / "truth" / "conditions.csv")
+    if "model_speed_um_per_s" not in truth:
+        raise CellwetError(f"{experiment / 'truth' / 'conditions.csv'}: no model columns (an experiment "
+                           "rendered before the model stage)")
+    got = pd.read_csv(analysis / "conditions.csv")
+    m = truth.merge(got, on=CONDITION, how="left")
+    ratio = m["median_area_ratio_bottom_over_top"] if "median_area_ratio_bottom_over_top" in m \
+        else pd.Series(np.nan, index=m.index)
+    out = m[CONDITION + ["model_steady", "model_speed_um_per_s", "model_contact_ratio_bottom_over_top"]].assign(
+        recovered_vx_um_per_s=m["mean_vx_um_per_s"], n_cells=m["n_cells"],
+        recovered_area_ratio=ratio)
+    out["speed_error"] = out["recovered_vx_um_per_s"] / out["model_speed_um_per_s"] - 1
+    out["ratio_error"] = out["recovered_area_ratio"] - out["model_contact_ratio_bottom_over_top"]
+    return out

@@ -6,7 +6,8 @@ with the stated coating-to-adhesion mapping :data:`COATING_ADHESION_PN`: the top
 which cells barely adhere, is taken as 10 pN (the weak end of the paper's Fig. 3c,d sweep).
 The outputs are the steady speed, H_eff and the bottom/top contact-length ratio (the model's
 counterpart of the experiment's ``area_ratio_bottom_over_top``). Runs go through the cached sweep
-runner, so a repeated call with the same cache costs nothing.
+runner, so a repeated call with the same cache costs nothing; they are the same runs as the
+synthetic experiment's model stage (:mod:`cellwet.synth.model_stage`, same specs, same keys).
 """
 
 from __future__ import annotations
@@ -15,26 +16,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from cellwet import CellwetError
-from cellwet.sim.sweep import run_sweep, spec
+from cellwet.sim.sweep import run_sweep
+from cellwet.synth.model_stage import COATING_ADHESION_PN, TOP_ADHESION_PN, model_specs
 
-COATING_ADHESION_PN = {"PDMS": 30.0, "PEG": 10.0}
-TOP_ADHESION_PN = 30.0
+__all__ = ["COATING_ADHESION_PN", "TOP_ADHESION_PN", "chamber_predictions", "predictions_table"]
 
 
-def chamber_predictions(heights_um, coatings, *, preset: str = "draft", cache_dir: str | Path,
-                        jobs: int = 1, max_time_s: float | None = None) -> tuple[pd.DataFrame, list[dict]]:
-    """One chamber simulation per (height, coating): speed, H_eff, contact ratio."""
-    unknown = [c for c in coatings if c not in COATING_ADHESION_PN]
-    if unknown:
-        raise CellwetError(f"bottom_coating {unknown[0]!r}: the model has an adhesion for "
-                           f"{sorted(COATING_ADHESION_PN)} only")
-    specs = [spec("chamber", preset, {"chamber_height_um": float(h), "bottom_coating": c},
-                  chamber_height_um=float(h), adhesion_pN=COATING_ADHESION_PN[c],
-                  adhesion_top_pN=TOP_ADHESION_PN,
-                  **({} if max_time_s is None else {"max_time_s": max_time_s}))
-             for h in heights_um for c in coatings]
-    results = run_sweep(specs, Path(cache_dir), jobs=jobs, progress=False)
+def predictions_table(results: list[dict], *, preset: str) -> pd.DataFrame:
+    """``model_predictions.csv`` from the chamber runs' results (labelled with height and coating)."""
     rows = []
     for r in results:
         bad = r.get("error")
@@ -47,4 +36,12 @@ def chamber_predictions(heights_um, coatings, *, preset: str = "draft", cache_di
                          steady=bool(r.get("steady")), error=bad or "",
                          source=(f"chamber simulation ({preset}), bottom "
                                  f"{COATING_ADHESION_PN[r['bottom_coating']]:g} pN / top {TOP_ADHESION_PN:g} pN")))
-    return pd.DataFrame(rows), results
+    return pd.DataFrame(rows)
+
+
+def chamber_predictions(heights_um, coatings, *, preset: str = "draft", cache_dir: str | Path,
+                        jobs: int = 1, max_time_s: float | None = None) -> tuple[pd.DataFrame, list[dict]]:
+    """One chamber simulation per (height, coating): speed, H_eff, contact ratio."""
+    specs = model_specs(heights_um, coatings, preset=preset, max_time_s=max_time_s)
+    results = run_sweep(specs, Path(cache_dir), jobs=jobs, progress=False)
+    return predictions_table(results, preset=preset), results
