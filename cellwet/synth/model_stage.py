@@ -250,3 +250,16 @@ def condition_lookup(conditions: list[ModelCondition], height_um: float, coating
     have = ", ".join(f"h = {c.chamber_height_um:g} um {c.bottom_coating}" for c in conditions)
     raise CellwetError(f"synthetic experiment: no model condition for h = {height_um:g} um, "
                        f"{coating} bottom (the model table has {have}); run the model stage for it")
+
+
+def predictions_from_table(conditions: list[ModelCondition]):
+    """A ``model_predictions.csv`` table (``cellwet compare``'s model side) from model conditions:
+    the quantised values the experiment was rendered from."""
+    import pandas as pd
+
+    return pd.DataFrame([dict(chamber_height_um=c.chamber_height_um, bottom_coating=c.bottom_coating,
+                              speed_um_per_s=c.speed_um_per_s, effective_height_um=c.effective_height_um,
+                              contact_ratio_bottom_over_top=c.contact_ratio_bottom_over_top,
+                              steady=c.steady, error="",
+                              source=f"model table ({c.preset}), cache key {c.cache_key}")
+                         for c in conditions])

@@ -1,23 +1,46 @@
 """``cellwet demo``: the whole chain on the bundled synthetic experiment.
 
-synthetic experiment (regenerated from its seed, byte-identical to the checksums in
-``synthetic_data/``) -> analysis -> statistics -> model predictions (one small simulation) ->
-model-vs-experiment comparison -> one report page.
+model stage (one chamber simulation per height and coating) -> synthetic experiment rendered
+from those runs (byte-identical to the checksums in ``synthetic_data/`` when the runs reproduce the
+committed model table) -> analysis -> statistics -> model-vs-experiment comparison (the same runs)
+-> the closed loop (recovered vs model speed and contact ratio) -> one report page.
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
+
 from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, write_csv
 from cellwet.report.compare import compare
-from cellwet.synth.evaluate import evaluate_recovery, recovery_section
+from cellwet.sim.sweep import run_sweep
+from cellwet.synth.evaluate import closed_loop, evaluate_recovery, recovery_section
 from cellwet.synth.experiment import SynthConfig, write_experiment
+from cellwet.synth.model_stage import (BUNDLED_TABLE, conditions_from_results, model_specs, read_table,
+                                       table_differences, write_table)
 from cellwet.workflows.analyze import analyze_manifest
-from cellwet.workflows.predictions import chamber_predictions
+from cellwet.workflows.predictions import predictions_table
 
 BUNDLED_SEED = 2019
+SUMS = Path(__file__).resolve().parents[2] / "synthetic_data" / "SHA256SUMS"
+
+
+def bundle_check(experiment: Path, sums: Path = SUMS) -> str:
+    """One sentence: whether ``experiment`` matches the bundle's checksums (``sums``)."""
+    if not sums.is_file():
+        return f"The bundle's checksums ({sums}) are not in this installation; not compared."
+    expected = dict(reversed(line.split("  ", 1)) for line in sums.read_text().splitlines() if line)
+    bad = [rel for rel, digest in expected.items()
+           if not (experiment / rel).is_file()
+           or hashlib.sha256((experiment / rel).read_bytes()).hexdigest() != digest]
+    if not bad:
+        return f"The regenerated experiment matches `synthetic_data/SHA256SUMS` ({len(expected)} files)."
+    return (f"The regenerated experiment does **not** match `synthetic_data/SHA256SUMS`: {len(bad)} of "
+            f"{len(expected)} files differ (first: `{bad[0]}`).")
 
 
 def model_notes(pred) -> str:
@@ -50,21 +73,28 @@ def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
     t0 = time.perf_counter()
     outp = prepare_out_dir(out, force=force)
     cfg = SynthConfig.small()
-    print("1/4 synthetic experiment ...", flush=True)
-    write_experiment(outp / "experiment", cfg, seed=BUNDLED_SEED, force=True)
-    print("2/4 analysis and statistics ...", flush=True)
-    res = analyze_manifest(outp / "experiment" / "manifest.csv", out=outp / "analysis", force=True)
-    print(f"3/4 model predictions (one {preset} chamber simulation per height and coating, "
-          "2 processes) ...", flush=True)
+    print(f"1/5 model stage (one {preset} chamber simulation per height and coating, 2 processes) ...",
+          flush=True)
     (outp / "model").mkdir(exist_ok=True)
-    pred, runs = chamber_predictions(cfg.heights_um, cfg.coatings, preset=preset, jobs=2,
-                                     cache_dir=outp / "model" / "cache",
-                                     max_time_s=prediction_max_time_s)
+    specs = model_specs(cfg.heights_um, cfg.coatings, preset=preset, max_time_s=prediction_max_time_s)
+    runs = run_sweep(specs, outp / "model" / "cache", jobs=2, progress=True)
+    pred = predictions_table(runs, preset=preset)
     write_csv(outp / "model" / "model_predictions.csv", pred)
-    print("4/4 model vs experiment, analysis vs truth ...", flush=True)
+    conditions = conditions_from_results(specs, runs)
+    write_table(outp / "model" / "model_conditions.json", conditions, command="cellwet demo")
+    diff = table_differences(conditions, read_table(BUNDLED_TABLE))
+    print("2/5 synthetic experiment rendered from those runs ...", flush=True)
+    write_experiment(outp / "experiment", cfg, seed=BUNDLED_SEED, model=conditions, force=True)
+    bundle = bundle_check(outp / "experiment")
+    print("3/5 analysis and statistics ...", flush=True)
+    res = analyze_manifest(outp / "experiment" / "manifest.csv", out=outp / "analysis", force=True)
+    print("4/5 model vs experiment ...", flush=True)
     cmp = compare(outp / "analysis", outp / "model", out=outp / "compare", force=True)
+    print("5/5 closed loop and analysis vs truth ...", flush=True)
     rec = evaluate_recovery(outp / "experiment", outp / "analysis")
     write_csv(outp / "analysis_vs_truth.csv", rec["conditions"])
+    loop = closed_loop(outp / "experiment", outp / "analysis")
+    write_csv(outp / "closed_loop.csv", loop)
     report = outp / "REPORT.md"
     analysis_md = (outp / "analysis" / "report.md").read_text().replace("](", "](analysis/")
     t = cmp["table"]
@@ -76,22 +106,49 @@ def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
         "model H_eff (um)": "{effective_height_um:.2f}",
         "model bottom/top contact": "{contact_ratio_bottom_over_top:.2f}", "model steady": "{steady}"})
     text = ["# cellwet demo report\n",
-            "Synthetic experiment (`cellwet synth --small --seed 2019`: ground truth in "
-            "`experiment/truth/`, never read by the analysis) analysed with `cellwet analyze`, "
-            "then compared with the model.\n",
-            "## Model vs experiment\n",
+            f"Model stage: one `{preset}` chamber simulation per condition (coating to adhesion: PDMS "
+            "30 pN, PEG 10 pN, top PDMS 30 pN; cellwet/synth/model_stage.py). Synthetic experiment "
+            "rendered from those runs (`cellwet synth --small --seed 2019`: ground truth in "
+            "`experiment/truth/`, never read by the analysis), analysed with `cellwet analyze`, then "
+            "compared with the same runs.\n",
+            bundle + (" The model stage reproduces the committed model table." if not diff else
+                      " The model stage differs from the committed model table: " + "; ".join(diff) + "."),
+            "\n## Closed loop: recovered vs model\n",
+            closed_loop_section(loop),
+            "\n## Model vs experiment\n",
             "![compare](compare/compare.png)\n",
             table,
-            f"\n\nModel: one chamber simulation per condition (`{preset}` preset; coating to adhesion: "
-            "PDMS 30 pN, PEG 10 pN, top PDMS 30 pN; see cellwet/workflows/predictions.py). The "
-            "synthetic cells' speeds come from their own stated mapping (cellwet/synth/experiment.py), "
-            "so model and experiment agree only as far as those two mappings do. A model bottom/top contact "
-            "of 0 means the simulated cell left the bottom and crawls on the top face alone; an empty one, "
-            "that it let go of the top face.\n",
+            "\n\nA model bottom/top contact of 0 means the simulated cell left the bottom and crawls on "
+            "the top face alone; an empty one, that it let go of the top face.\n",
             model_notes(pred),
             "## Analysis vs ground truth\n",
             recovery_section(rec),
             analysis_md]
     atomic_write_text(report, "\n".join(text))
-    return dict(wall_s=time.perf_counter() - t0, report=str(report), n_cells=res["n_cells"])
+    return dict(wall_s=time.perf_counter() - t0, report=str(report), n_cells=res["n_cells"],
+                closed_loop=loop, bundle=bundle, table_differences=diff)
 
+
+def closed_loop_section(loop: pd.DataFrame) -> str:
+    """Markdown: per condition the recovered V_x and area ratio beside the model's values."""
+    fmt = lambda v, f: "-" if not np.isfinite(v) else format(v, f)  # noqa: E731
+    rows = loop.assign(
+        v_rec=[fmt(60 * v, ".2f") for v in loop.recovered_vx_um_per_s],
+        v_mod=[fmt(60 * v, ".2f") for v in loop.model_speed_um_per_s],
+        v_err=[fmt(v, "+.1%") for v in loop.speed_error],
+        r_rec=[fmt(v, ".2f") for v in loop.recovered_area_ratio],
+        r_mod=[fmt(v, ".2f") for v in loop.model_contact_ratio_bottom_over_top],
+        r_err=[fmt(v, "+.2f") for v in loop.ratio_error])
+    table = markdown_table(rows, {
+        "height (um)": "{chamber_height_um:g}", "bottom": "{bottom_coating}", "model steady": "{model_steady}",
+        "recovered V_x (um/min)": "{v_rec}", "model speed (um/min)": "{v_mod}", "recovered / model - 1": "{v_err}",
+        "recovered area ratio": "{r_rec}", "model contact ratio": "{r_mod}", "difference": "{r_err}"})
+    n_v = int((loop.speed_error.abs() <= 0.05).sum())
+    ok_r = loop.ratio_error.notna()
+    n_r = int((loop.ratio_error[ok_r].abs() <= 0.05).sum())
+    return "\n".join([table, "",
+                      f"Within the issue's 5% of the model speed: {n_v} of {len(loop)} conditions; within 0.05 of "
+                      f"the model's contact ratio: {n_r} of {int(ok_r.sum())} conditions with both contacts "
+                      "(a condition whose model cell has no bottom or no top contact has no confocal pair: "
+                      "docs/synthetic-experiment.md). The speed's shortfall splits into the image analysis "
+                      "on the segments it kept and which segments it kept: see *Analysis vs ground truth*.", ""])

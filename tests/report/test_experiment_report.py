@@ -14,7 +14,7 @@ from cellwet.workflows.analyze import analyze_manifest
 
 # 2 heights x 2 coatings, 2 days, 10 frames: 8 DIC files of a few cells, one confocal pair per day
 TINY = SynthConfig(heights_um=(5.0, 10.0), coatings=("PDMS", "PEG"), lengths_um=(120.0,), days=2,
-                   cells_per_chamber=4, n_frames=10, confocal_cells=2, confocal_time_points=1)
+                   cells_per_chamber=6, n_frames=10, confocal_cells=2, confocal_time_points=1)
 
 
 def split_row(line: str) -> list[str]:
