@@ -36,7 +36,7 @@ from cellwet import CellwetError
 from cellwet.analysis.io import write_ome_tiff
 from cellwet.outputs import OutDir, provenance, write_csv, write_json
 from cellwet.synth.model_stage import (PROFILE_X_UM, PROFILE_Z_UM, ModelCondition, condition_lookup,
-                                       read_table)
+                                       read_table, write_table)
 
 
 @dataclass(frozen=True)
@@ -490,6 +490,8 @@ def _write_experiment(outp: Path, cfg: SynthConfig, *, rng, seed: int, model: li
     write_csv(truth_dir / "days.csv", pd.DataFrame(truth_cond))
     write_csv(truth_dir / "contact.csv", pd.DataFrame(truth_contact))
     write_csv(truth_dir / "zprofiles.csv", pd.concat(truth_z, ignore_index=True))
+    write_table(truth_dir / "model_conditions.json", model, command="cellwet synth (the table this experiment "
+                "was rendered from)")
     write_json(truth_dir / "synth.json", provenance(command="synth", seed=seed, config=asdict(cfg),
                                                     model=[model_columns(m) for m in model]))
     files = sorted((outp / "images").iterdir())
