@@ -8,10 +8,12 @@ from cellwet.bench.speed import _install, _model, _Recorder, run_speed_bench, ve
 
 @pytest.mark.parametrize("scene,kernel,per_step,per_iteration", [
     ("single", "fused", 15, 10), ("chamber", "fused", 15, 10),
-    # plain: the swept phi update transforms phi again (3 transforms), the unswept one 2
-    ("single", "plain", 14, 15), ("chamber", "plain", 13, 15)])
+    # plain: the swept phi update transforms phi again (3 transforms), the unswept one 2; a
+    # bottom-loaded chamber is swept like one substrate, a symmetric start is not
+    ("single", "plain", 14, 15), ("chamber", "plain", 14, 15), ("chamber-symmetric", "plain", 13, 15)])
 def test_transforms_per_step_are_as_documented(scene, kernel, per_step, per_iteration):
-    model = _model(scene, "standard", kernel)
+    name, _, start = scene.partition("-")
+    model = _model(name, "standard", kernel, {"chamber_start": start} if start else None)
     state = model.initial_state()
     rec = _Recorder()
     _install(model, rec)
