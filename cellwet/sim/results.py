@@ -44,11 +44,15 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
     half1 = window_speed(record.samples, t - w, t - w / 2) if w > 0 else float("nan")
     half2 = window_speed(record.samples, t - w / 2, t) if w > 0 else float("nan")
     wsum = float(state.phi.sum())
-    flow_cf = float((state.phi * (state.ux - speed)).sum() / wsum) if wsum > 0 else float("nan")
+    # the fields are the last step's: in a limit cycle the cell's frame is its speed at that step,
+    # not the window's mean
+    v_frame = (last.speed_um_per_s if record.period_s is not None and np.isfinite(last.speed_um_per_s)
+               else speed)
+    flow_cf = float((state.phi * (state.ux - v_frame)).sum() / wsum) if wsum > 0 else float("nan")
     rows = (np.where(geo.chi < 0.5, state.phi, 0).max(axis=1) > 0.5)
     # Fig. S6's (1/L) int |phi u_x| dx with the caption's lab-frame u_x, and in the cell's frame
     shear, shear_cf = (profile_variation(obs.vertical_flow_profile(state.phi, ux, g, geo.chi_cells), rows)
-                       for ux in (state.ux, state.ux - speed))
+                       for ux in (state.ux, state.ux - v_frame))
     c_bot = obs.contact_length(state.phi, g, geo.bottom_y_um)
     c_top = None if geo.top_y_um is None else obs.contact_length(state.phi, g, geo.top_y_um)
     length = obs.cell_length(state.phi, g, geo.chi_cells)

@@ -315,7 +315,7 @@ LIMIT_CYCLE_SIGNALS = ("speed_um_per_s", "contact_length_bottom_um", "contact_le
 
 
 def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape_tol: float,
-                speed_floor_um_per_s: float, unit_s: float | None = None
+                speed_floor_um_per_s: float, unit_s: float | None = None, min_window_s: float = 0.0
                 ) -> tuple[float, float, str] | None:
     """A periodic steady state: ``(period_s, window_s, description)``, or None.
 
@@ -323,7 +323,9 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
     (:func:`detect_period`) in the speed, the contact lengths and H_eff (the contacts of a cell
     rocking between two faces have the fundamental period, its speed half of it). The state is
     periodic-steady when three windows of whole periods fit (:func:`cycle_window`; under a face
-    sweep of period ``unit_s`` each window is whole sweeps too) and their means agree as a fixed state's
+    sweep of period ``unit_s`` each window is whole sweeps too; each at least ``min_window_s`` long,
+    the fixed rule's half-window, so that a short cycle does not shorten the span over which a
+    drift must show) and their means agree as a fixed state's
     half-windows must (:class:`SteadyState`): the centre-of-mass speed over each period to
     ``tol |v| + v_floor``, H_eff and L to ``shape_tol`` relative, each contact length to
     ``shape_tol`` times L. A drift (a contact still creeping, a growing oscillation whose mean moves)
@@ -345,13 +347,17 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
             y = y[1:]  # the first sample of a run has no speed
         found = detect_period(ts[-len(y):], y, max_period_s=max_period_s)
         # the face sweep's own signature (its period or a fraction of it) is the plain rule's business
-        if found is not None and not (unit_s and abs(unit_s / found - round(unit_s / found)) < 0.05 * unit_s / found):
+        if found is not None and not (unit_s and round(unit_s / found) >= 1
+                                      and abs(unit_s - round(unit_s / found) * found) < 0.05 * found):
             periods.append(found)
     if not periods:
         return None
     P = max(periods)
     W = cycle_window(P, unit_s)
-    if W is None or 3 * W > t_now - samples[0].t_s + 1e-9 or 3 * P > span + 1e-9:
+    if W is None or 3 * P > span + 1e-9:
+        return None
+    W *= max(1, math.ceil(min_window_s / W - 1e-9))  # still whole cycles (and whole sweeps)
+    if 3 * W > t_now - samples[0].t_s + 1e-9:
         return None
     bounds = [(t_now - (j + 1) * W, t_now - j * W) for j in range(3)]
     speeds = [window_speed(samples, a, b) for a, b in bounds]
@@ -368,6 +374,8 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
         ref = scale if scale is not None else max(abs(means[0]), 1e-9)
         changes[key] = (max(means) - min(means)) / ref
     v = float(np.mean(speeds))
+    if not all(np.isfinite(c) for c in changes.values()):  # a window without samples
+        return None
     if dv > tol * abs(v) + speed_floor_um_per_s or any(c > shape_tol for c in changes.values()):
         return None
     window = [s.speed_um_per_s for s in samples if s.t_s > t_now - 3 * W + 1e-9]
@@ -376,7 +384,7 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
                    or [0.0])
     over = "three periods" if W == P else f"three windows of {W:g} s"
     return P, W, (f"steady (periodic, period {P:.1f} s): over the last {over} the mean speed "
-               f"changed {dv:.2e} um/s (peak-to-peak {amplitude:.2e} um/s within a period), H_eff "
+               f"changed {dv:.2e} um/s (the speed's peak-to-peak over them {amplitude:.2e} um/s), H_eff "
                f"{100 * changes['effective_height_um']:.3f}%, length {100 * changes['cell_length_um']:.3f}%, "
                f"contacts {100 * contacts:.3f}% of the length (tol {tol:g}, shape {shape_tol:g})")
 
@@ -406,7 +414,6 @@ class SteadyState(Observer):
         self.every = every_steps
         self.floor = speed_floor_um_per_s
         self.max_period = max_period_s
-        self._checks = 0
 
     def start(self, model, state, record):
         self.window = steady_window(self.window, model.averaging_period_s)
@@ -414,8 +421,9 @@ class SteadyState(Observer):
         # response has the forcing's period (the halves above hold whole ones), a static drop no
         # speed; under a face sweep the windows are whole sweeps
         self.unit = model.averaging_period_s
-        if model.params.oscillation_period_s or not model.params.active:
-            self.max_period = 0.0
+        self._cycles = (self.max_period > 0 and not model.params.oscillation_period_s
+                        and model.params.active)
+        self._checks = 0
 
     def __call__(self, model, state, info, record):
         t = state.t_s
@@ -446,9 +454,10 @@ class SteadyState(Observer):
                     f"{dv:.2e} um/s, over {w:g} s H_eff {100 * dh:.3f}%, length {100 * dl:.3f}%, "
                     f"contacts {100 * dc:.3f}% of the length (tol {self.tol:g}, shape {st:g})")
         self._checks += 1
-        if self.max_period > 0 and self._checks % 10 == 0:  # every 10th check: ~5 s of model time
+        if self._cycles and self._checks % 10 == 0:  # every 10th check: ~5 s of model time
             found = limit_cycle(record.samples, max_period_s=self.max_period, tol=self.tol,
-                                shape_tol=st, speed_floor_um_per_s=self.floor, unit_s=self.unit)
+                                shape_tol=st, speed_floor_um_per_s=self.floor, unit_s=self.unit,
+                                min_window_s=w / 2)
             if found is not None:
                 record.steady = True
                 record.period_s, record.cycle_window_s = found[0], found[1]

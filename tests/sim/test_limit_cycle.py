@@ -94,3 +94,50 @@ def test_the_face_sweeps_own_period_is_not_taken_for_a_limit_cycle():
     # a swept cell whose contacts swing only with the 10 s sweep: not a limit cycle of the model
     assert limit_cycle(_samples(period_s=10.0), **RULE, unit_s=10.0) is None
     assert limit_cycle(_samples(period_s=10.0), **RULE) is not None
+
+
+def test_a_short_cycle_does_not_shorten_the_span_a_drift_must_show_over():
+    # a 6 s cycle whose contact creeps 1e-3 um/s: over three 6 s windows the creep is 0.012 um
+    # (under shape_tol * L = 0.0125 um), over three windows of whole cycles >= 10 s (the fixed rule's
+    # half-window) it is 0.024 um, and the fixed rule itself would see 0.02 um over its 20 s
+    creeping = _samples(period_s=6.0, contact_drift_um_per_s=1e-3)
+    assert limit_cycle(creeping, **RULE) is not None  # without the floor on the window: fooled
+    assert limit_cycle(creeping, **RULE, min_window_s=10.0) is None
+    assert limit_cycle(_samples(period_s=6.0), **RULE, min_window_s=10.0)[1] == pytest.approx(12.0, abs=0.1)
+
+
+def test_the_steady_observer_records_a_limit_cycle_and_its_window():
+    from types import SimpleNamespace
+
+    from cellwet.sim.run import RunRecord, SteadyState
+    model = SimpleNamespace(averaging_period_s=None,
+                            params=SimpleNamespace(oscillation_period_s=None, active=True))
+    rule = SteadyState(20.0, 2e-3, 1, shape_tol=5e-4, max_period_s=60.0)
+    record = RunRecord()
+    samples = _samples(t_end_s=400.0)
+    rule.start(model, None, record)
+    reason = None
+    for s in samples:
+        record.samples.append(s)
+        reason = rule(model, SimpleNamespace(t_s=s.t_s), None, record)
+        if reason:
+            break
+    assert record.steady and reason.startswith("steady (periodic")
+    # found as soon as three cycles fit, from a record of about four: to 1% (a long record: 0.1 s)
+    assert record.period_s == pytest.approx(41.3, rel=0.01) and record.cycle_window_s == record.period_s
+    assert record.samples[-1].t_s < 300.0  # found within a few cycles of the first three
+
+
+def test_an_oscillating_protrusion_is_left_to_the_whole_period_halves():
+    from types import SimpleNamespace
+
+    from cellwet.sim.run import RunRecord, SteadyState
+    model = SimpleNamespace(averaging_period_s=20.0,
+                            params=SimpleNamespace(oscillation_period_s=20.0, active=True))
+    rule = SteadyState(20.0, 2e-3, 1, shape_tol=5e-4, max_period_s=60.0)
+    record = RunRecord()
+    rule.start(model, None, record)
+    for s in _samples(t_end_s=400.0, contact_amp=0.5, period_s=41.3):
+        record.samples.append(s)
+        rule(model, SimpleNamespace(t_s=s.t_s), None, record)
+    assert record.period_s is None
