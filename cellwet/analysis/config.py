@@ -65,6 +65,8 @@ def read_config(path: str | Path) -> dict:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise CellwetError(f"{path}: not a valid TOML file ({' '.join(str(exc).split())})") from None
+    except OSError as exc:
+        raise CellwetError(f"--config {path}: cannot read it ({exc.strerror or exc})") from None
     kinds = {}
     for kind, table in doc.items():
         if kind not in TRACKED_KINDS:

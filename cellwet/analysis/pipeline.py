@@ -17,8 +17,11 @@ from cellwet.analysis import contact as contact_mod
 from cellwet.analysis import tracking
 from cellwet.analysis.io import Stack, open_stack, reconcile, write_ome_tiff
 from cellwet.analysis.segment import MODALITIES, segment
+from cellwet.analysis import trainable
+from cellwet.analysis.cellpose_seg import CELLPOSE, cellpose_labels, check_cellpose
+from cellwet.analysis.provenance import run_record, sha256_file
 from cellwet.analysis.trackmate import write_trackmate_xml
-from cellwet.analysis.provenance import run_record
+from cellwet.analysis.trainable import MODEL_FILE, load_model, predict_labels, read_model_json
 from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
 from cellwet.progress import progress
 
@@ -28,7 +31,6 @@ MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating"
 TRACKED_KINDS = ("dic", "phase", "fluorescence")
 KINDS = TRACKED_KINDS + ("confocal_top", "confocal_bottom", "zstack")
 CLASSICAL = "classical"
-CELLPOSE = "cellpose"
 
 
 @dataclass(frozen=True)
@@ -154,13 +156,9 @@ def segment_frame(stack: Stack, t: int, *, settings: TrackSettings) -> np.ndarra
     frame = checked_frame(stack, t)
     try:
         if settings.segmenter == CELLPOSE:
-            from cellwet.analysis.cellpose_seg import cellpose_labels
-
             return cellpose_labels(frame, model_path=settings.cellpose_model, pixel_size_um=stack.pixel_size_um,
                                    cell_diameter_um=settings.cell_diameter_um)
         if settings.segmenter != CLASSICAL:
-            from cellwet.analysis.trainable import load_model, predict_labels
-
             return predict_labels(load_model(settings.segmenter), frame, pixel_size_um=stack.pixel_size_um,
                                   what=f"{stack.path}, frame {t}")
         return segment(frame, modality=settings.modality, pixel_size_um=stack.pixel_size_um,
@@ -288,22 +286,16 @@ def checked_segmenter(segmenter: str, cellpose_model: str | None = None) -> tupl
     file and the package installed; or a model folder of ``cellwet train-segmenter`` (resolved).
     Refused in one line otherwise."""
     if segmenter == CELLPOSE:
-        from cellwet.analysis.cellpose_seg import check_cellpose
-
         return segmenter, check_cellpose(cellpose_model)
     if cellpose_model is not None:
         raise CellwetError(f"--cellpose-model: only with --segmenter cellpose, not {segmenter!r}")
     if segmenter == CLASSICAL:
         return segmenter, None
-    from cellwet.analysis.trainable import read_model_json
-
     read_model_json(segmenter)
     return str(Path(segmenter).resolve()), None
 
 
 def _model_inputs(settings: TrackSettings) -> list:
-    from cellwet.analysis.trainable import MODEL_FILE
-
     if settings.segmenter == CELLPOSE:
         return [settings.cellpose_model]
     return [] if settings.segmenter == CLASSICAL else [Path(settings.segmenter) / MODEL_FILE]
@@ -317,9 +309,13 @@ def _read_annotated(path, *, what: str, labels: bool) -> list[np.ndarray]:
         from PIL import Image
 
         try:
-            return [np.array(Image.open(p))]
+            frame = np.array(Image.open(p))
         except OSError as exc:
             raise CellwetError(f"{p}: cannot read the {what} ({exc})") from None
+        if frame.ndim != 2:
+            raise CellwetError(f"{p}: a {frame.ndim}-D image (shape {frame.shape}, colour?); expected a 2D "
+                               f"single-channel {what}")
+        return [frame]
     with open_stack(p, require_pixel=False, sequence_axis="T") as st:
         if st.n_slices > 1:
             raise CellwetError(f"{p}: holds {st.n_slices} z slices (axes {st.axes}); expected 2D {what} "
@@ -336,9 +332,6 @@ def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str
     """``cellwet train-segmenter``: fit :func:`cellwet.analysis.trainable.train` on images and
     their instance masks (paired in order; a stack pairs frame by frame) and write the model folder
     (model.joblib, model.json with the features, pixel size, training files and sha256, versions)."""
-    from cellwet.analysis.provenance import sha256_file
-    from cellwet.analysis import trainable
-
     if len(images) != len(masks):
         raise CellwetError(f"train-segmenter: {len(images)} --images but {len(masks)} --masks; expected "
                            "one mask file per image file, in the same order")

@@ -243,7 +243,16 @@ def _load(folder: str, mtime: float):
     import joblib
 
     meta = read_model_json(folder)
-    return joblib.load(Path(folder) / MODEL_FILE), meta
+    f = Path(folder) / MODEL_FILE
+    try:
+        forest = joblib.load(f)
+    except Exception as exc:  # a damaged or foreign pickle raises whatever its bytes make it raise
+        raise CellwetError(f"{f}: cannot load the trained segmenter ({type(exc).__name__}: "
+                           f"{' '.join(str(exc).split())[:200]}); retrain it with cellwet train-segmenter") from None
+    if not hasattr(forest, "predict_proba"):
+        raise CellwetError(f"{f}: holds a {type(forest).__name__}, not a trained pixel classifier; "
+                           "retrain it with cellwet train-segmenter")
+    return forest, meta
 
 
 def load_model(folder: str | Path) -> tuple:
