@@ -403,6 +403,9 @@ def _claimed_for_setup(p: Path, oserror_what: str):
     except OSError as exc:
         _release_lock(lock)
         raise CellwetError(f"output {p}: {oserror_what} ({exc.strerror})") from None
+    except BaseException:  # an interrupt during the setup frees the folder for a library caller too
+        _release_lock(lock)
+        raise
 
 
 def _has_entries(p: Path) -> bool:
