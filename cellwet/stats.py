@@ -48,7 +48,10 @@ def summarize_conditions(cells: pd.DataFrame, *, keys: list[str] | None = None) 
         rk = [k for k in ("chamber_height_um", "bottom_coating") if k in keys]
         a = (cells.dropna(subset=["area_ratio_bottom_over_top"]).groupby(rk)["area_ratio_bottom_over_top"]
              .agg(n_area_ratio="size", median_area_ratio_bottom_over_top="median").reset_index())
-        out = out.merge(a, on=rk, how="outer") if len(out) else a
+        # no tracked cell at all (a confocal-only or an untrackable experiment): the ratio rows
+        # still carry every speed column (NaN), so readers of conditions.csv find them
+        out = out.merge(a, on=rk, how="outer") if len(out) else \
+            a.reindex(columns=list(dict.fromkeys(list(out.columns) + list(a.columns))))
     return out
 
 

@@ -28,12 +28,13 @@ def subtract_background(image: np.ndarray, *, quantile: float = 0.5) -> np.ndarr
 
 def fluorescence_mask(image: np.ndarray, *, pixel_size_um: float, min_area_um2: float,
                       relative_threshold: float = 0.3, smooth_um: float = 0.5,
-                      seed_threshold_sigma: float = 5.0) -> np.ndarray:
+                      seed_threshold_sigma: float = 5.0, noise_floor_sigma: float = 3.0) -> np.ndarray:
     """Binary mask of fluorescent cells by the paper's steps.
 
     Seeds: pixels above ``median + seed_threshold_sigma * MAD-sigma`` of the background-subtracted
-    image. Each seed component is binarised at ``relative_threshold`` of its own maximum, then
-    dilate -> fill holes -> erode -> smooth -> size filter.
+    image. Each seed component is binarised at ``relative_threshold`` of its own maximum (but never
+    below ``median + noise_floor_sigma * MAD-sigma``, so a slice with no cell gives an empty
+    mask), then dilate -> fill holes -> erode -> smooth -> size filter.
     """
     from skimage import morphology
 
@@ -51,6 +52,9 @@ def fluorescence_mask(image: np.ndarray, *, pixel_size_um: float, min_area_um2: 
     _, (iy, ix) = ndi.distance_transform_edt(lab == 0, return_indices=True)
     nearest = lab[iy, ix]
     thr_img = relative_threshold * np.concatenate([[np.inf], maxima])[nearest]
+    # never below the noise: on a slice with no cell the brightest noise pixel is a seed, and a
+    # fraction of its value lies inside the noise, which would make the whole image one object
+    thr_img = np.maximum(thr_img, med + noise_floor_sigma * max(mad, 1e-12))
     mask = a > thr_img
     r = max(1, int(round(smooth_um / pixel_size_um)))
     se = morphology.disk(r)
@@ -89,7 +93,9 @@ def contact_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um:
 def match_top_bottom(top_labels: np.ndarray, bottom_labels: np.ndarray, *,
                      pixel_size_um: float, max_distance_um: float = 10.0) -> pd.DataFrame:
     """Pair cells between the top and bottom masks: greatest overlap, else nearest centroid
-    within ``max_distance_um``. One row per matched cell."""
+    within ``max_distance_um``. One row per cell: a cell seen on one face with no partner on the
+    other has a contact area of zero there (label 0), a valid measurement (a cell that left that
+    face): its ratio ``other / this`` is 0 and ``this / other`` is undefined (NaN)."""
     top = measure_objects(top_labels, pixel_size_um=pixel_size_um).set_index("label")
     bot = measure_objects(bottom_labels, pixel_size_um=pixel_size_um).set_index("label")
     rows = []
@@ -118,9 +124,20 @@ def match_top_bottom(top_labels: np.ndarray, bottom_labels: np.ndarray, *,
                          area_bottom_um2=rb.area_um2,
                          area_ratio_bottom_over_top=rb.area_um2 / rt.area_um2,
                          area_ratio_top_over_bottom=rt.area_um2 / rb.area_um2))
+    for lt, rt in top.iterrows():  # top cells with no bottom partner: no bottom contact
+        if int(lt) not in {r["label_top"] for r in rows}:
+            rows.append(dict(label_top=int(lt), label_bottom=0, x_um=rt.x_um, y_um=rt.y_um,
+                             area_top_um2=rt.area_um2, area_bottom_um2=0.0,
+                             area_ratio_bottom_over_top=0.0, area_ratio_top_over_bottom=np.nan))
+    for lb, rb in bot.iterrows():  # bottom cells with no top partner: no top contact
+        if int(lb) not in used_b:
+            rows.append(dict(label_top=0, label_bottom=int(lb), x_um=rb.x_um, y_um=rb.y_um,
+                             area_top_um2=0.0, area_bottom_um2=rb.area_um2,
+                             area_ratio_bottom_over_top=np.nan, area_ratio_top_over_bottom=0.0))
     cols = ["label_top", "label_bottom", "x_um", "y_um", "area_top_um2", "area_bottom_um2",
             "area_ratio_bottom_over_top", "area_ratio_top_over_bottom"]
-    return pd.DataFrame(rows, columns=cols)
+    out = pd.DataFrame(rows, columns=cols)
+    return out.astype({c: int if c.startswith("label") else float for c in cols})
 
 
 def outlines(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame:

@@ -440,13 +440,17 @@ def average_over_time_points(pairs: pd.DataFrame, *, max_distance_um: float = 8.
         return pd.DataFrame(columns=["cell", "x_um", "y_um", "n_time_points", "area_top_um2",
                                      "area_bottom_um2", "area_ratio_bottom_over_top",
                                      "area_ratio_top_over_bottom"])
+    num = [c for c in ("x_um", "y_um", "area_top_um2", "area_bottom_um2", "area_ratio_bottom_over_top",
+                       "area_ratio_top_over_bottom") if c in pairs]
+    pairs = pairs.astype({c: float for c in num})  # a copy; an all-empty time point leaves object columns
     pairs = pairs[pairs["time_point"] < pairs["time_point"].min() + n_time_points]
     first_t = pairs["time_point"].min()
     base = pairs[pairs["time_point"] == first_t].reset_index(drop=True)
     assigned = []
     for t, g in pairs.groupby("time_point"):
         for i, r in g.iterrows():
-            d = np.hypot(base.x_um - r.x_um, base.y_um - r.y_um)
+            d = np.hypot(base.x_um.to_numpy() - r.x_um, base.y_um.to_numpy() - r.y_um)
+            d = pd.Series(d, index=base.index)
             j = int(d.idxmin())
             if d[j] <= max_distance_um:
                 assigned.append((j, i))

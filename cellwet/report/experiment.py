@@ -152,7 +152,7 @@ def write_report(out: Path, *, cells: pd.DataFrame, conditions: pd.DataFrame,
                  settings: dict, zprofiles: pd.DataFrame | None = None) -> Path:
     out = Path(out)
     figs = []
-    if len(conditions) and conditions["mean_vx_um_per_s"].notna().any():
+    if len(conditions) and "mean_vx_um_per_s" in conditions and conditions["mean_vx_um_per_s"].notna().any():
         plot_speed_vs_height(conditions[conditions.mean_vx_um_per_s.notna()], out / "speed_vs_height.png")
         plot_superplot(cells, out / "superplot.png")
         plot_speed_vs_gradient(conditions[conditions.mean_vx_um_per_s.notna()], out / "speed_vs_gradient.png")

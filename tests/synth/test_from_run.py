@@ -50,3 +50,15 @@ def test_from_run_refuses_a_folder_without_a_run(tmp_path, capsys):
     assert main(["synth", "--from-run", str(tmp_path / "empty"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "summary.json" in err and "cellwet simulate" in err
+
+
+def test_analyze_reads_the_from_run_manifest(runs, tmp_path):
+    """`cellwet analyze` on the manifest `--from-run` writes (one condition, one day): with seed 0
+    no DIC cell passes the filters and it raised KeyError 'mean_vx_um_per_s' in the report; now
+    conditions.csv keeps the speed columns and the contact ratio, and the report is written."""
+    out = tmp_path / "chamber"
+    assert main(["synth", "--from-run", str(runs / "chamber"), "--out", str(out), "--seed", "0"]) == 0
+    assert main(["analyze", str(out / "manifest.csv"), "--out", str(tmp_path / "an")]) == 0
+    c = pd.read_csv(tmp_path / "an" / "conditions.csv")
+    assert len(c) == 1 and "mean_vx_um_per_s" in c and c.median_area_ratio_bottom_over_top.notna().all()
+    assert (tmp_path / "an" / "report.md").exists()
