@@ -64,17 +64,19 @@ class SynthConfig:
     confocal_pixel_um: float = 0.25
     confocal_cells: int = 6
     confocal_time_points: int = 3
-    # a confocal pair is imaged only where the model has both contacts: `cellwet analyze` cannot
-    # yet read a pair whose bottom (or top) slice holds no cell (docs/synthetic-experiment.md)
-    image_missing_contacts: bool = False
+    # image a confocal pair also where the model cell has no contact on one face (that slice shows
+    # no cell: a contact area of zero); False images only the conditions with both contacts
+    image_missing_contacts: bool = True
     null_condition: bool = False  # every coating of a height gets the first coating's model speed
 
     @staticmethod
     def small() -> "SynthConfig":
-        """The bundled experiment: one chamber length, 3 heights x 2 coatings x 3 days, 20 cells
-        per chamber, 41 frames (10 min)."""
-        return SynthConfig(lengths_um=(220.0,), days=3, cells_per_chamber=20, n_frames=41,
-                           confocal_cells=5)
+        """The bundled experiment: one chamber length, 3 heights x 2 coatings x 3 days, 15 cells
+        per 360 um chamber, 41 frames 7.5 s apart (5 min). The model's cells crawl at 7-21 um/min,
+        so the movie is short and the chamber long enough that a cell stays in the window for
+        most of it (docs/synthetic-experiment.md, "The small bundle's design")."""
+        return SynthConfig(lengths_um=(360.0,), days=3, cells_per_chamber=15, n_frames=41,
+                           frame_interval_s=7.5, confocal_cells=5)
 
 
 def centred_factors(n: int, cv: float, floor: float, rng: np.random.Generator) -> np.ndarray:

@@ -10,38 +10,47 @@ from cellwet.report.compare import compare
 from cellwet.synth.evaluate import closed_loop, evaluate_recovery
 from cellwet.synth.model_stage import predictions_from_table, read_table
 
-# measured on the bundle (cellwet demo --out DIR: REPORT.md "Closed loop", closed_loop.csv)
-MEASURED = ("recovered / model speed - 1 = -2.5% (h 5 PDMS), -13.1% (5 PEG), -14.1% (7 PDMS), -23.7% (7 PEG), "
-            "-3.2% (10 PDMS), -14.7% (10 PEG); area ratio - model contact ratio = +0.02 (5 PDMS), +0.02 "
-            "(5 PEG), -0.16 (10 PDMS: 1.83 vs 1.99, a 5.7 um top contact)")
+# measured on the bundle (cellwet demo --out DIR: REPORT.md "Closed loop", closed_loop.csv;
+# docs/synthetic-experiment.md "The closed loop")
+MEASURED = ("recovered / model speed - 1 = -8.4% (h 5 PDMS), -6.4% (5 PEG), -0.9% (7 PDMS), -1.6% (7 PEG), "
+            "+1.6% (10 PDMS), -8.4% (10 PEG: the classical DIC segmentation cuts these faint 25 um cells "
+            "into pieces, -7.1% on its own segments); area ratio - model contact ratio = -0.02 (5 PDMS), "
+            "+0.02 (5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), -0.25 (10 PDMS: 1.94 vs 2.19, "
+            "the segmented 5.4 um top footprint is larger than the drawn one)")
 
 
 @pytest.mark.xfail(strict=True, reason="the loop does not close within the issue's tolerances: " + MEASURED)
 def test_closed_loop_recovers_model_speed_and_contact_ratio(bundled, analysed):
     """The issue's criteria: every condition's recovered mean V_x within 5% of the model speed, and
     every recovered bottom/top area ratio within 0.05 of the model's contact ratio (the conditions
-    whose model cell has both contacts)."""
+    whose model ratio is defined: a top contact; 0 where the cell has no bottom contact)."""
     loop = closed_loop(bundled, analysed)
     assert len(loop) == 6
     assert (loop.speed_error.abs() <= 0.05).all(), loop[["chamber_height_um", "bottom_coating", "speed_error"]]
     r = loop.dropna(subset=["model_contact_ratio_bottom_over_top"])
-    r = r[r.model_contact_ratio_bottom_over_top > 0]
-    assert len(r) == 3 and (r.ratio_error.abs() <= 0.05).all(), r[["chamber_height_um", "ratio_error"]]
+    assert len(r) == 5 and (r.ratio_error.abs() <= 0.05).all(), r[["chamber_height_um", "ratio_error"]]
 
 
 def test_closed_loop_what_holds(bundled, analysed):
-    """What does hold (measured: see MEASURED). On the segments it kept, the image analysis is within
-    6.2% of their true V_x (h 5 PEG; the others 0.2-4.8%); a regression floor of 10%, not the
-    issue's 5%. The analysis finds the model's slowest condition, its speeds follow the model's
-    across conditions (correlation 0.97), and the two chambers whose contacts are both longer than
-    10 um (h = 5 um) have their contact ratio within 0.05."""
+    """What does hold (measured: see MEASURED). The paper's filters on the true tracks are within 2.7%
+    of every cell's V_x in each condition (the bundle's design: a 360 um chamber and a 5 min movie,
+    so a cell of the model's speed stays in the window; the filters on the earlier 220 um / 10 min
+    bundle were up to 16% low): a perfect image analysis would close the speed loop within 5%.
+    On the segments it kept, the image analysis is within 7.4% of their true V_x (10 PDMS +7.4%,
+    10 PEG -7.1%, the others 0.8-3.0%); a regression floor of 10%, not the issue's 5%. It finds
+    the model's slowest condition, its speeds follow the model's across conditions (correlation
+    0.99), the h = 5 um ratios are within 0.05, and a face without contact gives a ratio of 0."""
     loop = closed_loop(bundled, analysed).set_index(["chamber_height_um", "bottom_coating"])
     rec = evaluate_recovery(bundled, analysed)["conditions"].set_index(["chamber_height_um", "bottom_coating"])
+    assert ((rec.true_filtered_vx_um_per_s / loop.model_speed_um_per_s - 1).abs() < 0.05).all()
     assert (rec.error_vs_same_segments.abs() < 0.10).all()
     assert loop.recovered_vx_um_per_s.idxmin() == loop.model_speed_um_per_s.idxmin()
     assert np.corrcoef(loop.recovered_vx_um_per_s, loop.model_speed_um_per_s)[0, 1] > 0.9
     for key in [(5.0, "PDMS"), (5.0, "PEG")]:
         assert abs(loop.ratio_error[key]) <= 0.05, key
+    for key in [(7.0, "PEG"), (10.0, "PEG")]:  # the model cell has no bottom contact
+        assert loop.model_contact_ratio_bottom_over_top[key] == 0 and loop.recovered_area_ratio[key] == 0, key
+    assert np.isnan(loop.recovered_area_ratio[(7.0, "PDMS")])  # no top contact: undefined
 
 
 def test_compare_on_the_bundle_reports_the_model_it_was_rendered_from(analysed, bundled, tmp_path):

@@ -18,15 +18,15 @@ def test_bundled_experiment_regenerates_exactly(bundled):
 
 def test_synthetic_dic_segmentation_floor(bundled):
     """Measured on every 8th frame of the bundle (python3 -m cellwet.analysis.quality
-    --synthetic DIR): F1 at IoU 0.5 = 0.17, mean IoU 0.29. The cells are now the model's
-    cross-sections (14-28 um long, flat where they fill the chamber), not 10 um domes (F1 0.62,
-    mean IoU 0.44 on those): the segmentation's masks are a pixel or two wider than these thin
-    cells and it cuts the long ones (docs/synthetic-experiment.md). A floor for regressions on
-    this bundle, not a target."""
+    --synthetic DIR): F1 at IoU 0.5 = 0.24, mean IoU 0.33 (0.17 and 0.29 on the earlier, denser
+    220 um bundle). Low because the classical segmenter cuts the model's long smooth cells: DIC
+    shows relief only where the thickness changes along the shear axis, so the rim of a flat
+    cell has gaps and hole filling leaves crescents and pieces (docs/synthetic-experiment.md,
+    "DIC segmentation"). A floor for regressions a little under the measured values."""
     from cellwet.analysis.quality import synthetic_dic_quality
 
     q = synthetic_dic_quality(bundled)
-    assert q["frames"] > 100 and q["f1"] >= 0.14 and q["mean_iou"] >= 0.26
+    assert q["frames"] > 100 and q["f1"] >= 0.22 and q["mean_iou"] >= 0.31
 
 
 def test_bundle_truth_is_the_model(bundled):
@@ -35,7 +35,7 @@ def test_bundle_truth_is_the_model(bundled):
     model's (the mean V_x inside the chamber window, ``true_mean_vx_um_per_s``, is up to 3% lower:
     a fast cell that starts near the far end has no two frames 45 s apart inside it); the true
     contact ratios scatter about the model's contact-length ratio; a condition whose model cell
-    lacks a contact has no confocal pair."""
+    lacks a contact on one face has a confocal pair whose slice of that face shows no cell."""
     import pandas as pd
 
     from cellwet.synth.model_stage import read_table
@@ -50,18 +50,21 @@ def test_bundle_truth_is_the_model(bundled):
                 r.cache_key, r.preset) == (m.speed_um_per_s, m.contact_length_bottom_um,
                                            m.effective_height_um, m.cache_key, m.preset)
         v = cells[(cells.chamber_height_um == r.chamber_height_um) & (cells.bottom_coating == r.bottom_coating)]
-        assert len(v) == 60 and abs(v.speed_um_per_s.mean() / m.speed_um_per_s - 1) < 1e-9
+        assert len(v) == 45 and abs(v.speed_um_per_s.mean() / m.speed_um_per_s - 1) < 1e-9
     contact = pd.read_csv(bundled / "truth" / "contact.csv")
     manifest = pd.read_csv(bundled / "manifest.csv")
     for (h, coat), m in model.items():
         c = contact[(contact.chamber_height_um == h) & (contact.bottom_coating == coat)]
         pairs = manifest[(manifest.kind == "confocal_top") & (manifest.chamber_height_um == h)
                          & (manifest.bottom_coating == coat)]
+        assert len(pairs) == 3 and len(c) == 15  # 5 footprints x 3 days, also without a contact
         if m.contact_length_bottom_um > 0 and (m.contact_length_top_um or 0) > 0:
-            assert len(pairs) == 3 and abs(c.area_ratio_bottom_over_top.median()
-                                           - m.contact_ratio_bottom_over_top) < 0.05 * m.contact_ratio_bottom_over_top
-        else:
-            assert len(pairs) == 0 and len(c) == 0
+            assert abs(c.area_ratio_bottom_over_top.median()
+                       - m.contact_ratio_bottom_over_top) < 0.05 * m.contact_ratio_bottom_over_top
+        elif (m.contact_length_top_um or 0) > 0:  # no bottom contact: a bottom area of zero
+            assert (c.area_bottom_um2 == 0).all() and (c.area_ratio_bottom_over_top == 0).all()
+        else:  # no top contact: the ratio is undefined
+            assert (c.area_top_um2 == 0).all() and c.area_ratio_bottom_over_top.isna().all()
 
 
 def test_same_seed_same_bytes_different_seed_different(tmp_path):
