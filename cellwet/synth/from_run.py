@@ -95,7 +95,7 @@ def _write(outp: Path, cfg: SynthConfig, m: ModelCondition, rng, *, run_dir: str
     faces = [("confocal_bottom", m.contact_length_bottom_um)]
     if m.contact_length_top_um is not None:
         faces.insert(0, ("confocal_top", m.contact_length_top_um))
-    if all(ln > 0 for _, ln in faces):
+    if cfg.image_missing_contacts or all(ln > 0 for _, ln in faces):  # a face without contact shows no cell
         pos, size = confocal_layout(m, cfg, cfg.confocal_cells, rng)
         ang = rng.normal(0, 0.3, cfg.confocal_cells)
         for kind, ln in faces:
@@ -118,8 +118,9 @@ def _write(outp: Path, cfg: SynthConfig, m: ModelCondition, rng, *, run_dir: str
     note = ("one substrate: no top face, so no confocal_top image (there is no top contact) and no "
             "manifest (it needs a chamber height; `cellwet track images/dic.ome.tif` tracks the movie); "
             "the z-stack goes up to the cell's top" if h is None else
-            "chamber: confocal top and bottom contacts" if len(written) == 4 else
-            "chamber: a face without contact (the cell left it), so no confocal pair")
+            "chamber: confocal top and bottom contacts" if all(ln > 0 for _, ln in faces) else
+            "chamber: confocal top and bottom, a face without contact (the cell left it) shows no cell"
+            if len(written) == 4 else "chamber: a face without contact (the cell left it), so no confocal pair")
     write_json(outp / "truth" / "model.json", provenance(command="synth --from-run", run=run_dir, seed=seed,
                                                          model={**asdict(replace(m, thickness_um=(),
                                                                                  section_length_um=()))},

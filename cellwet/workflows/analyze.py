@@ -204,6 +204,10 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
         cells["vx_um_per_s"] = np.nan
     if "area_ratio_bottom_over_top" not in cells:
         cells["area_ratio_bottom_over_top"] = np.nan
+    # a frame of cells without speeds (confocal) or without ratios (DIC) leaves object columns
+    # after the concat; the statistics need numbers (NaN where a cell has none)
+    for c in ("vx_um_per_s", "area_ratio_bottom_over_top"):
+        cells[c] = pd.to_numeric(cells[c], errors="coerce").astype(float)
     tracks = pd.concat(all_tracks, ignore_index=True) if all_tracks else pd.DataFrame()
     conditions = stats.summarize_conditions(cells)
     days = stats.summarize_days(cells[cells["vx_um_per_s"].notna()])

@@ -149,7 +149,7 @@ def closed_loop_section(loop: pd.DataFrame) -> str:
     n_r = int((loop.ratio_error[ok_r].abs() <= 0.05).sum())
     return "\n".join([table, "",
                       f"Within the issue's 5% of the model speed: {n_v} of {len(loop)} conditions; within 0.05 of "
-                      f"the model's contact ratio: {n_r} of {int(ok_r.sum())} conditions with both contacts "
-                      "(a condition whose model cell has no bottom or no top contact has no confocal pair: "
-                      "docs/synthetic-experiment.md). The speed's shortfall splits into the image analysis "
+                      f"the model's contact ratio: {n_r} of {int(ok_r.sum())} conditions with a defined ratio "
+                      "(no bottom contact: ratio 0; no top contact: undefined; docs/synthetic-experiment.md). "
+                      "The speed's shortfall splits into the image analysis "
                       "on the segments it kept and which segments it kept: see *Analysis vs ground truth*.", ""])

@@ -12,9 +12,10 @@ from cellwet.report.experiment import md_cell, speeds_per_min, superplot_figure
 from cellwet.synth.experiment import SynthConfig, write_experiment
 from cellwet.workflows.analyze import analyze_manifest
 
-# 2 heights x 2 coatings, 2 days, 10 frames: 8 DIC files of a few cells, one confocal pair per day
+# 2 heights x 2 coatings, 2 days, 16 frames 7.5 s apart (the model's cells cross a 120 um chamber
+# fast): 8 DIC files of a few cells, one confocal pair per day
 TINY = SynthConfig(heights_um=(5.0, 10.0), coatings=("PDMS", "PEG"), lengths_um=(120.0,), days=2,
-                   cells_per_chamber=6, n_frames=10, confocal_cells=2, confocal_time_points=1)
+                   cells_per_chamber=6, n_frames=16, frame_interval_s=7.5, confocal_cells=2, confocal_time_points=1)
 
 
 def split_row(line: str) -> list[str]:

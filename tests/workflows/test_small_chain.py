@@ -16,7 +16,7 @@ from cellwet.synth.model_stage import run_model_stage
 from cellwet.workflows.predictions import predictions_table
 
 TINY = SynthConfig(heights_um=(5.0, 10.0), coatings=("PDMS", "PEG"), lengths_um=(120.0,), days=2,
-                   cells_per_chamber=6, n_frames=12, confocal_cells=3, confocal_time_points=1)
+                   cells_per_chamber=6, n_frames=12, frame_interval_s=7.5, confocal_cells=3, confocal_time_points=1)
 
 
 def test_synth_analyze_predict_compare_end_to_end(tmp_path, capsys):
