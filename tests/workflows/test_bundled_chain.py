@@ -14,13 +14,14 @@ from cellwet.workflows.analyze import analyze_manifest
 
 @pytest.mark.e2e
 @pytest.mark.xfail(strict=True, reason="measured on the bundle rendered from the model: the image analysis is "
-                   "-6.2% off the true V_x of its segments at h = 5 um PEG (0.2-4.8% elsewhere), and the area "
-                   "ratio at h = 10 um PDMS is 1.83 against a true median of 2.00 (a 5.7 um top contact); "
-                   "docs/synthetic-experiment.md")
+                   "+7.4% (h = 10 um PDMS) and -7.1% (10 um PEG) off the true V_x of its segments (within 3% "
+                   "elsewhere), and the area ratio at h = 10 um PDMS is 1.94 against a true median of 2.24 (a "
+                   "5.4 um top contact); docs/synthetic-experiment.md")
 def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     """The image analysis within 5% of the true V_x of the segments it kept in every condition, and
-    the median area ratio within 0.05 of the true median in every condition with a confocal pair.
-    On the earlier bundle of 10 um domes both held (1.5%, 0.04)."""
+    the median area ratio within 0.05 of the true median in every condition with a defined ratio
+    (0 where the cell has no bottom contact). On the earlier bundle of 10 um domes both held (1.5%,
+    0.04)."""
     from cellwet.synth.evaluate import evaluate_recovery
 
     rec = evaluate_recovery(bundled, analysed)
@@ -30,21 +31,32 @@ def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     cond = pd.read_csv(analysed / "conditions.csv")
     tc = pd.read_csv(bundled / "truth" / "contact.csv").groupby(
         ["chamber_height_um", "bottom_coating"]).area_ratio_bottom_over_top.median().rename("t").reset_index()
-    m = cond.merge(tc, on=["chamber_height_um", "bottom_coating"])
-    assert len(m) == 3
+    m = cond.merge(tc.dropna(subset=["t"]), on=["chamber_height_um", "bottom_coating"])
+    assert len(m) == 5
     assert (m.median_area_ratio_bottom_over_top - m.t).abs().max() < 0.05
 
 
 @pytest.mark.e2e
-def test_filters_select_against_fast_cells_even_on_true_tracks(bundled, analysed):
-    """The paper's filters applied to the true tracks keep cells whose speed (drawn around the
-    model's) is lower than that of the cells they drop (measured on the bundle: 58% kept, dropped
-    12.2% faster)."""
-    from cellwet.synth.evaluate import evaluate_recovery
+def test_the_bundle_design_keeps_fast_cells_and_long_movies_drop_them(bundled, analysed, tmp_path):
+    """On the small bundle (360 um, 5 min) the paper's filters on the true tracks keep 81% of the
+    cells and the dropped ones are 6% slower (no selection by speed: a cell of the model's speed
+    stays in the window). On the earlier design (220 um, 41 frames 15 s apart, 20 cells) they keep
+    fewer and drop the fast cells (measured with the earlier table: 58% kept, dropped 12.2% faster):
+    the selection finding, a property of the protocol."""
+    import dataclasses
+
+    from cellwet.analysis.pipeline import TrackSettings
+    from cellwet.synth.evaluate import _truth_tracks, evaluate_recovery, filter_selection, filtered_truth
 
     sel = evaluate_recovery(bundled, analysed)["selection"]
-    assert 0.3 < sel["fraction_of_cells_kept"] < 0.9
-    assert sel["dropped_over_kept_speed"] > 1.0
+    assert 0.7 < sel["fraction_of_cells_kept"] < 0.95 and abs(sel["dropped_over_kept_speed"] - 1) < 0.1
+    long_movie = dataclasses.replace(SynthConfig.small(), lengths_um=(220.0,), frame_interval_s=15.0,
+                                     cells_per_chamber=20)
+    write_experiment(tmp_path / "long", long_movie, seed=2019)
+    filt = filtered_truth(_truth_tracks(tmp_path / "long"), pd.read_csv(tmp_path / "long" / "manifest.csv"),
+                          settings=TrackSettings(), frame_interval_s=15.0)
+    old = filter_selection(filt, pd.read_csv(tmp_path / "long" / "truth" / "cells.csv"))
+    assert old["fraction_of_cells_kept"] < sel["fraction_of_cells_kept"] and old["dropped_over_kept_speed"] > 1.0
 
 
 @pytest.mark.e2e
@@ -79,7 +91,7 @@ def test_designed_null_is_not_found_over_seeds(tmp_path):
 
 @pytest.mark.e2e
 def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
-    """Measured: 99.6% of the 1137 true links inside the filtered tracks are linked correctly (on
+    """Measured: 99.8% of the 1965 true links inside the filtered tracks are linked correctly (on
     the earlier dome bundle: all 4731)."""
     from cellwet.synth.evaluate import evaluate_recovery
 
@@ -88,7 +100,7 @@ def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
 
 
 @pytest.mark.e2e
-@pytest.mark.xfail(strict=True, reason="measured: 88.5% of the 3535 true links with both ends detected in the raw "
+@pytest.mark.xfail(strict=True, reason="measured: 93.0% of the 4121 true links with both ends detected in the raw "
                    "tracks (the earlier dome bundle: 96.1% of 8977); segmentation cuts and merges the model's "
                    "long cells")
 def test_raw_tracks_link_the_true_frame_to_frame_links(bundled):
