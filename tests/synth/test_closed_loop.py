@@ -35,7 +35,7 @@ def test_closed_loop_what_holds(bundled, analysed):
     """What does hold (measured: see MEASURED). The paper's filters on the true tracks are within 2.7%
     of every cell's V_x in each condition (the bundle's design: a 360 um chamber and a 5 min movie,
     so a cell of the model's speed stays in the window; the filters on the earlier 220 um / 10 min
-    bundle were up to 5.9% low): a perfect image analysis would close the speed loop within 5%.
+    design are up to 13.1% low): a perfect image analysis would close the speed loop within 5%.
     On the segments it kept, the image analysis is within 7.4% of their true V_x (10 PDMS +7.4%,
     10 PEG -7.1%, the others 0.8-3.0%); a regression floor of 10%, not the issue's 5%. It finds
     the model's slowest condition, its speeds follow the model's across conditions (correlation

@@ -41,7 +41,8 @@ def test_the_bundle_design_keeps_fast_cells_and_long_movies_drop_them(bundled, a
     """On the small bundle (360 um, 5 min) the paper's filters on the true tracks keep 81% of the
     cells and the dropped ones are 6% slower (no selection by speed: a cell of the model's speed
     stays in the window). On the earlier design (220 um, 41 frames 15 s apart, 20 cells) they keep
-    fewer and drop the fast cells (measured with the earlier table: 58% kept, dropped 12.2% faster):
+    fewer and drop the fast cells (measured: 56% kept, the dropped 13.9% faster; the condition means
+    up to 13.1% below every cell's):
     the selection finding, a property of the protocol."""
     import dataclasses
 
