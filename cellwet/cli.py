@@ -187,7 +187,11 @@ def _cmd_compare(args) -> int:
     from cellwet.report.compare import compare
 
     res = compare(args.experiment, args.model, out=args.out, force=args.force)
-    print(f"wrote {res['figure']}")
+    a = res["agreement"]
+    print(f"agreement over {a['n_conditions']} condition(s): experiment / model speed {a['slope_exp_over_model']:.3f} "
+          f"(slope through the origin; per condition {a['min_exp_over_model']:.3f}-{a['max_exp_over_model']:.3f}), "
+          f"Pearson r {a['pearson_r']:.3f}")
+    print(f"wrote {res['figure']}, compare.csv, agreement.json")
     return 0
 
 

@@ -55,7 +55,29 @@ def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force
     mod = read_model(model)
     with OutDir(out, force=force, command="compare") as outp:
         res = _compare_into(outp, cells, mod, exp, model, plt)
-    return dict(figure=str(Path(out) / "compare.png"), table=res)
+    return dict(figure=str(Path(out) / "compare.png"), table=res, agreement=agreement(res))
+
+
+def agreement(table: pd.DataFrame) -> dict:
+    """How far the experiment's condition means follow the model's speeds.
+
+    Over the n conditions that have both, with e_i the experiment's mean V_x and m_i the model's
+    speed: the slope through the origin ``s = sum e_i m_i / sum m_i^2`` (1: the experiment
+    moves at the model's speeds), the ratios ``e_i / m_i`` (their median and range), and Pearson's
+    r between e and m (the model's ordering of the conditions; n >= 3). Empty (NaN) without
+    conditions in common."""
+    j = table.dropna(subset=["exp_mean_vx_um_per_s", "speed_um_per_s"])
+    j = j[j.speed_um_per_s > 0]
+    n = len(j)
+    e, m = j.exp_mean_vx_um_per_s.to_numpy(float), j.speed_um_per_s.to_numpy(float)
+    ratio = e / m if n else np.array([])
+    r = (float(np.corrcoef(e, m)[0, 1]) if n >= 3 and e.std() > 0 and m.std() > 0 else float("nan"))
+    return {"n_conditions": n,
+            "slope_exp_over_model": float((e * m).sum() / (m * m).sum()) if n else float("nan"),
+            "median_exp_over_model": float(np.median(ratio)) if n else float("nan"),
+            "min_exp_over_model": float(ratio.min()) if n else float("nan"),
+            "max_exp_over_model": float(ratio.max()) if n else float("nan"),
+            "pearson_r": r}
 
 
 def _compare_into(outp, cells, mod, exp, model, plt):
@@ -102,6 +124,8 @@ def _compare_into(outp, cells, mod, exp, model, plt):
     table = e.rename(columns={"mean": "exp_mean_vx_um_per_s", "sem": "exp_sem_vx_um_per_s",
                               "size": "n_cells"}).merge(
         mod, on=["bottom_coating", "chamber_height_um"], how="left")
+    table["exp_over_model_speed"] = table.exp_mean_vx_um_per_s / table.speed_um_per_s
     write_csv(outp / "compare.csv", table)
+    write_json(outp / "agreement.json", agreement(table))
     write_json(outp / "run.json", provenance(command="compare", experiment=str(exp), model=str(model)))
     return table

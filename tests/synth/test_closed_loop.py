@@ -59,7 +59,13 @@ def test_compare_on_the_bundle_reports_the_model_it_was_rendered_from(analysed, 
     analysis (the closed loop's numbers)."""
     (tmp_path / "model").mkdir()
     write_csv(tmp_path / "model" / "model_predictions.csv", predictions_from_table(read_table()))
-    t = compare(analysed, tmp_path / "model", out=tmp_path / "cmp", force=True)["table"]
+    res = compare(analysed, tmp_path / "model", out=tmp_path / "cmp", force=True)
+    t = res["table"]
+    # the issue's "metric near 1": the experiment moves at the model's speeds (slope through the
+    # origin within 5% of 1) in the model's order of the conditions (r >= 0.95)
+    a = res["agreement"]
+    assert a["n_conditions"] == 6
+    assert abs(a["slope_exp_over_model"] - 1) <= 0.05 and a["pearson_r"] >= 0.95
     truth = pd.read_csv(bundled / "truth" / "conditions.csv")
     j = t.merge(truth, on=["chamber_height_um", "bottom_coating"])
     assert len(j) == 6 and (j.speed_um_per_s == j.model_speed_um_per_s).all()
