@@ -55,15 +55,19 @@ def model_notes(pred) -> str:
         lines.append("The model's PEG-bottom cell is faster than its PDMS-bottom one at h = "
                      + ", ".join(f"{h:g}" for h in faster) + " um: on the weak (10 pN) bottom it spreads "
                      "onto the 30 pN top face and crawls there with a small bottom contact or none.")
+    ratio = pd.to_numeric(pred.contact_ratio_bottom_over_top, errors="coerce")
+    released = pred[pred.bottom_coating.eq("PDMS") & ratio.isna() & pred.speed_um_per_s.notna()]
+    if len(released):
+        lines.append("At h = " + ", ".join(f"{h:g}" for h in released.chamber_height_um) + " um the PDMS-bottom "
+                     "cell let go of the top face and crawls on the bottom alone under the ceiling, like a cell "
+                     "on one substrate, faster than where it holds both faces: the model's speed is not "
+                     "monotone in the height (docs/investigations/2026-12-16-chamber-symmetry.md in the "
+                     "cellwet sources).")
     unsteady = pred[~pred.steady.astype(bool)]
     if len(unsteady):
         which = "; ".join(f"h = {r.chamber_height_um:g} um {r.bottom_coating}" for _, r in unsteady.iterrows())
         lines.append(f"Not steady by the run's time limit: {which}. Their speeds are the mean over the last "
-                     "window. In the 30/30 pN chambers the model has no steady state at `standard` near "
-                     "h = 5 um (the contacts rock between the faces; steady at `accurate`) and near h = 7 um "
-                     "(the top contact shrinks until the cell lets go of the top face, then a slow "
-                     "oscillation): docs/investigations/2026-12-16-chamber-symmetry.md in the cellwet "
-                     "sources.")
+                     "window; raise the scene's max_time_s (`cellwet simulate chamber --set max_time_s=...`).")
     return ("\n" + "\n".join(f"- {x}" for x in lines) + "\n") if lines else ""
 
 
