@@ -414,6 +414,10 @@ class SteadyState(Observer):
         self.every = every_steps
         self.floor = speed_floor_um_per_s
         self.max_period = max_period_s
+        # set again by start() from the model (a rule used without start() looks for no cycle)
+        self.unit: float | None = None
+        self._cycles = False
+        self._checks = 0
 
     def start(self, model, state, record):
         self.window = steady_window(self.window, model.averaging_period_s)
