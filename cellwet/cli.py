@@ -426,10 +426,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="their instance masks, in the same order (0 = background, one id per cell)")
     sp.add_argument("--pixel-size-um", type=_positive, required=True)
     sp.add_argument("--seed", type=int, default=0, help="seed of the pixel sampling and the forest")
-    sp.add_argument("--smooth-px", type=_non_negative, default=0.0,
+    sp.add_argument("--smooth-px", type=_non_negative, default=None,
                     help="smooth the class probabilities by a Gaussian of this many (working) pixels before "
                     "the watershed: fewer fragments on noisy images, but thin boundaries between small "
-                    "touching cells may vanish (default 0)")
+                    "touching cells may vanish (default 1, chosen by cross-validation; 0 turns it off)")
     out_arg(sp)
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_train_segmenter)

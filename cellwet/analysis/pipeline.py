@@ -328,7 +328,7 @@ def _read_annotated(path, *, what: str, labels: bool) -> list[np.ndarray]:
 
 
 def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str, force: bool = False,
-                    seed: int = 0, smooth_px: float = 0.0) -> dict:
+                    seed: int = 0, smooth_px: float | None = None) -> dict:
     """``cellwet train-segmenter``: fit :func:`cellwet.analysis.trainable.train` on images and
     their instance masks (paired in order; a stack pairs frame by frame) and write the model folder
     (model.joblib, model.json with the features, pixel size, training files and sha256, versions)."""
@@ -346,7 +346,7 @@ def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str
         labs += fm
     with OutDir(out, force=force, command="train-segmenter") as outp:
         forest, meta = trainable.train(imgs, labs, pixel_size_um=pixel_size_um, rng=np.random.default_rng(seed),
-                                       smooth_px=smooth_px)
+                                       **({} if smooth_px is None else dict(smooth_px=smooth_px)))
         meta.update(seed=seed, training=[dict(image=str(Path(i).resolve()), image_sha256=sha256_file(i),
                                               masks=str(Path(m).resolve()), masks_sha256=sha256_file(m))
                                          for i, m in zip(images, masks)],

@@ -77,6 +77,75 @@ def trained_segmenter_quality(real: Path, *, seed: int = 0, **train_kw) -> list[
     return rows
 
 
+def training_annotations(real: Path) -> dict:
+    """The training annotations of the fixed split only (never the evaluation frames): T98G sets 1
+    and 2 (0.87 um/px), C2C12 frames 0-4 (1 um/px), as ``{name: (images, masks, pixel_size_um)}``."""
+    import tifffile
+    from PIL import Image
+
+    base = real / "usiigaci-t98g-phase" / "train"
+    z = np.load(real / "laptrack-c2c12-phase" / "data_small.npz")
+    return {"T98G sets 1-2": ([tifffile.imread(base / s / "raw.tif") for s in ("set1", "set2")],
+                              [np.array(Image.open(base / s / "instances_ids.png")) for s in ("set1", "set2")],
+                              0.87),
+            "C2C12 frames 0-4": (list(z["images"][:5]), list(z["labels"][:5]), 1.0)}
+
+
+# The grids that chose the trainable segmenter's defaults (docs/analysis.md): training options
+# (features, forest) x the watershed's options, every pair scored by cross_validate_trained.
+CV_TRAIN_GRID = [dict(local_std=False), dict(local_std=True),
+                 dict(local_std=True, n_estimators=150, max_depth=24),
+                 dict(local_std=True, n_estimators=150, max_depth=32), dict(local_std=True, num_sigma=7),
+                 dict(local_std=True, samples_per_class=40000)]
+CV_POST_GRID = ([dict(markers="interior", seed_fraction=sf, smooth_px=sm, min_area_fraction=ma, fill_holes=fh)
+                 for sf in (0.1, 0.2, 0.3) for sm in (0.0, 1.0, 1.5) for ma in (0.2, 0.3) for fh in (False, True)]
+                + [dict(markers="distance", h_fraction=h, seed_fraction=sf, smooth_px=sm, min_area_fraction=0.2)
+                   for h in (0.2, 0.3, 0.4) for sf in (0.1, 0.2) for sm in (0.0, 1.0)])
+
+
+def cross_validate_trained(annotations: dict, *, train_grid: list[dict], post_grid: list[dict],
+                           seed: int = 0) -> pd.DataFrame:
+    """Leave-one-image-out cross-validation of the trainable segmenter on ``annotations``
+    (``{name: (images, masks, pixel_size_um)}``, at least two images each). On the real sets these
+    are the training annotations of the fixed split, :func:`training_annotations` (T98G: train on
+    set 1, score set 2 and the reverse; C2C12: train on four of frames 0-4, score the fifth): the
+    procedure that chooses the defaults; the held-out evaluation frames (T98G set 3, C2C12 5-9) are
+    never read. The criterion is the mean over the sets of the mean fold F1 (:func:`cv_summary`).
+
+    Each dict of ``train_grid`` is passed to :func:`cellwet.analysis.trainable.train` (features,
+    forest); for each fold's model every dict of ``post_grid`` overrides the watershed's options in
+    the model's meta (``seed_fraction``, ``min_area_fraction``, ``smooth_px``, ``markers``,
+    ``h_fraction``, ``fill_holes``) on the same class probabilities. Returns one row per (set,
+    training config, post-processing config, fold) with the fold's F1 at IoU 0.5 and mean IoU."""
+    from skimage.segmentation import relabel_sequential
+
+    from cellwet.analysis import trainable
+
+    rows = []
+    for name, (imgs, masks, px) in annotations.items():
+        for ti, tkw in enumerate(train_grid):
+            for k in range(len(imgs)):
+                keep = [i for i in range(len(imgs)) if i != k]
+                forest, meta = trainable.train([imgs[i] for i in keep], [masks[i] for i in keep],
+                                               pixel_size_um=px, rng=np.random.default_rng(seed), **tkw)
+                p = trainable.probabilities(forest, meta, imgs[k], pixel_size_um=px)
+                for pi, pkw in enumerate(post_grid):
+                    lab = trainable.labels_from_probabilities(p, meta={**meta, **pkw})
+                    lab = relabel_sequential(trainable.resize_labels(lab, imgs[k].shape))[0]
+                    r = match_instances(lab, masks[k])
+                    rows.append(dict(set=name, train=ti, post=pi, fold=k, f1=r["f1"], mean_iou=r["mean_iou"],
+                                     train_config=repr(tkw), post_config=repr(pkw)))
+    return pd.DataFrame(rows)
+
+
+def cv_summary(cv: pd.DataFrame) -> pd.DataFrame:
+    """Mean fold F1 per set and configuration, and their mean over the two sets (the criterion),
+    best first."""
+    t = cv.groupby(["train_config", "post_config", "set"])["f1"].mean().unstack("set")
+    t["mean"] = t.mean(axis=1)
+    return t.sort_values("mean", ascending=False)
+
+
 def t98g_track_agreement(real: Path) -> dict:
     """Our T98G tracks against Usiigaci's automated ones (30 px pairing)."""
     base = real / "usiigaci-t98g-phase"
@@ -110,10 +179,23 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", type=Path, help="a cellwet synth output folder")
     ap.add_argument("--trained", action="store_true", help="only the trainable segmenter on held-out "
                     "annotations of the real sets (a few minutes)")
-    ap.add_argument("--smooth-px", type=float, default=0.0, help="--trained: the model's probability smoothing")
+    ap.add_argument("--smooth-px", type=float, default=None,
+                    help="--trained: the model's probability smoothing (default: the trainer's, 1 px)")
+    ap.add_argument("--cv", type=Path, metavar="CSV", help="only the cross-validation inside the training "
+                    "annotations that chose the trainable segmenter's defaults (CV_TRAIN_GRID x CV_POST_GRID; "
+                    "about 10 min on 2 cores); the folds to CSV, the best configurations printed")
     args = ap.parse_args(argv)
+    if args.cv is not None:
+        from cellwet.outputs import write_csv
+
+        cv = cross_validate_trained(training_annotations(args.real), train_grid=CV_TRAIN_GRID, post_grid=CV_POST_GRID)
+        write_csv(args.cv, cv)
+        with pd.option_context("display.width", 250, "display.max_colwidth", 200):
+            print(cv_summary(cv).head(10).round(3).to_string())
+        return 0
     if args.trained:
-        for r in trained_segmenter_quality(args.real, smooth_px=args.smooth_px):
+        kw = {} if args.smooth_px is None else dict(smooth_px=args.smooth_px)
+        for r in trained_segmenter_quality(args.real, **kw):
             print(f"{r['set']}: trained F1 {r['f1']:.3f}, mean IoU {r['mean_iou']:.3f} (classical F1 "
                   f"{r['f1_classical']:.3f}); training {r['train_s']:.0f} s, {r['predict_s_per_frame']:.2f} "
                   "s per frame")

@@ -1,20 +1,24 @@
-"""A segmenter a lab trains on a few annotated frames: a pixel classifier on multiscale features
-(as ilastik does) with a random forest, then a seeded watershed that separates touching cells.
+"""A segmenter a lab trains on a few annotated frames: a pixel classifier on multiscale features (as
+ilastik does) with a random forest, then a seeded watershed that separates touching cells.
 
-Training (:func:`train`): each image is normalised (its 1st-99th percentile to 0-1) and rescaled
-to the model's pixel size; :func:`skimage.feature.multiscale_basic_features` gives per pixel the
-Gaussian-smoothed intensity, gradient magnitude and Hessian eigenvalues at scales
-``sigma = sigma_min_um ... sigma_max_um`` (in um, so the features mean the same at any pixel
-size). Each pixel of an instance mask is labelled background (0), cell interior (1) or cell
-boundary (2: the object's pixels within ``boundary_um`` of another label), and a random forest
-learns the class from the features on a class-balanced random sample of pixels.
+Training (:func:`train`): each image is normalised (its 1st-99th percentile to 0-1) and rescaled to
+the model's pixel size; :func:`skimage.feature.multiscale_basic_features` gives per pixel the
+Gaussian-smoothed intensity, gradient magnitude and Hessian eigenvalues at scales ``sigma =
+sigma_min_um ... sigma_max_um`` (in um, so the features mean the same at any pixel size), and with
+``local_std`` the local standard deviation ``sqrt(G_s * I^2 - (G_s * I)^2)`` at the same scales
+(label-free cells are textured, the background flat). Each pixel of an instance mask is labelled
+background (0), cell interior (1) or cell boundary (2: the object's pixels within ``boundary_um`` of
+another label), and a random forest learns the class from the features on a class-balanced random
+sample of pixels.
 
 Prediction (:func:`predict_labels`): the class probabilities ``p_0, p_1, p_2`` per pixel (smoothed
-by a Gaussian of ``smooth_px`` working pixels when the model was trained with one); cells are
-the pixels with ``p_1 + p_2 > 1/2``; seeds are the connected regions with ``p_1 > 1/2`` (larger
-than ``seed_fraction`` of the median training cell); a watershed of ``p_2 - p_1`` from the seeds
-within the cell pixels draws the boundaries between touching cells; objects smaller than
-``min_area_fraction`` of the median training cell are dropped.
+by a Gaussian of ``smooth_px`` working pixels when the model was trained with one); cells are the
+pixels with ``p_1 + p_2 > 1/2`` (holes filled with ``fill_holes``); seeds are the connected regions
+with ``p_1 > 1/2`` (larger than ``seed_fraction`` of the median training cell), or with
+``markers="distance"`` the h-maxima of those regions' distance transform (h = ``h_fraction`` of the
+median cell's radius; the distance over that radius is then subtracted from the surface); a
+watershed of ``p_2 - p_1`` from the seeds within the cell pixels draws the boundaries between
+touching cells; objects smaller than ``min_area_fraction`` of the median training cell are dropped.
 
 A model folder holds ``model.joblib`` (the forest) and ``model.json`` (features, pixel size,
 training files and their sha256, library versions).
@@ -36,6 +40,8 @@ MODEL_JSON = "model.json"
 CLASSES = ("background", "interior", "boundary")
 # the pixel size of an image may differ from the model's by this factor at most (it is rescaled)
 MAX_RESCALE = 4.0
+# watershed seeds: the connected regions of p_interior > 1/2, or the h-maxima of their distance transform
+MARKERS = ("interior", "distance")
 
 
 def normalise(image: np.ndarray) -> np.ndarray:
@@ -51,10 +57,19 @@ def features(image: np.ndarray, *, pixel_size_um: float, feature_params: dict) -
     from skimage.feature import multiscale_basic_features
 
     fp = feature_params
-    return multiscale_basic_features(
-        image, intensity=True, edges=True, texture=True,
-        sigma_min=max(0.5, fp["sigma_min_um"] / pixel_size_um), sigma_max=fp["sigma_max_um"] / pixel_size_um,
-        num_sigma=fp["num_sigma"], workers=1).astype(np.float32)
+    s_min, s_max = max(0.5, fp["sigma_min_um"] / pixel_size_um), fp["sigma_max_um"] / pixel_size_um
+    f = multiscale_basic_features(image, intensity=True, edges=True, texture=True, sigma_min=s_min,
+                                  sigma_max=s_max, num_sigma=fp["num_sigma"], workers=1).astype(np.float32)
+    if not fp.get("local_std", False):  # models from before local_std: the features above only
+        return f
+    # local standard deviation sqrt(G_s * a^2 - (G_s * a)^2) at the same scales: label-free cells are
+    # textured, the background flat
+    a = np.asarray(image, dtype=np.float32)
+    extra = []
+    for s in np.logspace(np.log2(s_min), np.log2(s_max), fp["num_sigma"], base=2):
+        m = ndi.gaussian_filter(a, s, mode="reflect")
+        extra.append(np.sqrt(np.maximum(ndi.gaussian_filter(a * a, s, mode="reflect") - m * m, 0)))
+    return np.concatenate([f, np.stack(extra, axis=-1)], axis=-1)
 
 
 def pixel_classes(labels: np.ndarray, *, boundary_px: int) -> np.ndarray:
@@ -106,16 +121,19 @@ def to_work_scale(image: np.ndarray, *, pixel_size_um: float, meta: dict, what: 
 def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Generator,
           sigma_min_um: float | None = None, sigma_max_um: float | None = None, num_sigma: int = 5,
           boundary_um: float | None = None, cell_px: float | None = 32.0, samples_per_class: int = 20000,
-          n_estimators: int = 60, max_depth: int = 16, seed_fraction: float = 0.2,
-          min_area_fraction: float = 0.2, smooth_px: float = 0.0):
+          n_estimators: int = 150, max_depth: int = 24, seed_fraction: float = 0.2,
+          min_area_fraction: float = 0.2, smooth_px: float = 1.0, local_std: bool = True,
+          markers: str = "interior", h_fraction: float = 0.3, fill_holes: bool = False):
     """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
 
     The classifier works at the pixel size where ``d`` spans ``cell_px`` pixels, or the images'
     own when that is finer (large cells are segmented on a downsampled copy: the same boundaries,
     several times faster). Scales default from the median training cell's equivalent diameter ``d``: features from
     ``d/20`` (at least 1 px) to ``d/3`` (at least 8 px), boundary width ``max(1 px, d/25)``.
-    These scales and the watershed's seed and size fractions were chosen by cross-validation
-    within the training annotations of the real sets, never on their evaluation frames
+    These scales, the local-std features, the forest (150 trees, depth 24), the probability
+    smoothing (1 working px) and the watershed's seeds and size fractions were chosen by
+    cross-validation within the training annotations of the real sets
+    (:func:`cellwet.analysis.quality.cross_validate_trained`), never on their evaluation frames
     (docs/analysis.md). Returns
     ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
     from sklearn.ensemble import RandomForestClassifier
@@ -132,8 +150,11 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     median_area_um2 = float(np.median(areas)) * pixel_size_um ** 2
     d_um = 2 * np.sqrt(median_area_um2 / np.pi)
     work = float(max(pixel_size_um, d_um / cell_px) if cell_px else pixel_size_um)
+    if markers not in MARKERS:
+        raise CellwetError(f"train-segmenter: markers {markers!r}; expected one of {', '.join(MARKERS)}")
     fp = dict(sigma_min_um=float(sigma_min_um or max(work, d_um / 20)),
-              sigma_max_um=float(sigma_max_um or max(8 * work, d_um / 3)), num_sigma=int(num_sigma))
+              sigma_max_um=float(sigma_max_um or max(8 * work, d_um / 3)), num_sigma=int(num_sigma),
+              local_std=bool(local_std))
     bpx = max(1, int(round((boundary_um or max(work, d_um / 25)) / work)))
     meta0 = dict(pixel_size_um=float(pixel_size_um), work_pixel_size_um=work)
     X, y = [], []
@@ -156,7 +177,8 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
         function="skimage.feature.multiscale_basic_features", intensity=True, edges=True, texture=True,
         normalisation="1st-99th percentile to 0-1", **fp), boundary_px=bpx,
         median_cell_area_um2=median_area_um2, seed_fraction=seed_fraction,
-        min_area_fraction=min_area_fraction, smooth_px=float(smooth_px),
+        min_area_fraction=min_area_fraction, smooth_px=float(smooth_px), markers=markers,
+        h_fraction=float(h_fraction), fill_holes=bool(fill_holes),
         n_training_pixels=int(len(y)), forest=dict(n_estimators=n_estimators, max_depth=max_depth))
     return forest, meta
 
@@ -180,15 +202,27 @@ def labels_from_probabilities(p: np.ndarray, *, meta: dict) -> np.ndarray:
     if sm > 0:  # smoothed probabilities: fewer fragments from pixel-wise noise
         p = np.stack([ndi.gaussian_filter(p[..., c], sm) for c in range(p.shape[-1])], axis=-1)
     fg = (p[..., 1] + p[..., 2]) > 0.5
+    if meta.get("fill_holes", False):
+        fg = ndi.binary_fill_holes(fg)
     seeds, n = ndi.label(p[..., 1] > 0.5)
-    if n:
+    if n:  # interior regions smaller than seed_fraction of the median cell seed nothing
         sizes = np.bincount(seeds.ravel())
         small = sizes < max(1.0, meta["seed_fraction"] * cell_px)
         small[0] = False
         seeds[small[seeds]] = 0
+    surface = p[..., 2] - p[..., 1]
+    if meta.get("markers", "interior") == "distance" and seeds.any():
+        # split touching cells whose interiors touch too: one seed per h-maximum of the interior's
+        # distance transform (h = h_fraction of the median cell's radius), the distance in the surface
+        from skimage.morphology import h_maxima
+
+        radius_px = np.sqrt(cell_px / np.pi)
+        dist = ndi.distance_transform_edt(seeds > 0)
+        seeds = ndi.label(h_maxima(dist, max(1.0, meta.get("h_fraction", 0.3) * radius_px)) & (seeds > 0))[0]
+        surface = surface - dist / radius_px
     if not seeds.any():
         return np.zeros(p.shape[:2], np.int32)
-    lab = watershed(p[..., 2] - p[..., 1], seeds, mask=fg)
+    lab = watershed(surface, seeds, mask=fg)
     sizes = np.bincount(lab.ravel())
     drop = sizes < meta["min_area_fraction"] * cell_px
     drop[0] = False

@@ -63,7 +63,7 @@ def test_model_folder_records_its_training(model_dir):
     meta = json.loads((model_dir / "model.json").read_text())
     assert (model_dir / "model.joblib").is_file()
     assert meta["pixel_size_um"] == 1.0 and meta["classes"] == ["background", "interior", "boundary"]
-    assert meta["smooth_px"] == 0.0 and meta["seed"] == 0
+    assert meta["smooth_px"] == 1.0 and meta["seed"] == 0 and meta["features"]["local_std"] is True
     assert meta["features"]["function"] == "skimage.feature.multiscale_basic_features"
     assert [Path(t["image"]).name for t in meta["training"]] == ["img0.tif", "img1.tif"]
     import hashlib
@@ -126,13 +126,77 @@ def test_bad_model_folder_and_mismatched_training_files_are_one_line(model_dir, 
     assert "1 --images but 2 --masks" in capsys.readouterr().err
 
 
+def test_model_folder_from_before_local_std_and_distance_seeds_still_segments(model_dir, tmp_path):
+    """A model.json written before the local-std features and the distance-transform seeds (no
+    ``local_std``, ``markers``, ``h_fraction``, ``fill_holes``) loads and predicts with the old
+    features (the forest would refuse a different feature count) and the old watershed."""
+    import shutil
+
+    old = tmp_path / "old_model"
+    shutil.copytree(model_dir, old)
+    meta = json.loads((old / "model.json").read_text())
+    for k in ("markers", "h_fraction", "fill_holes"):
+        meta.pop(k)
+    meta["features"].pop("local_std")
+    # a forest on the old features (the fixture's has the current default ones)
+    img0, lab0 = scene(np.random.default_rng(3))
+    f_old, meta_old = trainable.train([img0], [lab0], pixel_size_um=1.0, rng=np.random.default_rng(0),
+                                      local_std=False, n_estimators=20)
+    import joblib
+
+    joblib.dump(f_old, old / "model.joblib")
+    meta["features"] = {k: v for k, v in meta_old["features"].items() if k != "local_std"}
+    (old / "model.json").write_text(json.dumps(meta))
+    img, lab = scene(np.random.default_rng(11), shift=(5, 4))
+    pred = trainable.predict_labels(trainable.load_model(old), img, pixel_size_um=1.0)
+    assert match_instances(pred, lab)["f1"] >= 0.9
+
+
+def test_distance_seeds_split_cells_whose_interiors_touch():
+    """Two discs whose interior probabilities merge into one peanut: the connected-interior seeds
+    give one cell, the h-maxima of the interior's distance transform two."""
+    yy, xx = np.mgrid[0:60, 0:90]
+    a = (yy - 30) ** 2 + (xx - 30) ** 2 <= 15 ** 2
+    b = (yy - 30) ** 2 + (xx - 56) ** 2 <= 15 ** 2
+    p = np.zeros((60, 90, 3), np.float32)
+    p[..., 0] = 1
+    p[a | b] = (0, 1, 0)
+    ring = (a | b) & ~ndi_erode(a | b)
+    p[ring] = (0, 0, 1)
+    meta = dict(work_pixel_size_um=1.0, median_cell_area_um2=float(a.sum()), seed_fraction=0.2,
+                min_area_fraction=0.2)
+    assert trainable.labels_from_probabilities(p, meta=meta).max() == 1
+    two = trainable.labels_from_probabilities(p, meta=dict(meta, markers="distance", h_fraction=0.2))
+    assert two.max() == 2
+    assert two[30, 30] != two[30, 56] and two[30, 30] > 0 and two[30, 56] > 0
+
+
+def ndi_erode(m):
+    from scipy import ndimage as ndi
+
+    return ndi.binary_erosion(m, iterations=2)
+
+
+def test_cross_validation_scores_each_fold_on_the_left_out_image():
+    from cellwet.analysis.quality import cross_validate_trained, cv_summary
+
+    rng = np.random.default_rng(4)
+    imgs, labs = zip(*(scene(rng, shift=(2 * i, i)) for i in range(3)))
+    cv = cross_validate_trained({"scenes": (list(imgs), list(labs), 1.0)}, train_grid=[dict(n_estimators=15)],
+                                post_grid=[dict(markers="interior"), dict(markers="distance", seed_fraction=0.1)])
+    assert len(cv) == 6 and sorted(cv["fold"].unique()) == [0, 1, 2]
+    assert cv["f1"].min() >= 0.8, cv
+    summary = cv_summary(cv)
+    assert len(summary) == 2 and summary["mean"].is_monotonic_decreasing
+
+
 # ------------------------------------------------------------------ the real sets: the fixed split
 # Floors: the held-out F1 measured when this was built (docs/analysis.md, `python3 -m
-# cellwet.analysis.quality --trained`: T98G set 3 0.458, C2C12 frames 5-9 0.327) minus a margin of
+# cellwet.analysis.quality --trained`: T98G set 3 0.435, C2C12 frames 5-9 0.389) minus a margin of
 # 0.03 for library-version differences in the random forest and the resampling; the split is fixed
 # here (T98G: train sets 1 and 2, evaluate set 3; C2C12: train frames 0-4, evaluate 5-9), seed 0.
-# Slow (30-80 s on the shared 2-core machine): opt in with -m slow.
-T98G_MEASURED, C2C12_MEASURED = 0.458, 0.327
+# Slow (about 80 s on the shared 2-core machine): opt in with -m slow.
+T98G_MEASURED, C2C12_MEASURED = 0.435, 0.389
 MARGIN = 0.03
 
 
