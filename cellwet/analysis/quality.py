@@ -183,7 +183,7 @@ def main(argv=None) -> int:
                     help="--trained: the model's probability smoothing (default: the trainer's, 1 px)")
     ap.add_argument("--cv", type=Path, metavar="CSV", help="only the cross-validation inside the training "
                     "annotations that chose the trainable segmenter's defaults (CV_TRAIN_GRID x CV_POST_GRID; "
-                    "about 10 min on 2 cores); the folds to CSV, the best configurations printed")
+                    "about 30 min on 2 cores); the folds to CSV, the best configurations printed")
     args = ap.parse_args(argv)
     if args.cv is not None:
         from cellwet.outputs import write_csv
