@@ -55,7 +55,8 @@ def model_notes(pred) -> str:
         lines.append("The model's PEG-bottom cell is faster than its PDMS-bottom one at h = "
                      + ", ".join(f"{h:g}" for h in faster) + " um: on the weak (10 pN) bottom it spreads "
                      "onto the 30 pN top face and crawls there with a small bottom contact or none.")
-    ratio = pd.to_numeric(pred.contact_ratio_bottom_over_top, errors="coerce")
+    ratio = pd.to_numeric(pred.get("contact_ratio_bottom_over_top", pd.Series(1.0, index=pred.index)),
+                          errors="coerce")
     released = pred[pred.bottom_coating.eq("PDMS") & ratio.isna() & pred.speed_um_per_s.notna()]
     if len(released):
         lines.append("At h = " + ", ".join(f"{h:g}" for h in released.chamber_height_um) + " um the PDMS-bottom "

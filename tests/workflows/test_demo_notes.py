@@ -12,3 +12,11 @@ def test_demo_report_names_each_unsteady_condition_and_the_coating_trend():
     assert "faster than its PDMS-bottom one at h = 5 um:" in text  # not at 10, where PEG is slower
     assert "Not steady by the run's time limit: h = 5 um PDMS." in text
     assert model_notes(pred.assign(steady=True, speed_um_per_s=[0.3, 0.2, 0.3, 0.2])) == ""
+
+
+def test_demo_report_says_when_the_pdms_cell_let_go_of_the_top_face():
+    pred = pd.DataFrame({"chamber_height_um": [5.0, 7.0], "bottom_coating": ["PDMS", "PDMS"],
+                         "speed_um_per_s": [0.23, 0.35], "steady": [True, True],
+                         "contact_ratio_bottom_over_top": [0.91, None]})  # no top contact at 7 um
+    text = model_notes(pred)
+    assert "At h = 7 um the PDMS-bottom cell let go of the top face" in text and "h = 5" not in text
