@@ -104,13 +104,16 @@ def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
     report = outp / "REPORT.md"
     analysis_md = (outp / "analysis" / "report.md").read_text().replace("](", "](analysis/")
     t = cmp["table"]
-    table = markdown_table(t.assign(**{c: 60 * t[c] for c in ("exp_mean_vx_um_per_s", "exp_sem_vx_um_per_s",
-                                                             "speed_um_per_s")}), {
+    ratio_text = ["" if not np.isfinite(r) else f"{r:.2f}"
+                  for r in pd.to_numeric(t.contact_ratio_bottom_over_top, errors="coerce")]
+    table = markdown_table(t.assign(contact_ratio_text=ratio_text,
+                                    **{c: 60 * t[c] for c in ("exp_mean_vx_um_per_s", "exp_sem_vx_um_per_s",
+                                                              "speed_um_per_s")}), {
         "height (um)": "{chamber_height_um:g}", "bottom": "{bottom_coating}",
         "experiment V_x (um/min, mean +/- SEM)": "{exp_mean_vx_um_per_s:.2f} +/- {exp_sem_vx_um_per_s:.2f}",
         "cells": "{n_cells:.0f}", "model speed (um/min)": "{speed_um_per_s:.2f}",
         "model H_eff (um)": "{effective_height_um:.2f}",
-        "model bottom/top contact": "{contact_ratio_bottom_over_top:.2f}", "model steady": "{steady}"})
+        "model bottom/top contact": "{contact_ratio_text}", "model steady": "{steady}"})
     text = ["# cellwet demo report\n",
             f"Model stage: one `{preset}` chamber simulation per condition (coating to adhesion: PDMS "
             "30 pN, PEG 10 pN, top PDMS 30 pN; cellwet/synth/model_stage.py). Synthetic experiment "
@@ -124,6 +127,11 @@ def run_demo(out: str | Path, *, force: bool = False, preset: str = "standard",
             "\n## Model vs experiment\n",
             "![compare](compare/compare.png)\n",
             table,
+            "\n\nAgreement (`compare/agreement.json`): the experiment's means are {:.3f} of the model's speeds "
+            "(slope through the origin; {:.3f}-{:.3f} per condition), Pearson r {:.3f} over {} conditions."
+            .format(cmp["agreement"]["slope_exp_over_model"], cmp["agreement"]["min_exp_over_model"],
+                    cmp["agreement"]["max_exp_over_model"], cmp["agreement"]["pearson_r"],
+                    cmp["agreement"]["n_conditions"]),
             "\n\nA model bottom/top contact of 0 means the simulated cell left the bottom and crawls on "
             "the top face alone; an empty one, that it let go of the top face.\n",
             model_notes(pred),
