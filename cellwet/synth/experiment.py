@@ -213,15 +213,21 @@ def render_footprints(shape, cells: list[tuple[float, float, float, float, float
     """Membrane-marker slice: each footprint (x, y, length, width, angle; um, rad) a filled
     ellipse of that length and width with a bright rim, blurred, on a dim background with
     noise; a footprint of zero length is absent."""
+    return _membrane_slice(shape, [(cx, cy, 0.5 * length, 0.5 * width, ang)
+                                   for cx, cy, length, width, ang in cells if length > 0],
+                           pixel_size_um=pixel_size_um, rng=rng)
+
+
+def _membrane_slice(shape, ellipses, *, pixel_size_um: float, rng: np.random.Generator) -> np.ndarray:
+    """Each ellipse (x, y, semi-axis a, semi-axis b, angle; um, rad) filled at 0.5 with a
+    Gaussian rim of 0.4 um, blurred by 0.3 um, as photon counts ``100 + 1500 I`` with shot and
+    read noise (uint16)."""
     from scipy import ndimage as ndi
 
     ny, nx = shape
     yy, xx = np.mgrid[0:ny, 0:nx].astype(float) * pixel_size_um
     img = np.zeros(shape)
-    for cx, cy, length, width, ang in cells:
-        if not length > 0:
-            continue
-        a, b = 0.5 * length, 0.5 * width
+    for cx, cy, a, b, ang in ellipses:
         ca, sa = np.cos(ang), np.sin(ang)
         u = ((xx - cx) * ca + (yy - cy) * sa) / a
         v = (-(xx - cx) * sa + (yy - cy) * ca) / b
@@ -279,23 +285,11 @@ def render_confocal(shape, cells: list[tuple[float, float, float, float]], *, pi
                     rng: np.random.Generator) -> np.ndarray:
     """Membrane-marker slice: each footprint (x, y, area, angle) a filled ellipse with a bright
     rim, blurred, on a dim background with noise."""
-    from scipy import ndimage as ndi
-
-    ny, nx = shape
-    yy, xx = np.mgrid[0:ny, 0:nx].astype(float) * pixel_size_um
-    img = np.zeros(shape)
+    ellipses = []
     for cx, cy, area, ang in cells:
         a = np.sqrt(area / np.pi * 1.3)
-        b = area / (np.pi * a)
-        ca, sa = np.cos(ang), np.sin(ang)
-        u = ((xx - cx) * ca + (yy - cy) * sa) / a
-        v = (-(xx - cx) * sa + (yy - cy) * ca) / b
-        r = np.sqrt(u * u + v * v)
-        img += np.where(r <= 1, 0.5, 0) + np.exp(-((r - 1) * min(a, b) / 0.4) ** 2)
-    img = ndi.gaussian_filter(img, 0.3 / pixel_size_um)
-    sig = 100 + 1500 * img
-    out = rng.poisson(sig).astype(float) + rng.normal(0, 10, shape)
-    return np.clip(out, 0, 65535).astype(np.uint16)
+        ellipses.append((cx, cy, a, area / (np.pi * a), ang))
+    return _membrane_slice(shape, ellipses, pixel_size_um=pixel_size_um, rng=rng)
 
 
 def write_experiment(out: str | Path, cfg: SynthConfig | None = None, *, seed: int = 0,
