@@ -50,9 +50,13 @@ def read_run(run_dir: str | Path) -> ModelCondition:
         raise CellwetError(f"--from-run {s_path}: not a `cellwet simulate` summary (no params/speed)")
     grid = SimpleNamespace(dx=float(x[1] - x[0]), ny=len(y), y=np.asarray(y))
     outline = obs.outline(np.asarray(phi), grid)
-    label = f"{float(summary['params']['adhesion_pN']):g}pN"
-    return condition_from_summary(summary, bottom_coating=label, cache_key=str(summary.get("scene", "")),
-                                  outline_um=outline, face_offset_um=offset)
+    try:
+        label = f"{float(summary['params']['adhesion_pN']):g}pN"
+        return condition_from_summary(summary, bottom_coating=label, cache_key=str(summary.get("scene", "")),
+                                      outline_um=outline, face_offset_um=offset)
+    except (KeyError, TypeError, ValueError) as exc:  # a value missing or null (NaN is written as null)
+        raise CellwetError(f"--from-run {s_path}: {type(exc).__name__} {exc} in the summary (expected a "
+                           "finished `cellwet simulate` run with its speed, contacts, params and numerics)") from None
 
 
 def write_from_run(run_dir: str | Path, out: str | Path, *, seed: int = 0, n_cells: int = 6,

@@ -62,3 +62,15 @@ def test_analyze_reads_the_from_run_manifest(runs, tmp_path):
     c = pd.read_csv(tmp_path / "an" / "conditions.csv")
     assert len(c) == 1 and "mean_vx_um_per_s" in c and c.median_area_ratio_bottom_over_top.notna().all()
     assert (tmp_path / "an" / "report.md").exists()
+
+
+def test_from_run_refuses_a_summary_with_a_null_speed_in_one_line(runs, tmp_path, capsys):
+    import shutil
+    bad = tmp_path / "bad"
+    shutil.copytree(runs / "chamber", bad)
+    s = json.loads((bad / "summary.json").read_text())
+    s["speed_um_per_s"] = None  # a NaN speed is written as null
+    (bad / "summary.json").write_text(json.dumps(s))
+    assert main(["synth", "--from-run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "summary.json" in err
