@@ -476,6 +476,22 @@ def contact_pair(top: str, bottom: str, *, out: str, pixel_size_um: float | None
 
 
 # ---------------------------------------------------------------------------------------------
+
+def _tracked_column(m: pd.DataFrame, col: str, path, resolve, *, only: str) -> None:
+    """Replace manifest column ``col`` (if absent, all empty) by None on blank rows and
+    ``resolve(value, row)`` elsewhere; a value on a row of a kind that is not tracked is refused
+    (``only`` says where it belongs)."""
+    out = []
+    for i, v in enumerate(m[col] if col in m else [None] * len(m)):
+        if _blank(v):
+            out.append(None)
+            continue
+        if m["kind"].iloc[i] not in TRACKED_KINDS:
+            raise CellwetError(f"manifest {path}, row {i + 2}: {col} given for a {m['kind'].iloc[i]} "
+                               f"row; {only}")
+        out.append(resolve(str(v).strip(), i))
+    m[col] = pd.Series(out, index=m.index, dtype=object)
+
 def _blank(v) -> bool:
     return v is None or (isinstance(v, float) and np.isnan(v)) or (isinstance(v, str) and not v.strip())
 
@@ -573,39 +589,28 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
                                    "integer >= 0 (or empty)")
             vals.append(int(f))
         m[col] = pd.Series(vals, index=m.index, dtype=object)
-    masks = []  # optional: a label image per DIC stack, tracked instead of segmenting
-    for i, v in enumerate(m["masks"] if "masks" in m else [None] * len(m)):
-        if _blank(v):
-            masks.append(None)
-            continue
-        if m["kind"].iloc[i] not in TRACKED_KINDS:
-            raise CellwetError(f"manifest {path}, row {i + 2}: masks given for a {m['kind'].iloc[i]} "
-                               f"row; expected masks only on {'/'.join(TRACKED_KINDS)} rows (the stacks "
-                               "that are tracked)")
-        mp = Path(str(v).strip())
+    # optional, on tracked rows only: a label image tracked instead of segmenting, and the row's
+    # segmenter ('classical' or a trained model folder)
+    def masks_file(v: str, i: int) -> str:
+        mp = Path(v)
         mp = mp if mp.is_absolute() else (path.parent / mp).resolve()
         if not mp.exists():
             raise CellwetError(f"manifest {path}, row {i + 2}: masks file {mp} not found")
-        masks.append(str(mp))
-    m["masks"] = pd.Series(masks, index=m.index, dtype=object)
-    segs = []  # optional: the segmenter of a row ('classical' or a trained model folder)
-    for i, v in enumerate(m["segmenter"] if "segmenter" in m else [None] * len(m)):
-        if _blank(v):
-            segs.append(None)
-            continue
-        if m["kind"].iloc[i] not in TRACKED_KINDS:
-            raise CellwetError(f"manifest {path}, row {i + 2}: segmenter given for a {m['kind'].iloc[i]} "
-                               f"row; expected it only on {'/'.join(TRACKED_KINDS)} rows")
-        v = str(v).strip()
+        return str(mp)
+
+    def segmenter_folder(v: str, i: int) -> str:
         if v == CLASSICAL:
-            segs.append(v)
-            continue
+            return v
         sp = Path(v) if Path(v).is_absolute() else (path.parent / v).resolve()
         if not sp.is_dir():
             raise CellwetError(f"manifest {path}, row {i + 2}: segmenter {v!r}: no such model folder "
                                f"({sp}); expected 'classical' or a folder of cellwet train-segmenter")
-        segs.append(str(sp))
-    m["segmenter"] = pd.Series(segs, index=m.index, dtype=object)
+        return str(sp)
+
+    kinds = "/".join(TRACKED_KINDS)
+    _tracked_column(m, "masks", path, masks_file,
+                    only=f"expected masks only on {kinds} rows (the stacks that are tracked)")
+    _tracked_column(m, "segmenter", path, segmenter_folder, only=f"expected it only on {kinds} rows")
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
     x0 = pd.to_numeric(m["chamber_x0_um"], errors="coerce")
