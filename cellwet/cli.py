@@ -244,7 +244,19 @@ def _cmd_theory(args) -> int:
     return 0
 
 
+# the bench options that only some suites read: naming one for another suite is refused, not ignored
+_BENCH_OPTION_SUITES = {"presets": ("placement", "rows"), "window_s": ("sim",), "large": ("analysis",)}
+
+
 def _cmd_bench(args) -> int:
+    for opt, suites in _BENCH_OPTION_SUITES.items():
+        if getattr(args, opt) not in (None, False) and args.suite not in suites:
+            raise CellwetError(f"--{opt.replace('_', '-')}: only for --suite {' or '.join(suites)}, "
+                               f"not {args.suite}")
+    if args.scene != "single" and args.suite == "rows":
+        raise CellwetError("--scene: the rows study is of the one-substrate scene only")
+    if args.scene != "single" and args.suite != "placement":
+        raise CellwetError(f"--scene {args.scene}: only for --suite placement, not {args.suite}")
     if args.suite == "analysis":
         from cellwet.bench.analysis import run_analysis_bench
 
@@ -265,8 +277,6 @@ def _cmd_bench(args) -> int:
         res = run_continuation_study(args.out, force=args.force)
         print(res["table"])
         return 0
-    if args.presets is not None and args.suite not in ("placement", "rows"):
-        raise CellwetError(f"--presets: only for --suite placement or rows, not {args.suite}")
     presets = (None if args.presets is None else
                tuple(x.strip() for x in args.presets.split(",") if x.strip()))
     if args.suite == "placement":
@@ -281,8 +291,6 @@ def _cmd_bench(args) -> int:
     if args.suite == "rows":
         from cellwet.bench.simulator import ROWS_STUDY, run_placement_study
 
-        if args.scene != "single":
-            raise CellwetError("--scene: the rows study is of the one-substrate scene only")
         res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene="single",
                                   presets=ROWS_STUDY if presets is None else presets, offsets=1,
                                   title="rows", paper_window_s=5.0)
@@ -483,10 +491,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
                                          "profile", "speed"),
                     default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
-                    "speed: issue 20's speed targets with verdicts; placement: steady values as the "
-                    "substrate face moves between grid rows; rows: steady values against a "
-                    "reference on rows refined at the faces; extremes: stability at extreme "
-                    "parameters; continuation: sweep points started from a neighbour's steady state")
+                    "speed: the speed targets with their verdicts, the paper preset timed beside; "
+                    "placement: steady values as the substrate face moves between grid rows; "
+                    "rows: steady values against a reference on rows refined at the faces; "
+                    "extremes: stability at extreme parameters; "
+                    "continuation: sweep points started from a neighbour's steady state")
     sp.add_argument("--jobs", type=_positive_int, default=2, help="placement, rows: processes (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")

@@ -187,6 +187,12 @@ def cases(d: Path, out: Path):
         (["nosuchcommand"], "nosuchcommand", []),
         (["synth", "--seed", "-1", *o("sy")], "--seed", []),
         (["bench", "--suite", "sim", "--window-s", "inf", *o("b")], "--window-s", []),
+        # an option of another suite is refused, not ignored
+        (["bench", "--suite", "speed", "--presets", "nope", *o("b")], "--presets", []),
+        (["bench", "--suite", "profile", "--scene", "chamber", *o("b")], "--scene", []),
+        (["bench", "--suite", "rows", "--scene", "chamber", *o("b")], "--scene", []),
+        (["bench", "--suite", "extremes", "--window-s", "5", *o("b")], "--window-s", []),
+        (["bench", "--suite", "sim", "--large", *o("b")], "--large", []),
     ]
 
 
