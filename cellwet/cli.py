@@ -11,6 +11,10 @@ from pathlib import Path
 
 from cellwet import CellwetError, __version__
 
+# the presets of cellwet.sim.params.PRESETS, named here so that --help imports no numerics
+# (a test keeps the two lists equal)
+PRESET_NAMES = ("paper", "standard", "accurate", "draft")
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors: ``cellwet CMD: error: ...`` and exit 2 (no usage dump)."""
@@ -345,7 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scene", help="built-in scene name or a .toml file")
     sp.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a physical or numerical key (repeatable)")
-    sp.add_argument("--preset", default="standard", help="numerics preset: draft, standard, paper")
+    sp.add_argument("--preset", default="standard",
+                    help="numerics preset: " + ", ".join(PRESET_NAMES) + " (docs/performance.md)")
     sp.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     out_arg(sp)

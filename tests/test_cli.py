@@ -76,3 +76,11 @@ def test_number_options_are_refused_in_one_line_naming_the_option(option, text, 
     err = capsys.readouterr().err.strip().splitlines()
     assert e.value.code == 2 and len(err) == 1
     assert f"argument {option}: expected {expected}, got {text!r}" in err[0]
+
+
+def test_simulate_help_names_every_numerics_preset():
+    """`simulate --help` lists the presets without importing the numerics; the list is the simulator's."""
+    from cellwet.cli import PRESET_NAMES
+    from cellwet.sim.params import PRESETS
+
+    assert sorted(PRESET_NAMES) == sorted(PRESETS)

@@ -328,8 +328,9 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
     drift must show) and their means agree as a fixed state's
     half-windows must (:class:`SteadyState`): the centre-of-mass speed over each period to
     ``tol |v| + v_floor``, H_eff and L to ``shape_tol`` relative, each contact length to
-    ``shape_tol`` times L. A drift (a contact still creeping, a growing oscillation whose mean moves)
-    fails the means; a transient with no clear period has none.
+    ``shape_tol`` times L, and the change still to come of each mean (:func:`change_to_come`, from
+    the three windows' means) within the same tolerance. A drift (a contact still creeping, a
+    growing oscillation whose mean moves) fails the means; a transient with no clear period has none.
     """
     if max_period_s <= 0 or len(samples) < 16:
         return None
@@ -365,7 +366,7 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
         return None
     dv = max(speeds) - min(speeds)
     length = max(samples[-1].cell_length_um, 1e-9)
-    changes = {}
+    changes, to_come = {}, {}
     for key, scale in (("effective_height_um", None), ("cell_length_um", None),
                        ("contact_length_bottom_um", length), ("contact_length_top_um", length)):
         if getattr(samples[-1], key) is None:
@@ -373,10 +374,14 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
         means = [float(np.mean([getattr(s, key) for s in samples if a < s.t_s <= b + 1e-9])) for a, b in bounds]
         ref = scale if scale is not None else max(abs(means[0]), 1e-9)
         changes[key] = (max(means) - min(means)) / ref
+        # means[0] is the latest window: a mean still creeping toward a value of its own is not steady
+        to_come[key] = change_to_come((means[1] - means[2]) / ref, (means[0] - means[1]) / ref,
+                                      floor=CREEP_FLOOR * shape_tol)
     v = float(np.mean(speeds))
     if not all(np.isfinite(c) for c in changes.values()):  # a window without samples
         return None
-    if dv > tol * abs(v) + speed_floor_um_per_s or any(c > shape_tol for c in changes.values()):
+    if (dv > tol * abs(v) + speed_floor_um_per_s or any(c > shape_tol for c in changes.values())
+            or any(c > shape_tol for c in to_come.values())):
         return None
     window = [s.speed_um_per_s for s in samples if s.t_s > t_now - 3 * W + 1e-9]
     amplitude = float(np.nanmax(window) - np.nanmin(window))
@@ -395,6 +400,14 @@ class SteadyState(Observer):
     change by less than ``shape_tol`` relative (default ``tol``) and each contact length by less
     than ``shape_tol`` times L. For an oscillating protrusion
     or a face sweep the halves are whole periods (``CellModel.averaging_period_s``).
+
+    A slow approach is not a steady state: the speed and each shape quantity must also have
+    little change still to come by :func:`change_to_come` (within the same tolerances), estimated
+    for the speed from the three half-windows and for the shape from its change over the last W
+    and over the W before (so the rule waits for 2 W). A contact that creeps at a nearly constant rate just
+    under the limit (an 8 um chamber's top contact at ``accurate``, 5.15 -> 4.68 um over 1300 s on
+    its way to letting go of the face, was called steady at 580.5 s) has no end in sight and does
+    not pass; one whose changes shrink by half per window passes as before.
 
     Three halves, not two: a run whose speed oscillates with a period near W can show two equal
     halves on its way through an extremum (a symmetric chamber at ``draft`` was called steady at
@@ -440,23 +453,22 @@ class SteadyState(Observer):
         if not np.isfinite([v0, v1, v2]).all():  # a half-window without two samples
             return None
         past = _sample_at(record.samples, t - w)
+        before = _sample_at(record.samples, t - 2 * w) if t >= 2 * w - 1e-9 else None
         now = record.samples[-1]
         dv = max(abs(v2 - v1), abs(v1 - v0))
-        dh = _relative_change(now.effective_height_um, past.effective_height_um)
-        dl = _relative_change(now.cell_length_um, past.cell_length_um)
-        # the contacts too: a chamber cell can hold its speed and H_eff while one contact still
-        # creeps (a 7 um chamber's top contact shrank 6.8 -> 3.0 um over 270 s at a steady-looking
-        # speed); relative to the cell length, so that a vanishing contact does not block the stop
-        scale = max(now.cell_length_um, 1e-9)
-        dc = max([abs(getattr(now, k) - getattr(past, k)) / scale
-                  for k in ("contact_length_bottom_um", "contact_length_top_um")
-                  if getattr(now, k) is not None and getattr(past, k) is not None] or [0.0])
+        changes, to_come = shape_changes(before, past, now, floor=CREEP_FLOOR * self.shape_tol)
         st = self.shape_tol
-        if dv <= self.tol * abs(v2) + self.floor and dh <= st and dl <= st and dc <= st:
+        dh, dl = changes["effective_height_um"], changes["cell_length_um"]
+        dc = max([changes[k] for k in changes if k.startswith("contact")] or [0.0])
+        v_tol = self.tol * abs(v2) + self.floor
+        v_to_come = change_to_come(v1 - v0, v2 - v1, floor=CREEP_FLOOR * v_tol)
+        if (dv <= v_tol and v_to_come <= v_tol and all(c <= st for c in changes.values())
+                and before is not None and all(c <= st for c in to_come.values())):
             record.steady = True
             return (f"steady: over the last {1.5 * w:g} s the speed of three half-windows changed "
                     f"{dv:.2e} um/s, over {w:g} s H_eff {100 * dh:.3f}%, length {100 * dl:.3f}%, "
-                    f"contacts {100 * dc:.3f}% of the length (tol {self.tol:g}, shape {st:g})")
+                    f"contacts {100 * dc:.3f}% of the length, at most {100 * max(to_come.values()):.3f}% "
+                    f"still to come (tol {self.tol:g}, shape {st:g})")
         self._checks += 1
         if self._cycles and self._checks % 10 == 0:  # every 10th check: ~5 s of model time
             found = limit_cycle(record.samples, max_period_s=self.max_period, tol=self.tol,
@@ -469,8 +481,54 @@ class SteadyState(Observer):
         return None
 
 
-def _relative_change(now: float, past: float) -> float:
-    return abs(now - past) / max(abs(now), 1e-9)
+SHAPE_SIGNALS = ("effective_height_um", "cell_length_um", "contact_length_bottom_um", "contact_length_top_um")
+# a change per window below this fraction of the shape tolerance passes whatever its trend: a creep
+# that slow moves a contact by under 0.1 shape_tol L per window (0.1 um over 100 windows at standard)
+CREEP_FLOOR = 0.1
+
+
+def change_to_come(d_prev: float, d_last: float, *, floor: float = 0.0) -> float:
+    r"""The change still to come of a quantity that changed by ``d_prev`` and then by ``d_last``
+    over two consecutive equal windows, if it approaches its steady value geometrically.
+
+    With :math:`q(t) = q_\infty + a\,r^{t/W}` the changes over consecutive windows shrink by the
+    ratio :math:`r = d_{last} / d_{prev}`, and what remains after the last one is Aitken's
+    extrapolation
+
+    .. math:: |q_\infty - q(t)| = |d_{last}|\,\frac{r}{1 - r}, \qquad 0 < r < 1.
+
+    A change that does not slow (:math:`r \ge 1`: a creep at a constant rate, or a growth) has
+    no end in sight: ``inf``. One that reverses (:math:`r \le 0`: noise, a swing) is bounded by
+    the last change, ``|d_last|``, as is a change below ``floor`` whatever its trend.
+    """
+    a = abs(d_last)
+    if a <= floor or d_prev == 0.0 or d_last * d_prev <= 0.0:
+        return a
+    r = d_last / d_prev
+    return float("inf") if r >= 1.0 else a * r / (1.0 - r)
+
+
+def shape_changes(before: Sample | None, past: Sample, now: Sample, *, floor: float
+                  ) -> tuple[dict[str, float], dict[str, float]]:
+    """The shape's change over the last window (``past`` -> ``now``) and the change still to come
+    (:func:`change_to_come`, with the window before, ``before`` -> ``past``; none without it), per
+    quantity of :data:`SHAPE_SIGNALS`: H_eff and L relative to themselves, the contact lengths
+    relative to the cell length (a chamber cell can hold its speed and H_eff while one contact
+    still creeps: a 7 um chamber's top contact shrank 6.8 -> 3.0 um over 270 s at a steady-looking
+    speed), so that a vanishing contact does not block the stop."""
+    scale = max(now.cell_length_um, 1e-9)
+    changes, to_come = {}, {}
+    for key in SHAPE_SIGNALS:
+        q_now, q_past = getattr(now, key), getattr(past, key)
+        if q_now is None or q_past is None:
+            continue
+        ref = scale if key.startswith("contact") else max(abs(q_now), 1e-9)
+        d_last = (q_now - q_past) / ref
+        changes[key] = abs(d_last)
+        q_before = None if before is None else getattr(before, key)
+        if q_before is not None:
+            to_come[key] = change_to_come((q_past - q_before) / ref, d_last, floor=floor)
+    return changes, to_come
 
 
 def _sample_at(samples: list[Sample], t: float) -> Sample:

@@ -26,6 +26,7 @@ physical metadata; truth goes to a separate folder that the analysis never reads
 from __future__ import annotations
 
 import hashlib
+import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -305,9 +306,16 @@ def write_experiment(out: str | Path, cfg: SynthConfig | None = None, *, seed: i
     for h in cfg.heights_um:  # every condition has a model before anything is written
         for coat in cfg.coatings:
             condition_model(model, cfg, h, coat)
-    rng = np.random.default_rng(seed)
     with OutDir(out, force=force, command="synth") as outp:
-        return _write_experiment(outp, cfg, rng=rng, seed=seed, model=model)
+        return _write_experiment(outp, cfg, seed=seed, model=model)
+
+
+def stream(seed: int, *key) -> np.random.Generator:
+    """The random stream of one part of the experiment (a movie, a confocal pair, a z-stack),
+    derived from the seed and the part's name, so that each part's draws do not depend on how
+    many the others made: a change in one condition's model values re-draws that condition only."""
+    words = tuple(zlib.crc32(str(k).encode()) for k in key)
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=words))
 
 
 def model_columns(m: ModelCondition) -> dict:
@@ -357,19 +365,20 @@ def zstack_image(m: ModelCondition, cfg: SynthConfig, rng: np.random.Generator, 
     return np.stack(frames).astype(np.uint16), lengths
 
 
-def _write_experiment(outp: Path, cfg: SynthConfig, *, rng, seed: int, model: list[ModelCondition]) -> dict:
+def _write_experiment(outp: Path, cfg: SynthConfig, *, seed: int, model: list[ModelCondition]) -> dict:
     (outp / "images").mkdir(exist_ok=True)
     truth_dir = outp / "truth"
     truth_dir.mkdir(exist_ok=True)
     (truth_dir / "masks").mkdir(exist_ok=True)
     px = cfg.pixel_size_um
     manifest, truth_tracks, truth_cells, truth_cond, truth_contact, truth_z = [], [], [], [], [], []
-    day_factors = centred_factors(cfg.days, cfg.day_cv, 0.5, rng)
+    day_factors = centred_factors(cfg.days, cfg.day_cv, 0.5, stream(seed, "days"))
     for day in range(1, cfg.days + 1):
         for L in cfg.lengths_um:
             for h in cfg.heights_um:
                 for coat in cfg.coatings:
                     m, v = condition_model(model, cfg, h, coat)
+                    rng = stream(seed, "dic", day, L, h, coat)
                     tr = simulate_tracks(cfg, speed_um_per_s=v, length_um=L, rng=rng,
                                          day_factor=day_factors[day - 1])
                     nx = int(np.ceil((L + 2 * cfg.margin_um) / px))
@@ -425,6 +434,7 @@ def _write_experiment(outp: Path, cfg: SynthConfig, *, rng, seed: int, model: li
                                                            and (m.contact_length_top_um or 0) > 0):
                     continue
                 n = cfg.confocal_cells
+                rng = stream(seed, "confocal", day, h, coat)
                 pos, size = confocal_layout(m, cfg, n, rng)
                 scale = np.clip(1 + cfg.contact_size_cv * rng.standard_normal(n), 0.5, 1.5)
                 spread = np.clip(1 + cfg.contact_ratio_cv * rng.standard_normal(n), 0.6, 1.4)
@@ -463,7 +473,8 @@ def _write_experiment(outp: Path, cfg: SynthConfig, *, rng, seed: int, model: li
     for h in cfg.heights_um:
         for coat in cfg.coatings:
             m, _ = condition_model(model, cfg, h, coat)
-            stack, lengths = zstack_image(m, cfg, rng, pixel_size_um=0.25, z_step_um=0.5)
+            stack, lengths = zstack_image(m, cfg, stream(seed, "zstack", h, coat), pixel_size_um=0.25,
+                                          z_step_um=0.5)
             name = f"zstack_h{h:g}_{coat}.ome.tif"
             write_ome_tiff(outp / "images" / name, stack, axes="ZYX", pixel_size_um=0.25, z_step_um=0.5)
             manifest.append(dict(path=f"images/{name}", kind="zstack", day=1, chamber_height_um=h,

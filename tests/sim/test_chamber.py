@@ -147,10 +147,11 @@ class _State:
 
 def test_steady_rule_needs_three_agreeing_half_windows():
     rule = SteadyState(window_s=20.0, tol=2e-3, every_steps=1)
-    # speed 0.15 for 10 s, then 0.09 for 20 s: the last two halves agree, the one before does not
-    rec = _record([0.15] * 20 + [0.09] * 42)
+    # speed 0.15 until 20 s, then 0.09 for 20 s: the last two halves agree, the one before does not
+    # (the rule waits for two windows, 40 s, to see the shape's trend)
+    rec = _record([0.15] * 40 + [0.09] * 42)
     assert rule(None, _State(rec.samples[-1].t_s), None, rec) is None
-    rec = _record([0.09] * 62)
+    rec = _record([0.09] * 82)
     assert rule(None, _State(rec.samples[-1].t_s), None, rec) is not None
 
 

@@ -101,7 +101,9 @@ def test_a_short_cycle_does_not_shorten_the_span_a_drift_must_show_over():
     # (under shape_tol * L = 0.0125 um), over three windows of whole cycles >= 10 s (the fixed rule's
     # half-window) it is 0.024 um, and the fixed rule itself would see 0.02 um over its 20 s
     creeping = _samples(period_s=6.0, contact_drift_um_per_s=1e-3)
-    assert limit_cycle(creeping, **RULE) is not None  # without the floor on the window: fooled
+    # without the floor on the window the means pass, but a creep that does not slow has a change
+    # still to come without end (change_to_come); with the floor the means fail as well
+    assert limit_cycle(creeping, **RULE) is None
     assert limit_cycle(creeping, **RULE, min_window_s=10.0) is None
     assert limit_cycle(_samples(period_s=6.0), **RULE, min_window_s=10.0)[1] == pytest.approx(12.0, abs=0.1)
 

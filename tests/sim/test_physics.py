@@ -257,16 +257,61 @@ def _record_of(speed_um_per_s, height_um, *, t_end_s=40.0, dt_s=0.5):
     return rec
 
 
+def test_change_to_come_is_aitkens_extrapolation_of_a_geometric_approach():
+    """q = q_inf + a r^n: after changes d and r d, what remains is r d r / (1 - r); a change that does
+    not slow has no end; one that reverses, or falls below the floor, is bounded by itself."""
+    from cellwet.sim.run import change_to_come
+
+    for r in (0.3, 0.5, 0.9):
+        q = [1.0 + 0.4 * r ** n for n in range(3)]  # three samples one window apart
+        remaining = q[2] - 1.0
+        assert change_to_come(q[1] - q[0], q[2] - q[1]) == pytest.approx(remaining, rel=1e-12)
+    assert change_to_come(-2e-4, -2e-4) == float("inf")  # a creep at a constant rate
+    assert change_to_come(1e-4, 2e-4) == float("inf")  # a growth
+    assert change_to_come(2e-4, -1e-4) == pytest.approx(1e-4)  # a swing
+    assert change_to_come(-2e-5, -2e-5, floor=5e-5) == pytest.approx(2e-5)  # too slow to matter
+
+
+def test_steady_rule_does_not_pass_a_contact_creeping_just_under_its_limit():
+    """A top contact shrinking at 0.8 of the rule's rate limit (shape_tol L per window), as the 8 um
+    chamber's did at `accurate` on its way to letting go of the face, is not steady; the same
+    contact settling by halves per window is, and a settled one is."""
+    from types import SimpleNamespace
+
+    from cellwet.sim.run import RunRecord, Sample, SteadyState
+
+    L, tol, W = 20.0, 5e-4, 20.0
+    limit_um_per_s = tol * L / W
+
+    def rec_of(top):
+        rec = RunRecord()
+        for t in np.arange(0.0, 60.0 + 1e-9, 0.5):
+            rec.samples.append(Sample(t_s=float(t), x_c_um=0.15 * t, area_um2=100.0, effective_height_um=5.0,
+                                      cell_length_um=L, contact_length_bottom_um=15.0,
+                                      contact_length_top_um=top(t), stokes_iterations=1.0,
+                                      stokes_residual=0.0, max_flow_um_per_s=1.0))
+        return rec
+
+    creeping = lambda t: 5.15 - 0.8 * limit_um_per_s * t  # noqa: E731
+    # settling: the change over each window half the one before, 0.8 of the limit in the last
+    settling = lambda t: 5.0 + 1.6 * tol * L * 2.0 ** (-t / W)  # noqa: E731
+    for top, steady in ((creeping, False), (settling, True), (lambda t: 5.0, True)):
+        rule = SteadyState(W, 2e-3, 1, shape_tol=tol)
+        rec = rec_of(top)
+        said = rule(None, SimpleNamespace(t_s=60.0), None, rec)
+        assert rec.steady is steady and (said is not None) is steady, top
+
+
 def test_steady_rule_waits_for_a_shape_still_relaxing():
-    """A constant speed with H_eff still drifting 0.1% per window is not steady under the shape
-    tolerance (the refined-rows run that stopped so moved 1.3% afterwards), but is under the
-    old single tolerance; a settled shape is steady under both."""
+    """A constant speed with H_eff still settling 0.1% per window (halving per window) is not
+    steady under the shape tolerance (the refined-rows run that stopped so moved 1.3% afterwards),
+    but is under the old single tolerance; a settled shape is steady under both."""
     from types import SimpleNamespace
 
     from cellwet.sim.run import SteadyState
 
     state = SimpleNamespace(t_s=40.0)
-    drifting = lambda t: 4.0 * (1.0 - 5e-5 * t)  # noqa: E731  (0.1% over the 20 s window)
+    drifting = lambda t: 4.0 * (1.0 + 4e-3 * 2.0 ** (-t / 20.0))  # noqa: E731  (0.1% over the last 20 s)
     settled = lambda t: 4.0  # noqa: E731
     for shape_tol, height, steady in ((5e-4, drifting, False), (None, drifting, True),
                                       (5e-4, settled, True)):

@@ -74,3 +74,21 @@ def test_same_seed_same_bytes_different_seed_different(tmp_path):
     b = write_experiment(tmp_path / "b", cfg, seed=7)["checksums"]
     c = write_experiment(tmp_path / "c", cfg, seed=8)["checksums"]
     assert a == b and a != c
+
+
+def test_a_change_in_one_condition_redraws_that_condition_only(tmp_path):
+    """Each movie, confocal pair and z-stack draws from its own stream (seed and name): when the
+    simulator moves one condition's model speed, the other conditions' images stay byte-identical."""
+    import dataclasses
+
+    from cellwet.synth.model_stage import read_table
+
+    cfg = SynthConfig(heights_um=(5.0, 10.0), coatings=("PDMS",), lengths_um=(120.0,), days=2,
+                      cells_per_chamber=3, n_frames=3, confocal_cells=2, confocal_time_points=1)
+    table = read_table()
+    moved = [dataclasses.replace(m, speed_um_per_s=m.speed_um_per_s * 1.01)
+             if (m.chamber_height_um, m.bottom_coating) == (5.0, "PDMS") else m for m in table]
+    a = write_experiment(tmp_path / "a", cfg, seed=7, model=table)["checksums"]
+    b = write_experiment(tmp_path / "b", cfg, seed=7, model=moved)["checksums"]
+    changed = sorted(k for k in a if a[k] != b[k])
+    assert changed == ["day1_L120_h5_PDMS_dic.ome.tif", "day2_L120_h5_PDMS_dic.ome.tif"]
