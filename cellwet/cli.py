@@ -38,6 +38,7 @@ _positive = _number(float, lambda v: v > 0, "a finite positive number")
 _non_negative = _number(float, lambda v: v >= 0, "a finite number >= 0")
 _index = _number(int, lambda v: v >= 0, "an integer >= 0")
 _at_least_one = _number(int, lambda v: v >= 1, "an integer >= 1")
+_finite = _number(float, lambda v: True, "a finite number")
 
 
 def _cmd_scenes(args) -> int:
@@ -103,6 +104,23 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+def _dic_options(args) -> dict:
+    """--dic-method and --shear-angle-deg as keywords, refused with another modality or segmenter
+    (an option that would do nothing must not pass silently)."""
+    given = {k: v for k, v in (("dic_method", args.dic_method), ("shear_angle_deg", args.shear_angle_deg))
+             if v is not None}
+    flag = {"dic_method": "--dic-method", "shear_angle_deg": "--shear-angle-deg"}
+    for k in given:
+        if args.modality != "dic":
+            raise CellwetError(f"{flag[k]}: an option of --modality dic, not {args.modality}")
+        if args.segmenter != "classical":
+            raise CellwetError(f"{flag[k]}: an option of the classical segmenter, not --segmenter "
+                               f"{args.segmenter}")
+    if given.get("dic_method") == "texture" and "shear_angle_deg" in given:
+        raise CellwetError("--shear-angle-deg: an option of --dic-method reconstruct (texture has no shear angle)")
+    return given
+
+
 def _cmd_track(args) -> int:
     from cellwet.analysis.pipeline import track_stack
 
@@ -110,7 +128,8 @@ def _cmd_track(args) -> int:
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
                       channel=args.channel, series=args.series, masks=args.masks,
-                      linker=args.linker, segmenter=args.segmenter, cellpose_model=args.cellpose_model)
+                      linker=args.linker, segmenter=args.segmenter, cellpose_model=args.cellpose_model,
+                      **_dic_options(args))
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
           "labels.tif, tracks.xml")
     return 0
@@ -121,7 +140,8 @@ def _cmd_segment(args) -> int:
 
     res = segment_stack(args.stack, out=args.out, modality=args.modality, pixel_size_um=args.pixel_size_um,
                         cell_diameter_um=args.cell_diameter_um, force=args.force, channel=args.channel,
-                        series=args.series, segmenter=args.segmenter, cellpose_model=args.cellpose_model)
+                        series=args.series, segmenter=args.segmenter, cellpose_model=args.cellpose_model,
+                        **_dic_options(args))
     print(f"segmented {res['n_objects']} objects in {res['n_frames']} frames; wrote {args.out}/labels.tif, "
           "objects.csv")
     return 0
@@ -131,7 +151,7 @@ def _cmd_contact(args) -> int:
     from cellwet.analysis.pipeline import contact_pair
 
     res = contact_pair(args.top, args.bottom, out=args.out, pixel_size_um=args.pixel_size_um,
-                       force=args.force, channel=args.channel)
+                       force=args.force, channel=args.channel, footprint_edge=args.footprint_edge)
     print(f"matched {res['n_cells']} cells; wrote {args.out}/contact.csv")
     return 0
 
@@ -333,6 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "cellpose (with --cellpose-model; the optional extra cellwet[cellpose])")
         sp.add_argument("--cellpose-model", metavar="PATH", default=None,
                         help="--segmenter cellpose: the Cellpose weights file (none is downloaded)")
+        sp.add_argument("--dic-method", choices=("reconstruct", "texture"), default=None,
+                        help="--modality dic, classical segmenter: reconstruct (default: integrate the "
+                        "shear relief back to a thickness) or texture (local contrast)")
+        sp.add_argument("--shear-angle-deg", type=_finite, default=None,
+                        help="--dic-method reconstruct: the microscope's shear direction, degrees from "
+                        "the image's +x axis towards +y (the row index); default 45")
 
     def out_arg(sp, required=True):
         sp.add_argument("--out", required=required, help="output folder (refused if not empty)")
@@ -451,6 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("bottom")
     sp.add_argument("--pixel-size-um", type=_positive, default=None)
     sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
+    sp.add_argument("--footprint-edge", choices=("ridge", "threshold"), default="ridge",
+                    help="ridge (default: each footprint's edge at its membrane rim's ridge) or threshold "
+                    "(the paper's: where the intensity falls to 30%% of the cell's maximum)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_contact)
 

@@ -10,6 +10,9 @@ default, the paper's protocol)::
     segmenter = "classical"          # a model folder of `cellwet train-segmenter` (relative to this file),
                                      # or "cellpose" with cellpose_model = "weights file"
     cell_diameter_um = 10.0
+    dic_method = "reconstruct"       # modality dic: reconstruct (integrate the shear relief) | texture
+    shear_angle_deg = 45.0           # modality dic, reconstruct: the microscope's shear direction
+                                     # (degrees from the image's +x axis towards +y, the row index)
     lag_s = 45.0
     [dic.linking]
     linker = "trackpy"               # trackpy | laptrack
@@ -37,12 +40,13 @@ from cellwet.analysis.provenance import sha256_file
 # config key -> TrackSettings field, per table ("" = the kind's own table)
 KEYS = {
     "": {"modality": "modality", "segmenter": "segmenter", "cell_diameter_um": "cell_diameter_um",
-         "lag_s": "lag_s", "cellpose_model": "cellpose_model"},
+         "lag_s": "lag_s", "cellpose_model": "cellpose_model", "dic_method": "dic_method",
+         "shear_angle_deg": "shear_angle_deg"},
     "linking": {"linker": "linker", "search_range_um": "max_step_um", "memory_frames": "gap_frames"},
     "filters": {"encounter_distance_um": "encounter_distance_um", "min_frames": "min_frames",
                 "end_margin_um": "end_margin_um"},
 }
-_STRINGS = {"modality", "segmenter", "linker", "cellpose_model"}
+_STRINGS = {"modality", "segmenter", "linker", "cellpose_model", "dic_method"}
 _INTEGERS = {"memory_frames", "min_frames"}
 
 
@@ -95,6 +99,16 @@ def _kind_settings(path: Path, kind: str, table: dict) -> TrackSettings:
             raise CellwetError(f"{path}: unknown key {kind}.{key}; expected one of "
                                f"{', '.join(list(KEYS['']) + ['linking', 'filters'])}")
     seg = values.get("segmenter")
+    modality = values.get("modality", default_settings(kind).modality)
+    for k in ("dic_method", "shear_angle_deg"):
+        if k in values and modality != "dic":
+            raise CellwetError(f"{path}: {kind}.{k} is an option of modality 'dic', not {modality!r}")
+        if k in values and seg not in (None, "classical"):
+            raise CellwetError(f"{path}: {kind}.{k} is an option of the classical segmenter, not of "
+                               f"segmenter = {seg!r}")
+    if values.get("dic_method") == "texture" and "shear_angle_deg" in values:
+        raise CellwetError(f"{path}: {kind}.shear_angle_deg is an option of dic_method = 'reconstruct' "
+                           "(texture has no shear angle)")
     if values.get("cellpose_model") is not None:
         cp = Path(values["cellpose_model"])
         values["cellpose_model"] = str(cp if cp.is_absolute() else (path.parent / cp).resolve())

@@ -3,10 +3,13 @@ acquisition and image analysis"), and z-profiles of actin (Fig. S10c).
 
 Pipeline per image: subtract the mean background; binarise each object at a fraction of its own
 maximum intensity; dilate, fill holes, erode, smooth (a binary majority filter); connected
-components give area (um^2) and outline. Cells are matched between the top and bottom images by
-overlap of their masks (greatest overlap, then nearest centroid). The ratio is named in full:
-``area_ratio_bottom_over_top`` (the quantity the Results discuss) and its inverse
-``area_ratio_top_over_bottom`` (the Methods' wording), see NOTES.md.
+components give area (um^2) and outline. The threshold lies on the outer flank of a membrane
+marker's rim, so by default each footprint's edge is then moved inward to the rim's ridge, the
+membrane (:func:`ridge_footprints`; ``footprint_edge="threshold"`` keeps the paper's edge).
+Cells are matched between the top and bottom images by overlap of their masks (greatest
+overlap, then nearest centroid). The ratio is named in full: ``area_ratio_bottom_over_top`` (the
+quantity the Results discuss) and its inverse ``area_ratio_top_over_bottom`` (the Methods'
+wording), see NOTES.md.
 """
 
 from __future__ import annotations
@@ -79,15 +82,69 @@ def measure_objects(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame
     return pd.DataFrame(rows, columns=["label", "area_um2", "x_um", "y_um", "perimeter_um"])
 
 
+FOOTPRINT_EDGES = ("ridge", "threshold")
+DEFAULT_FOOTPRINT_EDGE = "ridge"
+
+
+def ridge_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: float, search_um: float = 1.5,
+                     rim_contrast: float = 1.1) -> np.ndarray:
+    """Move each object's edge inward to the ridge of its membrane rim.
+
+    A membrane marker outlines a footprint with a bright rim centred on the membrane; a threshold at
+    a fraction of the object's maximum lies on the rim's outer flank, so the mask adds a band about
+    the rim's half-width all round (relatively more to a small footprint). Per object, the mean
+    background-subtracted intensity at each depth from the mask's edge (the Euclidean distance
+    transform, 1-px bins, up to ``search_um``) peaks at the rim; the footprint is the object's pixels
+    at least that deep (the peak located to a fraction of a pixel by a parabola through its bins).
+    An object whose peak is not ``rim_contrast`` times brighter than its interior (more than 1 um
+    deeper) has no rim (a cytoplasmic marker) and keeps its mask."""
+    a = subtract_background(image)
+    out = np.zeros_like(labels)
+    deep = max(1, int(np.ceil(1.0 / pixel_size_um)))
+    nb = max(2, int(np.ceil(search_um / pixel_size_um)))
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        sl = tuple(slice(max(0, s.start - 1), s.stop + 1) for s in sl)
+        obj = labels[sl] == i
+        edt = ndi.distance_transform_edt(obj)
+        depth = np.rint(edt[obj]).astype(int)
+        n = depth.max() + 1
+        count = np.bincount(depth, minlength=n)
+        prof = np.bincount(depth, weights=a[sl][obj], minlength=n) / np.maximum(count, 1)
+        k = 1 + int(np.argmax(prof[1:min(nb, n - 1) + 1])) if n > 2 else 1
+        inner = prof[k + deep:][count[k + deep:] > 0]
+        if not inner.size or not prof[k] > rim_contrast * inner.mean():
+            out[sl][obj] = i
+            continue
+        peak = float(k)
+        if k >= 2 and k + 1 < n:
+            y0, y1, y2 = prof[k - 1:k + 2]
+            den = y0 - 2 * y1 + y2
+            if den < 0:
+                peak = k + 0.5 * (y0 - y2) / den
+        keep = ndi.binary_fill_holes(obj & (edt >= peak))
+        out[sl][keep] = i
+    return out
+
+
 def contact_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float = 10.0,
-                   relative_threshold: float = 0.3) -> np.ndarray:
+                   relative_threshold: float = 0.3, footprint_edge: str = DEFAULT_FOOTPRINT_EDGE) -> np.ndarray:
+    """Label the footprints of a contact slice: :func:`fluorescence_mask` (the paper's steps),
+    then with ``footprint_edge="ridge"`` each edge moved to its membrane rim's ridge
+    (:func:`ridge_footprints`); ``"threshold"`` keeps the threshold's edge."""
     a = np.asarray(image)
     if a.ndim != 2:
         raise CellwetError(f"contact image: expected a 2D image, got shape {a.shape}")
+    if footprint_edge not in FOOTPRINT_EDGES:
+        raise CellwetError(f"footprint_edge {footprint_edge!r}: expected one of {', '.join(FOOTPRINT_EDGES)}")
     min_area = 0.1 * np.pi * cell_diameter_um ** 2 / 4
     mask = fluorescence_mask(a, pixel_size_um=pixel_size_um, min_area_um2=min_area,
                              relative_threshold=relative_threshold)
-    return ndi.label(mask)[0].astype(np.int32)
+    lab = ndi.label(mask)[0].astype(np.int32)
+    if footprint_edge == "ridge" and lab.max():
+        lab = ridge_footprints(lab, a, pixel_size_um=pixel_size_um)
+    return lab
 
 
 def match_top_bottom(top_labels: np.ndarray, bottom_labels: np.ndarray, *,
@@ -158,13 +215,14 @@ def outlines(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame:
 
 def contact_areas(top: np.ndarray, bottom: np.ndarray, *, pixel_size_um: float,
                   cell_diameter_um: float = 10.0, relative_threshold: float = 0.3,
-                  with_outlines: bool = False):
+                  with_outlines: bool = False, footprint_edge: str = DEFAULT_FOOTPRINT_EDGE):
     """Matched top/bottom contact areas and their ratios for one pair of confocal slices
-    (and, with ``with_outlines``, the outlines of the matched cells)."""
+    (and, with ``with_outlines``, the outlines of the matched cells); ``footprint_edge``: see
+    :func:`contact_labels`."""
     lt = contact_labels(top, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
-                        relative_threshold=relative_threshold)
+                        relative_threshold=relative_threshold, footprint_edge=footprint_edge)
     lb = contact_labels(bottom, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
-                        relative_threshold=relative_threshold)
+                        relative_threshold=relative_threshold, footprint_edge=footprint_edge)
     pairs = match_top_bottom(lt, lb, pixel_size_um=pixel_size_um)
     if not with_outlines:
         return pairs

@@ -16,7 +16,8 @@ from cellwet import CellwetError
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis import tracking
 from cellwet.analysis.io import Stack, open_stack, reconcile, write_ome_tiff
-from cellwet.analysis.segment import MODALITIES, segment
+from cellwet.analysis.segment import (DEFAULT_DIC_METHOD, DEFAULT_SHEAR_ANGLE_DEG, MODALITIES, check_dic_options,
+                                      segment)
 from cellwet.analysis import trainable
 from cellwet.analysis.cellpose_seg import CELLPOSE, cellpose_labels, check_cellpose
 from cellwet.analysis.provenance import run_record, sha256_file
@@ -48,15 +49,20 @@ class TrackSettings:
     linker: str = "trackpy"  # or "laptrack" (the optional extra)
     segmenter: str = CLASSICAL  # or a model folder of ``cellwet train-segmenter``, or "cellpose"
     cellpose_model: str | None = None  # the weights file of segmenter = "cellpose"
+    # modality "dic", classical segmenter: integrate the shear relief back to a thickness
+    # ("reconstruct") or threshold its texture ("texture"); the microscope's shear direction
+    dic_method: str = DEFAULT_DIC_METHOD
+    shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG
 
     def __post_init__(self):
         if self.modality not in MODALITIES:
             raise CellwetError(f"modality {self.modality!r}: expected one of {', '.join(MODALITIES)}")
+        check_dic_options(self.dic_method, self.shear_angle_deg)
         if self.linker not in tracking.LINKERS:
             raise CellwetError(f"--linker {self.linker!r}: expected one of {', '.join(tracking.LINKERS)}")
         flag = {"cell_diameter_um": "--cell-diameter-um", "lag_s": "--lag-s"}
         for k, v in asdict(self).items():
-            if k in ("modality", "linker", "segmenter", "cellpose_model"):
+            if k in ("modality", "linker", "segmenter", "cellpose_model", "dic_method", "shear_angle_deg"):
                 continue
             name = flag.get(k, f"analysis setting {k}")
             if k in ("gap_frames", "min_frames"):
@@ -162,7 +168,8 @@ def segment_frame(stack: Stack, t: int, *, settings: TrackSettings) -> np.ndarra
             return predict_labels(load_model(settings.segmenter), frame, pixel_size_um=stack.pixel_size_um,
                                   what=f"{stack.path}, frame {t}")
         return segment(frame, modality=settings.modality, pixel_size_um=stack.pixel_size_um,
-                       cell_diameter_um=settings.cell_diameter_um)
+                       cell_diameter_um=settings.cell_diameter_um, dic_method=settings.dic_method,
+                       shear_angle_deg=settings.shear_angle_deg)
     except CellwetError as e:
         raise CellwetError(f"{stack.path}, frame {t}: {e}") from None
 
@@ -245,17 +252,20 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                 frame_interval_s: float | None = None, cell_diameter_um: float = 10.0,
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
                 series: int | None = None, masks: str | None = None, linker: str = "trackpy",
-                segmenter: str = CLASSICAL, cellpose_model: str | None = None) -> dict:
+                segmenter: str = CLASSICAL, cellpose_model: str | None = None,
+                dic_method: str = DEFAULT_DIC_METHOD, shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> dict:
     """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
     label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label
     image to track instead of segmenting (:func:`open_masks`); ``segmenter``: ``classical`` or a
     model folder of ``cellwet train-segmenter``, or ``cellpose`` with the weights file
-    ``cellpose_model``."""
+    ``cellpose_model``; ``dic_method``, ``shear_angle_deg``: the classical DIC segmentation's
+    (:func:`cellwet.analysis.segment.segment`)."""
     segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),
                              encounter_distance_um=max(12.0, 1.2 * cell_diameter_um), linker=linker,
-                             segmenter=segmenter, cellpose_model=cellpose_model)
+                             segmenter=segmenter, cellpose_model=cellpose_model, dic_method=dic_method,
+                             shear_angle_deg=shear_angle_deg)
     with OutDir(out, force=force, command="track") as outp:
         frames: list = []
         tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
@@ -359,14 +369,16 @@ def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str
 def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
                   cell_diameter_um: float = 10.0, force: bool = False, channel: int | None = None,
                   series: int | None = None, segmenter: str = CLASSICAL,
-                  cellpose_model: str | None = None) -> dict:
+                  cellpose_model: str | None = None, dic_method: str = DEFAULT_DIC_METHOD,
+                  shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> dict:
     """``cellwet segment``: labels.tif (T x Y x X; a 2D image is one frame), objects.csv (one row
     per object: centroid in px and um, label, area), run.json. ``segmenter``: the classical
     segmentation of ``modality`` or a model folder of ``cellwet train-segmenter``. The labels.tif
     is what ``cellwet track --masks`` reads."""
     segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, segmenter=segmenter,
-                             cellpose_model=cellpose_model)
+                             cellpose_model=cellpose_model, dic_method=dic_method,
+                             shear_angle_deg=shear_angle_deg)
     with OutDir(out, force=force, command="segment") as outp:
         with open_stack(stack, pixel_size_um=pixel_size_um, channel=channel, series=series) as st:
             if st.n_slices > 1:
@@ -386,14 +398,17 @@ def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um:
                                                  settings=dict(modality=modality,
                                                                cell_diameter_um=cell_diameter_um,
                                                                segmenter=segmenter,
-                                                               cellpose_model=cellpose_model),
+                                                               cellpose_model=cellpose_model,
+                                                               dic_method=dic_method,
+                                                               shear_angle_deg=shear_angle_deg),
                                                  **run_record([stack] + _model_inputs(settings))))
     return dict(n_objects=len(det), n_frames=len(frames))
 
 
 def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,
                   cell_diameter_um: float = 10.0, outlines_out: list | None = None,
-                  channel: int | None = None, channel_bottom: int | None = None) -> pd.DataFrame:
+                  channel: int | None = None, channel_bottom: int | None = None,
+                  footprint_edge: str = contact_mod.DEFAULT_FOOTPRINT_EDGE) -> pd.DataFrame:
     """Matched contact areas for one top/bottom pair of files (2D images or T x Y x X); the
     outlines of the matched cells are appended to ``outlines_out`` when given. ``channel``
     (and ``channel_bottom``, default the same) choose a channel of multi-channel files."""
@@ -415,7 +430,8 @@ def contact_table(top_path, bottom_path, *, pixel_size_um: float | None = None,
             top, bot = checked_frame(st, t), checked_frame(sb, t)
             try:
                 df, ol = contact_mod.contact_areas(top, bot, pixel_size_um=px,
-                                                   cell_diameter_um=cell_diameter_um, with_outlines=True)
+                                                   cell_diameter_um=cell_diameter_um, with_outlines=True,
+                                                   footprint_edge=footprint_edge)
             except CellwetError as e:
                 raise CellwetError(f"{top_path} / {bottom_path}, time point {t}: {e}") from None
             rows.append(df.assign(time_point=t))
@@ -461,17 +477,23 @@ def average_over_time_points(pairs: pd.DataFrame, *, max_distance_um: float = 8.
 
 
 def contact_pair(top: str, bottom: str, *, out: str, pixel_size_um: float | None = None,
-                 force: bool = False, channel: int | None = None) -> dict:
-    """``cellwet contact``: contact.csv (per time point) and cells.csv (averaged per cell)."""
+                 force: bool = False, channel: int | None = None,
+                 footprint_edge: str = contact_mod.DEFAULT_FOOTPRINT_EDGE) -> dict:
+    """``cellwet contact``: contact.csv (per time point) and cells.csv (averaged per cell);
+    ``footprint_edge``: :func:`cellwet.analysis.contact.contact_labels`."""
+    if footprint_edge not in contact_mod.FOOTPRINT_EDGES:
+        raise CellwetError(f"--footprint-edge {footprint_edge!r}: expected one of "
+                           f"{', '.join(contact_mod.FOOTPRINT_EDGES)}")
     with OutDir(out, force=force, command="contact") as outp:
         lines: list = []
         pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um, outlines_out=lines,
-                              channel=channel)
+                              channel=channel, footprint_edge=footprint_edge)
         cells = average_over_time_points(pairs)
         write_csv(outp / "contact.csv", pairs)
         write_csv(outp / "outlines.csv", pd.concat(lines, ignore_index=True))
         write_csv(outp / "cells.csv", cells)
-        write_json(outp / "run.json", provenance(command="contact", top=str(top), bottom=str(bottom)))
+        write_json(outp / "run.json", provenance(command="contact", top=str(top), bottom=str(bottom),
+                                                 footprint_edge=footprint_edge))
     return dict(n_cells=len(cells))
 
 

@@ -17,7 +17,8 @@ import pandas as pd
 
 from cellwet.analysis.io import open_stack
 from cellwet.analysis.pipeline import TrackSettings, track_file
-from cellwet.analysis.segment import match_instances, segment
+from cellwet.analysis.segment import (DEFAULT_DIC_METHOD, DEFAULT_SHEAR_ANGLE_DEG, DIC_METHODS, match_instances,
+                                      segment)
 from cellwet.analysis.track_compare import compare_tracks
 
 
@@ -156,9 +157,10 @@ def t98g_track_agreement(real: Path) -> dict:
     return compare_tracks(ours, ref, max_distance_px=30)
 
 
-def synthetic_dic_quality(experiment: Path, *, every: int = 8) -> dict:
-    """Mean F1 / mean IoU of ``segment(modality="dic")`` against ``truth/masks`` over every
-    ``every``-th frame of every DIC stack."""
+def synthetic_dic_quality(experiment: Path, *, every: int = 8, dic_method: str = DEFAULT_DIC_METHOD,
+                          shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> dict:
+    """Mean F1 / mean IoU of ``segment(modality="dic")`` (``dic_method``, ``shear_angle_deg``)
+    against ``truth/masks`` over every ``every``-th frame of every DIC stack."""
     import tifffile
 
     f1, iou = [], []
@@ -167,7 +169,8 @@ def synthetic_dic_quality(experiment: Path, *, every: int = 8) -> dict:
         truth = tifffile.imread(experiment / "truth" / "masks" / f.name.replace("_dic.", "_dic_labels."))
         for t in range(0, st.n_frames, every):
             r = match_instances(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
-                                        cell_diameter_um=10.0), truth[t])
+                                        cell_diameter_um=10.0, dic_method=dic_method,
+                                        shear_angle_deg=shear_angle_deg), truth[t])
             f1.append(r["f1"])
             iou.append(r["mean_iou"])
     return dict(frames=len(f1), f1=float(np.mean(f1)), mean_iou=float(np.mean(iou)))
@@ -177,6 +180,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python3 -m cellwet.analysis.quality", description=__doc__)
     ap.add_argument("--real", type=Path, default=Path("../shared/data/real"))
     ap.add_argument("--synthetic", type=Path, help="a cellwet synth output folder")
+    ap.add_argument("--dic-method", choices=DIC_METHODS, default=DEFAULT_DIC_METHOD,
+                    help="--synthetic: the DIC segmentation to score (default %(default)s)")
+    ap.add_argument("--shear-angle-deg", type=float, default=DEFAULT_SHEAR_ANGLE_DEG,
+                    help="--synthetic, --dic-method reconstruct: the shear direction (default %(default)s)")
     ap.add_argument("--trained", action="store_true", help="only the trainable segmenter on held-out "
                     "annotations of the real sets (a few minutes)")
     ap.add_argument("--smooth-px", type=float, default=None,
@@ -209,8 +216,9 @@ def main(argv=None) -> int:
     else:
         print(f"{args.real}: not found; real sets skipped")
     if args.synthetic is not None:
-        s = synthetic_dic_quality(args.synthetic)
-        print(f"synthetic DIC ({s['frames']} frames): F1 {s['f1']:.3f}, mean IoU {s['mean_iou']:.3f}")
+        s = synthetic_dic_quality(args.synthetic, dic_method=args.dic_method, shear_angle_deg=args.shear_angle_deg)
+        print(f"synthetic DIC ({s['frames']} frames, {args.dic_method}): F1 {s['f1']:.3f}, mean IoU "
+              f"{s['mean_iou']:.3f}")
     return 0
 
 

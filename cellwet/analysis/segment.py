@@ -4,9 +4,17 @@ All functions take the image first and options keyword-only, and return a new la
 (0 = background); the input is never modified.
 
 * ``dic``: DIC shows a cell as shear relief (a bright and a dark flank along the shear axis) on a
-  flat background, so the local standard deviation of the flattened image at the scale of
-  ``texture_um`` marks cells. Otsu threshold, fill holes, opening, size filter, then a
-  distance-transform watershed splits touching cells.
+  flat background. Two methods (``dic_method``):
+
+  - ``"reconstruct"``: the image is, to first order, the derivative of the optical thickness along
+    the shear axis, so :func:`reconstruct_thickness` integrates it back (regularised, in Fourier
+    space); cells become positive blobs, thresholded at a multiple of the reconstruction's noise,
+    filled, opened, size-filtered and split by a watershed on the thickness from its maxima
+    (:func:`thickness_mask`, :func:`split_by_thickness`). The shear angle is the microscope's.
+  - ``"texture"``: the local standard deviation of the flattened image at the scale of
+    ``texture_um`` marks cells. Otsu threshold, fill holes, opening, size filter, then a
+    distance-transform watershed splits touching cells. It needs no shear angle, but it sees a
+    smooth cell's rim with two gaps (no relief where the edge runs along the shear axis).
 * ``phase``: phase contrast shows halos and dark cytoplasm: the same texture measure works, at a
   slightly larger scale.
 * ``fluorescence``: the paper's confocal pipeline: subtract the mean background, threshold at a
@@ -22,6 +30,11 @@ from cellwet import CellwetError
 from cellwet.analysis.contact import fluorescence_mask
 
 MODALITIES = ("dic", "phase", "fluorescence")
+DIC_METHODS = ("reconstruct", "texture")
+DEFAULT_DIC_METHOD = "reconstruct"
+# the shear direction of the bundled renderer and of the paper's microscope (degrees from the image's
+# +x axis, the column index, towards +y, the row index); a lab sets its own microscope's
+DEFAULT_SHEAR_ANGLE_DEG = 45.0
 
 
 def gaussian(image: np.ndarray, sigma_px: float) -> np.ndarray:
@@ -149,6 +162,148 @@ def split_touching(mask: np.ndarray, *, pixel_size_um: float, cell_diameter_um: 
     return _relabel(lab)
 
 
+def reconstruct_thickness(image: np.ndarray, *, pixel_size_um: float,
+                          shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG, regularisation_um: float = 10.0,
+                          background_um: float = 30.0) -> np.ndarray:
+    """The optical thickness of a DIC frame, integrated back from its shear relief.
+
+    A DIC image is, to first order, the derivative of the optical path length along the shear axis
+    ``s = (cos theta, sin theta)`` (theta = ``shear_angle_deg`` from the image's +x axis, the column
+    index, towards +y, the row index) on an uneven illumination ``b``:
+
+    ``I(r) = I0 b(r) (1 + k d OPL / ds)``
+
+    1. Flattening: ``g = I / B - 1 ~ k dOPL/ds`` with ``B`` the image smoothed over
+       ``background_um`` (:func:`gaussian`); then each row's median and each column's median are
+       subtracted (near the image's edges the smoothed background misses a gradient, and the
+       integration below turns an offset at an edge into a band).
+    2. Integration along s, regularised (Tikhonov): ``O`` minimises
+       ``|| dO/ds - g ||^2 + mu || O ||^2`` with ``mu = 1 / l^2``, ``l = regularisation_um``. In
+       Fourier space ``d/ds -> D = i (k_x cos theta + k_y sin theta)`` (k in rad/um) and
+
+       ``O^ = g^ conj(D) / (|D|^2 + mu)``,
+
+       so ``O = k OPL`` high-passed along the shear axis with the transfer function
+       ``k_s^2 / (k_s^2 + mu)``, ``k_s = k . s``: structures longer than about ``l`` along s (the
+       background, the streaks that integrated noise makes, every frequency with ``k_s ~ 0``)
+       are suppressed; a cell a few um across keeps most of its thickness. The frame is
+       zero-padded by ``2 l`` on each side so the FFT does not wrap one edge onto the other.
+
+    Parameters
+    ----------
+    image : 2D array
+        The DIC frame (intensities; the input is not modified).
+    pixel_size_um : float
+    shear_angle_deg : float
+        The microscope's shear direction (default 45 degrees: the bundled renderer's and the
+        paper's microscope's). A wrong angle integrates across the relief instead of along it.
+    regularisation_um : float
+        ``l``: the longest structure along the shear axis that is kept (about a cell's size).
+    background_um : float
+        The smoothing scale of the illumination.
+
+    Returns
+    -------
+    2D float64 array
+        ``k OPL`` in um of optical path times the (unknown) DIC gain ``k``; the background is
+        about 0 and cells are positive.
+    """
+    a = np.asarray(image, dtype=np.float64)
+    bg = gaussian(a, background_um / pixel_size_um).astype(np.float64)
+    if bg.min() > 0:
+        g = a / bg - 1.0
+    else:  # not an intensity image (e.g. already background-subtracted): subtract instead
+        g = a - bg
+    g = g - np.median(g, axis=1, keepdims=True)
+    g = g - np.median(g, axis=0, keepdims=True)
+    ny, nx = g.shape
+    pad = int(np.ceil(2 * regularisation_um / pixel_size_um))
+    padded = np.pad(g, pad, mode="constant")
+    ky = 2 * np.pi * np.fft.fftfreq(padded.shape[0], d=pixel_size_um)[:, None]
+    kx = 2 * np.pi * np.fft.rfftfreq(padded.shape[1], d=pixel_size_um)[None, :]
+    th = np.deg2rad(shear_angle_deg)
+    d = 1j * (kx * np.cos(th) + ky * np.sin(th))
+    transfer = np.conj(d) / (np.abs(d) ** 2 + 1.0 / regularisation_um ** 2)
+    o = np.fft.irfft2(np.fft.rfft2(padded) * transfer, s=padded.shape)
+    return o[pad:pad + ny, pad:pad + nx]
+
+
+def noise_level(values: np.ndarray) -> tuple[float, float]:
+    """(median, 1.4826 MAD) of an image: its background level and noise where cells cover a
+    minority of the pixels."""
+    v = np.asarray(values, dtype=np.float64)
+    med = float(np.median(v))
+    return med, 1.4826 * float(np.median(np.abs(v - med)))
+
+
+def thickness_mask(thickness: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float,
+                   min_area_um2: float, n_sigma: float = 3.0, seed_sigma: float = 6.0) -> np.ndarray:
+    """Cells in a reconstructed thickness (:func:`reconstruct_thickness`, smoothed), by hysteresis:
+    pixels more than ``n_sigma`` noise levels (:func:`noise_level`) above the background, holes
+    filled, opened with a disk of ``0.1 cell_diameter_um``, objects under ``min_area_um2``
+    removed, and only the objects that reach ``seed_sigma`` noise levels kept. On noise alone the
+    smoothed reconstruction's maximum is 3.3-4.8 noise levels (20 frames of 90 x 200 px; 4.4 on
+    1024 x 1024 px); the bundle's cells peak at 18.8 (median), 99% of them above 7.2."""
+    import cv2
+    from skimage import morphology
+
+    med, sigma = noise_level(thickness)
+    if not sigma > 0:
+        return np.zeros(thickness.shape, dtype=bool)
+    mask = fill_holes(thickness > med + n_sigma * sigma)
+    r = max(1, int(round(0.1 * cell_diameter_um / pixel_size_um)))
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN,
+                            morphology.disk(r).astype(np.uint8)).astype(bool)
+    mask = fill_holes(mask)
+    min_px = max(1, int(min_area_um2 / pixel_size_um ** 2))
+    if min_px > 1:
+        mask = morphology.remove_small_objects(mask, max_size=min_px - 1)
+    lab, n = ndi.label(mask)
+    if not n:
+        return mask
+    peak = ndi.maximum(thickness, lab, index=np.arange(1, n + 1))
+    return np.concatenate([[False], peak > med + seed_sigma * sigma])[lab]
+
+
+def split_by_thickness(mask: np.ndarray, thickness: np.ndarray, *, h: float) -> np.ndarray:
+    """Label a mask, splitting touching cells by a watershed on ``-thickness`` from markers at
+    its h-maxima (maxima at least ``h`` above the saddle to any higher one). Two touching cells
+    show two thickness maxima with a saddle between them; one long smooth cell has one, where a
+    distance-transform watershed puts several markers along its ridge."""
+    from skimage.morphology import h_maxima
+    from skimage.segmentation import watershed
+
+    t = np.where(mask, thickness, thickness[mask].min() if mask.any() else 0.0)
+    peaks = h_maxima(t, h).astype(bool) & mask
+    markers, n = ndi.label(peaks)
+    lab = watershed(-t, markers, mask=mask) if n else ndi.label(mask)[0]
+    missing = mask & (lab == 0)
+    if missing.any():
+        extra, _ = ndi.label(missing)
+        lab = np.where(missing, extra + lab.max(), lab)
+    return _relabel(lab)
+
+
+def dic_reconstruct_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float,
+                           min_area_um2: float, shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG,
+                           split: bool = True) -> np.ndarray:
+    """``dic_method="reconstruct"``: :func:`reconstruct_thickness` (regularisation length the
+    cell diameter), smoothed by a Gaussian of ``0.1 cell_diameter_um``, :func:`thickness_mask`
+    at 3 noise levels, and :func:`split_by_thickness` on the thickness smoothed further (by
+    ``0.15 cell_diameter_um``: maxima of cell size, not of the noise) with ``h`` one noise level."""
+    o = reconstruct_thickness(image, pixel_size_um=pixel_size_um, shear_angle_deg=shear_angle_deg,
+                              regularisation_um=cell_diameter_um)
+    o = ndi.gaussian_filter(o, 0.1 * cell_diameter_um / pixel_size_um)
+    mask = thickness_mask(o, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
+                          min_area_um2=min_area_um2)
+    if not mask.any():
+        return np.zeros(o.shape, dtype=np.int32)
+    if not split:
+        return _relabel(ndi.label(mask)[0])
+    return split_by_thickness(mask, ndi.gaussian_filter(o, 0.15 * cell_diameter_um / pixel_size_um),
+                              h=noise_level(o)[1])
+
+
 def _relabel(lab: np.ndarray) -> np.ndarray:
     from skimage.segmentation import relabel_sequential
 
@@ -156,7 +311,8 @@ def _relabel(lab: np.ndarray) -> np.ndarray:
 
 
 def segment(image: np.ndarray, *, modality: str, pixel_size_um: float,
-            cell_diameter_um: float = 10.0, split: bool = True) -> np.ndarray:
+            cell_diameter_um: float = 10.0, split: bool = True, dic_method: str = DEFAULT_DIC_METHOD,
+            shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> np.ndarray:
     """Label the cells of one frame.
 
     Parameters
@@ -166,12 +322,20 @@ def segment(image: np.ndarray, *, modality: str, pixel_size_um: float,
     pixel_size_um : float
     cell_diameter_um : float
         Typical cell diameter: sets the minimum object area (``0.1 * pi d^2 / 4``), the
-        texture scale and the watershed marker spacing.
+        texture scale, the watershed marker spacing and the thickness reconstruction's
+        regularisation length.
     split : bool
         Split touching cells with a watershed.
+    dic_method : "reconstruct" or "texture"
+        ``modality="dic"`` only: integrate the shear relief back to a thickness
+        (:func:`dic_reconstruct_labels`) or threshold its local texture (:func:`texture_mask`).
+    shear_angle_deg : float
+        ``dic_method="reconstruct"``: the microscope's shear direction, degrees from the image's
+        +x (column) axis towards +y (row).
     """
     if modality not in MODALITIES:
         raise CellwetError(f"modality {modality!r}: expected one of {MODALITIES}")
+    check_dic_options(dic_method, shear_angle_deg)
     a = np.asarray(image)
     if a.ndim != 2:
         raise CellwetError(f"segment: expected a 2D frame, got shape {a.shape}")
@@ -180,6 +344,9 @@ def segment(image: np.ndarray, *, modality: str, pixel_size_um: float,
     if a.max() == a.min():
         return np.zeros(a.shape, dtype=np.int32)  # an empty frame: no cells
     min_area = 0.1 * np.pi * cell_diameter_um ** 2 / 4
+    if modality == "dic" and dic_method == "reconstruct":
+        return dic_reconstruct_labels(a, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
+                                      min_area_um2=min_area, shear_angle_deg=shear_angle_deg, split=split)
     if modality == "fluorescence":
         mask = fluorescence_mask(a, pixel_size_um=pixel_size_um, min_area_um2=min_area)
     else:
@@ -191,6 +358,15 @@ def segment(image: np.ndarray, *, modality: str, pixel_size_um: float,
     if split:
         return split_touching(mask, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um)
     return _relabel(ndi.label(mask)[0])
+
+
+def check_dic_options(dic_method, shear_angle_deg) -> None:
+    """Refuse an unknown DIC method or a shear angle that is not a finite number."""
+    if dic_method not in DIC_METHODS:
+        raise CellwetError(f"dic_method {dic_method!r}: expected one of {', '.join(DIC_METHODS)}")
+    if isinstance(shear_angle_deg, bool) or not isinstance(shear_angle_deg, (int, float, np.floating)) \
+            or not np.isfinite(shear_angle_deg):
+        raise CellwetError(f"shear_angle_deg: expected a finite number of degrees, got {shear_angle_deg!r}")
 
 
 def match_instances(pred: np.ndarray, truth: np.ndarray, *, iou_threshold: float = 0.5) -> dict:

@@ -231,6 +231,7 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
                           settings=asdict(by_kind["dic"] if "dic" in used or not used else by_kind[used[0]]),
                           settings_by_kind={k: asdict(by_kind[k]) for k in used},
                           config=None if config is None else dict(path=config["path"], sha256=config["sha256"]),
+                          contact=dict(footprint_edge=contact_mod.DEFAULT_FOOTPRINT_EDGE),
                           scheduler=None if scheduler is None else str(scheduler),
                           inputs=infos, **run_record(inputs))
     write_json(outp / "run.json", run_info)

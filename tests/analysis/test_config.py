@@ -175,6 +175,11 @@ def test_analyze_linker_replaces_every_kinds(experiment, tmp_path):
     ("[dic]\nsegmenter = 'cellpose'\n", "needs dic.cellpose_model"),
     ("[dic]\ncellpose_model = 'w.pth'\n", "dic.cellpose_model is only for dic.segmenter = 'cellpose'"),
     ("[dic\n", "not a valid TOML file"),
+    ("[dic]\ndic_method = 'fourier'\n", "dic_method 'fourier'"),
+    ("[dic]\nshear_angle_deg = 'diagonal'\n", "dic.shear_angle_deg = 'diagonal'; expected a number"),
+    ("[phase]\ndic_method = 'texture'\n", "phase.dic_method is an option of modality 'dic', not 'phase'"),
+    ("[dic]\ndic_method = 'texture'\nshear_angle_deg = 30\n", "dic.shear_angle_deg is an option of "
+     "dic_method = 'reconstruct'"),
 ])
 def test_a_bad_config_is_one_line_naming_file_and_key(experiment, tmp_path, capsys, text, words):
     bad = tmp_path / "bad.toml"
