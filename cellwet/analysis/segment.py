@@ -269,19 +269,23 @@ def split_by_thickness(mask: np.ndarray, thickness: np.ndarray, *, h: float) -> 
     """Label a mask, splitting touching cells by a watershed on ``-thickness`` from markers at
     its h-maxima (maxima at least ``h`` above the saddle to any higher one). Two touching cells
     show two thickness maxima with a saddle between them; one long smooth cell has one, where a
-    distance-transform watershed puts several markers along its ridge."""
+    distance-transform watershed puts several markers along its ridge. Each connected object is
+    split on its own bounding box (the h-maxima transform sorts every pixel it is given)."""
     from skimage.morphology import h_maxima
     from skimage.segmentation import watershed
 
-    t = np.where(mask, thickness, thickness[mask].min() if mask.any() else 0.0)
-    peaks = h_maxima(t, h).astype(bool) & mask
-    markers, n = ndi.label(peaks)
-    lab = watershed(-t, markers, mask=mask) if n else ndi.label(mask)[0]
-    missing = mask & (lab == 0)
-    if missing.any():
-        extra, _ = ndi.label(missing)
-        lab = np.where(missing, extra + lab.max(), lab)
-    return _relabel(lab)
+    lab0, _ = ndi.label(mask)
+    out = np.zeros(mask.shape, dtype=np.int32)
+    top = 0
+    for i, sl in enumerate(ndi.find_objects(lab0), start=1):
+        obj = lab0[sl] == i
+        t = np.where(obj, thickness[sl], thickness[sl][obj].min())
+        markers, n = ndi.label(h_maxima(t, h).astype(bool) & obj)
+        lab = watershed(-t, markers, mask=obj) if n > 1 else obj.astype(np.int32)
+        lab = np.where(obj & (lab == 0), lab.max() + 1, lab)  # a pixel no marker reached
+        out[sl] = np.where(obj, lab + top, out[sl])
+        top = int(out[sl].max())
+    return _relabel(out)
 
 
 def dic_reconstruct_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float,
