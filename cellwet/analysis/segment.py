@@ -32,8 +32,8 @@ from cellwet.analysis.contact import fluorescence_mask
 MODALITIES = ("dic", "phase", "fluorescence")
 DIC_METHODS = ("reconstruct", "texture")
 DEFAULT_DIC_METHOD = "reconstruct"
-# the shear direction of the bundled renderer and of the paper's microscope (degrees from the image's
-# +x axis, the column index, towards +y, the row index); a lab sets its own microscope's
+# the shear direction of the bundled renderer (degrees from the image's +x axis, the column index,
+# towards +y, the row index); the paper does not state its microscope's: a lab sets its own
 DEFAULT_SHEAR_ANGLE_DEG = 45.0
 
 
@@ -195,8 +195,9 @@ def reconstruct_thickness(image: np.ndarray, *, pixel_size_um: float,
         The DIC frame (intensities; the input is not modified).
     pixel_size_um : float
     shear_angle_deg : float
-        The microscope's shear direction (default 45 degrees: the bundled renderer's and the
-        paper's microscope's). A wrong angle integrates across the relief instead of along it.
+        The microscope's shear direction (default 45 degrees: the bundled renderer's; the paper
+        does not state its microscope's). A wrong angle integrates across the relief instead of
+        along it.
     regularisation_um : float
         ``l``: the longest structure along the shear axis that is kept (about a cell's size).
     background_um : float

@@ -170,3 +170,29 @@ def test_track_and_segment_take_the_dic_options(tmp_path, capsys):
     with pytest.raises(SystemExit):  # argparse's own refusal
         run("segment", stack, "--shear-angle-deg", "nan", "--out", tmp_path / "bad")
     assert "--shear-angle-deg: expected a finite number, got 'nan'" in capsys.readouterr().err
+
+
+def test_contact_takes_the_footprint_edge(tmp_path):
+    """`cellwet contact --footprint-edge`: the ridge (default) gives smaller footprints than the
+    paper's threshold, both recorded in run.json; the top/bottom ratio of equal footprints is 1
+    either way."""
+    import json
+
+    from cellwet.analysis.io import write_ome_tiff
+    from cellwet.cli import main
+
+    cells = [(15.0, 12.0, 10.0, 9.0, 0.0), (45.0, 12.0, 14.0, 9.0, 0.2)]
+    for face, seed in (("top", 1), ("bottom", 2)):
+        img = render_footprints((96, 280), cells, pixel_size_um=0.25, rng=np.random.default_rng(seed))
+        write_ome_tiff(tmp_path / f"{face}.ome.tif", img[None], axes="TYX", pixel_size_um=0.25,
+                       frame_interval_s=2.0)
+    area = {}
+    for edge in ("ridge", "threshold"):
+        args = [tmp_path / "top.ome.tif", tmp_path / "bottom.ome.tif", "--out", tmp_path / edge]
+        assert main(["contact"] + [str(a) for a in args] + ([] if edge == "ridge" else ["--footprint-edge", edge])) == 0
+        assert json.loads((tmp_path / edge / "run.json").read_text())["footprint_edge"] == edge
+        c = pd.read_csv(tmp_path / edge / "contact.csv")
+        assert len(c) == 2 and np.allclose(c.area_ratio_bottom_over_top, 1.0, atol=0.05)
+        area[edge] = c.sort_values("x_um").area_top_um2.to_numpy()
+    true = np.array([np.pi / 4 * c[2] * c[3] for c in cells])
+    assert (np.abs(area["ridge"] / true - 1) < 0.15).all() and (area["threshold"] / true - 1 > 0.15).all()

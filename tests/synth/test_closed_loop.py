@@ -11,12 +11,14 @@ from cellwet.synth.evaluate import closed_loop, evaluate_recovery
 from cellwet.synth.model_stage import predictions_from_table, read_table
 
 # measured on the bundle (cellwet demo --out DIR: REPORT.md "Closed loop", closed_loop.csv;
-# docs/synthetic-experiment.md "The closed loop")
-MEASURED = ("recovered / model speed - 1 = -8.4% (h 5 PDMS), -6.4% (5 PEG), -0.9% (7 PDMS), -1.6% (7 PEG), "
-            "+1.6% (10 PDMS), -8.4% (10 PEG: the classical DIC segmentation cuts these faint 25 um cells "
-            "into pieces, -7.1% on its own segments); area ratio - model contact ratio = -0.02 (5 PDMS), "
-            "+0.02 (5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), -0.25 (10 PDMS: 1.94 vs 2.19, "
-            "the segmented 5.4 um top footprint is larger than the drawn one)")
+# docs/synthetic-experiment.md "The closed loop"), DIC segmented by the thickness reconstruction
+# (the default), contact footprints to the membrane rim's ridge (the default)
+MEASURED = ("recovered / model speed - 1 = -6.5% (h 5 PDMS: the paper's filters on the true tracks are "
+            "already -3.0%, the analysis -2.9% on its own segments), -4.9% (5 PEG), -0.5% "
+            "(7 PDMS), -2.2% (7 PEG), +2.3% (10 PDMS), -4.8% (10 PEG); area ratio - model contact ratio = "
+            "-0.03 (5 PDMS), -0.01 (5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), +0.17 (10 "
+            "PDMS: 2.36 vs 2.19, the segmented 5.4 um top footprint is 13% smaller than the drawn one, "
+            "the bottom one 8%)")
 
 
 @pytest.mark.xfail(strict=True, reason="the loop does not close within the issue's tolerances: " + MEASURED)
@@ -32,22 +34,27 @@ def test_closed_loop_recovers_model_speed_and_contact_ratio(bundled, analysed):
 
 
 def test_closed_loop_what_holds(bundled, analysed):
-    """What does hold (measured: see MEASURED). The paper's filters on the true tracks are within 2.7%
-    of every cell's V_x in each condition (the bundle's design: a 360 um chamber and a 5 min movie,
-    so a cell of the model's speed stays in the window; the filters on the earlier 220 um / 10 min
-    design are up to 13.1% low): a perfect image analysis would close the speed loop within 5%.
-    On the segments it kept, the image analysis is within 7.4% of their true V_x (10 PDMS +7.4%,
-    10 PEG -7.1%, the others 0.8-3.0%); a regression floor of 10%, not the issue's 5%. It finds
-    the model's slowest condition, its speeds follow the model's across conditions (correlation
-    0.99), the h = 5 um ratios are within 0.05, and a face without contact gives a ratio of 0."""
+    """What does hold (measured: see MEASURED). The speed is within 5% of the model's in 5 of the 6
+    conditions (all but h = 5 um PDMS). The paper's filters on the true tracks are within 2.7% of
+    every cell's V_x in each condition (the bundle's design: a 360 um chamber and a 5 min movie, so a
+    cell of the model's speed stays in the window; the filters on the earlier 220 um / 10 min design
+    are up to 13.1% low): a perfect image analysis would close the speed loop within 5%. On the
+    segments it kept, the image analysis is within 3.0% of their true V_x (h 5 PDMS -2.9%, 7 PDMS
+    -3.0%, 10 PEG -2.3%, the others within 1.1%; the local-texture DIC method was within 7.4%); a
+    regression floor of 5%. It finds the model's slowest condition, its speeds follow the model's
+    across conditions (correlation 0.997), the h = 5 um ratios are within 0.05, the h = 10 um PDMS
+    ratio within 0.2 (0.25 off with the paper's threshold edge), and a face without contact gives a
+    ratio of 0."""
     loop = closed_loop(bundled, analysed).set_index(["chamber_height_um", "bottom_coating"])
     rec = evaluate_recovery(bundled, analysed)["conditions"].set_index(["chamber_height_um", "bottom_coating"])
     assert ((rec.true_filtered_vx_um_per_s / loop.model_speed_um_per_s - 1).abs() < 0.05).all()
-    assert (rec.error_vs_same_segments.abs() < 0.10).all()
+    assert (rec.error_vs_same_segments.abs() < 0.05).all()
+    assert (loop.speed_error.drop((5.0, "PDMS")).abs() <= 0.05).all()
     assert loop.recovered_vx_um_per_s.idxmin() == loop.model_speed_um_per_s.idxmin()
-    assert np.corrcoef(loop.recovered_vx_um_per_s, loop.model_speed_um_per_s)[0, 1] > 0.9
+    assert np.corrcoef(loop.recovered_vx_um_per_s, loop.model_speed_um_per_s)[0, 1] > 0.95
     for key in [(5.0, "PDMS"), (5.0, "PEG")]:
         assert abs(loop.ratio_error[key]) <= 0.05, key
+    assert abs(loop.ratio_error[(10.0, "PDMS")]) < 0.2
     for key in [(7.0, "PEG"), (10.0, "PEG")]:  # the model cell has no bottom contact
         assert loop.model_contact_ratio_bottom_over_top[key] == 0 and loop.recovered_area_ratio[key] == 0, key
     assert np.isnan(loop.recovered_area_ratio[(7.0, "PDMS")])  # no top contact: undefined

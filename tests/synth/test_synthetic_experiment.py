@@ -17,16 +17,18 @@ def test_bundled_experiment_regenerates_exactly(bundled):
 
 
 def test_synthetic_dic_segmentation_floor(bundled):
-    """Measured on every 8th frame of the bundle (python3 -m cellwet.analysis.quality
-    --synthetic DIR): F1 at IoU 0.5 = 0.24, mean IoU 0.33 (0.17 and 0.29 on the earlier, denser
-    220 um bundle). Low because the classical segmenter cuts the model's long smooth cells: DIC
-    shows relief only where the thickness changes along the shear axis, so the rim of a flat
-    cell has gaps and hole filling leaves crescents and pieces (docs/synthetic-experiment.md,
-    "DIC segmentation"). A floor for regressions a little under the measured values."""
+    """Measured on every 8th frame of the bundle (python3 -m cellwet.analysis.quality --synthetic DIR
+    [--dic-method texture]): the default, the thickness reconstruction, F1 at IoU 0.5 = 0.84 and mean
+    IoU 0.72; the local-texture method F1 0.24, mean IoU 0.33, because it cuts the model's long smooth
+    cells: DIC shows relief only where the thickness changes along the shear axis, so the rim of a
+    flat cell has gaps and hole filling leaves crescents and pieces (docs/synthetic-experiment.md,
+    "DIC segmentation"). Floors for regressions a little under the measured values."""
     from cellwet.analysis.quality import synthetic_dic_quality
 
     q = synthetic_dic_quality(bundled)
-    assert q["frames"] > 100 and q["f1"] >= 0.22 and q["mean_iou"] >= 0.31
+    assert q["frames"] > 100 and q["f1"] >= 0.80 and q["mean_iou"] >= 0.68
+    t = synthetic_dic_quality(bundled, dic_method="texture")
+    assert t["frames"] == q["frames"] and t["f1"] >= 0.22 and t["mean_iou"] >= 0.31
 
 
 def test_bundle_truth_is_the_model(bundled):

@@ -14,9 +14,10 @@ from cellwet.workflows.analyze import analyze_manifest
 
 @pytest.mark.e2e
 @pytest.mark.xfail(strict=True, reason="measured on the bundle rendered from the model: the image analysis is "
-                   "+7.4% (h = 10 um PDMS) and -7.1% (10 um PEG) off the true V_x of its segments (within 3% "
-                   "elsewhere), and the area ratio at h = 10 um PDMS is 1.94 against a true median of 2.24 (a "
-                   "5.4 um top contact); docs/synthetic-experiment.md")
+                   "within 3.0% of the true V_x of its segments in every condition (with the local-texture DIC "
+                   "method +7.4% at h = 10 um PDMS and -7.1% at 10 um PEG), but the area ratio at h = 10 um "
+                   "PDMS is 2.36 against a true median of 2.24 (a 5.4 um top contact; 1.94 with the paper's "
+                   "threshold edge); the other ratios are within 0.011; docs/synthetic-experiment.md")
 def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     """The image analysis within 5% of the true V_x of the segments it kept in every condition, and
     the median area ratio within 0.05 of the true median in every condition with a defined ratio
@@ -92,8 +93,8 @@ def test_designed_null_is_not_found_over_seeds(tmp_path):
 
 @pytest.mark.e2e
 def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
-    """Measured: 99.8% of the 1965 true links inside the filtered tracks are linked correctly (on
-    the earlier dome bundle: all 4731)."""
+    """Measured: 99.95% of the 6304 true links inside the filtered tracks are linked correctly (the
+    local-texture DIC method: 99.8% of 1965; on the earlier dome bundle: all 4731)."""
     from cellwet.synth.evaluate import evaluate_recovery
 
     links = evaluate_recovery(bundled, analysed)["links"]
@@ -101,14 +102,15 @@ def test_tracks_link_the_true_frame_to_frame_links(bundled, analysed):
 
 
 @pytest.mark.e2e
-@pytest.mark.xfail(strict=True, reason="measured: 93.0% of the 4121 true links with both ends detected in the raw "
-                   "tracks (the earlier dome bundle: 96.1% of 8977); segmentation cuts and merges the model's "
-                   "long cells")
 def test_raw_tracks_link_the_true_frame_to_frame_links(bundled):
+    """Measured with the thickness reconstruction (the default): 99.4% of the 8276 true links with
+    both ends detected in the raw tracks. With the local-texture DIC method it was 93.0% of 4121 (it
+    cut and merged the model's long cells; the earlier dome bundle: 96.1% of 8977), which failed
+    this test."""
     from cellwet.synth.evaluate import raw_link_agreement
 
     raw = raw_link_agreement(bundled)
-    assert raw["true_links_with_both_ends_detected"] > 3000 and raw["link_agreement_raw"] >= 0.95
+    assert raw["true_links_with_both_ends_detected"] > 7000 and raw["link_agreement_raw"] >= 0.97
 
 
 @pytest.mark.e2e
