@@ -441,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--smooth-px", type=_non_negative, default=None,
                     help="smooth the class probabilities by a Gaussian of this many (working) pixels before "
                     "the watershed: fewer fragments on noisy images, but thin boundaries between small "
-                    "touching cells may vanish (default 1, chosen by cross-validation; 0 turns it off)")
+                    "touching cells may vanish (default 1.5, chosen by cross-validation; 0 turns it off)")
     out_arg(sp)
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_train_segmenter)

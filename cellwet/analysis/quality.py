@@ -101,6 +101,18 @@ CV_POST_GRID = ([dict(markers="interior", seed_fraction=sf, smooth_px=sm, min_ar
                  for sf in (0.1, 0.2, 0.3) for sm in (0.0, 1.0, 1.5) for ma in (0.2, 0.3) for fh in (False, True)]
                 + [dict(markers="distance", h_fraction=h, seed_fraction=sf, smooth_px=sm, min_area_fraction=0.2)
                    for h in (0.2, 0.3, 0.4) for sf in (0.1, 0.2) for sm in (0.0, 1.0)])
+# The second round (docs/analysis.md, "The trainable segmenter on held-out annotations"): features
+# (difference of Gaussians, ridge and structure-tensor texture, larger scales), a wider boundary class
+# and augmented training copies, screened with 50-tree forests, against the watershed's seed threshold,
+# seed size, smoothing and minimum object size; then the chosen features with the default forest.
+CV2_TRAIN_GRID = [dict(n_estimators=50), dict(n_estimators=50, dog=True), dict(n_estimators=50, ridges=True),
+                  dict(n_estimators=50, sigma_max_cells=0.7, num_sigma=6), dict(n_estimators=50, boundary_cells=0.08),
+                  dict(n_estimators=50, augment=3), dict(n_estimators=50, ridges=True, dog=True),
+                  dict(ridges=True), dict()]
+CV2_POST_GRID = [dict(markers="interior", seed_threshold=t, seed_fraction=sf, smooth_px=sm, min_area_fraction=ma)
+                 for t in (0.5, 0.6, 0.7, 0.8) for sf in (0.05, 0.1, 0.2) for sm in (1.0, 1.5, 2.0)
+                 for ma in (0.1, 0.2, 0.3)]
+CV_ROUNDS = {1: (CV_TRAIN_GRID, CV_POST_GRID), 2: (CV2_TRAIN_GRID, CV2_POST_GRID)}
 
 
 def cross_validate_trained(annotations: dict, *, train_grid: list[dict], post_grid: list[dict],
@@ -180,15 +192,24 @@ def main(argv=None) -> int:
     ap.add_argument("--trained", action="store_true", help="only the trainable segmenter on held-out "
                     "annotations of the real sets (a few minutes)")
     ap.add_argument("--smooth-px", type=float, default=None,
-                    help="--trained: the model's probability smoothing (default: the trainer's, 1 px)")
+                    help="--trained: the model's probability smoothing (default: the trainer's, 1.5 px)")
     ap.add_argument("--cv", type=Path, metavar="CSV", help="only the cross-validation inside the training "
-                    "annotations that chose the trainable segmenter's defaults (CV_TRAIN_GRID x CV_POST_GRID; "
-                    "about 30 min on 2 cores); the folds to CSV, the best configurations printed")
+                    "annotations that chose the trainable segmenter's defaults (the grids of --cv-round; "
+                    "round 1 about 30 min on 2 cores, round 2 about 35 min); the folds to CSV, the best "
+                    "configurations printed")
+    ap.add_argument("--cv-round", type=int, choices=sorted(CV_ROUNDS), default=max(CV_ROUNDS),
+                    help="--cv: which grids (1: CV_TRAIN_GRID x CV_POST_GRID; 2: CV2_TRAIN_GRID x CV2_POST_GRID; "
+                    "default %(default)s)")
+    ap.add_argument("--cv-train", type=int, nargs="+", metavar="I",
+                    help="--cv: only these entries of the round's training grid (0-based)")
     args = ap.parse_args(argv)
     if args.cv is not None:
         from cellwet.outputs import write_csv
 
-        cv = cross_validate_trained(training_annotations(args.real), train_grid=CV_TRAIN_GRID, post_grid=CV_POST_GRID)
+        train_grid, post_grid = CV_ROUNDS[args.cv_round]
+        if args.cv_train:
+            train_grid = [train_grid[i] for i in args.cv_train]
+        cv = cross_validate_trained(training_annotations(args.real), train_grid=train_grid, post_grid=post_grid)
         write_csv(args.cv, cv)
         with pd.option_context("display.width", 250, "display.max_colwidth", 200):
             print(cv_summary(cv).head(10).round(3).to_string())

@@ -6,7 +6,10 @@ the model's pixel size; :func:`skimage.feature.multiscale_basic_features` gives 
 Gaussian-smoothed intensity, gradient magnitude and Hessian eigenvalues at scales ``sigma =
 sigma_min_um ... sigma_max_um`` (in um, so the features mean the same at any pixel size), and with
 ``local_std`` the local standard deviation ``sqrt(G_s * I^2 - (G_s * I)^2)`` at the same scales
-(label-free cells are textured, the background flat). Each pixel of an instance mask is labelled
+(label-free cells are textured, the background flat); optionally (off by default: cross-validation
+did not pick them) differences of Gaussians (``dog``) and bright/dark ridges with the structure
+tensor's eigenvalues (``ridges``), and augmented training copies (``augment``: flips, 90-degree
+rotations, mild gamma and contrast). Each pixel of an instance mask is labelled
 background (0), cell interior (1) or cell boundary (2: the object's pixels within ``boundary_um`` of
 another label), and a random forest learns the class from the features on a class-balanced random
 sample of pixels.
@@ -14,11 +17,12 @@ sample of pixels.
 Prediction (:func:`predict_labels`): the class probabilities ``p_0, p_1, p_2`` per pixel (smoothed
 by a Gaussian of ``smooth_px`` working pixels when the model was trained with one); cells are the
 pixels with ``p_1 + p_2 > 1/2`` (holes filled with ``fill_holes``); seeds are the connected regions
-with ``p_1 > 1/2`` (larger than ``seed_fraction`` of the median training cell), or with
-``markers="distance"`` the h-maxima of those regions' distance transform (h = ``h_fraction`` of the
-median cell's radius; the distance over that radius is then subtracted from the surface); a
-watershed of ``p_2 - p_1`` from the seeds within the cell pixels draws the boundaries between
-touching cells; objects smaller than ``min_area_fraction`` of the median training cell are dropped.
+with ``p_1 > seed_threshold`` (0.6; models from before it: 1/2) larger than ``seed_fraction`` of
+the median training cell, or with ``markers="distance"`` the h-maxima of those regions' distance
+transform (h = ``h_fraction`` of the median cell's radius; the distance over that radius is then
+subtracted from the surface); a watershed of ``p_2 - p_1`` from the seeds within the cell pixels
+draws the boundaries between touching cells; objects smaller than ``min_area_fraction`` of the
+median training cell are dropped.
 
 A model folder holds ``model.joblib`` (the forest) and ``model.json`` (features, pixel size,
 training files and their sha256, library versions).
@@ -60,16 +64,50 @@ def features(image: np.ndarray, *, pixel_size_um: float, feature_params: dict) -
     s_min, s_max = max(0.5, fp["sigma_min_um"] / pixel_size_um), fp["sigma_max_um"] / pixel_size_um
     f = multiscale_basic_features(image, intensity=True, edges=True, texture=True, sigma_min=s_min,
                                   sigma_max=s_max, num_sigma=fp["num_sigma"], workers=1).astype(np.float32)
-    if not fp.get("local_std", False):  # models from before local_std: the features above only
-        return f
-    # local standard deviation sqrt(G_s * a^2 - (G_s * a)^2) at the same scales: label-free cells are
-    # textured, the background flat
     a = np.asarray(image, dtype=np.float32)
+    sigmas = np.logspace(np.log2(s_min), np.log2(s_max), fp["num_sigma"], base=2)
     extra = []
-    for s in np.logspace(np.log2(s_min), np.log2(s_max), fp["num_sigma"], base=2):
-        m = ndi.gaussian_filter(a, s, mode="reflect")
-        extra.append(np.sqrt(np.maximum(ndi.gaussian_filter(a * a, s, mode="reflect") - m * m, 0)))
+    if fp.get("local_std", False):  # models from before local_std: none of the extra features
+        # local standard deviation sqrt(G_s * a^2 - (G_s * a)^2) at the same scales: label-free cells
+        # are textured, the background flat
+        for s in sigmas:
+            m = ndi.gaussian_filter(a, s, mode="reflect")
+            extra.append(np.sqrt(np.maximum(ndi.gaussian_filter(a * a, s, mode="reflect") - m * m, 0)))
+    if fp.get("dog", False):  # difference of Gaussians between consecutive scales (band-pass)
+        g = [ndi.gaussian_filter(a, s, mode="reflect") for s in sigmas]
+        extra += [g[i] - g[i + 1] for i in range(len(g) - 1)]
+    if fp.get("ridges", False):
+        # bright and dark ridges (the phase halo, the gaps between cells): sato's tubeness at the
+        # smaller half of the scales; the structure tensor's eigenvalues (orientation-free texture)
+        from skimage.feature import structure_tensor, structure_tensor_eigenvalues
+        from skimage.filters import sato
+
+        small = sigmas[: max(1, (len(sigmas) + 1) // 2)]
+        for black in (False, True):
+            extra += [sato(a, sigmas=[s], black_ridges=black, mode="reflect").astype(np.float32) for s in small]
+        for s in small:
+            ev = structure_tensor_eigenvalues(structure_tensor(a, sigma=s, mode="reflect", order="rc"))
+            extra += [ev[0].astype(np.float32), ev[1].astype(np.float32)]
+    if not extra:
+        return f
     return np.concatenate([f, np.stack(extra, axis=-1)], axis=-1)
+
+
+def augmented(image: np.ndarray, labels: np.ndarray, rng: np.random.Generator, copies: int) -> list:
+    """``copies`` versions of a normalised training image and its labels: the original, then each
+    with a random flip / 90-degree rotation and a mild random gamma (0.8-1.25) and contrast
+    (0.9-1.1) change of the normalised intensity."""
+    out = [(image, labels)]
+    for _ in range(copies - 1):
+        k, flip = int(rng.integers(4)), bool(rng.integers(2))
+        a, m = np.rot90(image, k), np.rot90(labels, k)
+        if flip:
+            a, m = a[:, ::-1], m[:, ::-1]
+        gamma = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
+        lo = float(a.min())
+        a = lo + (np.maximum(a - lo, 0) ** gamma) * float(rng.uniform(0.9, 1.1))
+        out.append((np.ascontiguousarray(a, dtype=np.float32), np.ascontiguousarray(m)))
+    return out
 
 
 def pixel_classes(labels: np.ndarray, *, boundary_px: int) -> np.ndarray:
@@ -121,9 +159,11 @@ def to_work_scale(image: np.ndarray, *, pixel_size_um: float, meta: dict, what: 
 def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Generator,
           sigma_min_um: float | None = None, sigma_max_um: float | None = None, num_sigma: int = 5,
           boundary_um: float | None = None, cell_px: float | None = 32.0, samples_per_class: int = 20000,
-          n_estimators: int = 150, max_depth: int = 24, seed_fraction: float = 0.2,
-          min_area_fraction: float = 0.2, smooth_px: float = 1.0, local_std: bool = True,
-          markers: str = "interior", h_fraction: float = 0.3, fill_holes: bool = False):
+          n_estimators: int = 150, max_depth: int = 24, seed_fraction: float = 0.1,
+          min_area_fraction: float = 0.2, smooth_px: float = 1.5, local_std: bool = True,
+          markers: str = "interior", h_fraction: float = 0.3, fill_holes: bool = False,
+          seed_threshold: float = 0.6, sigma_max_cells: float = 1 / 3, boundary_cells: float = 1 / 25,
+          dog: bool = False, ridges: bool = False, augment: int = 1):
     """Fit the pixel classifier on images and their instance masks (same shapes, one pixel size).
 
     The classifier works at the pixel size where ``d`` spans ``cell_px`` pixels, or the images'
@@ -131,10 +171,13 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     several times faster). Scales default from the median training cell's equivalent diameter ``d``: features from
     ``d/20`` (at least 1 px) to ``d/3`` (at least 8 px), boundary width ``max(1 px, d/25)``.
     These scales, the local-std features, the forest (150 trees, depth 24), the probability
-    smoothing (1 working px) and the watershed's seeds and size fractions were chosen by
+    smoothing (1.5 working px), the seed threshold (p_interior > 0.6) and the watershed's seed and
+    size fractions (0.1, 0.2) were chosen by
     cross-validation within the training annotations of the real sets
     (:func:`cellwet.analysis.quality.cross_validate_trained`), never on their evaluation frames
-    (docs/analysis.md). Returns
+    (docs/analysis.md); ``dog``, ``ridges``, ``augment`` (copies per image sharing its pixel
+    sample), ``sigma_max_cells`` and ``boundary_cells`` (fractions of ``d``) were tried there and
+    left at values that add nothing. Returns
     ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
     from sklearn.ensemble import RandomForestClassifier
 
@@ -153,22 +196,30 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     if markers not in MARKERS:
         raise CellwetError(f"train-segmenter: markers {markers!r}; expected one of {', '.join(MARKERS)}")
     fp = dict(sigma_min_um=float(sigma_min_um or max(work, d_um / 20)),
-              sigma_max_um=float(sigma_max_um or max(8 * work, d_um / 3)), num_sigma=int(num_sigma),
+              sigma_max_um=float(sigma_max_um or max(8 * work, d_um * sigma_max_cells)), num_sigma=int(num_sigma),
               local_std=bool(local_std))
-    bpx = max(1, int(round((boundary_um or max(work, d_um / 25)) / work)))
+    if dog:  # recorded only when on: an older cellwet reads the model as before
+        fp["dog"] = True
+    if ridges:
+        fp["ridges"] = True
+    bpx = max(1, int(round((boundary_um or max(work, d_um * boundary_cells)) / work)))
+    copies = max(1, int(augment))
     meta0 = dict(pixel_size_um=float(pixel_size_um), work_pixel_size_um=work)
     X, y = [], []
     for img, m in zip(images, masks):
         a = to_work_scale(img, pixel_size_um=pixel_size_um, meta=meta0, what="training image")
-        f = features(a, pixel_size_um=work, feature_params=fp)
-        cls = pixel_classes(resize_labels(m, a.shape), boundary_px=bpx).ravel()
-        f = f.reshape(-1, f.shape[-1])
-        for c in range(len(CLASSES)):
-            idx = np.flatnonzero(cls == c)
-            if idx.size > samples_per_class:
-                idx = rng.choice(idx, samples_per_class, replace=False)
-            X.append(f[idx])
-            y.append(np.full(idx.size, c, np.uint8))
+        # with augment > 1 the image's sample is shared by its copies (the same training size)
+        per_copy = int(np.ceil(samples_per_class / copies))
+        for a, lab in augmented(a, resize_labels(m, a.shape), rng, copies):
+            f = features(a, pixel_size_um=work, feature_params=fp)
+            cls = pixel_classes(lab, boundary_px=bpx).ravel()
+            f = f.reshape(-1, f.shape[-1])
+            for c in range(len(CLASSES)):
+                idx = np.flatnonzero(cls == c)
+                if idx.size > per_copy:
+                    idx = rng.choice(idx, per_copy, replace=False)
+                X.append(f[idx])
+                y.append(np.full(idx.size, c, np.uint8))
     X, y = np.concatenate(X), np.concatenate(y)
     forest = RandomForestClassifier(n_estimators=n_estimators, max_depth=max_depth, n_jobs=1,
                                     class_weight="balanced", random_state=int(rng.integers(2 ** 31)))
@@ -178,7 +229,8 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
         normalisation="1st-99th percentile to 0-1", **fp), boundary_px=bpx,
         median_cell_area_um2=median_area_um2, seed_fraction=seed_fraction,
         min_area_fraction=min_area_fraction, smooth_px=float(smooth_px), markers=markers,
-        h_fraction=float(h_fraction), fill_holes=bool(fill_holes),
+        h_fraction=float(h_fraction), fill_holes=bool(fill_holes), seed_threshold=float(seed_threshold),
+        augment=copies,
         n_training_pixels=int(len(y)), forest=dict(n_estimators=n_estimators, max_depth=max_depth))
     return forest, meta
 
@@ -204,7 +256,7 @@ def labels_from_probabilities(p: np.ndarray, *, meta: dict) -> np.ndarray:
     fg = (p[..., 1] + p[..., 2]) > 0.5
     if meta.get("fill_holes", False):
         fg = ndi.binary_fill_holes(fg)
-    seeds, n = ndi.label(p[..., 1] > 0.5)
+    seeds, n = ndi.label(p[..., 1] > float(meta.get("seed_threshold", 0.5)))
     if n:  # interior regions smaller than seed_fraction of the median cell seed nothing
         sizes = np.bincount(seeds.ravel())
         small = sizes < max(1.0, meta["seed_fraction"] * cell_px)

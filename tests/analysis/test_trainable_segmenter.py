@@ -63,7 +63,9 @@ def test_model_folder_records_its_training(model_dir):
     meta = json.loads((model_dir / "model.json").read_text())
     assert (model_dir / "model.joblib").is_file()
     assert meta["pixel_size_um"] == 1.0 and meta["classes"] == ["background", "interior", "boundary"]
-    assert meta["smooth_px"] == 1.0 and meta["seed"] == 0 and meta["features"]["local_std"] is True
+    assert meta["smooth_px"] == 1.5 and meta["seed"] == 0 and meta["features"]["local_std"] is True
+    assert meta["seed_threshold"] == 0.6 and meta["seed_fraction"] == 0.1 and meta["augment"] == 1
+    assert "ridges" not in meta["features"] and "dog" not in meta["features"]  # options, off by default
     assert meta["features"]["function"] == "skimage.feature.multiscale_basic_features"
     assert [Path(t["image"]).name for t in meta["training"]] == ["img0.tif", "img1.tif"]
     import hashlib
@@ -127,17 +129,20 @@ def test_bad_model_folder_and_mismatched_training_files_are_one_line(model_dir, 
 
 
 def test_model_folder_from_before_local_std_and_distance_seeds_still_segments(model_dir, tmp_path):
-    """A model.json written before the local-std features and the distance-transform seeds (no
-    ``local_std``, ``markers``, ``h_fraction``, ``fill_holes``) loads and predicts with the old
-    features (the forest would refuse a different feature count) and the old watershed."""
+    """A model.json written before the local-std features, the distance-transform seeds and the
+    seed threshold (no ``local_std``, ``ridges``, ``markers``, ``h_fraction``, ``fill_holes``,
+    ``seed_threshold``, ``augment``) loads and predicts with the old features (the forest would
+    refuse a different feature count) and the old watershed (seeds at p_interior > 1/2)."""
     import shutil
 
     old = tmp_path / "old_model"
     shutil.copytree(model_dir, old)
     meta = json.loads((old / "model.json").read_text())
-    for k in ("markers", "h_fraction", "fill_holes"):
+    for k in ("markers", "h_fraction", "fill_holes", "seed_threshold", "augment"):
         meta.pop(k)
-    meta["features"].pop("local_std")
+    for k in ("local_std", "ridges"):
+        meta["features"].pop(k, None)
+    meta.update(smooth_px=1.0, seed_fraction=0.2)  # what that version wrote
     # a forest on the old features (the fixture's has the current default ones)
     img0, lab0 = scene(np.random.default_rng(3))
     f_old, meta_old = trainable.train([img0], [lab0], pixel_size_um=1.0, rng=np.random.default_rng(0),
@@ -150,6 +155,13 @@ def test_model_folder_from_before_local_std_and_distance_seeds_still_segments(mo
     img, lab = scene(np.random.default_rng(11), shift=(5, 4))
     pred = trainable.predict_labels(trainable.load_model(old), img, pixel_size_um=1.0)
     assert match_instances(pred, lab)["f1"] >= 0.9
+    # its watershed is the old one: seeds at p_interior > 1/2, the threshold it was trained with
+    forest, m = trainable.load_model(old)
+    p = trainable.probabilities(forest, m, img, pixel_size_um=1.0)
+    old_way = trainable.labels_from_probabilities(p, meta=dict(m, seed_threshold=0.5))
+    np.testing.assert_array_equal(trainable.labels_from_probabilities(p, meta=m), old_way)
+    assert trainable.features(trainable.normalise(img), pixel_size_um=1.0,
+                              feature_params=m["features"]).shape[-1] == f_old.n_features_in_
 
 
 def test_distance_seeds_split_cells_whose_interiors_touch():
@@ -169,6 +181,24 @@ def test_distance_seeds_split_cells_whose_interiors_touch():
     two = trainable.labels_from_probabilities(p, meta=dict(meta, markers="distance", h_fraction=0.2))
     assert two.max() == 2
     assert two[30, 30] != two[30, 56] and two[30, 30] > 0 and two[30, 56] > 0
+
+
+def test_optional_features_and_augmented_copies():
+    """Each feature family adds its planes only when its flag is on (a model without the flag
+    computes what it was trained on); the augmented copies keep image and labels aligned."""
+    img, lab = scene(np.random.default_rng(2))
+    a = trainable.normalise(img)
+    fp = dict(sigma_min_um=1.0, sigma_max_um=8.0, num_sigma=5, local_std=True)
+    n0 = trainable.features(a, pixel_size_um=1.0, feature_params=fp).shape[-1]
+    assert trainable.features(a, pixel_size_um=1.0, feature_params=dict(fp, dog=True)).shape[-1] == n0 + 4
+    assert trainable.features(a, pixel_size_um=1.0, feature_params=dict(fp, ridges=True)).shape[-1] == n0 + 12
+    copies = trainable.augmented(a, lab, np.random.default_rng(0), 4)
+    assert len(copies) == 4 and copies[0][0] is a
+    for b, m in copies[1:]:
+        assert b.shape[0] * b.shape[1] == a.size and m.shape == b.shape
+        assert sorted(np.unique(m)) == sorted(np.unique(lab))  # flips/rotations move, never mix, cells
+        cy, cx = np.argwhere(m == 1).mean(axis=0).round().astype(int)
+        assert m[cy, cx] == 1
 
 
 def ndi_erode(m):
@@ -191,12 +221,13 @@ def test_cross_validation_scores_each_fold_on_the_left_out_image():
 
 
 # ------------------------------------------------------------------ the real sets: the fixed split
-# Floors: the held-out F1 measured when this was built (docs/analysis.md, `python3 -m
-# cellwet.analysis.quality --trained`: T98G set 3 0.435, C2C12 frames 5-9 0.389) minus a margin of
-# 0.03 for library-version differences in the random forest and the resampling; the split is fixed
-# here (T98G: train sets 1 and 2, evaluate set 3; C2C12: train frames 0-4, evaluate 5-9), seed 0.
-# Slow (about 80 s on the shared 2-core machine): opt in with -m slow.
-T98G_MEASURED, C2C12_MEASURED = 0.435, 0.389
+# Regression floors, not targets: the held-out F1 measured once with the current defaults
+# (docs/analysis.md, `python3 -m cellwet.analysis.quality --trained`: T98G set 3 0.532, C2C12 frames
+# 5-9 0.403; the defaults before seed threshold 0.6 / seed fraction 0.1 / smoothing 1.5 px measured
+# 0.435 / 0.389) minus a margin of 0.03 for library-version differences in the random forest and the
+# resampling; the split is fixed here (T98G: train sets 1 and 2, evaluate set 3; C2C12: train frames
+# 0-4, evaluate 5-9), seed 0. Slow (about 2-3 min on the shared 2-core machine): opt in with -m slow.
+T98G_MEASURED, C2C12_MEASURED = 0.532, 0.403
 MARGIN = 0.03
 
 
