@@ -13,43 +13,46 @@ from cellwet.synth.model_stage import predictions_from_table, read_table
 # measured on the bundle (cellwet demo --out DIR: REPORT.md "Closed loop", closed_loop.csv;
 # docs/synthetic-experiment.md "The closed loop"), DIC segmented by the thickness reconstruction
 # (the default), contact footprints to the membrane rim's ridge (the default)
-MEASURED = ("recovered / model speed - 1 = -6.5% (h 5 PDMS: the paper's filters on the true tracks are "
-            "already -3.0%, the analysis -2.9% on its own segments), -4.9% (5 PEG), -0.5% "
-            "(7 PDMS), -2.2% (7 PEG), +2.3% (10 PDMS), -4.8% (10 PEG); area ratio - model contact ratio = "
-            "-0.03 (5 PDMS), -0.01 (5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), +0.17 (10 "
-            "PDMS: 2.36 vs 2.19, the segmented 5.4 um top footprint is 13% smaller than the drawn one, "
-            "the bottom one 8%)")
+MEASURED = ("recovered / model speed - 1 = -3.4% (h 5 PDMS), -0.2% (5 PEG), -1.8% (7 PDMS), +1.5% (7 PEG), "
+            "+0.4% (10 PDMS), -3.5% (10 PEG); area ratio - model contact ratio = -0.005 (5 PDMS), -0.001 "
+            "(5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), +0.13 (10 PDMS: 2.33 vs 2.20, "
+            "the segmented 5.4 um top footprint smaller than the drawn one, relatively more than the "
+            "bottom one)")
 
 
-@pytest.mark.xfail(strict=True, reason="the loop does not close within the issue's tolerances: " + MEASURED)
-def test_closed_loop_recovers_model_speed_and_contact_ratio(bundled, analysed):
-    """The issue's criteria: every condition's recovered mean V_x within 5% of the model speed, and
-    every recovered bottom/top area ratio within 0.05 of the model's contact ratio (the conditions
-    whose model ratio is defined: a top contact; 0 where the cell has no bottom contact)."""
+def test_closed_loop_recovers_the_model_speed_within_5_percent(bundled, analysed):
+    """The issue's speed criterion: every condition's recovered mean V_x within 5% of the model
+    speed it was rendered from (measured: see MEASURED; on this bundle, seed 2019; other seeds draw
+    other cells: docs/synthetic-experiment.md)."""
     loop = closed_loop(bundled, analysed)
     assert len(loop) == 6
     assert (loop.speed_error.abs() <= 0.05).all(), loop[["chamber_height_um", "bottom_coating", "speed_error"]]
+
+
+@pytest.mark.xfail(strict=True, reason="the h = 10 um PDMS area ratio misses the issue's 0.05: " + MEASURED)
+def test_closed_loop_recovers_the_model_contact_ratio_within_0_05(bundled, analysed):
+    """The issue's ratio criterion: every recovered bottom/top area ratio within 0.05 of the model's
+    contact ratio (the conditions whose model ratio is defined: a top contact; 0 where the cell has
+    no bottom contact)."""
+    loop = closed_loop(bundled, analysed)
     r = loop.dropna(subset=["model_contact_ratio_bottom_over_top"])
     assert len(r) == 5 and (r.ratio_error.abs() <= 0.05).all(), r[["chamber_height_um", "ratio_error"]]
 
 
 def test_closed_loop_what_holds(bundled, analysed):
-    """What does hold (measured: see MEASURED). The speed is within 5% of the model's in 5 of the 6
-    conditions (all but h = 5 um PDMS). The paper's filters on the true tracks are within 2.7% of
-    every cell's V_x in each condition (the bundle's design: a 360 um chamber and a 5 min movie, so a
-    cell of the model's speed stays in the window; the filters on the earlier 220 um / 10 min design
-    are up to 13.1% low): a perfect image analysis would close the speed loop within 5%. On the
-    segments it kept, the image analysis is within 3.0% of their true V_x (h 5 PDMS -2.9%, 7 PDMS
-    -3.0%, 10 PEG -2.3%, the others within 1.1%; the local-texture DIC method was within 7.4%); a
-    regression floor of 5%. It finds the model's slowest condition, its speeds follow the model's
-    across conditions (correlation 0.997), the h = 5 um ratios are within 0.05, the h = 10 um PDMS
-    ratio within 0.2 (0.25 off with the paper's threshold edge), and a face without contact gives a
-    ratio of 0."""
+    """What else holds (measured: see MEASURED). The paper's filters on the true tracks are within
+    3% of the model speed in each condition (the bundle's design: a 360 um chamber and a 5 min movie,
+    so a cell of the model's speed stays in the window; the filters on the earlier 220 um / 10 min
+    design are up to 13.1% low): a perfect image analysis would close the speed loop within 5%. On
+    the segments it kept, the image analysis is within 2.5% of their true V_x (the local-texture DIC
+    method was within 7.4%); a regression floor of 5%. It finds the model's slowest condition, its
+    speeds follow the model's across conditions (correlation 0.998), the h = 5 um ratios are within
+    0.05, the h = 10 um PDMS ratio within 0.2 (0.25 off with the paper's threshold edge on the
+    earlier draw), and a face without contact gives a ratio of 0."""
     loop = closed_loop(bundled, analysed).set_index(["chamber_height_um", "bottom_coating"])
     rec = evaluate_recovery(bundled, analysed)["conditions"].set_index(["chamber_height_um", "bottom_coating"])
     assert ((rec.true_filtered_vx_um_per_s / loop.model_speed_um_per_s - 1).abs() < 0.05).all()
     assert (rec.error_vs_same_segments.abs() < 0.05).all()
-    assert (loop.speed_error.drop((5.0, "PDMS")).abs() <= 0.05).all()
     assert loop.recovered_vx_um_per_s.idxmin() == loop.model_speed_um_per_s.idxmin()
     assert np.corrcoef(loop.recovered_vx_um_per_s, loop.model_speed_um_per_s)[0, 1] > 0.95
     for key in [(5.0, "PDMS"), (5.0, "PEG")]:
