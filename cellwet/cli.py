@@ -115,6 +115,8 @@ def _dic_options(args) -> dict:
              if v is not None}
     flag = {"dic_method": "--dic-method", "shear_angle_deg": "--shear-angle-deg"}
     for k in given:
+        if getattr(args, "masks", None):
+            raise CellwetError(f"{flag[k]}: an option of the segmentation, which --masks replaces")
         if args.modality != "dic":
             raise CellwetError(f"{flag[k]}: an option of --modality dic, not {args.modality}")
         if args.segmenter != "classical":
@@ -128,6 +130,8 @@ def _dic_options(args) -> dict:
 def _cmd_track(args) -> int:
     from cellwet.analysis.pipeline import track_stack
 
+    if args.masks and args.segmenter != "classical":
+        raise CellwetError(f"--segmenter {args.segmenter}: the segmentation is replaced by --masks; give one of them")
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,

@@ -23,6 +23,8 @@ All functions take the image first and options keyword-only, and return a new la
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 from scipy import ndimage as ndi
 
@@ -289,6 +291,43 @@ def split_by_thickness(mask: np.ndarray, thickness: np.ndarray, *, h: float) -> 
     return _relabel(out)
 
 
+# a reconstruction whose excess below the background is at least this fraction of its excess above
+# it was integrated along the wrong axis. Measured per frame on the bundle (30 frames): 0.16-0.39 at
+# the renderer's 45 deg, up to 0.57 at 30 and 0.49 at 60 deg (which still segment), 0.26-0.71 at 90
+# deg (not caught), 0.61-0.92 at 135, and at least 0.79 / 1.09 / 2.55 at 0 / -45 / 225 deg
+WRONG_AXIS_RATIO = 0.75
+
+
+def check_shear_axis(thickness: np.ndarray, *, shear_angle_deg: float) -> None:
+    r"""Refuse a reconstruction integrated along the wrong axis.
+
+    Cells only add optical thickness, so along the right axis the reconstruction's excess above
+    the background outweighs its excess below it; along a wrong one (across the relief, or against
+    it) the two are about equal, or the cells come out negative. With m, sigma the background and
+    noise (:func:`noise_level`) the frame is refused when
+
+    .. math:: \sum (m - 3\sigma - O)_+ \ge r \sum (O - m - 3\sigma)_+,
+       \qquad r = 0.75 \ (\texttt{WRONG\_AXIS\_RATIO}),
+
+    judged only when the frame has a signal beyond 6 sigma (a cell's seed, :func:`thickness_mask`;
+    noise alone does not reach it). An error of 45 deg (90 for
+    a 45 deg microscope) is not always caught; 15 deg passes, and segments (docs/analysis.md)."""
+    med, sigma = noise_level(thickness)
+    if not sigma > 0:
+        return
+    if float(np.max(np.abs(thickness - med))) <= 6 * sigma:  # noise alone peaks at 3.3-4.8 sigma
+        return
+    above = float(np.clip(thickness - med - 3 * sigma, 0, None).sum())
+    below = float(np.clip(med - 3 * sigma - thickness, 0, None).sum())
+    if below >= WRONG_AXIS_RATIO * above:
+        raise CellwetError(
+            f"shear_angle_deg = {shear_angle_deg:g}: the DIC reconstruction lies as much below the background "
+            f"as above it (excess below / above = {below / max(above, 1e-300):.2f}, a right axis gives under "
+            f"{WRONG_AXIS_RATIO:g}), but cells only add optical thickness: the shear axis is likely wrong; set "
+            "--shear-angle-deg (a config's [dic] shear_angle_deg) to the microscope's shear direction, or use "
+            "--dic-method texture")
+
+
 def dic_reconstruct_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float,
                            min_area_um2: float, shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG,
                            split: bool = True) -> np.ndarray:
@@ -299,6 +338,7 @@ def dic_reconstruct_labels(image: np.ndarray, *, pixel_size_um: float, cell_diam
     o = reconstruct_thickness(image, pixel_size_um=pixel_size_um, shear_angle_deg=shear_angle_deg,
                               regularisation_um=cell_diameter_um)
     o = ndi.gaussian_filter(o, 0.1 * cell_diameter_um / pixel_size_um)
+    check_shear_axis(o, shear_angle_deg=shear_angle_deg)
     mask = thickness_mask(o, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
                           min_area_um2=min_area_um2)
     if not mask.any():
@@ -369,7 +409,7 @@ def check_dic_options(dic_method, shear_angle_deg) -> None:
     """Refuse an unknown DIC method or a shear angle that is not a finite number."""
     if dic_method not in DIC_METHODS:
         raise CellwetError(f"dic_method {dic_method!r}: expected one of {', '.join(DIC_METHODS)}")
-    if isinstance(shear_angle_deg, bool) or not isinstance(shear_angle_deg, (int, float, np.floating)) \
+    if isinstance(shear_angle_deg, (bool, np.bool_)) or not isinstance(shear_angle_deg, numbers.Real) \
             or not np.isfinite(shear_angle_deg):
         raise CellwetError(f"shear_angle_deg: expected a finite number of degrees, got {shear_angle_deg!r}")
 

@@ -380,7 +380,10 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
     v = float(np.mean(speeds))
     if not all(np.isfinite(c) for c in changes.values()):  # a window without samples
         return None
-    if (dv > tol * abs(v) + speed_floor_um_per_s or any(c > shape_tol for c in changes.values())
+    v_tol = tol * abs(v) + speed_floor_um_per_s
+    # speeds[0] is the latest window's mean speed, as means[0] below
+    v_to_come = change_to_come(speeds[1] - speeds[2], speeds[0] - speeds[1], floor=CREEP_FLOOR * v_tol)
+    if (dv > v_tol or v_to_come > v_tol or any(c > shape_tol for c in changes.values())
             or any(c > shape_tol for c in to_come.values())):
         return None
     window = [s.speed_um_per_s for s in samples if s.t_s > t_now - 3 * W + 1e-9]

@@ -70,6 +70,12 @@ class SynthConfig:
     image_missing_contacts: bool = True
     null_condition: bool = False  # every coating of a height gets the first coating's model speed
 
+    def __post_init__(self):
+        # heights and lengths as floats: they name the random streams (stream()), so 5 and 5.0 must
+        # draw the same cells
+        for name in ("heights_um", "lengths_um"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+
     @staticmethod
     def small() -> "SynthConfig":
         """The bundled experiment: one chamber length, 3 heights x 2 coatings x 3 days, 15 cells

@@ -165,6 +165,20 @@ def test_bad_masks_are_refused_in_one_line(masked, tmp_path, capsys, bad, words)
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("extra, words", [
+    (["--shear-angle-deg", "30"], "--shear-angle-deg: an option of the segmentation, which --masks replaces"),
+    (["--dic-method", "texture"], "--dic-method: an option of the segmentation, which --masks replaces"),
+    (["--segmenter", "cellpose"], "--segmenter cellpose: the segmentation is replaced by --masks"),
+])
+def test_segmentation_options_with_masks_are_refused_not_ignored(masked, tmp_path, capsys, extra, words):
+    """With --masks nothing is segmented: a segmentation option would do nothing and be recorded in
+    run.json as if used, so it is refused in one line."""
+    stack, masks, _ = masked
+    assert run("track", stack, "--masks", masks, *extra, "--out", tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err and not (tmp_path / "out").exists()
+
+
 def test_analyze_uses_the_manifest_masks_column(masked, tmp_path):
     stack, masks, lab = masked
     (tmp_path / "sub").mkdir()

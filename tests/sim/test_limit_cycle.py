@@ -143,3 +143,12 @@ def test_an_oscillating_protrusion_is_left_to_the_whole_period_halves():
         record.samples.append(s)
         rule(model, SimpleNamespace(t_s=s.t_s), None, record)
     assert record.period_s is None
+
+
+def test_a_mean_speed_rising_just_under_the_tolerance_is_not_periodic_steady():
+    """A rocking cell whose mean speed rises at a constant rate: at 2e-5 /s the three window means
+    differ by less than the speed tolerance (the old rule called it periodic-steady), but a rise
+    that does not slow has no end in sight (change_to_come), as in the fixed rule."""
+    assert limit_cycle(_samples(), **RULE) is not None
+    for drift in (2e-5, 3e-5):
+        assert limit_cycle(_samples(speed_drift_per_s=drift), **RULE) is None

@@ -294,7 +294,8 @@ def test_steady_rule_does_not_pass_a_contact_creeping_just_under_its_limit():
 
     creeping = lambda t: 5.15 - 0.8 * limit_um_per_s * t  # noqa: E731
     # settling: the change over each window half the one before, 0.8 of the limit in the last
-    settling = lambda t: 5.0 + 1.6 * tol * L * 2.0 ** (-t / W)  # noqa: E731
+    # (a / 8 over 40-60 s), so 0.8 of it still to come
+    settling = lambda t: 5.0 + 6.4 * tol * L * 2.0 ** (-t / W)  # noqa: E731
     for top, steady in ((creeping, False), (settling, True), (lambda t: 5.0, True)):
         rule = SteadyState(W, 2e-3, 1, shape_tol=tol)
         rec = rec_of(top)

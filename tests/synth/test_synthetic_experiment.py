@@ -18,8 +18,9 @@ def test_bundled_experiment_regenerates_exactly(bundled):
 
 def test_synthetic_dic_segmentation_floor(bundled):
     """Measured on every 8th frame of the bundle (python3 -m cellwet.analysis.quality --synthetic DIR
-    [--dic-method texture]): the default, the thickness reconstruction, F1 at IoU 0.5 = 0.84 and mean
-    IoU 0.72; the local-texture method F1 0.24, mean IoU 0.33, because it cuts the model's long smooth
+    [--dic-method texture]): the default, the thickness reconstruction, F1 at IoU 0.5 = 0.86 and mean
+    IoU 0.73 (0.84 / 0.72 on the earlier draw); the local-texture method F1 0.24, mean IoU 0.33
+    (earlier draw), because it cuts the model's long smooth
     cells: DIC shows relief only where the thickness changes along the shear axis, so the rim of a
     flat cell has gaps and hole filling leaves crescents and pieces (docs/synthetic-experiment.md,
     "DIC segmentation"). Floors for regressions a little under the measured values."""
@@ -94,3 +95,6 @@ def test_a_change_in_one_condition_redraws_that_condition_only(tmp_path):
     b = write_experiment(tmp_path / "b", cfg, seed=7, model=moved)["checksums"]
     changed = sorted(k for k in a if a[k] != b[k])
     assert changed == ["day1_L120_h5_PDMS_dic.ome.tif", "day2_L120_h5_PDMS_dic.ome.tif"]
+    # heights and lengths given as integers name the same streams
+    ints = dataclasses.replace(cfg, heights_um=(5, 10), lengths_um=(120,))
+    assert write_experiment(tmp_path / "c", ints, seed=7, model=table)["checksums"] == a
