@@ -291,27 +291,30 @@ def split_by_thickness(mask: np.ndarray, thickness: np.ndarray, *, h: float) -> 
     return _relabel(out)
 
 
-# a reconstruction whose excess below the background is at least this fraction of its excess above
-# it was integrated along the wrong axis. Measured per frame on the bundle (30 frames): 0.16-0.39 at
-# the renderer's 45 deg, up to 0.57 at 30 and 0.49 at 60 deg (which still segment), 0.26-0.71 at 90
-# deg (not caught), 0.61-0.92 at 135, and at least 0.79 / 1.09 / 2.55 at 0 / -45 / 225 deg
-WRONG_AXIS_RATIO = 0.75
+# a reconstruction with more excess below the background than above it has its cells negative:
+# integrated against the shear direction. Measured per frame at the right axis: 0.16-0.39 on the
+# bundle's model cells (30 frames), 0.77-0.79 on the tests' sharp-edged discs (their rims ring);
+# at the reversed axis (225 deg for 45) 2.55-6.2 and 1.26-1.30, at -45 deg >= 1.09 and 1.01-1.02.
+# Across the relief (0, 90, 135 deg) the discs give 0.93-0.99 and the bundle 0.26-0.92: no ratio
+# tells those from a right axis on every kind of image, so they are not caught
+WRONG_AXIS_RATIO = 1.0
 
 
 def check_shear_axis(thickness: np.ndarray, *, shear_angle_deg: float) -> None:
-    r"""Refuse a reconstruction integrated along the wrong axis.
+    r"""Refuse a reconstruction integrated against the shear direction.
 
     Cells only add optical thickness, so along the right axis the reconstruction's excess above
-    the background outweighs its excess below it; along a wrong one (across the relief, or against
-    it) the two are about equal, or the cells come out negative. With m, sigma the background and
-    noise (:func:`noise_level`) the frame is refused when
+    the background outweighs its excess below it (ringing at sharp cell edges adds some below);
+    integrated against the shear direction (the angle off by 180 deg, or a prism set the other way)
+    the cells come out negative. With m, sigma the background and noise (:func:`noise_level`) the
+    frame is refused when
 
-    .. math:: \sum (m - 3\sigma - O)_+ \ge r \sum (O - m - 3\sigma)_+,
-       \qquad r = 0.75 \ (\texttt{WRONG\_AXIS\_RATIO}),
+    .. math:: \sum (m - 3\sigma - O)_+ > r \sum (O - m - 3\sigma)_+,
+       \qquad r = 1 \ (\texttt{WRONG\_AXIS\_RATIO}),
 
     judged only when the frame has a signal beyond 6 sigma (a cell's seed, :func:`thickness_mask`;
-    noise alone does not reach it). An error of 45 deg (90 for
-    a 45 deg microscope) is not always caught; 15 deg passes, and segments (docs/analysis.md)."""
+    noise alone does not reach it). An axis across the relief (off by 45-90 deg) is not caught:
+    on some images it gives the same ratio as a right one (docs/synthetic-experiment.md)."""
     med, sigma = noise_level(thickness)
     if not sigma > 0:
         return
@@ -319,13 +322,12 @@ def check_shear_axis(thickness: np.ndarray, *, shear_angle_deg: float) -> None:
         return
     above = float(np.clip(thickness - med - 3 * sigma, 0, None).sum())
     below = float(np.clip(med - 3 * sigma - thickness, 0, None).sum())
-    if below >= WRONG_AXIS_RATIO * above:
+    if below > WRONG_AXIS_RATIO * above:
         raise CellwetError(
-            f"shear_angle_deg = {shear_angle_deg:g}: the DIC reconstruction lies as much below the background "
-            f"as above it (excess below / above = {below / max(above, 1e-300):.2f}, a right axis gives under "
-            f"{WRONG_AXIS_RATIO:g}), but cells only add optical thickness: the shear axis is likely wrong; set "
-            "--shear-angle-deg (a config's [dic] shear_angle_deg) to the microscope's shear direction, or use "
-            "--dic-method texture")
+            f"shear_angle_deg = {shear_angle_deg:g}: the DIC reconstruction lies more below the background than "
+            f"above it (excess below / above = {below / max(above, 1e-300):.2f}: the cells come out negative), but "
+            "cells only add optical thickness: the shear direction is likely reversed; set --shear-angle-deg "
+            "(a config's [dic] shear_angle_deg) to the microscope's shear direction, or use --dic-method texture")
 
 
 def dic_reconstruct_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float,

@@ -82,7 +82,8 @@ def throughput(path: Path) -> dict:
 
 def segmenter_throughput(path: Path, *, n_frames: int | None = None, seed: int = 1) -> list[dict]:
     """Frames per second of each segmenter on the stack at ``path`` (its first ``n_frames``): the
-    classical ``dic`` segmentation, and the trainable one (:mod:`cellwet.analysis.trainable`)
+    classical ``dic`` segmentation by each method (reconstruct, the default, and texture), and the
+    trainable one (:mod:`cellwet.analysis.trainable`)
     trained on two other rendered frames of the same kind with their true labels (its training
     time reported apart)."""
     from cellwet.analysis import trainable
@@ -97,8 +98,11 @@ def segmenter_throughput(path: Path, *, n_frames: int | None = None, seed: int =
     model = trainable.train([p[0] for p in pairs], [p[1] for p in pairs], pixel_size_um=px, rng=rng)
     t_train = time.perf_counter() - t0
     rows = []
-    for name, fn in (("classical (dic)", lambda a: segment(a, modality="dic", pixel_size_um=px,
-                                                           cell_diameter_um=10.0)),
+    for name, fn in (("classical (dic, reconstruct: the default)",
+                      lambda a: segment(a, modality="dic", pixel_size_um=px, cell_diameter_um=10.0)),
+                     ("classical (dic, texture)",
+                      lambda a: segment(a, modality="dic", pixel_size_um=px, cell_diameter_um=10.0,
+                                        dic_method="texture")),
                      ("trained (random forest)", lambda a: trainable.predict_labels(model, a, pixel_size_um=px))):
         t0 = time.perf_counter()
         n_obj = sum(int(fn(st.frame(t)).max()) for t in range(n))

@@ -66,8 +66,8 @@ def test_texture_method_scores_lower_on_the_same_frames():
 def test_the_shear_angle_matters_and_a_wrong_axis_is_refused():
     """Integrating along the wrong axis does worse: 15 degrees off (30 for the renderer's 45) lowers
     the IoU (measured 0.73-0.77 against 0.81-0.85). Across the relief (-45) or against it (225: the
-    cells come out negative) the reconstruction lies as much below the background as above it,
-    which cells cannot do: refused in one line naming the option, never false objects."""
+    cells come out negative) the reconstruction lies more below the background than above it,
+    which cells cannot do: refused in one line naming the option."""
     img, truth, _ = dic_frame(np.random.default_rng(3), CELLS)
 
     def iou_f1(angle):
@@ -76,8 +76,8 @@ def test_the_shear_angle_matters_and_a_wrong_axis_is_refused():
 
     right, off = iou_f1(45.0), iou_f1(30.0)
     assert off[0] < right[0] - 0.03 and off[1] == 1.0
-    for wrong in (-45.0, 225.0, 0.0):
-        with pytest.raises(CellwetError, match="shear_angle_deg = .*the shear axis is likely wrong"):
+    for wrong in (-45.0, 225.0):
+        with pytest.raises(CellwetError, match="shear_angle_deg = .*the shear direction is likely reversed"):
             segment(img, modality="dic", pixel_size_um=PX, shear_angle_deg=wrong)
 
 
@@ -156,7 +156,7 @@ def test_track_and_segment_take_the_dic_options(tmp_path, capsys):
     assert rj["settings"]["dic_method"] == "reconstruct" and rj["settings"]["shear_angle_deg"] == 45.0
     assert run("segment", stack, "--shear-angle-deg", -45, "--out", tmp_path / "wrong") == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "the shear axis is likely wrong" in err[0] and not (tmp_path / "wrong").exists()
+    assert len(err) == 1 and "the shear direction is likely reversed" in err[0] and not (tmp_path / "wrong").exists()
     assert run("track", stack, "--dic-method", "texture", "--out", tmp_path / "tex") == 0
     assert json.loads((tmp_path / "tex" / "run.json").read_text())["settings"]["dic_method"] == "texture"
     capsys.readouterr()
