@@ -32,7 +32,8 @@ def bundled(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def analysed(bundled, tmp_path_factory):
-    """``cellwet analyze`` of the bundled experiment."""
+    """``cellwet analyze`` of the bundled experiment, its stacks on 2 processes (each stack's work
+    does not depend on where it runs: the tables equal a 1-process run's, checked on the bundle)."""
     out = tmp_path_factory.mktemp("analysis")
-    analyze_manifest(bundled / "manifest.csv", out=out, force=True)
+    analyze_manifest(bundled / "manifest.csv", out=out, force=True, jobs=2)
     return out

@@ -80,7 +80,8 @@ def throughput(path: Path) -> dict:
                 total_s=t_seg + t_link)
 
 
-def segmenter_throughput(path: Path, *, n_frames: int | None = None, seed: int = 1) -> list[dict]:
+def segmenter_throughput(path: Path, *, n_frames: int | None = None, seed: int = 1,
+                         n_estimators: int | None = None) -> list[dict]:
     """Frames per second of each segmenter on the stack at ``path`` (its first ``n_frames``): the
     classical ``dic`` segmentation by each method (reconstruct, the default, and texture), and the
     trainable one (:mod:`cellwet.analysis.trainable`)
@@ -95,7 +96,8 @@ def segmenter_throughput(path: Path, *, n_frames: int | None = None, seed: int =
     pairs = list(_dic_frames(n_frames=2, size=st.frame_shape[0], n_cells=20, pixel_size_um=px, rng=rng,
                              with_labels=True))
     t0 = time.perf_counter()
-    model = trainable.train([p[0] for p in pairs], [p[1] for p in pairs], pixel_size_um=px, rng=rng)
+    forest = {} if n_estimators is None else {"n_estimators": n_estimators}  # tests: a small forest
+    model = trainable.train([p[0] for p in pairs], [p[1] for p in pairs], pixel_size_um=px, rng=rng, **forest)
     t_train = time.perf_counter() - t0
     rows = []
     for name, fn in (("classical (dic, reconstruct: the default)",

@@ -19,7 +19,7 @@ def test_segmenter_throughput_times_each_segmenter(tmp_path):
 
     path = tmp_path / "b.ome.tif"
     make_dic_stack(path, n_frames=3, size=128, n_cells=3, seed=1)
-    rows = segmenter_throughput(path)
+    rows = segmenter_throughput(path, n_estimators=10)
     assert [r["segmenter"] for r in rows] == ["classical (dic, reconstruct: the default)",
                                               "classical (dic, texture)", "trained (random forest)"]
     for r in rows:
