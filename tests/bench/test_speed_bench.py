@@ -51,6 +51,7 @@ def test_verdicts_need_accuracy_and_speed_and_a_steady_run():
     assert [ln for ln in verdicts(unsteady, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
 
 
+@pytest.mark.slow
 def test_quick_speed_suite_writes_its_table_and_verdicts(tmp_path):
     res = run_speed_bench(tmp_path / "speed", quick=True)
     assert (tmp_path / "speed" / "speed.md").is_file() and (tmp_path / "speed" / "speed.csv").is_file()

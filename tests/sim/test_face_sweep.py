@@ -77,6 +77,7 @@ def _mean_speed(sets, t0, t1):
     return window_speed(rec.samples, t0, t1)
 
 
+@pytest.mark.slow
 def test_sweep_removes_most_of_the_placement_error():
     """The face moved by half a row: without the sweep the crawl over 10-20 s changes by several
     percent (measured 17.3% at draft's 80 x 64), with a 5 s sweep (two periods per window) by much

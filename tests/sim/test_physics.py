@@ -38,12 +38,14 @@ def static_a20():
                                  sets={"adhesion_pN": 20.0, "max_time_s": 150.0}))
 
 
+@pytest.mark.slow
 def test_static_wetting_matches_young_at_90_degrees(static_a20):
     *_, s = static_a20
     assert abs(s["contact_angle_deg"] - 90.0) < 5.0
     assert s["speed_um_per_s"] == pytest.approx(0.0, abs=1e-3)  # a symmetric static cell does not drift
 
 
+@pytest.mark.slow
 def test_area_is_held_within_one_percent(static_a20):
     _, _, record, s = static_a20
     assert record.max_area_drift < 0.01
