@@ -14,6 +14,8 @@ from cellwet import CellwetError, __version__
 # the presets of cellwet.sim.params.PRESETS, named here so that --help imports no numerics
 # (a test keeps the two lists equal)
 PRESET_NAMES = ("paper", "standard", "accurate", "draft")
+# cellwet.analysis.contact.FOOTPRINT_EDGES, the default first (not imported: the CLI starts light)
+FOOTPRINT_EDGES = ("fit", "ridge", "threshold")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -486,8 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("bottom")
     sp.add_argument("--pixel-size-um", type=_positive, default=None)
     sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
-    sp.add_argument("--footprint-edge", choices=("ridge", "threshold"), default="ridge",
-                    help="ridge (default: each footprint's edge at its membrane rim's ridge) or threshold "
+    sp.add_argument("--footprint-edge", choices=FOOTPRINT_EDGES, default=FOOTPRINT_EDGES[0],
+                    help="fit (default: each footprint's edge at its membrane, by a fit of the edge's "
+                    "intensity profile), ridge (at its membrane rim's ridge, a little inward) or threshold "
                     "(the paper's: where the intensity falls to 30%% of the cell's maximum)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_contact)

@@ -84,3 +84,11 @@ def test_simulate_help_names_every_numerics_preset():
     from cellwet.sim.params import PRESETS
 
     assert sorted(PRESET_NAMES) == sorted(PRESETS)
+
+
+def test_contact_footprint_edge_choices_are_the_analysis_ones():
+    """`contact --footprint-edge` offers the edges the analysis has, its default first."""
+    from cellwet.analysis.contact import DEFAULT_FOOTPRINT_EDGE, FOOTPRINT_EDGES
+    from cellwet.cli import FOOTPRINT_EDGES as CLI_EDGES
+
+    assert CLI_EDGES == FOOTPRINT_EDGES and CLI_EDGES[0] == DEFAULT_FOOTPRINT_EDGE

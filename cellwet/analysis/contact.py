@@ -4,8 +4,10 @@ acquisition and image analysis"), and z-profiles of actin (Fig. S10c).
 Pipeline per image: subtract the mean background; binarise each object at a fraction of its own
 maximum intensity; dilate, fill holes, erode, smooth (a binary majority filter); connected
 components give area (um^2) and outline. The threshold lies on the outer flank of a membrane
-marker's rim, so by default each footprint's edge is then moved inward to the rim's ridge, the
-membrane (:func:`ridge_footprints`; ``footprint_edge="threshold"`` keeps the paper's edge).
+marker's rim, so by default each footprint's edge is then moved to the membrane, located by a fit
+of the edge's intensity profile (:func:`fitted_footprints`); ``footprint_edge="ridge"`` moves it
+to the rim's ridge instead (:func:`ridge_footprints`, a little inward of the membrane) and
+``"threshold"`` keeps the paper's edge.
 Cells are matched between the top and bottom images by overlap of their masks (greatest
 overlap, then nearest centroid). The ratio is named in full: ``area_ratio_bottom_over_top`` (the
 quantity the Results discuss) and its inverse ``area_ratio_top_over_bottom`` (the Methods'
@@ -82,8 +84,202 @@ def measure_objects(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame
     return pd.DataFrame(rows, columns=["label", "area_um2", "x_um", "y_um", "perimeter_um"])
 
 
-FOOTPRINT_EDGES = ("ridge", "threshold")
-DEFAULT_FOOTPRINT_EDGE = "ridge"
+FOOTPRINT_EDGES = ("fit", "ridge", "threshold")
+DEFAULT_FOOTPRINT_EDGE = "fit"
+
+
+def membrane_edge_profile(depth_um: np.ndarray, *, background: float, fill: float, rim: float,
+                          edge_depth_um: float, blur_um: float, rim_um: float) -> np.ndarray:
+    r"""Intensity across a membrane-marker footprint's edge, at signed depth ``t`` (um, positive
+    inward) from a reference line:
+
+    .. math:: I(t) = I_0 + F\,\Phi\!\left(\frac{t - t_e}{\sigma}\right)
+              + M \exp\!\left(-\frac{(t - t_e)^2}{2 s^2}\right)
+
+    the filled contact plane (level ``F`` above the background ``I_0``) ending at the membrane
+    ``t_e``, blurred by a Gaussian of standard deviation ``sigma`` (``blur_um``; ``Phi`` the normal
+    CDF), plus the membrane's rim of height ``M`` and width ``s`` (``rim_um``) centred on it."""
+    z = (np.asarray(depth_um, dtype=float) - edge_depth_um)
+    from scipy.special import ndtr
+    return background + fill * ndtr(z / blur_um) + rim * np.exp(-0.5 * (z / rim_um) ** 2)
+
+
+def _binned(depth_um, intensity, search_um, bin_um):
+    """Mean depth, mean intensity and sqrt(count) per occupied bin of depth."""
+    b = np.floor((depth_um + search_um) / bin_um).astype(int)
+    cnt = np.bincount(b)
+    ok = cnt > 0
+    return ((np.bincount(b, depth_um) / np.maximum(cnt, 1))[ok],
+            (np.bincount(b, intensity) / np.maximum(cnt, 1))[ok], np.sqrt(cnt[ok]))
+
+
+def _least_squares_profile(tm, ym, w, p0, *, with_rim: bool, search_um: float):
+    """Fit :func:`membrane_edge_profile` with its analytic Jacobian; returns scipy's result.
+    Parameters: background, fill, edge depth, blur ``sigma``, and with the rim its height and
+    its own width ``r``: the rim is the membrane blurred by the same point spread function as the
+    fill's step, so its width is ``s = sqrt(sigma^2 + r^2) >= sigma`` (without the bound the fit
+    can trade a wider step for a deeper edge under a narrow rim)."""
+    from scipy import optimize
+    from scipy.special import ndtr
+
+    lo = [-np.inf, 0.0, -search_um, 0.05] + ([0.0, 0.0] if with_rim else [])
+    hi = [np.inf, np.inf, search_um, 2.0] + ([np.inf, 2.0] if with_rim else [])
+    p0 = np.clip(np.asarray(p0, dtype=float), np.array(lo) + 1e-6, np.array(hi) - 1e-6)
+
+    def resid(p):
+        rim, rim_um = (p[4], np.hypot(p[3], p[5])) if with_rim else (0.0, 1.0)
+        return w * (membrane_edge_profile(tm, background=p[0], fill=p[1], rim=rim, edge_depth_um=p[2],
+                                          blur_um=p[3], rim_um=rim_um) - ym)
+
+    def jac(p):
+        z = tm - p[2]
+        phi = np.exp(-0.5 * (z / p[3]) ** 2) / np.sqrt(2 * np.pi)
+        cols = [np.ones_like(z), ndtr(z / p[3]), -p[1] * phi / p[3], -p[1] * phi * z / p[3] ** 2]
+        if with_rim:
+            sr = np.hypot(p[3], p[5])
+            g = np.exp(-0.5 * (z / sr) ** 2)
+            d_s = p[4] * g * z ** 2 / sr ** 3  # d I / d s
+            cols[2] = cols[2] + p[4] * g * z / sr ** 2
+            cols[3] = cols[3] + d_s * p[3] / sr
+            cols += [g, d_s * p[5] / sr]
+        return w[:, None] * np.column_stack(cols)
+
+    return optimize.least_squares(resid, p0, jac=jac, bounds=(lo, hi))
+
+
+def _edge_fit(depth_um, intensity, *, search_um, bin_um, noise, start=None):
+    """(t_e or NaN, parameters, with_rim): see :func:`fit_edge_depth`; ``start`` = (parameters,
+    with_rim) of an earlier fit fixes the model and starts from it."""
+    tm, ym, w = _binned(depth_um, intensity, search_um, bin_um)
+    if tm.size < 8:
+        return np.nan, None, False
+    if start is None:
+        inner = ym[tm > search_um - 0.5]
+        fill0 = inner.mean() if inner.size else ym[-1]
+        k = int(np.argmax(ym))
+        base = [ym[0], max(fill0 - ym[0], noise), tm[k], 0.3]
+        trials = [(base + [max(ym[k] - fill0, noise), 0.3], True), (base, False)]
+    else:
+        trials = [start]
+    fits = []
+    for p0, with_rim in trials:
+        r = _least_squares_profile(tm, ym, w, p0, with_rim=with_rim, search_um=search_um)
+        rss = max(float(np.sum(r.fun ** 2)), 1e-300)
+        fits.append((tm.size * np.log(rss) + 2 * len(p0), r, with_rim))
+    _, r, with_rim = min(fits, key=lambda f: f[0])
+    te = float(r.x[2])
+    contrast = r.x[1] + (r.x[4] if with_rim else 0.0)
+    if not r.success or abs(te) > search_um - 0.1 or contrast < 5 * noise:
+        return np.nan, r.x, with_rim
+    return te, r.x, with_rim
+
+
+def fit_edge_depth(depth_um: np.ndarray, intensity: np.ndarray, *, search_um: float, bin_um: float,
+                   noise: float) -> float:
+    """The membrane's depth ``t_e`` (um) by a least-squares fit of :func:`membrane_edge_profile`
+    to the mean intensity in bins of depth (weighted by the square root of each bin's count). The
+    profile is fitted with its rim and without (``M = 0``, a marker that fills the footprint with
+    no rim), and the rim kept where it lowers Akaike's criterion ``n ln(RSS) + 2k``. NaN where the
+    fit does not hold: fewer than 8 bins, no convergence, the edge within 0.1 um of the searched
+    band's ends, or an edge contrast ``F + M`` under 5 ``noise``."""
+    return _edge_fit(depth_um, intensity, search_um=search_um, bin_um=bin_um, noise=noise)[0]
+
+
+def signed_depth(mask: np.ndarray, *, step_px: float = 0.1) -> np.ndarray:
+    """Signed distance (px, positive inside) of every pixel centre from a mask's edge, taken as
+    the half level of the mask smoothed by a 1-px Gaussian (the staircase of the pixels' edges
+    smoothed to a curve enclosing about the same area), sampled every ``step_px`` along its
+    outline. Unlike a distance transform, whose values near the edge come in a few discrete
+    levels (0.5, 0.91, 1.5 px ...), this varies continuously, so that the pixels deeper than a
+    fraction of a pixel enclose the area of that depth's curve without a bias."""
+    from scipy.spatial import cKDTree
+    from skimage import measure
+
+    soft = ndi.gaussian_filter(np.pad(mask.astype(float), 2), 1.0)
+    lines = measure.find_contours(soft, 0.5)
+    inside = soft[2:-2, 2:-2] >= 0.5
+    if not lines:
+        return np.where(inside, np.inf, -np.inf)
+    pts = []
+    for c in lines:
+        seg = np.diff(c, axis=0)
+        n = np.maximum(1, np.ceil(np.hypot(*seg.T) / step_px)).astype(int)
+        f = np.concatenate([np.arange(k) / k for k in n])
+        i = np.repeat(np.arange(len(seg)), n)
+        pts.append(c[i] + f[:, None] * seg[i])
+    tree = cKDTree(np.concatenate(pts) - 2)
+    yy, xx = np.indices(mask.shape)
+    d, _ = tree.query(np.column_stack([yy.ravel(), xx.ravel()]))
+    return np.where(inside, 1, -1) * d.reshape(mask.shape)
+
+
+def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: float,
+                      search_um: float = 2.0, n_sectors: int = 8) -> np.ndarray:
+    """Move each object's edge to its membrane, located by fitting the edge's profile.
+
+    Per object, the signed distance ``t`` from its mask's edge (positive inward,
+    :func:`signed_depth`) of every pixel within ``search_um`` of it and nearer this object than
+    any other. A fit of the background-subtracted intensity against ``t`` over the whole outline
+    (:func:`fit_edge_depth`) chooses the profile (with a rim or without) and starts the fit in each
+    of ``n_sectors`` angular sectors around the centroid, which gives the membrane's depth ``t_e``
+    there. The footprint is the
+    object's pixels with ``t >= t_e(theta)`` (``t_e`` interpolated periodically between the
+    sectors' centres), holes filled, its largest piece. The ridge of the rim
+    (:func:`ridge_footprints`) lies where the rim's fall balances the blurred fill's rise, inward
+    of the membrane by about ``F s^2 / (sqrt(2 pi) sigma M)`` (0.16 um for the synthetic
+    experiment's footprints: ``F`` 0.5, ``M`` 0.69, ``s`` 0.41 um, ``sigma`` 0.3 um), which is
+    relatively more of a small footprint; the fitted edge is where the fill ends and the rim is
+    centred, to the fit's precision. Sectors let the edge depth and the rim's width vary around
+    an elongated footprint. A sector whose fit fails takes the edge interpolated from the others;
+    an object with fewer than half its sectors fitted keeps its ridge edge (:func:`ridge_footprints`), logged."""
+    import logging
+
+    a = subtract_background(image)
+    med = np.median(a)
+    noise = max(np.median(np.abs(a - med)) * 1.4826, 1e-12)
+    px = float(pixel_size_um)
+    out = np.zeros_like(labels)
+    _, (iy, ix) = ndi.distance_transform_edt(labels == 0, return_indices=True)
+    nearest = labels[iy, ix]
+    pad = int(np.ceil(search_um / px)) + 2
+    fallback = []
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(sl, labels.shape))
+        obj = labels[sl] == i
+        mine = nearest[sl] == i
+        depth = signed_depth(obj) * px
+        cy, cx = ndi.center_of_mass(obj)
+        yy, xx = np.indices(obj.shape)
+        theta = np.arctan2(yy - cy, xx - cx)
+        sector = np.floor((theta + np.pi) / (2 * np.pi) * n_sectors).astype(int) % n_sectors
+        band = mine & (np.abs(depth) < search_um)
+        # the whole outline's profile chooses the model (rim or none) and starts each sector's fit
+        whole = _edge_fit(depth[band], a[sl][band], search_um=search_um, bin_um=0.5 * px, noise=noise)
+        start = None if whole[1] is None else whole[1:]
+        te = np.array([_edge_fit(depth[band & (sector == k)], a[sl][band & (sector == k)], search_um=search_um,
+                                 bin_um=0.5 * px, noise=noise, start=start)[0]
+                       for k in range(n_sectors)])
+        good = np.isfinite(te)
+        if good.sum() < max(1, n_sectors / 2):
+            fallback.append(i)
+            continue
+        centre = -np.pi + (np.arange(n_sectors) + 0.5) * 2 * np.pi / n_sectors
+        c, v = centre[good], te[good]
+        t_edge = np.interp(theta, np.r_[c[-1] - 2 * np.pi, c, c[0] + 2 * np.pi], np.r_[v[-1], v, v[0]])
+        keep = ndi.binary_fill_holes(mine & (depth >= t_edge))
+        pieces, n = ndi.label(keep)
+        if n > 1:
+            keep = pieces == 1 + int(np.argmax(ndi.sum(keep, pieces, range(1, n + 1))))
+        out[sl][keep] = i
+    if fallback:
+        ridge = ridge_footprints(np.where(np.isin(labels, fallback), labels, 0), image, pixel_size_um=px)
+        out[ridge > 0] = ridge[ridge > 0]
+        logging.getLogger(__name__).warning(
+            "footprint edge: the membrane profile fit failed on %d object(s) (labels %s); their "
+            "edges are at the rim's ridge", len(fallback), ", ".join(map(str, fallback[:10])))
+    return out
 
 
 def ridge_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: float, search_um: float = 1.5,
@@ -131,7 +327,8 @@ def ridge_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: fl
 def contact_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float = 10.0,
                    relative_threshold: float = 0.3, footprint_edge: str = DEFAULT_FOOTPRINT_EDGE) -> np.ndarray:
     """Label the footprints of a contact slice: :func:`fluorescence_mask` (the paper's steps),
-    then with ``footprint_edge="ridge"`` each edge moved to its membrane rim's ridge
+    then with ``footprint_edge="fit"`` (the default) each edge moved to the membrane by a fit of
+    its profile (:func:`fitted_footprints`), with ``"ridge"`` to its membrane rim's ridge
     (:func:`ridge_footprints`); ``"threshold"`` keeps the threshold's edge."""
     a = np.asarray(image)
     if a.ndim != 2:
@@ -144,6 +341,8 @@ def contact_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um:
     lab = ndi.label(mask)[0].astype(np.int32)
     if footprint_edge == "ridge" and lab.max():
         lab = ridge_footprints(lab, a, pixel_size_um=pixel_size_um)
+    elif footprint_edge == "fit" and lab.max():
+        lab = fitted_footprints(lab, a, pixel_size_um=pixel_size_um)
     return lab
 
 

@@ -1,15 +1,14 @@
 """The DIC segmentation that integrates the shear relief back to a thickness (dic_method
-"reconstruct"), and the contact footprint's edge at the membrane rim's ridge: properties on rendered
-images with known answers, and the options' error paths."""
+"reconstruct"): properties on rendered images with known answers, and the options' error paths
+(the contact footprint's edge: test_footprint_edge.py)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from cellwet import CellwetError
-from cellwet.analysis.contact import contact_labels
 from cellwet.analysis.segment import match_instances, reconstruct_thickness, segment
-from cellwet.synth.experiment import render_dic, render_footprints, thickness_map
+from cellwet.synth.experiment import render_dic, thickness_map
 
 PX = 0.8
 
@@ -110,28 +109,6 @@ def test_dic_options_are_checked():
         segment(img, modality="dic", pixel_size_um=PX, shear_angle_deg=float("nan"))
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_membrane_footprint_edge_at_the_rim_ridge(seed):
-    """A membrane-marker footprint (the renderer's: filled ellipse with a bright rim on its edge,
-    blurred) of 6, 12 and 20 um by 9 um. The paper's threshold at 30% of the maximum lies on the
-    rim's outer flank: areas +20% to +34% (the smallest most). At the rim's ridge: -6% to -13%
-    (the blurred step of the filled interior pulls the ridge about 0.16 um inward)."""
-    cells = [(15.0, 12.0, 6.0, 9.0, 0.2), (40.0, 12.0, 12.0, 9.0, -0.1), (70.0, 12.0, 20.0, 9.0, 0.0)]
-    img = render_footprints((96, 400), cells, pixel_size_um=0.25, rng=np.random.default_rng(seed))
-    true = np.array([np.pi / 4 * c[2] * c[3] for c in cells])
-    err = {}
-    for edge in ("ridge", "threshold"):
-        lab = contact_labels(img, pixel_size_um=0.25, footprint_edge=edge)
-        assert lab.max() == 3
-        areas = np.array([(lab == j).sum() * 0.25 ** 2 for j in range(1, 4)])
-        order = np.argsort([np.argwhere(lab == j)[:, 1].mean() for j in range(1, 4)])
-        err[edge] = areas[order] / true - 1
-    assert (np.abs(err["ridge"]) < 0.15).all() and (err["threshold"] > 0.15).all()
-    assert (np.abs(err["ridge"]) < np.abs(err["threshold"])).all()
-    with pytest.raises(CellwetError, match="footprint_edge"):
-        contact_labels(img, pixel_size_um=0.25, footprint_edge="half")
-
-
 def test_track_and_segment_take_the_dic_options(tmp_path, capsys):
     """--dic-method and --shear-angle-deg reach the segmentation (recorded in run.json); an option
     that would do nothing (another modality, another segmenter, a shear angle for the texture
@@ -172,29 +149,3 @@ def test_track_and_segment_take_the_dic_options(tmp_path, capsys):
     with pytest.raises(SystemExit):  # argparse's own refusal
         run("segment", stack, "--shear-angle-deg", "nan", "--out", tmp_path / "bad")
     assert "--shear-angle-deg: expected a finite number, got 'nan'" in capsys.readouterr().err
-
-
-def test_contact_takes_the_footprint_edge(tmp_path):
-    """`cellwet contact --footprint-edge`: the ridge (default) gives smaller footprints than the
-    paper's threshold, both recorded in run.json; the top/bottom ratio of equal footprints is 1
-    either way."""
-    import json
-
-    from cellwet.analysis.io import write_ome_tiff
-    from cellwet.cli import main
-
-    cells = [(15.0, 12.0, 10.0, 9.0, 0.0), (45.0, 12.0, 14.0, 9.0, 0.2)]
-    for face, seed in (("top", 1), ("bottom", 2)):
-        img = render_footprints((96, 280), cells, pixel_size_um=0.25, rng=np.random.default_rng(seed))
-        write_ome_tiff(tmp_path / f"{face}.ome.tif", img[None], axes="TYX", pixel_size_um=0.25,
-                       frame_interval_s=2.0)
-    area = {}
-    for edge in ("ridge", "threshold"):
-        args = [tmp_path / "top.ome.tif", tmp_path / "bottom.ome.tif", "--out", tmp_path / edge]
-        assert main(["contact"] + [str(a) for a in args] + ([] if edge == "ridge" else ["--footprint-edge", edge])) == 0
-        assert json.loads((tmp_path / edge / "run.json").read_text())["footprint_edge"] == edge
-        c = pd.read_csv(tmp_path / edge / "contact.csv")
-        assert len(c) == 2 and np.allclose(c.area_ratio_bottom_over_top, 1.0, atol=0.05)
-        area[edge] = c.sort_values("x_um").area_top_um2.to_numpy()
-    true = np.array([np.pi / 4 * c[2] * c[3] for c in cells])
-    assert (np.abs(area["ridge"] / true - 1) < 0.15).all() and (area["threshold"] / true - 1 > 0.15).all()

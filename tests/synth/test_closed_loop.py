@@ -12,12 +12,11 @@ from cellwet.synth.model_stage import predictions_from_table, read_table
 
 # measured on the bundle (cellwet demo --out DIR: REPORT.md "Closed loop", closed_loop.csv;
 # docs/synthetic-experiment.md "The closed loop"), DIC segmented by the thickness reconstruction
-# (the default), contact footprints to the membrane rim's ridge (the default)
+# (the default), contact footprints to the membrane located by the profile fit (the default)
 MEASURED = ("recovered / model speed - 1 = -3.4% (h 5 PDMS), -0.2% (5 PEG), -1.8% (7 PDMS), +1.5% (7 PEG), "
-            "+0.4% (10 PDMS), -3.5% (10 PEG); area ratio - model contact ratio = -0.005 (5 PDMS), -0.001 "
-            "(5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), +0.13 (10 PDMS: 2.33 vs 2.20, "
-            "the segmented 5.4 um top footprint smaller than the drawn one, relatively more than the "
-            "bottom one)")
+            "+0.4% (10 PDMS), -3.5% (10 PEG); area ratio - model contact ratio = +0.001 (5 PDMS), +0.004 "
+            "(5 PEG), 0 (7 PEG and 10 PEG: no bottom contact, ratio 0), +0.027 (10 PDMS: 2.227 vs 2.201; "
+            "+0.13 with the rim's ridge as the edge, +0.25 low with the paper's threshold on an earlier draw)")
 
 
 def test_closed_loop_recovers_the_model_speed_within_5_percent(bundled, analysed):
@@ -29,11 +28,11 @@ def test_closed_loop_recovers_the_model_speed_within_5_percent(bundled, analysed
     assert (loop.speed_error.abs() <= 0.05).all(), loop[["chamber_height_um", "bottom_coating", "speed_error"]]
 
 
-@pytest.mark.xfail(strict=True, reason="the h = 10 um PDMS area ratio misses the issue's 0.05: " + MEASURED)
 def test_closed_loop_recovers_the_model_contact_ratio_within_0_05(bundled, analysed):
     """The issue's ratio criterion: every recovered bottom/top area ratio within 0.05 of the model's
     contact ratio (the conditions whose model ratio is defined: a top contact; 0 where the cell has
-    no bottom contact)."""
+    no bottom contact). Measured: see MEASURED; the h = 10 um PDMS top footprint is 5.4 um long,
+    where an edge 0.16 um off the membrane (the rim's ridge) moved the ratio by 0.13."""
     loop = closed_loop(bundled, analysed)
     r = loop.dropna(subset=["model_contact_ratio_bottom_over_top"])
     assert len(r) == 5 and (r.ratio_error.abs() <= 0.05).all(), r[["chamber_height_um", "ratio_error"]]
@@ -46,18 +45,14 @@ def test_closed_loop_what_holds(bundled, analysed):
     design are up to 13.1% low): a perfect image analysis would close the speed loop within 5%. On
     the segments it kept, the image analysis is within 2.5% of their true V_x (the local-texture DIC
     method was within 7.4%); a regression floor of 5%. It finds the model's slowest condition, its
-    speeds follow the model's across conditions (correlation 0.998), the h = 5 um ratios are within
-    0.05, the h = 10 um PDMS ratio within 0.2 (0.25 off with the paper's threshold edge on the
-    earlier draw), and a face without contact gives a ratio of 0."""
+    speeds follow the model's across conditions (correlation 0.998), and a face without contact
+    gives a ratio of 0 (the ratios' closeness: the test above)."""
     loop = closed_loop(bundled, analysed).set_index(["chamber_height_um", "bottom_coating"])
     rec = evaluate_recovery(bundled, analysed)["conditions"].set_index(["chamber_height_um", "bottom_coating"])
     assert ((rec.true_filtered_vx_um_per_s / loop.model_speed_um_per_s - 1).abs() < 0.05).all()
     assert (rec.error_vs_same_segments.abs() < 0.05).all()
     assert loop.recovered_vx_um_per_s.idxmin() == loop.model_speed_um_per_s.idxmin()
     assert np.corrcoef(loop.recovered_vx_um_per_s, loop.model_speed_um_per_s)[0, 1] > 0.95
-    for key in [(5.0, "PDMS"), (5.0, "PEG")]:
-        assert abs(loop.ratio_error[key]) <= 0.05, key
-    assert abs(loop.ratio_error[(10.0, "PDMS")]) < 0.2
     for key in [(7.0, "PEG"), (10.0, "PEG")]:  # the model cell has no bottom contact
         assert loop.model_contact_ratio_bottom_over_top[key] == 0 and loop.recovered_area_ratio[key] == 0, key
     assert np.isnan(loop.recovered_area_ratio[(7.0, "PDMS")])  # no top contact: undefined

@@ -13,16 +13,13 @@ from cellwet.workflows.analyze import analyze_manifest
 
 
 @pytest.mark.e2e
-@pytest.mark.xfail(strict=True, reason="measured on the bundle rendered from the model: the image analysis is "
-                   "within 3.0% of the true V_x of its segments in every condition (with the local-texture DIC "
-                   "method +7.4% at h = 10 um PDMS and -7.1% at 10 um PEG), but the area ratio at h = 10 um "
-                   "PDMS is 2.36 against a true median of 2.24 (a 5.4 um top contact; 1.94 with the paper's "
-                   "threshold edge); the other ratios are within 0.011; docs/synthetic-experiment.md")
 def test_end_to_end_recovers_speeds_and_area_ratios(bundled, analysed):
     """The image analysis within 5% of the true V_x of the segments it kept in every condition, and
     the median area ratio within 0.05 of the true median in every condition with a defined ratio
-    (0 where the cell has no bottom contact). On the earlier bundle of 10 um domes both held (1.5%,
-    0.04)."""
+    (0 where the cell has no bottom contact). Measured on the bundle (seed 2019): within 2.4% of the
+    segments' true V_x; the ratios within 0.006 of the true medians with the fitted footprint edge
+    (h = 10 um PDMS 2.227 against 2.222; 2.36 against 2.24 on an earlier draw with the rim's ridge,
+    a strict expected failure until 2026-12-21)."""
     from cellwet.synth.evaluate import evaluate_recovery
 
     rec = evaluate_recovery(bundled, analysed)
