@@ -132,8 +132,6 @@ def _dic_options(args) -> dict:
 def _cmd_track(args) -> int:
     from cellwet.analysis.pipeline import track_stack
 
-    if args.masks and args.segmenter != "classical":
-        raise CellwetError(f"--segmenter {args.segmenter}: the segmentation is replaced by --masks; give one of them")
     res = track_stack(args.stack, out=args.out, modality=args.modality,
                       pixel_size_um=args.pixel_size_um, frame_interval_s=args.frame_interval_s,
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,

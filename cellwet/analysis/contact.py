@@ -65,7 +65,7 @@ def fluorescence_mask(image: np.ndarray, *, pixel_size_um: float, min_area_um2: 
     se = morphology.disk(r)
     mask = ndi.binary_dilation(mask, structure=se)
     mask = ndi.binary_fill_holes(mask)
-    mask = ndi.binary_erosion(mask, structure=se)
+    mask = ndi.binary_erosion(mask, structure=se, border_value=1)  # a cell cut by the border stays cut
     mask = ndi.median_filter(mask.astype(np.uint8), size=2 * r + 1).astype(bool)
     min_px = max(1, int(min_area_um2 / pixel_size_um ** 2))
     return morphology.remove_small_objects(mask, max_size=min_px - 1) if min_px > 1 else mask
@@ -105,7 +105,12 @@ def membrane_edge_profile(depth_um: np.ndarray, *, background: float, fill: floa
 
 
 def _binned(depth_um, intensity, search_um, bin_um):
-    """Mean depth, mean intensity and sqrt(count) per occupied bin of depth."""
+    """Mean depth, mean intensity and sqrt(count) per occupied bin of depth, over the finite
+    samples within ``search_um`` of the edge."""
+    depth_um = np.asarray(depth_um, dtype=float)
+    intensity = np.asarray(intensity, dtype=float)
+    ok = np.isfinite(depth_um) & np.isfinite(intensity) & (np.abs(depth_um) < search_um)
+    depth_um, intensity = depth_um[ok], intensity[ok]
     b = np.floor((depth_um + search_um) / bin_um).astype(int)
     cnt = np.bincount(b)
     ok = cnt > 0
@@ -188,14 +193,18 @@ def fit_edge_depth(depth_um: np.ndarray, intensity: np.ndarray, *, search_um: fl
 def signed_depth(mask: np.ndarray, *, step_px: float = 0.1) -> np.ndarray:
     """Signed distance (px, positive inside) of every pixel centre from a mask's edge, taken as
     the half level of the mask smoothed by a 1-px Gaussian (the staircase of the pixels' edges
-    smoothed to a curve enclosing about the same area), sampled every ``step_px`` along its
-    outline. Unlike a distance transform, whose values near the edge come in a few discrete
-    levels (0.5, 0.91, 1.5 px ...), this varies continuously, so that the pixels deeper than a
-    fraction of a pixel enclose the area of that depth's curve without a bias."""
+    smoothed to a curve enclosing about the same area for an object much larger than a pixel:
+    -1.75% at a radius of 8 px, -0.44% at 16), sampled every ``step_px`` along its outline. Near a
+    curved or slanted edge it varies continuously, where a distance transform's values come in a
+    few discrete levels (0.5, 0.91, 1.5 px ...), so that the pixels deeper than a fraction of a
+    pixel enclose about the area of that depth's curve (along a straight row of pixels the
+    depths still step by 1 px; a depth fitted in the same coordinate is counted consistently).
+    The array's border is not an edge: the mask is continued beyond it (an object cut by the
+    image border has edges only where it ends inside the image)."""
     from scipy.spatial import cKDTree
     from skimage import measure
 
-    soft = ndi.gaussian_filter(np.pad(mask.astype(float), 2), 1.0)
+    soft = ndi.gaussian_filter(np.pad(mask.astype(float), 2, mode="edge"), 1.0)
     lines = measure.find_contours(soft, 0.5)
     inside = soft[2:-2, 2:-2] >= 0.5
     if not lines:
@@ -224,7 +233,8 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
     of ``n_sectors`` angular sectors around the centroid, which gives the membrane's depth ``t_e``
     there. The footprint is the
     object's pixels with ``t >= t_e(theta)`` (``t_e`` interpolated periodically between the
-    sectors' centres), holes filled, its largest piece. The ridge of the rim
+    sectors' centres), holes filled; of several pieces, those of at least a tenth of the largest
+    (logged: cells joined in the threshold's mask). The ridge of the rim
     (:func:`ridge_footprints`) lies where the rim's fall balances the blurred fill's rise, inward
     of the membrane by about ``F s^2 / (sqrt(2 pi) sigma M)`` (0.16 um for the synthetic
     experiment's footprints: ``F`` 0.5, ``M`` 0.69, ``s`` 0.41 um, ``sigma`` 0.3 um), which is
@@ -242,7 +252,7 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
     _, (iy, ix) = ndi.distance_transform_edt(labels == 0, return_indices=True)
     nearest = labels[iy, ix]
     pad = int(np.ceil(search_um / px)) + 2
-    fallback = []
+    fallback, split = [], []
     for i, sl in enumerate(ndi.find_objects(labels), start=1):
         if sl is None:
             continue
@@ -268,10 +278,14 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
         centre = -np.pi + (np.arange(n_sectors) + 0.5) * 2 * np.pi / n_sectors
         c, v = centre[good], te[good]
         t_edge = np.interp(theta, np.r_[c[-1] - 2 * np.pi, c, c[0] + 2 * np.pi], np.r_[v[-1], v, v[0]])
-        keep = ndi.binary_fill_holes(mine & (depth >= t_edge))
+        keep = ndi.binary_fill_holes(mine & (depth >= t_edge)) & mine
         pieces, n = ndi.label(keep)
-        if n > 1:
-            keep = pieces == 1 + int(np.argmax(ndi.sum(keep, pieces, range(1, n + 1))))
+        if n > 1:  # specks cut off by the moved edge go; pieces of a tenth of the largest stay
+            size = ndi.sum(keep, pieces, range(1, n + 1))
+            big = np.flatnonzero(size >= 0.1 * size.max()) + 1
+            keep = np.isin(pieces, big)
+            if big.size > 1:
+                split.append(i)
         out[sl][keep] = i
     if fallback:
         ridge = ridge_footprints(np.where(np.isin(labels, fallback), labels, 0), image, pixel_size_um=px)
@@ -279,6 +293,11 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
         logging.getLogger(__name__).warning(
             "footprint edge: the membrane profile fit failed on %d object(s) (labels %s); their "
             "edges are at the rim's ridge", len(fallback), ", ".join(map(str, fallback[:10])))
+    if split:
+        logging.getLogger(__name__).warning(
+            "footprint edge: %d object(s) (labels %s) fall into several pieces at the membrane (cells "
+            "joined by a thin bridge in the threshold's mask?); each keeps its pieces under one label",
+            len(split), ", ".join(map(str, split[:10])))
     return out
 
 
@@ -412,17 +431,33 @@ def outlines(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)[cols] if rows else pd.DataFrame(columns=cols)
 
 
+def border_labels(labels: np.ndarray) -> set[int]:
+    """The labels that touch the image's border (their footprints are cut)."""
+    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    return set(int(v) for v in np.unique(edge) if v)
+
+
 def contact_areas(top: np.ndarray, bottom: np.ndarray, *, pixel_size_um: float,
                   cell_diameter_um: float = 10.0, relative_threshold: float = 0.3,
                   with_outlines: bool = False, footprint_edge: str = DEFAULT_FOOTPRINT_EDGE):
     """Matched top/bottom contact areas and their ratios for one pair of confocal slices
     (and, with ``with_outlines``, the outlines of the matched cells); ``footprint_edge``: see
-    :func:`contact_labels`."""
+    :func:`contact_labels`. A cell whose footprint touches the image's border on either face is
+    left out (its area is cut; logged at info level)."""
     lt = contact_labels(top, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
                         relative_threshold=relative_threshold, footprint_edge=footprint_edge)
     lb = contact_labels(bottom, pixel_size_um=pixel_size_um, cell_diameter_um=cell_diameter_um,
                         relative_threshold=relative_threshold, footprint_edge=footprint_edge)
     pairs = match_top_bottom(lt, lb, pixel_size_um=pixel_size_um)
+    # a footprint cut by the image's border has no measurable area, and its cell no ratio: the
+    # pair goes (not the one face only, which would read as a cell without contact on the other)
+    cut_t, cut_b = border_labels(lt), border_labels(lb)
+    cut = pairs.label_top.isin(cut_t) | pairs.label_bottom.isin(cut_b)
+    if cut.any():
+        import logging
+
+        logging.getLogger(__name__).info("contact: %d cell(s) cut by the image border left out", int(cut.sum()))
+        pairs = pairs[~cut].reset_index(drop=True)
     if not with_outlines:
         return pairs
     ot = outlines(lt, pixel_size_um=pixel_size_um)

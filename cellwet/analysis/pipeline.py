@@ -259,7 +259,10 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
     image to track instead of segmenting (:func:`open_masks`); ``segmenter``: ``classical`` or a
     model folder of ``cellwet train-segmenter``, or ``cellpose`` with the weights file
     ``cellpose_model``; ``dic_method``, ``shear_angle_deg``: the classical DIC segmentation's
-    (:func:`cellwet.analysis.segment.segment`)."""
+    (:func:`cellwet.analysis.segment.segment`). ``masks`` with another segmenter than the classical
+    is refused: the masks replace the segmentation."""
+    if masks is not None and segmenter != CLASSICAL:
+        raise CellwetError(f"--segmenter {segmenter}: the segmentation is replaced by --masks; give one of them")
     segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, lag_s=lag_s,
                              max_step_um=max(8.0, 0.8 * cell_diameter_um),

@@ -86,16 +86,27 @@ def test_fitted_edge_of_a_cytoplasmic_marker_is_its_blurred_boundary(rng):
     assert ridge == thr and thr / true - 1 > 0.03
 
 
-def test_an_object_whose_profile_fit_fails_keeps_its_ridge_edge(monkeypatch, caplog):
+def test_an_object_whose_profile_fit_fails_keeps_its_ridge_edge(monkeypatch):
     """Where fewer than half of an object's sectors give an edge, its footprint is the ridge's,
     and a warning names it."""
     img = render_footprints((96, 400), CELLS, pixel_size_um=PX, rng=np.random.default_rng(3))
     monkeypatch.setattr(contact, "_edge_fit", lambda *a, **k: (np.nan, None, False))
-    with caplog.at_level(logging.WARNING, logger="cellwet.analysis.contact"):
+    # cellwet's CLI logger does not propagate (cellwet.progress): listen on the module's logger
+    log = logging.getLogger("cellwet.analysis.contact")
+    seen = []
+    handler = logging.Handler(logging.WARNING)
+    handler.emit = lambda record: seen.append(record.getMessage())
+    level = log.level
+    log.addHandler(handler)
+    log.setLevel(logging.WARNING)  # whatever an earlier test's -q left on the parent
+    try:
         fit = contact_labels(img, pixel_size_um=PX, footprint_edge="fit")
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(level)
     ridge = contact_labels(img, pixel_size_um=PX, footprint_edge="ridge")
     assert np.array_equal(fit, ridge)
-    assert "the membrane profile fit failed on 3 object(s)" in caplog.text
+    assert any("the membrane profile fit failed on 3 object(s)" in m for m in seen), seen
 
 
 def test_contact_takes_the_footprint_edge(tmp_path):
@@ -122,3 +133,59 @@ def test_contact_takes_the_footprint_edge(tmp_path):
     true = np.array([np.pi / 4 * c[2] * c[3] for c in cells])
     assert (np.abs(area["fit"] / true - 1) < 0.04).all()
     assert (np.abs(area["ridge"] / true - 1) < 0.15).all() and (area["threshold"] / true - 1 > 0.15).all()
+
+
+def test_profile_fit_ignores_samples_outside_the_band_and_not_finite(rng):
+    """Samples beyond ``search_um`` or NaN do not enter the fit (nor crash it)."""
+    t = np.repeat(np.arange(-3.0, 3.0, 0.05), 8)
+    y = membrane_edge_profile(t, background=100, fill=750, rim=1000, edge_depth_um=0.37, blur_um=0.3,
+                              rim_um=0.41) + rng.normal(0, 30, t.size)
+    y[::97] = np.nan
+    inside = np.abs(t) < 2.0
+    te = fit_edge_depth(t, y, search_um=2.0, bin_um=0.05, noise=30.0)
+    ok = inside & np.isfinite(y)
+    assert te == fit_edge_depth(t[ok], y[ok], search_um=2.0, bin_um=0.05, noise=30.0)
+    assert abs(te - 0.37) < 0.02
+
+
+def test_cells_joined_in_the_threshold_mask_keep_both_pieces(rng):
+    """Two footprints 2.5 um apart whose masks a thin bar joins into one object (as a filopodium
+    would): at the membrane the bar goes and both pieces stay under the object's label (not the
+    largest only), with a warning."""
+    img = render_footprints((96, 400), [(20.0, 12.0, 12.0, 9.0, 0.0), (34.5, 12.0, 12.0, 9.0, 0.0)],
+                            pixel_size_um=PX, rng=rng)
+    mask = contact.fluorescence_mask(img, pixel_size_um=PX, min_area_um2=7.0)
+    lab = ndi.label(mask)[0]
+    assert lab.max() == 2
+    joined = lab > 0
+    joined[46:50, int(25 / PX):int(30 / PX)] = True  # a 1 um wide bar across the 2.5 um gap
+    joined = ndi.label(joined)[0].astype(np.int32)
+    assert joined.max() == 1
+    log = logging.getLogger("cellwet.analysis.contact")
+    seen = []
+    handler = logging.Handler(logging.WARNING)
+    handler.emit = lambda record: seen.append(record.getMessage())
+    level = log.level
+    log.addHandler(handler)
+    log.setLevel(logging.WARNING)
+    try:
+        out = contact.fitted_footprints(joined, img, pixel_size_um=PX)
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(level)
+    true = 2 * np.pi / 4 * 12 * 9
+    assert abs((out > 0).sum() * PX ** 2 / true - 1) < 0.03
+    assert ndi.label(out > 0)[1] == 2
+    assert any("fall into several pieces" in m for m in seen), seen
+
+
+def test_a_cell_cut_by_the_image_border_is_left_out_of_the_contact_table(rng):
+    """A footprint touching the image's border has a cut area: its cell (both faces) is left
+    out, rather than reported with a wrong area, or, if cut on one face only, as a cell without
+    contact on that face."""
+    cells = [(30.0, 1.0, 12.0, 9.0, 0.0), (60.0, 12.0, 12.0, 9.0, 0.0)]
+    top = render_footprints((96, 400), cells, pixel_size_um=PX, rng=rng)
+    bottom = render_footprints((96, 400), [(30.0, 8.0, 12.0, 9.0, 0.0), cells[1]], pixel_size_um=PX, rng=rng)
+    pairs = contact.contact_areas(top, bottom, pixel_size_um=PX)
+    assert len(pairs) == 1 and abs(pairs.x_um.iloc[0] - 60.0) < 1.0
+    assert abs(pairs.area_ratio_bottom_over_top.iloc[0] - 1) < 0.03

@@ -179,6 +179,18 @@ def test_segmentation_options_with_masks_are_refused_not_ignored(masked, tmp_pat
     assert len(err.splitlines()) == 1 and words in err and not (tmp_path / "out").exists()
 
 
+def test_track_stack_refuses_masks_with_a_segmenter(masked, tmp_path):
+    """The library call refuses what the CLI refuses: masks and a segmenter other than the
+    classical one (whose result the masks would silently replace)."""
+    from cellwet import CellwetError
+    from cellwet.analysis.pipeline import track_stack
+
+    stack, masks, _ = masked
+    with pytest.raises(CellwetError, match="--segmenter cellpose: the segmentation is replaced by --masks"):
+        track_stack(str(stack), out=str(tmp_path / "out"), masks=str(masks), segmenter="cellpose")
+    assert not (tmp_path / "out").exists()
+
+
 def test_analyze_uses_the_manifest_masks_column(masked, tmp_path):
     stack, masks, lab = masked
     (tmp_path / "sub").mkdir()

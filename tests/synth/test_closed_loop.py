@@ -3,7 +3,6 @@ against the model values the bundle was rendered from (issue 19)."""
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from cellwet.outputs import write_csv
 from cellwet.report.compare import compare
