@@ -118,65 +118,90 @@ def _binned(depth_um, intensity, search_um, bin_um):
             (np.bincount(b, intensity) / np.maximum(cnt, 1))[ok], np.sqrt(cnt[ok]))
 
 
-def _least_squares_profile(tm, ym, w, p0, *, with_rim: bool, search_um: float):
-    """Fit :func:`membrane_edge_profile` with its analytic Jacobian; returns scipy's result.
-    Parameters: background, fill, edge depth, blur ``sigma``, and with the rim its height and
-    its own width ``r``: the rim is the membrane blurred by the same point spread function as the
+def _least_squares_profiles(blocks, p0, *, with_rim: bool, search_um: float):
+    """Fit :func:`membrane_edge_profile` to each block (binned depth, intensity, weight) with its
+    own parameters, all in one least-squares problem (its Jacobian analytic and block-diagonal);
+    returns scipy's result, ``x`` holding the blocks' parameters one after another. Parameters
+    per block: background, fill, edge depth, blur ``sigma``, and with the rim its height and its
+    own width ``r``: the rim is the membrane blurred by the same point spread function as the
     fill's step, so its width is ``s = sqrt(sigma^2 + r^2) >= sigma`` (without the bound the fit
     can trade a wider step for a deeper edge under a narrow rim)."""
     from scipy import optimize
     from scipy.special import ndtr
 
-    lo = [-np.inf, 0.0, -search_um, 0.05] + ([0.0, 0.0] if with_rim else [])
-    hi = [np.inf, np.inf, search_um, 2.0] + ([np.inf, 2.0] if with_rim else [])
-    p0 = np.clip(np.asarray(p0, dtype=float), np.array(lo) + 1e-6, np.array(hi) - 1e-6)
+    n = 6 if with_rim else 4
+    lo = np.tile([-np.inf, 0.0, -search_um, 0.05] + ([0.0, 0.0] if with_rim else []), len(blocks))
+    hi = np.tile([np.inf, np.inf, search_um, 2.0] + ([np.inf, 2.0] if with_rim else []), len(blocks))
+    p0 = np.clip(np.asarray(p0, dtype=float).ravel(), lo + 1e-6, hi - 1e-6)
+    rows = np.cumsum([0] + [b[0].size for b in blocks])
 
-    def resid(p):
-        rim, rim_um = (p[4], np.hypot(p[3], p[5])) if with_rim else (0.0, 1.0)
-        return w * (membrane_edge_profile(tm, background=p[0], fill=p[1], rim=rim, edge_depth_um=p[2],
-                                          blur_um=p[3], rim_um=rim_um) - ym)
+    def resid(x):
+        out = []
+        for (tm, ym, w), p in zip(blocks, x.reshape(-1, n)):
+            rim, rim_um = (p[4], np.hypot(p[3], p[5])) if with_rim else (0.0, 1.0)
+            out.append(w * (membrane_edge_profile(tm, background=p[0], fill=p[1], rim=rim, edge_depth_um=p[2],
+                                                  blur_um=p[3], rim_um=rim_um) - ym))
+        return np.concatenate(out)
 
-    def jac(p):
-        z = tm - p[2]
-        phi = np.exp(-0.5 * (z / p[3]) ** 2) / np.sqrt(2 * np.pi)
-        cols = [np.ones_like(z), ndtr(z / p[3]), -p[1] * phi / p[3], -p[1] * phi * z / p[3] ** 2]
-        if with_rim:
-            sr = np.hypot(p[3], p[5])
-            g = np.exp(-0.5 * (z / sr) ** 2)
-            d_s = p[4] * g * z ** 2 / sr ** 3  # d I / d s
-            cols[2] = cols[2] + p[4] * g * z / sr ** 2
-            cols[3] = cols[3] + d_s * p[3] / sr
-            cols += [g, d_s * p[5] / sr]
-        return w[:, None] * np.column_stack(cols)
+    def jac(x):
+        J = np.zeros((rows[-1], x.size))
+        for k, ((tm, ym, w), p) in enumerate(zip(blocks, x.reshape(-1, n))):
+            z = tm - p[2]
+            phi = np.exp(-0.5 * (z / p[3]) ** 2) / np.sqrt(2 * np.pi)
+            cols = [np.ones_like(z), ndtr(z / p[3]), -p[1] * phi / p[3], -p[1] * phi * z / p[3] ** 2]
+            if with_rim:
+                sr = np.hypot(p[3], p[5])
+                g = np.exp(-0.5 * (z / sr) ** 2)
+                d_s = p[4] * g * z ** 2 / sr ** 3  # d I / d s
+                cols[2] = cols[2] + p[4] * g * z / sr ** 2
+                cols[3] = cols[3] + d_s * p[3] / sr
+                cols += [g, d_s * p[5] / sr]
+            J[rows[k]:rows[k + 1], k * n:(k + 1) * n] = w[:, None] * np.column_stack(cols)
+        return J
 
-    return optimize.least_squares(resid, p0, jac=jac, bounds=(lo, hi))
+    # a fit that has not converged in 100 evaluations (15 is typical) does not hold: its edge is NaN
+    return optimize.least_squares(resid, p0, jac=jac, bounds=(lo, hi), max_nfev=100)
 
 
-def _edge_fit(depth_um, intensity, *, search_um, bin_um, noise, start=None):
-    """(t_e or NaN, parameters, with_rim): see :func:`fit_edge_depth`; ``start`` = (parameters,
-    with_rim) of an earlier fit fixes the model and starts from it."""
+def _edge_depth_or_nan(r, p, *, with_rim: bool, search_um: float, noise: float) -> float:
+    """A block's fitted edge depth, NaN where the fit does not hold (see :func:`fit_edge_depth`)."""
+    te = float(p[2])
+    contrast = p[1] + (p[4] if with_rim else 0.0)
+    if not r.success or abs(te) > search_um - 0.1 or contrast < 5 * noise:
+        return np.nan
+    return te
+
+
+def _edge_fit(depth_um, intensity, *, search_um, bin_um, noise):
+    """(t_e or NaN, parameters, with_rim): see :func:`fit_edge_depth`."""
     tm, ym, w = _binned(depth_um, intensity, search_um, bin_um)
     if tm.size < 8:
         return np.nan, None, False
-    if start is None:
-        inner = ym[tm > search_um - 0.5]
-        fill0 = inner.mean() if inner.size else ym[-1]
-        k = int(np.argmax(ym))
-        base = [ym[0], max(fill0 - ym[0], noise), tm[k], 0.3]
-        trials = [(base + [max(ym[k] - fill0, noise), 0.3], True), (base, False)]
-    else:
-        trials = [start]
+    inner = ym[tm > search_um - 0.5]
+    fill0 = inner.mean() if inner.size else ym[-1]
+    k = int(np.argmax(ym))
+    base = [ym[0], max(fill0 - ym[0], noise), tm[k], 0.3]
     fits = []
-    for p0, with_rim in trials:
-        r = _least_squares_profile(tm, ym, w, p0, with_rim=with_rim, search_um=search_um)
+    for p0, with_rim in ((base + [max(ym[k] - fill0, noise), 0.3], True), (base, False)):
+        r = _least_squares_profiles([(tm, ym, w)], p0, with_rim=with_rim, search_um=search_um)
         rss = max(float(np.sum(r.fun ** 2)), 1e-300)
         fits.append((tm.size * np.log(rss) + 2 * len(p0), r, with_rim))
     _, r, with_rim = min(fits, key=lambda f: f[0])
-    te = float(r.x[2])
-    contrast = r.x[1] + (r.x[4] if with_rim else 0.0)
-    if not r.success or abs(te) > search_um - 0.1 or contrast < 5 * noise:
-        return np.nan, r.x, with_rim
-    return te, r.x, with_rim
+    return _edge_depth_or_nan(r, r.x, with_rim=with_rim, search_um=search_um, noise=noise), r.x, with_rim
+
+
+def _sector_edges(blocks, start, *, with_rim, search_um, noise) -> np.ndarray:
+    """Each block's (sector's) edge depth, from one joint fit started at ``start``; NaN for a
+    block of fewer than 8 bins or whose fit does not hold."""
+    te = np.full(len(blocks), np.nan)
+    use = [k for k, b in enumerate(blocks) if b[0].size >= 8]
+    if not use:
+        return te
+    r = _least_squares_profiles([blocks[k] for k in use], np.tile(start, len(use)), with_rim=with_rim,
+                                search_um=search_um)
+    for k, p in zip(use, r.x.reshape(len(use), -1)):
+        te[k] = _edge_depth_or_nan(r, p, with_rim=with_rim, search_um=search_um, noise=noise)
+    return te
 
 
 def fit_edge_depth(depth_um: np.ndarray, intensity: np.ndarray, *, search_um: float, bin_um: float,
@@ -185,12 +210,12 @@ def fit_edge_depth(depth_um: np.ndarray, intensity: np.ndarray, *, search_um: fl
     to the mean intensity in bins of depth (weighted by the square root of each bin's count). The
     profile is fitted with its rim and without (``M = 0``, a marker that fills the footprint with
     no rim), and the rim kept where it lowers Akaike's criterion ``n ln(RSS) + 2k``. NaN where the
-    fit does not hold: fewer than 8 bins, no convergence, the edge within 0.1 um of the searched
+    fit does not hold: fewer than 8 bins, no convergence in 100 evaluations, the edge within 0.1 um of the searched
     band's ends, or an edge contrast ``F + M`` under 5 ``noise``."""
     return _edge_fit(depth_um, intensity, search_um=search_um, bin_um=bin_um, noise=noise)[0]
 
 
-def signed_depth(mask: np.ndarray, *, step_px: float = 0.1) -> np.ndarray:
+def signed_depth(mask: np.ndarray, *, step_px: float = 0.1, near_px: float | None = None) -> np.ndarray:
     """Signed distance (px, positive inside) of every pixel centre from a mask's edge, taken as
     the half level of the mask smoothed by a 1-px Gaussian (the staircase of the pixels' edges
     smoothed to a curve enclosing about the same area for an object much larger than a pixel:
@@ -200,7 +225,9 @@ def signed_depth(mask: np.ndarray, *, step_px: float = 0.1) -> np.ndarray:
     pixel enclose about the area of that depth's curve (along a straight row of pixels the
     depths still step by 1 px; a depth fitted in the same coordinate is counted consistently).
     The array's border is not an edge: the mask is continued beyond it (an object cut by the
-    image border has edges only where it ends inside the image)."""
+    image border has edges only where it ends inside the image). With ``near_px``, pixels farther
+    than that from the edge (by the distance transform, within a pixel of the true distance) get
+    the distance transform's value instead, which saves the exact distance's cost."""
     from scipy.spatial import cKDTree
     from skimage import measure
 
@@ -217,9 +244,15 @@ def signed_depth(mask: np.ndarray, *, step_px: float = 0.1) -> np.ndarray:
         i = np.repeat(np.arange(len(seg)), n)
         pts.append(c[i] + f[:, None] * seg[i])
     tree = cKDTree(np.concatenate(pts) - 2)
-    yy, xx = np.indices(mask.shape)
-    d, _ = tree.query(np.column_stack([yy.ravel(), xx.ravel()]))
-    return np.where(inside, 1, -1) * d.reshape(mask.shape)
+    if near_px is None:
+        yy, xx = np.indices(mask.shape)
+        d, _ = tree.query(np.column_stack([yy.ravel(), xx.ravel()]))
+        return np.where(inside, 1, -1) * d.reshape(mask.shape)
+    rough = np.where(inside, ndi.distance_transform_edt(inside) - 0.5, 0.5 - ndi.distance_transform_edt(~inside))
+    near = np.abs(rough) < near_px + 1
+    d, _ = tree.query(np.argwhere(near))
+    rough[near] = np.where(inside[near], 1, -1) * d
+    return rough
 
 
 def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: float,
@@ -259,18 +292,21 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
         sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(sl, labels.shape))
         obj = labels[sl] == i
         mine = nearest[sl] == i
-        depth = signed_depth(obj) * px
+        depth = signed_depth(obj, near_px=search_um / px + 1) * px
         cy, cx = ndi.center_of_mass(obj)
         yy, xx = np.indices(obj.shape)
         theta = np.arctan2(yy - cy, xx - cx)
         sector = np.floor((theta + np.pi) / (2 * np.pi) * n_sectors).astype(int) % n_sectors
         band = mine & (np.abs(depth) < search_um)
         # the whole outline's profile chooses the model (rim or none) and starts each sector's fit
-        whole = _edge_fit(depth[band], a[sl][band], search_um=search_um, bin_um=0.5 * px, noise=noise)
-        start = None if whole[1] is None else whole[1:]
-        te = np.array([_edge_fit(depth[band & (sector == k)], a[sl][band & (sector == k)], search_um=search_um,
-                                 bin_um=0.5 * px, noise=noise, start=start)[0]
-                       for k in range(n_sectors)])
+        _, start, with_rim = _edge_fit(depth[band], a[sl][band], search_um=search_um, bin_um=0.5 * px,
+                                       noise=noise)
+        if start is None:
+            te = np.full(n_sectors, np.nan)
+        else:
+            blocks = [_binned(depth[band & (sector == k)], a[sl][band & (sector == k)], search_um, 0.5 * px)
+                      for k in range(n_sectors)]
+            te = _sector_edges(blocks, start, with_rim=with_rim, search_um=search_um, noise=noise)
         good = np.isfinite(te)
         if good.sum() < max(1, n_sectors / 2):
             fallback.append(i)
