@@ -191,16 +191,14 @@ def _edge_fit(depth_um, intensity, *, search_um, bin_um, noise):
 
 
 def _sector_edges(blocks, start, *, with_rim, search_um, noise) -> np.ndarray:
-    """Each block's (sector's) edge depth, from one joint fit started at ``start``; NaN for a
-    block of fewer than 8 bins or whose fit does not hold."""
+    """Each block's (sector's) edge depth, each from its own fit started at ``start``; NaN for a
+    block of fewer than 8 bins or whose fit does not hold. (One joint problem for all sectors
+    was no faster, and its slowest sector held the others to its evaluation count.)"""
     te = np.full(len(blocks), np.nan)
-    use = [k for k, b in enumerate(blocks) if b[0].size >= 8]
-    if not use:
-        return te
-    r = _least_squares_profiles([blocks[k] for k in use], np.tile(start, len(use)), with_rim=with_rim,
-                                search_um=search_um)
-    for k, p in zip(use, r.x.reshape(len(use), -1)):
-        te[k] = _edge_depth_or_nan(r, p, with_rim=with_rim, search_um=search_um, noise=noise)
+    for k, b in enumerate(blocks):
+        if b[0].size >= 8:
+            r = _least_squares_profiles([b], start, with_rim=with_rim, search_um=search_um)
+            te[k] = _edge_depth_or_nan(r, r.x, with_rim=with_rim, search_um=search_um, noise=noise)
     return te
 
 

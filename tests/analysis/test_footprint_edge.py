@@ -19,6 +19,24 @@ PX = 0.25
 CELLS = [(15.0, 12.0, 6.0, 9.0, 0.2), (40.0, 12.0, 12.0, 9.0, -0.1), (70.0, 12.0, 20.0, 9.0, 0.0)]
 
 
+class Warnings:
+    """The warnings of cellwet.analysis.contact inside the block (cellwet's CLI logger does not
+    propagate, cellwet.progress, and an earlier test's -q may have raised its level)."""
+
+    def __enter__(self):
+        self.log = logging.getLogger("cellwet.analysis.contact")
+        self.seen, self.level = [], self.log.level
+        self.handler = logging.Handler(logging.WARNING)
+        self.handler.emit = lambda record: self.seen.append(record.getMessage())
+        self.log.addHandler(self.handler)
+        self.log.setLevel(logging.WARNING)
+        return self.seen
+
+    def __exit__(self, *exc):
+        self.log.removeHandler(self.handler)
+        self.log.setLevel(self.level)
+
+
 def area_errors(lab, cells):
     """Each footprint's area / the drawn ellipse's - 1, in the order of ``cells`` (by x)."""
     true = np.array([np.pi / 4 * c[2] * c[3] for c in cells])
@@ -68,6 +86,20 @@ def test_membrane_footprint_edges_against_the_drawn_areas(seed):
         contact_labels(img, pixel_size_um=PX, footprint_edge="half")
 
 
+@pytest.mark.parametrize("seed", [0, 3])
+def test_long_footprints_are_fitted_in_every_sector(seed):
+    """Footprints 24-32 um long, tilted (a PEG-bottom cell's top contact in the synthetic
+    experiment): each sector's fit converges (no fallback to the ridge, which a joint fit of all
+    sectors under one evaluation cap hit on one of these three with both seeds), areas within 2%."""
+    cells = [(20.0 + 38 * i, 12.0, length, 9.0, ang) for i, (length, ang) in
+             enumerate(((24.0, 0.05), (28.0, -0.1), (32.0, 0.2)))]
+    img = render_footprints((96, 520), cells, pixel_size_um=PX, rng=np.random.default_rng(seed))
+    with Warnings() as seen:
+        lab = contact_labels(img, pixel_size_um=PX, footprint_edge="fit")
+    assert not seen, seen
+    assert (np.abs(area_errors(lab, cells)) < 0.02).all()
+
+
 def test_fitted_edge_of_a_cytoplasmic_marker_is_its_blurred_boundary(rng):
     """A marker that fills the footprint with no rim (a cytoplasmic dye): a disc of radius 4 um
     (its pixels drawn) blurred by 0.3 um. The fit (chosen without a rim by Akaike's criterion)
@@ -91,19 +123,8 @@ def test_an_object_whose_profile_fit_fails_keeps_its_ridge_edge(monkeypatch):
     and a warning names it."""
     img = render_footprints((96, 400), CELLS, pixel_size_um=PX, rng=np.random.default_rng(3))
     monkeypatch.setattr(contact, "_edge_fit", lambda *a, **k: (np.nan, None, False))
-    # cellwet's CLI logger does not propagate (cellwet.progress): listen on the module's logger
-    log = logging.getLogger("cellwet.analysis.contact")
-    seen = []
-    handler = logging.Handler(logging.WARNING)
-    handler.emit = lambda record: seen.append(record.getMessage())
-    level = log.level
-    log.addHandler(handler)
-    log.setLevel(logging.WARNING)  # whatever an earlier test's -q left on the parent
-    try:
+    with Warnings() as seen:
         fit = contact_labels(img, pixel_size_um=PX, footprint_edge="fit")
-    finally:
-        log.removeHandler(handler)
-        log.setLevel(level)
     ridge = contact_labels(img, pixel_size_um=PX, footprint_edge="ridge")
     assert np.array_equal(fit, ridge)
     assert any("the membrane profile fit failed on 3 object(s)" in m for m in seen), seen
@@ -161,18 +182,8 @@ def test_cells_joined_in_the_threshold_mask_keep_both_pieces(rng):
     joined[46:50, int(25 / PX):int(30 / PX)] = True  # a 1 um wide bar across the 2.5 um gap
     joined = ndi.label(joined)[0].astype(np.int32)
     assert joined.max() == 1
-    log = logging.getLogger("cellwet.analysis.contact")
-    seen = []
-    handler = logging.Handler(logging.WARNING)
-    handler.emit = lambda record: seen.append(record.getMessage())
-    level = log.level
-    log.addHandler(handler)
-    log.setLevel(logging.WARNING)
-    try:
+    with Warnings() as seen:
         out = contact.fitted_footprints(joined, img, pixel_size_um=PX)
-    finally:
-        log.removeHandler(handler)
-        log.setLevel(level)
     true = 2 * np.pi / 4 * 12 * 9
     assert abs((out > 0).sum() * PX ** 2 / true - 1) < 0.03
     assert ndi.label(out > 0)[1] == 2
