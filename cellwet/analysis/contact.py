@@ -118,48 +118,39 @@ def _binned(depth_um, intensity, search_um, bin_um):
             (np.bincount(b, intensity) / np.maximum(cnt, 1))[ok], np.sqrt(cnt[ok]))
 
 
-def _least_squares_profiles(blocks, p0, *, with_rim: bool, search_um: float):
-    """Fit :func:`membrane_edge_profile` to each block (binned depth, intensity, weight) with its
-    own parameters, all in one least-squares problem (its Jacobian analytic and block-diagonal);
-    returns scipy's result, ``x`` holding the blocks' parameters one after another. Parameters
-    per block: background, fill, edge depth, blur ``sigma``, and with the rim its height and its
-    own width ``r``: the rim is the membrane blurred by the same point spread function as the
-    fill's step, so its width is ``s = sqrt(sigma^2 + r^2) >= sigma`` (without the bound the fit
-    can trade a wider step for a deeper edge under a narrow rim)."""
+def _least_squares_profile(tm, ym, w, p0, *, with_rim: bool, search_um: float):
+    """Fit :func:`membrane_edge_profile` to binned depths ``tm``, intensities ``ym`` and weights
+    ``w``, with its analytic Jacobian; returns scipy's result. Parameters: background, fill, edge
+    depth, blur ``sigma``, and with the rim its height and its own width ``r``: the rim is the
+    membrane blurred by the same point spread function as the fill's step, so its width is
+    ``s = sqrt(sigma^2 + r^2) >= sigma`` (without the bound the fit can trade a wider step for a
+    deeper edge under a narrow rim)."""
     from scipy import optimize
     from scipy.special import ndtr
 
-    n = 6 if with_rim else 4
-    lo = np.tile([-np.inf, 0.0, -search_um, 0.05] + ([0.0, 0.0] if with_rim else []), len(blocks))
-    hi = np.tile([np.inf, np.inf, search_um, 2.0] + ([np.inf, 2.0] if with_rim else []), len(blocks))
-    p0 = np.clip(np.asarray(p0, dtype=float).ravel(), lo + 1e-6, hi - 1e-6)
-    rows = np.cumsum([0] + [b[0].size for b in blocks])
+    lo = np.array([-np.inf, 0.0, -search_um, 0.05] + ([0.0, 0.0] if with_rim else []))
+    hi = np.array([np.inf, np.inf, search_um, 2.0] + ([np.inf, 2.0] if with_rim else []))
+    p0 = np.clip(np.asarray(p0, dtype=float), lo + 1e-6, hi - 1e-6)
 
-    def resid(x):
-        out = []
-        for (tm, ym, w), p in zip(blocks, x.reshape(-1, n)):
-            rim, rim_um = (p[4], np.hypot(p[3], p[5])) if with_rim else (0.0, 1.0)
-            out.append(w * (membrane_edge_profile(tm, background=p[0], fill=p[1], rim=rim, edge_depth_um=p[2],
-                                                  blur_um=p[3], rim_um=rim_um) - ym))
-        return np.concatenate(out)
+    def resid(p):
+        rim, rim_um = (p[4], np.hypot(p[3], p[5])) if with_rim else (0.0, 1.0)
+        return w * (membrane_edge_profile(tm, background=p[0], fill=p[1], rim=rim, edge_depth_um=p[2],
+                                          blur_um=p[3], rim_um=rim_um) - ym)
 
-    def jac(x):
-        J = np.zeros((rows[-1], x.size))
-        for k, ((tm, ym, w), p) in enumerate(zip(blocks, x.reshape(-1, n))):
-            z = tm - p[2]
-            phi = np.exp(-0.5 * (z / p[3]) ** 2) / np.sqrt(2 * np.pi)
-            cols = [np.ones_like(z), ndtr(z / p[3]), -p[1] * phi / p[3], -p[1] * phi * z / p[3] ** 2]
-            if with_rim:
-                sr = np.hypot(p[3], p[5])
-                g = np.exp(-0.5 * (z / sr) ** 2)
-                d_s = p[4] * g * z ** 2 / sr ** 3  # d I / d s
-                cols[2] = cols[2] + p[4] * g * z / sr ** 2
-                cols[3] = cols[3] + d_s * p[3] / sr
-                cols += [g, d_s * p[5] / sr]
-            J[rows[k]:rows[k + 1], k * n:(k + 1) * n] = w[:, None] * np.column_stack(cols)
-        return J
+    def jac(p):
+        z = tm - p[2]
+        phi = np.exp(-0.5 * (z / p[3]) ** 2) / np.sqrt(2 * np.pi)
+        cols = [np.ones_like(z), ndtr(z / p[3]), -p[1] * phi / p[3], -p[1] * phi * z / p[3] ** 2]
+        if with_rim:
+            sr = np.hypot(p[3], p[5])
+            g = np.exp(-0.5 * (z / sr) ** 2)
+            d_s = p[4] * g * z ** 2 / sr ** 3  # d I / d s
+            cols[2] = cols[2] + p[4] * g * z / sr ** 2
+            cols[3] = cols[3] + d_s * p[3] / sr
+            cols += [g, d_s * p[5] / sr]
+        return w[:, None] * np.column_stack(cols)
 
-    # a fit that has not converged in 100 evaluations (15 is typical) does not hold: its edge is NaN
+    # a fit that has not converged in 100 evaluations (15-60 are typical) does not hold: NaN edge
     return optimize.least_squares(resid, p0, jac=jac, bounds=(lo, hi), max_nfev=100)
 
 
@@ -183,7 +174,7 @@ def _edge_fit(depth_um, intensity, *, search_um, bin_um, noise):
     base = [ym[0], max(fill0 - ym[0], noise), tm[k], 0.3]
     fits = []
     for p0, with_rim in ((base + [max(ym[k] - fill0, noise), 0.3], True), (base, False)):
-        r = _least_squares_profiles([(tm, ym, w)], p0, with_rim=with_rim, search_um=search_um)
+        r = _least_squares_profile(tm, ym, w, p0, with_rim=with_rim, search_um=search_um)
         rss = max(float(np.sum(r.fun ** 2)), 1e-300)
         fits.append((tm.size * np.log(rss) + 2 * len(p0), r, with_rim))
     _, r, with_rim = min(fits, key=lambda f: f[0])
@@ -192,12 +183,12 @@ def _edge_fit(depth_um, intensity, *, search_um, bin_um, noise):
 
 def _sector_edges(blocks, start, *, with_rim, search_um, noise) -> np.ndarray:
     """Each block's (sector's) edge depth, each from its own fit started at ``start``; NaN for a
-    block of fewer than 8 bins or whose fit does not hold. (One joint problem for all sectors
-    was no faster, and its slowest sector held the others to its evaluation count.)"""
+    block of fewer than 8 bins or whose fit does not hold. (One joint problem for all sectors was
+    no faster, and its slowest sector held the others to its evaluation count.)"""
     te = np.full(len(blocks), np.nan)
     for k, b in enumerate(blocks):
         if b[0].size >= 8:
-            r = _least_squares_profiles([b], start, with_rim=with_rim, search_um=search_um)
+            r = _least_squares_profile(*b, start, with_rim=with_rim, search_um=search_um)
             te[k] = _edge_depth_or_nan(r, r.x, with_rim=with_rim, search_um=search_um, noise=noise)
     return te
 
@@ -208,8 +199,8 @@ def fit_edge_depth(depth_um: np.ndarray, intensity: np.ndarray, *, search_um: fl
     to the mean intensity in bins of depth (weighted by the square root of each bin's count). The
     profile is fitted with its rim and without (``M = 0``, a marker that fills the footprint with
     no rim), and the rim kept where it lowers Akaike's criterion ``n ln(RSS) + 2k``. NaN where the
-    fit does not hold: fewer than 8 bins, no convergence in 100 evaluations, the edge within 0.1 um of the searched
-    band's ends, or an edge contrast ``F + M`` under 5 ``noise``."""
+    fit does not hold: fewer than 8 bins, no convergence in 100 evaluations, the edge within 0.1
+    um of the searched band's ends, or an edge contrast ``F + M`` under 5 ``noise``."""
     return _edge_fit(depth_um, intensity, search_um=search_um, bin_um=bin_um, noise=noise)[0]
 
 
@@ -262,17 +253,17 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
     any other. A fit of the background-subtracted intensity against ``t`` over the whole outline
     (:func:`fit_edge_depth`) chooses the profile (with a rim or without) and starts the fit in each
     of ``n_sectors`` angular sectors around the centroid, which gives the membrane's depth ``t_e``
-    there. The footprint is the
-    object's pixels with ``t >= t_e(theta)`` (``t_e`` interpolated periodically between the
-    sectors' centres), holes filled; of several pieces, those of at least a tenth of the largest
-    (logged: cells joined in the threshold's mask). The ridge of the rim
+    there. The footprint is the object's pixels with ``t >= t_e(theta)`` (``t_e`` interpolated
+    periodically between the sectors' centres), holes filled; of several pieces, those of at least
+    a tenth of the largest (logged: cells joined in the threshold's mask). The ridge of the rim
     (:func:`ridge_footprints`) lies where the rim's fall balances the blurred fill's rise, inward
     of the membrane by about ``F s^2 / (sqrt(2 pi) sigma M)`` (0.16 um for the synthetic
     experiment's footprints: ``F`` 0.5, ``M`` 0.69, ``s`` 0.41 um, ``sigma`` 0.3 um), which is
     relatively more of a small footprint; the fitted edge is where the fill ends and the rim is
     centred, to the fit's precision. Sectors let the edge depth and the rim's width vary around
     an elongated footprint. A sector whose fit fails takes the edge interpolated from the others;
-    an object with fewer than half its sectors fitted keeps its ridge edge (:func:`ridge_footprints`), logged."""
+    an object with fewer than half its sectors fitted keeps its ridge edge
+    (:func:`ridge_footprints`), logged."""
     import logging
 
     a = subtract_background(image)
