@@ -367,8 +367,8 @@ def limit_cycle(samples: list[Sample], *, max_period_s: float, tol: float, shape
     dv = max(speeds) - min(speeds)
     length = max(samples[-1].cell_length_um, 1e-9)
     changes, to_come = {}, {}
-    for key, scale in (("effective_height_um", None), ("cell_length_um", None),
-                       ("contact_length_bottom_um", length), ("contact_length_top_um", length)):
+    for key in SHAPE_SIGNALS:  # contacts relative to the cell length, as shape_changes does
+        scale = length if key.startswith("contact") else None
         if getattr(samples[-1], key) is None:
             continue
         means = [float(np.mean([getattr(s, key) for s in samples if a < s.t_s <= b + 1e-9])) for a, b in bounds]
