@@ -113,19 +113,20 @@ def _cmd_validate(args) -> int:
 def _dic_options(args) -> dict:
     """--dic-method and --shear-angle-deg as keywords, refused with another modality or segmenter
     (an option that would do nothing must not pass silently)."""
+    from cellwet.analysis.segment import dic_option_conflict
+
     given = {k: v for k, v in (("dic_method", args.dic_method), ("shear_angle_deg", args.shear_angle_deg))
              if v is not None}
     flag = {"dic_method": "--dic-method", "shear_angle_deg": "--shear-angle-deg"}
-    for k in given:
-        if getattr(args, "masks", None):
-            raise CellwetError(f"{flag[k]}: an option of the segmentation, which --masks replaces")
-        if args.modality != "dic":
-            raise CellwetError(f"{flag[k]}: an option of --modality dic, not {args.modality}")
-        if args.segmenter != "classical":
-            raise CellwetError(f"{flag[k]}: an option of the classical segmenter, not --segmenter "
-                               f"{args.segmenter}")
-    if given.get("dic_method") == "texture" and "shear_angle_deg" in given:
-        raise CellwetError("--shear-angle-deg: an option of --dic-method reconstruct (texture has no shear angle)")
+    conflict = dic_option_conflict(given, modality=args.modality, segmenter=args.segmenter,
+                                   masks=bool(getattr(args, "masks", None)), dic_method=given.get("dic_method"))
+    if conflict is not None:
+        k, why = conflict
+        raise CellwetError(flag[k] + ": " + {
+            "masks": "an option of the segmentation, which --masks replaces",
+            "modality": f"an option of --modality dic, not {args.modality}",
+            "segmenter": f"an option of the classical segmenter, not --segmenter {args.segmenter}",
+            "texture": "an option of --dic-method reconstruct (texture has no shear angle)"}[why])
     return given
 
 

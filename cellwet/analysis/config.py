@@ -36,6 +36,7 @@ from pathlib import Path
 from cellwet import CellwetError
 from cellwet.analysis.pipeline import CELLPOSE, TRACKED_KINDS, TrackSettings
 from cellwet.analysis.provenance import sha256_file
+from cellwet.analysis.segment import dic_option_conflict
 
 # config key -> TrackSettings field, per table ("" = the kind's own table)
 KEYS = {
@@ -100,15 +101,13 @@ def _kind_settings(path: Path, kind: str, table: dict) -> TrackSettings:
                                f"{', '.join(list(KEYS['']) + ['linking', 'filters'])}")
     seg = values.get("segmenter")
     modality = values.get("modality", default_settings(kind).modality)
-    for k in ("dic_method", "shear_angle_deg"):
-        if k in values and modality != "dic":
-            raise CellwetError(f"{path}: {kind}.{k} is an option of modality 'dic', not {modality!r}")
-        if k in values and seg not in (None, "classical"):
-            raise CellwetError(f"{path}: {kind}.{k} is an option of the classical segmenter, not of "
-                               f"segmenter = {seg!r}")
-    if values.get("dic_method") == "texture" and "shear_angle_deg" in values:
-        raise CellwetError(f"{path}: {kind}.shear_angle_deg is an option of dic_method = 'reconstruct' "
-                           "(texture has no shear angle)")
+    conflict = dic_option_conflict(values, modality=modality, segmenter=seg, dic_method=values.get("dic_method"))
+    if conflict is not None:
+        k, why = conflict
+        raise CellwetError(f"{path}: {kind}.{k} is " + {
+            "modality": f"an option of modality 'dic', not {modality!r}",
+            "segmenter": f"an option of the classical segmenter, not of segmenter = {seg!r}",
+            "texture": "an option of dic_method = 'reconstruct' (texture has no shear angle)"}[why])
     if values.get("cellpose_model") is not None:
         cp = Path(values["cellpose_model"])
         values["cellpose_model"] = str(cp if cp.is_absolute() else (path.parent / cp).resolve())

@@ -416,6 +416,28 @@ def check_dic_options(dic_method, shear_angle_deg) -> None:
         raise CellwetError(f"shear_angle_deg: expected a finite number of degrees, got {shear_angle_deg!r}")
 
 
+DIC_OPTIONS = ("dic_method", "shear_angle_deg")
+
+
+def dic_option_conflict(given, *, modality: str, segmenter: str | None, masks: bool = False,
+                        dic_method: str | None = None) -> tuple[str, str] | None:
+    """The first of the DIC segmentation options ``given`` (names from :data:`DIC_OPTIONS`) that
+    would do nothing, and why: ``"masks"`` (masks replace the segmentation), ``"modality"`` (not
+    ``dic``), ``"segmenter"`` (not the classical one) or ``"texture"`` (a shear angle with the
+    texture method); None if all apply. Callers word the refusal in their own terms (a CLI flag,
+    a config key)."""
+    for k in (k for k in DIC_OPTIONS if k in given):
+        if masks:
+            return k, "masks"
+        if modality != "dic":
+            return k, "modality"
+        if segmenter not in (None, "classical"):
+            return k, "segmenter"
+    if dic_method == "texture" and "shear_angle_deg" in given:
+        return "shear_angle_deg", "texture"
+    return None
+
+
 def match_instances(pred: np.ndarray, truth: np.ndarray, *, iou_threshold: float = 0.5) -> dict:
     """Per-object quality: F1 at an IoU threshold and mean IoU of matched truth objects.
 

@@ -180,6 +180,8 @@ def test_analyze_linker_replaces_every_kinds(experiment, tmp_path):
     ("[phase]\ndic_method = 'texture'\n", "phase.dic_method is an option of modality 'dic', not 'phase'"),
     ("[dic]\ndic_method = 'texture'\nshear_angle_deg = 30\n", "dic.shear_angle_deg is an option of "
      "dic_method = 'reconstruct'"),
+    ("[dic]\nsegmenter = 'cellpose'\nshear_angle_deg = 30\n", "dic.shear_angle_deg is an option of the "
+     "classical segmenter, not of segmenter = 'cellpose'"),
 ])
 def test_a_bad_config_is_one_line_naming_file_and_key(experiment, tmp_path, capsys, text, words):
     bad = tmp_path / "bad.toml"
