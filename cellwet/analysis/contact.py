@@ -88,6 +88,13 @@ FOOTPRINT_EDGES = ("fit", "ridge", "threshold")
 DEFAULT_FOOTPRINT_EDGE = "fit"
 
 
+def check_footprint_edge(footprint_edge: str, *, name: str = "footprint_edge") -> None:
+    """Refuse an edge that is not one of :data:`FOOTPRINT_EDGES` (``name``: the option's name in
+    the caller's terms, e.g. the CLI flag)."""
+    if footprint_edge not in FOOTPRINT_EDGES:
+        raise CellwetError(f"{name} {footprint_edge!r}: expected one of {', '.join(FOOTPRINT_EDGES)}")
+
+
 def membrane_edge_profile(depth_um: np.ndarray, *, background: float, fill: float, rim: float,
                           edge_depth_um: float, blur_um: float, rim_um: float) -> np.ndarray:
     r"""Intensity across a membrane-marker footprint's edge, at signed depth ``t`` (um, positive
@@ -377,8 +384,7 @@ def contact_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um:
     a = np.asarray(image)
     if a.ndim != 2:
         raise CellwetError(f"contact image: expected a 2D image, got shape {a.shape}")
-    if footprint_edge not in FOOTPRINT_EDGES:
-        raise CellwetError(f"footprint_edge {footprint_edge!r}: expected one of {', '.join(FOOTPRINT_EDGES)}")
+    check_footprint_edge(footprint_edge)
     min_area = 0.1 * np.pi * cell_diameter_um ** 2 / 4
     mask = fluorescence_mask(a, pixel_size_um=pixel_size_um, min_area_um2=min_area,
                              relative_threshold=relative_threshold)

@@ -484,9 +484,7 @@ def contact_pair(top: str, bottom: str, *, out: str, pixel_size_um: float | None
                  footprint_edge: str = contact_mod.DEFAULT_FOOTPRINT_EDGE) -> dict:
     """``cellwet contact``: contact.csv (per time point) and cells.csv (averaged per cell);
     ``footprint_edge``: :func:`cellwet.analysis.contact.contact_labels`."""
-    if footprint_edge not in contact_mod.FOOTPRINT_EDGES:
-        raise CellwetError(f"--footprint-edge {footprint_edge!r}: expected one of "
-                           f"{', '.join(contact_mod.FOOTPRINT_EDGES)}")
+    contact_mod.check_footprint_edge(footprint_edge, name="--footprint-edge")
     with OutDir(out, force=force, command="contact") as outp:
         lines: list = []
         pairs = contact_table(top, bottom, pixel_size_um=pixel_size_um, outlines_out=lines,
