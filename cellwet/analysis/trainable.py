@@ -67,14 +67,15 @@ def features(image: np.ndarray, *, pixel_size_um: float, feature_params: dict) -
     a = np.asarray(image, dtype=np.float32)
     sigmas = np.logspace(np.log2(s_min), np.log2(s_max), fp["num_sigma"], base=2)
     extra = []
+    # the image smoothed at each scale, for the local std and the differences of Gaussians
+    g = [ndi.gaussian_filter(a, s, mode="reflect") for s in sigmas] \
+        if fp.get("local_std", False) or fp.get("dog", False) else []
     if fp.get("local_std", False):  # models from before local_std: none of the extra features
         # local standard deviation sqrt(G_s * a^2 - (G_s * a)^2) at the same scales: label-free cells
         # are textured, the background flat
-        for s in sigmas:
-            m = ndi.gaussian_filter(a, s, mode="reflect")
+        for s, m in zip(sigmas, g):
             extra.append(np.sqrt(np.maximum(ndi.gaussian_filter(a * a, s, mode="reflect") - m * m, 0)))
     if fp.get("dog", False):  # difference of Gaussians between consecutive scales (band-pass)
-        g = [ndi.gaussian_filter(a, s, mode="reflect") for s in sigmas]
         extra += [g[i] - g[i + 1] for i in range(len(g) - 1)]
     if fp.get("ridges", False):
         # bright and dark ridges (the phase halo, the gaps between cells): sato's tubeness at the
