@@ -31,6 +31,14 @@ def subtract_background(image: np.ndarray, *, quantile: float = 0.5) -> np.ndarr
     return np.clip(a - bg, 0, None)
 
 
+def noise_level(values: np.ndarray) -> tuple[float, float]:
+    """(median, 1.4826 MAD) of an image: its background level and noise where cells cover a
+    minority of the pixels."""
+    v = np.asarray(values, dtype=np.float64)
+    med = float(np.median(v))
+    return med, 1.4826 * float(np.median(np.abs(v - med)))
+
+
 def fluorescence_mask(image: np.ndarray, *, pixel_size_um: float, min_area_um2: float,
                       relative_threshold: float = 0.3, smooth_um: float = 0.5,
                       seed_threshold_sigma: float = 5.0, noise_floor_sigma: float = 3.0) -> np.ndarray:
@@ -44,8 +52,7 @@ def fluorescence_mask(image: np.ndarray, *, pixel_size_um: float, min_area_um2: 
     from skimage import morphology
 
     a = subtract_background(image)
-    med = np.median(a)
-    mad = np.median(np.abs(a - med)) * 1.4826
+    med, mad = noise_level(a)
     seeds = a > med + seed_threshold_sigma * max(mad, 1e-12)
     if not seeds.any():
         return np.zeros(a.shape, dtype=bool)
@@ -274,8 +281,7 @@ def fitted_footprints(labels: np.ndarray, image: np.ndarray, *, pixel_size_um: f
     import logging
 
     a = subtract_background(image)
-    med = np.median(a)
-    noise = max(np.median(np.abs(a - med)) * 1.4826, 1e-12)
+    noise = max(noise_level(a)[1], 1e-12)
     px = float(pixel_size_um)
     out = np.zeros_like(labels)
     _, (iy, ix) = ndi.distance_transform_edt(labels == 0, return_indices=True)

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from cellwet import CellwetError
-from cellwet.analysis.contact import fluorescence_mask
+from cellwet.analysis.contact import fluorescence_mask, noise_level
 
 MODALITIES = ("dic", "phase", "fluorescence")
 DIC_METHODS = ("reconstruct", "texture")
@@ -105,8 +105,7 @@ def texture_threshold(texture: np.ndarray, *, threshold_scale: float = 1.0,
     v = texture[np.isfinite(texture)]
     otsu = _otsu(v)
     thr = otsu * threshold_scale
-    med = float(np.median(v))
-    mad = 1.4826 * float(np.median(np.abs(v - med)))
+    med, mad = noise_level(v)
     if np.isfinite(thr) and abs(otsu - med) < 0.5 * mad:
         thr = max(thr, med + n_mad * mad)
     return thr
@@ -229,14 +228,6 @@ def reconstruct_thickness(image: np.ndarray, *, pixel_size_um: float,
     transfer = np.conj(d) / (np.abs(d) ** 2 + 1.0 / regularisation_um ** 2)
     o = np.fft.irfft2(np.fft.rfft2(padded) * transfer, s=padded.shape)
     return o[pad:pad + ny, pad:pad + nx]
-
-
-def noise_level(values: np.ndarray) -> tuple[float, float]:
-    """(median, 1.4826 MAD) of an image: its background level and noise where cells cover a
-    minority of the pixels."""
-    v = np.asarray(values, dtype=np.float64)
-    med = float(np.median(v))
-    return med, 1.4826 * float(np.median(np.abs(v - med)))
 
 
 def thickness_mask(thickness: np.ndarray, *, pixel_size_um: float, cell_diameter_um: float,
