@@ -19,6 +19,14 @@ from cellwet.sim.sweep import RunSpec, spec
 
 A_SWEEP = (10.0, 20.0, 30.0, 40.0)
 H_SWEEP = (4.0, 6.0, 8.0, 10.0)
+# The one-substrate runs whose claims compare speeds within each run's scatter (Figs. 2, 4b, S2)
+# get twice the scene's 300 s: at A = 30 pN the `standard` cell settles into a limit cycle of
+# period ~32 s only after ~305 s (`cellwet simulate single_substrate --set adhesion_pN=30 --set
+# max_time_s=1500`: periodic-steady at 305 s), and a claim on a run stopped before it compares
+# half-periods. The runs that settle earlier stop where they did. Fig. 4a's 25-point map keeps the
+# scene's limit (its claims are a 10x ratio and where the maximum lies; twice the time for its 12
+# unsettled points would add about 10 min of CPU to `reproduce fig4`).
+TREND_MAX_TIME_S = 600.0
 
 
 # claim tests ---------------------------------------------------------------------------------
@@ -63,8 +71,16 @@ def nearly_constant(values, rel: float) -> tuple[bool, str]:
     return bool(spread < rel), f"relative spread {spread:.3f} (threshold {rel:g}); values {np.round(v, 5).tolist()}"
 
 
-def claim(cid: str, text: str, result: tuple[bool, str]) -> dict:
-    return {"id": cid, "claim": text, "holds": bool(result[0]), "evidence": result[1]}
+def claim(cid: str, text: str, result: tuple[bool, str], runs: pd.DataFrame | None = None) -> dict:
+    """One claim's record; with ``runs`` (the table rows the claim rests on), an evidence that
+    ends with how many of them were not steady by their time limit (their speeds are the last
+    window's means, their scatter that window's halves)."""
+    evidence = result[1]
+    if runs is not None and "steady" in runs and len(runs):
+        unsteady = int((~runs["steady"].fillna(False).astype(bool)).sum())
+        if unsteady:
+            evidence += f"; {unsteady} of {len(runs)} runs not steady by their time limit"
+    return {"id": cid, "claim": text, "holds": bool(result[0]), "evidence": evidence}
 
 
 # figures ---------------------------------------------------------------------------------------
@@ -79,15 +95,16 @@ class Figure:
 
 
 def fig2_specs(p):
-    return [spec("single_substrate", p, {"panel": "b", "adhesion_pN": a}, adhesion_pN=a) for a in A_SWEEP]
+    return [spec("single_substrate", p, {"panel": "b", "adhesion_pN": a}, adhesion_pN=a,
+                 max_time_s=TREND_MAX_TIME_S) for a in A_SWEEP]
 
 
 def fig2_claims(df):
     d = df.sort_values("adhesion_pN")
     return [claim("fig2-speed-rises", "On one substrate, speed rises with adhesion A (10-40 pN) without saturating",
-                  monotonic(d.speed_um_per_s, d.speed_scatter_um_per_s, increasing=True)),
+                  monotonic(d.speed_um_per_s, d.speed_scatter_um_per_s, increasing=True), d),
             claim("fig2-heff-falls", "H_eff falls as adhesion rises",
-                  monotonic(d.effective_height_um, 0.002 * d.effective_height_um, increasing=False))]
+                  monotonic(d.effective_height_um, 0.002 * d.effective_height_um, increasing=False), d)]
 
 
 def fig3_specs(p):
@@ -101,13 +118,13 @@ def fig3_claims(df):
     ab = df[df.panel == "ab"].sort_values("chamber_height_um")
     cd = df[df.panel == "cd"].sort_values("adhesion_pN")
     return [claim("fig3ab-speed", "In a chamber (30/30 pN), lower height gives higher speed",
-                  monotonic(ab.speed_um_per_s, ab.speed_scatter_um_per_s, increasing=False)),
+                  monotonic(ab.speed_um_per_s, ab.speed_scatter_um_per_s, increasing=False), ab),
             claim("fig3ab-heff", "Lower chamber height gives lower H_eff",
-                  monotonic(ab.effective_height_um, 0.002 * ab.effective_height_um, increasing=True)),
+                  monotonic(ab.effective_height_um, 0.002 * ab.effective_height_um, increasing=True), ab),
             claim("fig3cd-heff-peak", "h = 6 um, top 30 pN: H_eff peaks at bottom adhesion = top",
-                  extremum_at(cd.adhesion_pN.to_numpy(), cd.effective_height_um, 30.0, kind="max")),
+                  extremum_at(cd.adhesion_pN.to_numpy(), cd.effective_height_um, 30.0, kind="max"), cd),
             claim("fig3cd-speed-min", "h = 6 um, top 30 pN: speed is lowest at bottom adhesion = top",
-                  extremum_at(cd.adhesion_pN.to_numpy(), cd.speed_um_per_s, 30.0, kind="min"))]
+                  extremum_at(cd.adhesion_pN.to_numpy(), cd.speed_um_per_s, 30.0, kind="min"), cd)]
 
 
 XI_MAP = tuple(float(v) for v in np.round(np.logspace(0, 3, 5), 3))
@@ -118,7 +135,8 @@ def fig4_specs(p):
     a = [spec("single_substrate", p, {"panel": "a", "adhesion_pN": A, "friction_Pa_s_per_um": xi},
               adhesion_pN=A, friction_Pa_s_per_um=xi) for A in A_MAP for xi in XI_MAP]
     b = [spec("single_substrate", p, {"panel": "b", "friction_law": law, "adhesion_pN": A},
-              adhesion_pN=A, friction_law=law) for law in ("linear", "exponential") for A in A_SWEEP]
+              adhesion_pN=A, friction_law=law, max_time_s=TREND_MAX_TIME_S)
+         for law in ("linear", "exponential") for A in A_SWEEP]
     c = [spec("chamber", p, {"panel": "c", "friction_law": law, "adhesion_pN": A},
               adhesion_pN=A, friction_law=law, chamber_height_um=6.0) for law in ("linear", "exponential")
          for A in A_SWEEP]
@@ -135,10 +153,10 @@ def fig4_claims(df):
         out.append(claim("fig4a-stall", "Cells stall at low adhesion and high friction (A = 10 pN, xi = 1000: "
                          "speed below 10% of the map's maximum)",
                          (bool(len(stall) and stall.iloc[0] < 0.1 * vmax),
-                          f"speed {float(stall.iloc[0]) if len(stall) else float('nan'):.4g} vs max {vmax:.4g}")))
+                          f"speed {float(stall.iloc[0]) if len(stall) else float('nan'):.4g} vs max {vmax:.4g}"), a))
         out.append(claim("fig4a-max", "The highest speed is at large adhesion and low friction (A >= 30 pN, "
                          "xi <= 31.6)", (bool(best.adhesion_pN >= 30 and best.friction_Pa_s_per_um <= 31.7),
-                                          f"max at A = {best.adhesion_pN:g}, xi = {best.friction_Pa_s_per_um:g}")))
+                                          f"max at A = {best.adhesion_pN:g}, xi = {best.friction_Pa_s_per_um:g}"), a))
     for law, panel, cid, text, fn in (
             ("linear", "b", "fig4b-linear", "Linear friction-adhesion: unconfined speed keeps rising with A",
              lambda d: monotonic(d.speed_um_per_s, d.speed_scatter_um_per_s, increasing=True)),
@@ -150,20 +168,22 @@ def fig4_claims(df):
              lambda d: extremum_at(d.adhesion_pN.to_numpy(), d.speed_um_per_s, 30.0, kind="min"))):
         d = df[(df.panel == panel) & (df.friction_law == law)].sort_values("adhesion_pN")
         if len(d):
-            out.append(claim(cid, text, fn(d)))
+            out.append(claim(cid, text, fn(d), d))
     return out
 
 
 def s2_specs(p):
     return [spec("single_substrate", p, {"damping_Pa_s_per_um": xd, "adhesion_pN": a},
-                 adhesion_pN=a, damping_Pa_s_per_um=xd) for a in (10.0, 30.0) for xd in (0.0, 0.05, 0.5)]
+                 adhesion_pN=a, damping_Pa_s_per_um=xd, max_time_s=TREND_MAX_TIME_S)
+            for a in (10.0, 30.0) for xd in (0.0, 0.05, 0.5)]
 
 
 def s2_claims(df):
     # the paper says "changes little" and gives no number: the 10% criterion is ours
     return [claim(f"s2-damping-A{a:g}", f"Speed changes little for xi_d = 0-0.5 Pa s/um (A = {a:g} pN; "
                   "criterion, ours: relative spread < 10%)",
-                  nearly_constant(df[df.adhesion_pN == a].speed_um_per_s, 0.10)) for a in (10.0, 30.0)]
+                  nearly_constant(df[df.adhesion_pN == a].speed_um_per_s, 0.10), df[df.adhesion_pN == a])
+            for a in (10.0, 30.0)]
 
 
 def s3_specs(p):
@@ -211,7 +231,7 @@ def s7_specs(p):
 
 def s7_claims(df):
     return [claim("s7-constant", "lambda/h = 0.5: speed independent of chamber height (spread < 15%)",
-                  nearly_constant(df.sort_values("chamber_height_um").speed_um_per_s, 0.15))]
+                  nearly_constant(df.sort_values("chamber_height_um").speed_um_per_s, 0.15), df)]
 
 
 def s8_specs(p):
@@ -221,7 +241,7 @@ def s8_specs(p):
 
 def s8_claims(df):
     return [claim("s8-constant", "Active stress over the whole front: speed nearly independent of height "
-                  "(spread < 15%)", nearly_constant(df.sort_values("chamber_height_um").speed_um_per_s, 0.15))]
+                  "(spread < 15%)", nearly_constant(df.sort_values("chamber_height_um").speed_um_per_s, 0.15), df)]
 
 
 def s12_specs(p):
@@ -234,9 +254,9 @@ def s12_claims(df):
     for T in (20.0, 40.0):
         d = df[df.period_s == T].sort_values("adhesion_pN")
         out.append(claim(f"s12-speed-T{T:g}", f"Oscillating stress (T = {T:g} s): mean speed rises with adhesion",
-                         monotonic(d.speed_um_per_s, d.speed_scatter_um_per_s, increasing=True)))
+                         monotonic(d.speed_um_per_s, d.speed_scatter_um_per_s, increasing=True), d))
         out.append(claim(f"s12-heff-T{T:g}", f"Oscillating stress (T = {T:g} s): H_eff falls with adhesion",
-                         monotonic(d.effective_height_um, 0.01 * d.effective_height_um, increasing=False)))
+                         monotonic(d.effective_height_um, 0.01 * d.effective_height_um, increasing=False), d))
     return out
 
 
