@@ -32,8 +32,9 @@ def bundled(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def analysed(bundled, tmp_path_factory):
-    """``cellwet analyze`` of the bundled experiment, its stacks on 2 processes (each stack's work
-    does not depend on where it runs: the tables equal a 1-process run's, checked on the bundle)."""
+    """``cellwet analyze`` of the bundled experiment, its stacks and confocal pairs on 2 processes
+    (each file's work does not depend on where it runs: the tables equal a 1-process run's, checked
+    on the bundle with ``cmp``)."""
     out = tmp_path_factory.mktemp("analysis")
     analyze_manifest(bundled / "manifest.csv", out=out, force=True, jobs=2)
     return out

@@ -65,7 +65,7 @@ def test_verbose_says_where_the_stacks_run(tmp_path, capsys, flags, where):
     man = tiny_experiment(tmp_path)
     assert main(flags + [str(man), "--out", str(tmp_path / "an")]) == 0
     err = capsys.readouterr().err
-    assert "cellwet: analyze: 1 stack(s) on 1 process(es)" in err
+    assert "cellwet: analyze: 1 stack(s) and 0 confocal pair(s) on 1 process(es)" in err
 
 
 def test_quiet_and_default_print_nothing_on_stderr(tmp_path, capsys):

@@ -15,16 +15,18 @@ from scipy.optimize import linear_sum_assignment
 
 def pair_detections(ours: pd.DataFrame, ref: pd.DataFrame, *, max_distance_px: float) -> pd.DataFrame:
     rows = []
+    by_frame = dict(tuple(ours.groupby("frame")))
     for f, r in ref.groupby("frame"):
-        o = ours[ours["frame"] == f]
-        if o.empty:
+        o = by_frame.get(f)
+        if o is None or o.empty:
             continue
         d = np.hypot(r["x"].to_numpy()[:, None] - o["x"].to_numpy()[None, :],
                      r["y"].to_numpy()[:, None] - o["y"].to_numpy()[None, :])
         ri, oi = linear_sum_assignment(d)
         ok = d[ri, oi] <= max_distance_px
+        rp, op = r["particle"].to_numpy(), o["particle"].to_numpy()
         for a, b in zip(ri[ok], oi[ok]):
-            rows.append((f, int(r["particle"].iloc[a]), int(o["particle"].iloc[b]), float(d[a, b])))
+            rows.append((f, int(rp[a]), int(op[b]), float(d[a, b])))
     return pd.DataFrame(rows, columns=["frame", "ref_particle", "our_particle", "distance_px"])
 
 

@@ -180,19 +180,26 @@ def velocities(tracks: pd.DataFrame, *, lag_s: float = 45.0, frame_interval_s: f
     if lag < 1:
         raise CellwetError(f"lag_s = {lag_s:g} s is shorter than the frame interval "
                            f"{frame_interval_s:g} s; pass --lag-s (a multiple of the interval)")
-    rows = []
+    columns = [id_column, "frame", "t_s", "vx_um_per_s", "vy_um_per_s", "speed_um_per_s"]
+    dt = lag * frame_interval_s
+    parts = []
     for pid, g in tracks.groupby(id_column, sort=True):
-        g = g.set_index("frame").sort_index()
-        fr = g.index.to_numpy()
-        have = set(fr.tolist())
-        for f in fr:
-            if f + lag in have:
-                dt = lag * frame_interval_s
-                dx = g.at[f + lag, "x_um"] - g.at[f, "x_um"]
-                dy = g.at[f + lag, "y_um"] - g.at[f, "y_um"]
-                rows.append((pid, f, f * frame_interval_s, dx / dt, dy / dt, np.hypot(dx, dy) / dt))
-    return pd.DataFrame(rows, columns=[id_column, "frame", "t_s", "vx_um_per_s", "vy_um_per_s",
-                                       "speed_um_per_s"])
+        g = g.sort_values("frame")
+        fr = g["frame"].to_numpy()
+        if len(np.unique(fr)) != len(fr):
+            raise CellwetError(f"velocities: track {pid!r} has two positions in one frame; expected one per frame")
+        x, y = g["x_um"].to_numpy(), g["y_um"].to_numpy()
+        j = np.searchsorted(fr, fr + lag)  # the position lag frames on, where the track has one
+        i = np.flatnonzero((j < len(fr)) & (fr[np.minimum(j, len(fr) - 1)] == fr + lag))
+        j = j[i]
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        parts.append(pd.DataFrame({id_column: [pid] * len(i), "frame": fr[i], "t_s": fr[i] * frame_interval_s,
+                                   "vx_um_per_s": dx / dt, "vy_um_per_s": dy / dt,
+                                   "speed_um_per_s": np.hypot(dx, dy) / dt}))
+    parts = [q for q in parts if len(q)]
+    if not parts:
+        return pd.DataFrame(columns=columns)
+    return pd.concat(parts, ignore_index=True)[columns]
 
 
 def per_cell_metrics(tracks: pd.DataFrame, vel: pd.DataFrame, *, id_column: str = "segment",

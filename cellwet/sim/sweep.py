@@ -56,6 +56,12 @@ class RunSpec:
     def resolved(self):
         return build_scene(self.scene, preset_name=self.preset, sets=dict(self.sets))
 
+    def cost_bound(self) -> float:
+        """An upper bound of the run's work, in grid-point steps: ``nx ny max_time_s / dt_s`` (a
+        run that settles stops earlier; the bound only orders a sweep's runs)."""
+        n = self.resolved().numerics
+        return n.nx * n.ny * n.max_time_s / n.dt_s
+
     def key(self) -> str:
         sc = self.resolved()
         blob = json.dumps({"params": asdict(sc.params), "numerics": asdict(sc.numerics),
@@ -169,6 +175,10 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
         elif k not in [t[1] for t in todo]:
             todo.append((s, k))
     n_total, n_done = len(set(keys)), len(results)
+    # the costliest first (longest-processing-time order): a long run started last would hold the
+    # sweep's end with the other processes idle (the demo's six chambers: 142 -> 119 s predicted
+    # from their measured walls); results still come back in the order of specs
+    todo.sort(key=lambda t: -t[0].cost_bound())
     if progress:
         print(f"sweep: {n_total} runs, {n_done} cached, {len(todo)} to run on {jobs} process(es)",
               file=stream, flush=True)

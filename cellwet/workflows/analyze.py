@@ -117,34 +117,43 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
                         scheduler=scheduler)
 
 
-def _run_rows(rows: list, settings: list, *, jobs: int, scheduler) -> list:
-    """The per-stack work, in the order of ``rows``: here, on ``jobs`` processes, or on a Dask
-    cluster; a progress bar says where."""
-    if scheduler is not None and rows:
+def _confocal_pair(top: dict, bottom: dict):
+    """One confocal pair's matched contact areas and their outlines (one task of :func:`_run_tasks`)."""
+    lines: list = []
+    pairs = contact_table(top["path"], bottom["path"], pixel_size_um=_opt(top["pixel_size_um"]),
+                          outlines_out=lines, channel=top.get("channel"), channel_bottom=bottom.get("channel"))
+    return pairs, lines[0]
+
+
+def _run_tasks(tasks: list, *, what: str, jobs: int, scheduler) -> list:
+    """The per-file work, ``(function, args)`` each (a DIC stack, a confocal pair), results in the
+    order of ``tasks``: here, on ``jobs`` processes, or on a Dask cluster; a progress bar says
+    where (``what``: the tasks in words, for the log). The stacks and the pairs share one pool, so
+    that neither waits for the other's end."""
+    if scheduler is not None and tasks:
         client, own = _dask_client(scheduler)
         from distributed import as_completed as dask_completed
 
         where = f"on the Dask cluster {client.scheduler_info().get('address', scheduler)}"
-        log.info("analyze: %d stack(s) %s", len(rows), where)
+        log.info("analyze: %s %s", what, where)
         try:
-            futs = [client.submit(_analyze_dic_row, r, s, pure=False) for r, s in zip(rows, settings)]
+            futs = [client.submit(fn, *args, pure=False) for fn, args in tasks]
             index = {f.key: i for i, f in enumerate(futs)}
-            results: list = [None] * len(rows)
-            for fut in progress(dask_completed(futs), total=len(futs), desc=f"stacks {where}"):
+            results: list = [None] * len(tasks)
+            for fut in progress(dask_completed(futs), total=len(futs), desc=f"files {where}"):
                 results[index[fut.key]] = fut.result()
             return results
         finally:
             if own:
                 client.close()
-    n = jobs if jobs > 1 and len(rows) > 1 else 1
+    n = jobs if jobs > 1 and len(tasks) > 1 else 1
     where = f"on {n} process(es)"
-    log.info("analyze: %d stack(s) %s", len(rows), where)
+    log.info("analyze: %s %s", what, where)
     if n > 1:
         with ProcessPoolExecutor(max_workers=n) as ex:
-            return list(progress(ex.map(_analyze_dic_row, rows, settings), total=len(rows),
-                                 desc=f"stacks {where}"))
-    return [_analyze_dic_row(r, s) for r, s in progress(list(zip(rows, settings)), total=len(rows),
-                                                         desc=f"stacks {where}")]
+            futs = [ex.submit(fn, *args) for fn, args in tasks]
+            return [f.result() for f in progress(futs, total=len(futs), desc=f"files {where}")]
+    return [fn(*args) for fn, args in progress(tasks, total=len(tasks), desc=f"files {where}")]
 
 
 def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, by_kind: dict,
@@ -161,8 +170,20 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
     row_settings = [_row_settings(r, by_kind) for r in dic_rows]
     for seg in {(s.segmenter, s.cellpose_model) for s in row_settings if s.segmenter == CELLPOSE}:
         checked_segmenter(*seg)  # the package and the weights, before any stack is read
+    # confocal pairs: same day and sample (checked before any file is read)
+    conf = m[m["kind"].isin(["confocal_top", "confocal_bottom"])]
+    pair_rows = []
+    for (day, sample), g in conf.groupby(["day", "sample"], sort=True):
+        tops, bots = g[g.kind == "confocal_top"], g[g.kind == "confocal_bottom"]
+        if len(tops) != 1 or len(bots) != 1:
+            raise CellwetError(f"manifest {manifest}: day {day} sample {sample!r} needs exactly one "
+                               f"confocal_top and one confocal_bottom row, found {len(tops)} and {len(bots)}")
+        pair_rows.append((day, sample, tops.iloc[0].to_dict(), bots.iloc[0].to_dict()))
     all_tracks, all_cells, infos, all_outlines = [], [], [], []
-    results = _run_rows(dic_rows, row_settings, jobs=jobs, scheduler=scheduler)
+    results = _run_tasks([(_analyze_dic_row, (r, s)) for r, s in zip(dic_rows, row_settings)]
+                         + [(_confocal_pair, (rt, rb)) for _, _, rt, rb in pair_rows],
+                         what=f"{len(dic_rows)} stack(s) and {len(pair_rows)} confocal pair(s)",
+                         jobs=jobs, scheduler=scheduler)
     for row, (tracks, seg, cells, info) in zip(dic_rows, results):
         meta = {c: row[c] for c in cond_cols}
         infos.append(info)
@@ -170,19 +191,8 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
             all_tracks.append(seg.assign(file=Path(row["path"]).name, **meta))
         if len(cells):
             all_cells.append(cells.assign(file=Path(row["path"]).name, source=row["kind"], **meta))
-    # confocal pairs: same day and sample
-    conf = m[m["kind"].isin(["confocal_top", "confocal_bottom"])]
-    for (day, sample), g in conf.groupby(["day", "sample"], sort=True):
-        tops, bots = g[g.kind == "confocal_top"], g[g.kind == "confocal_bottom"]
-        if len(tops) != 1 or len(bots) != 1:
-            raise CellwetError(f"manifest {manifest}: day {day} sample {sample!r} needs exactly one "
-                               f"confocal_top and one confocal_bottom row, found {len(tops)} and {len(bots)}")
-        rt, rb = tops.iloc[0], bots.iloc[0]
-        lines: list = []
-        pairs = contact_table(rt["path"], rb["path"], pixel_size_um=_opt(rt["pixel_size_um"]),
-                              outlines_out=lines, channel=rt.get("channel"),
-                              channel_bottom=rb.get("channel"))
-        all_outlines.append(lines[0].assign(day=day, sample=sample, file=Path(rt["path"]).name))
+    for (day, sample, rt, _), (pairs, lines) in zip(pair_rows, results[len(dic_rows):]):
+        all_outlines.append(lines.assign(day=day, sample=sample, file=Path(rt["path"]).name))
         cells = average_over_time_points(pairs)
         if len(cells):
             all_cells.append(cells.assign(file=Path(rt["path"]).name, source="confocal",

@@ -4,6 +4,7 @@ Eq. 6 prediction each result carries."""
 import pytest
 
 from cellwet import CellwetError
+from cellwet.sim import sweep
 from cellwet.sim.sweep import run_sweep, spec
 
 
@@ -70,3 +71,20 @@ def test_cache_key_follows_the_simulator_source_not_a_revision_number(tmp_path, 
     monkeypatch.setattr(sweep, "_CODE_HASH", "another-simulator")
     assert s.key() != before
     assert len(sweep.model_code_hash()) == 16
+
+
+def test_sweep_starts_the_costliest_runs_first_and_returns_them_in_spec_order(tmp_path, monkeypatch):
+    # longest-processing-time order: a bound of nx ny max_time_s / dt_s per run
+    started = []
+
+    def fake(s):
+        started.append(dict(s.sets)["max_time_s"])
+        return {"speed_um_per_s": dict(s.sets)["max_time_s"], "steady": True, "error": ""}
+
+    monkeypatch.setattr(sweep, "_execute", fake)
+    specs = [spec("single_substrate", "draft", {"i": i}, max_time_s=t) for i, t in enumerate((10.0, 40.0, 20.0))]
+    assert [specs[i].cost_bound() for i in range(3)] == [80 * 64 * t / 0.04 for t in (10.0, 40.0, 20.0)]
+    out = run_sweep(specs, tmp_path, jobs=1, progress=False)
+    assert started == [40.0, 20.0, 10.0]
+    assert [r["speed_um_per_s"] for r in out] == [10.0, 40.0, 20.0]
+    assert [r["i"] for r in out] == [0, 1, 2]

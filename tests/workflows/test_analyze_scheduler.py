@@ -39,7 +39,7 @@ def test_analyze_on_a_dask_cluster_matches_the_local_run(tmp_path, capsys):
             assert main(["-v", "analyze", str(man), "--scheduler", addr, "--out", str(tmp_path / "dask")]) == 0
     finally:
         configure_logging(0)
-    assert f"analyze: 3 stack(s) on the Dask cluster {addr}" in capsys.readouterr().err
+    assert f"analyze: 3 stack(s) and 0 confocal pair(s) on the Dask cluster {addr}" in capsys.readouterr().err
     for name in ("cells.csv", "tracks.csv"):
         a, b = (pd.read_csv(tmp_path / d / name) for d in ("local", "dask"))
         pd.testing.assert_frame_equal(a, b)
