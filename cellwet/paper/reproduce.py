@@ -14,7 +14,6 @@ from cellwet import CellwetError
 from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
                              save_figure, write_csv, write_json)
 from cellwet.paper.figures import FIGURES, Figure
-from cellwet.progress import progress
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
 
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
@@ -126,10 +125,14 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     timings = []
     where = f"on the Dask cluster {scheduler}" if scheduler is not None else f"on {jobs} process(es)"
     logging.getLogger(__name__).info("reproduce: %d figure(s) %s", len(names), where)
-    for n in progress(names, total=len(names), desc=f"reproduce {where}: figures"):
+    # one sweep over every figure's runs, the costliest first: figure by figure, each figure's
+    # last run held the next figure's start with the other processes idle
+    specs = {n: FIGURES[n].specs(preset) for n in names}
+    flat = run_sweep([s for n in names for s in specs[n]], outp / "cache", jobs=jobs, scheduler=scheduler)
+    at = 0
+    for n in names:
         fig = FIGURES[n]
-        specs = fig.specs(preset)
-        results = run_sweep(specs, outp / "cache", jobs=jobs, scheduler=scheduler)
+        results, at = flat[at:at + len(specs[n])], at + len(specs[n])
         df = figure_table(fig, results)
         tables[n] = df
         write_csv(outp / f"{n}.csv", df)

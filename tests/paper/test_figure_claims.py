@@ -85,3 +85,39 @@ def test_stopped_runs_evidence_names_each_stopped_run():
     text = stopped_runs_evidence(df, ["adhesion_pN", "chamber_height_um"])
     assert text == "1 of 3 runs stopped: chamber_height_um = 6: the cell split into 2 pieces at t = 231.5 s"
     assert len(stopped_runs_evidence(pd.concat([df] * 50), ["chamber_height_um"], max_chars=100)) == 100
+
+
+def test_reproduce_runs_every_figure_in_one_sweep_and_splits_the_tables_back(tmp_path, monkeypatch):
+    """One sweep over Figs. 2 and S2 (one queue, the costliest run first); a run the two share
+    (A = 10 and 30 pN at the default damping) is one key; each table gets its own runs' labels; a
+    claim on runs not steady by their limit says so."""
+    from cellwet.paper import reproduce as R
+
+    calls = []
+
+    def fake_sweep(specs, cache, *, jobs, scheduler):
+        calls.append(specs)
+        out = []
+        for s in specs:
+            sets = dict(s.sets)
+            a, xd = sets["adhesion_pN"], sets.get("damping_Pa_s_per_um", 0.05)
+            out.append({"speed_um_per_s": 0.1 + a / 1000 - xd / 10, "effective_height_um": 5.0 - a / 20,
+                        "speed_scatter_um_per_s": 1e-4, "steady": a != 30.0, "error": "", "wall_s": 1.0,
+                        **dict(s.labels)})
+        return out
+
+    monkeypatch.setattr(R, "run_sweep", fake_sweep)
+    res = R.reproduce(["fig2", "s2"], out=tmp_path / "r", preset="draft")
+    assert len(calls) == 1 and len(calls[0]) == 4 + 6
+    assert len({s.key() for s in calls[0]}) == 8  # fig2's 10 and 30 pN runs are S2's at xi_d = 0.05
+    # twice the scene's 300 s: the 30 pN cell settles into its limit cycle at ~305 s
+    assert {dict(s.sets)["max_time_s"] for s in calls[0]} == {600.0}
+    fig2 = pd.read_csv(tmp_path / "r" / "fig2.csv")
+    s2 = pd.read_csv(tmp_path / "r" / "s2.csv")
+    assert fig2.adhesion_pN.tolist() == [10.0, 20.0, 30.0, 40.0] and "damping_Pa_s_per_um" not in fig2
+    assert s2.damping_Pa_s_per_um.tolist() == [0.0, 0.05, 0.5] * 2
+    claims = {c["id"]: c for c in res["claims"]}
+    assert claims["fig2-speed-rises"]["holds"]
+    assert claims["fig2-speed-rises"]["evidence"].endswith("; 1 of 4 runs not steady by their time limit")
+    assert "not steady" not in claims["s2-damping-A10"]["evidence"]
+    assert claims["s2-damping-A30"]["evidence"].endswith("; 3 of 3 runs not steady by their time limit")
