@@ -152,7 +152,12 @@ def _run_tasks(tasks: list, *, what: str, jobs: int, scheduler) -> list:
     if n > 1:
         with ProcessPoolExecutor(max_workers=n) as ex:
             futs = [ex.submit(fn, *args) for fn, args in tasks]
-            return [f.result() for f in progress(futs, total=len(futs), desc=f"files {where}")]
+            try:
+                return [f.result() for f in progress(futs, total=len(futs), desc=f"files {where}")]
+            except BaseException:
+                for f in futs:  # a file that fails stops the analysis without waiting for the rest
+                    f.cancel()
+                raise
     return [fn(*args) for fn, args in progress(tasks, total=len(tasks), desc=f"files {where}")]
 
 
