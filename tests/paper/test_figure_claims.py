@@ -110,8 +110,8 @@ def test_reproduce_runs_every_figure_in_one_sweep_and_splits_the_tables_back(tmp
     res = R.reproduce(["fig2", "s2"], out=tmp_path / "r", preset="draft")
     assert len(calls) == 1 and len(calls[0]) == 4 + 6
     assert len({s.key() for s in calls[0]}) == 8  # fig2's 10 and 30 pN runs are S2's at xi_d = 0.05
-    # twice the scene's 300 s: the 30 pN cell settles into its limit cycle at ~305 s
-    assert {dict(s.sets)["max_time_s"] for s in calls[0]} == {600.0}
+    # four times the scene's 300 s: the 30 pN cell without damping settles into its limit cycle at 1010 s
+    assert {dict(s.sets)["max_time_s"] for s in calls[0]} == {1200.0}
     fig2 = pd.read_csv(tmp_path / "r" / "fig2.csv")
     s2 = pd.read_csv(tmp_path / "r" / "s2.csv")
     assert fig2.adhesion_pN.tolist() == [10.0, 20.0, 30.0, 40.0] and "damping_Pa_s_per_um" not in fig2
