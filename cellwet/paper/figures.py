@@ -21,9 +21,8 @@ A_SWEEP = (10.0, 20.0, 30.0, 40.0)
 H_SWEEP = (4.0, 6.0, 8.0, 10.0)
 # The one-substrate runs whose claims compare speeds within each run's scatter (Figs. 2, 4b, S2)
 # get four times the scene's 300 s: at A = 30 pN the `standard` cell settles into a limit cycle of
-# period ~32 s only after ~305 s, and without damping after 1010 s (`cellwet simulate
-# single_substrate --set adhesion_pN=30 --set damping_Pa_s_per_um=0 --set max_time_s=2000`:
-# periodic-steady, period 32.9 s); a claim on a run stopped before it compares half-periods. The
+# period ~32 s only after ~305 s, and without damping (Fig. S2) after 770 s (`cellwet reproduce s2`
+# with this limit); a claim on a run stopped before it compares half-periods. The
 # runs that settle earlier stop where they did. Fig. 4a's 25-point map keeps the scene's limit (its
 # claims are a 10x ratio and where the maximum lies; its 12 unsettled points would add about
 # 40 min of CPU to `reproduce fig4` at four times the time).

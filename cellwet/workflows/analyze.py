@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -153,11 +153,13 @@ def _run_tasks(tasks: list, *, what: str, jobs: int, scheduler) -> list:
         with ProcessPoolExecutor(max_workers=n) as ex:
             futs = [ex.submit(fn, *args) for fn, args in tasks]
             try:
-                return [f.result() for f in progress(futs, total=len(futs), desc=f"files {where}")]
+                for f in progress(as_completed(futs), total=len(futs), desc=f"files {where}"):
+                    f.result()  # the first file that fails raises here
             except BaseException:
-                for f in futs:  # a file that fails stops the analysis without waiting for the rest
-                    f.cancel()
+                # the queued files are not started (those running finish before the pool closes)
+                ex.shutdown(wait=False, cancel_futures=True)
                 raise
+            return [f.result() for f in futs]
     return [fn(*args) for fn, args in progress(tasks, total=len(tasks), desc=f"files {where}")]
 
 
