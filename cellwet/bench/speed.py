@@ -15,6 +15,9 @@ process, one at a time):
   docs/performance.md) at >= 400x less wall time than ``paper`` needs for 175 s of model time
   (``paper`` is timed over a short window and scaled, its wall time per simulated second being
   constant after the first steps);
+* the Fig. 2 sweep: its four ``standard`` runs (A = 10-40 pN, each to its steady state) through
+  the sweep runner on 2 processes, as ``cellwet reproduce fig2 --jobs 2`` runs them, in under 2
+  minutes of wall time (a fresh cache, so nothing is reused);
 * options for the time to steady state, each against the run from the cap (equal accuracy: speed
   and H_eff within 0.1%): two stages, the approach at twice the time step
   (:func:`cellwet.sim.accelerate.run_two_stage`), the start from the steady state of a
@@ -50,6 +53,7 @@ MODEL_TIME_S = 175.0  # the model time of one steady run from the cap (issue 20)
 TARGET_SPEEDUP = 400.0
 TARGET_FLOOR_RATIO = 3.0
 TARGET_SPEED_ERROR = 0.01
+TARGET_FIG2_SWEEP_S = 120.0
 
 
 def _model(scene: str, preset: str, kernel: str, sets: dict | None = None) -> CellModel:
@@ -357,10 +361,39 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     return cases
 
 
-def verdicts(steady: pd.DataFrame, profile: list[dict]) -> list[str]:
+def fig2_sweep(*, quick: bool, jobs: int = 2) -> dict:
+    """Fig. 2's runs (:func:`cellwet.paper.figures.fig2_specs`) through :func:`run_sweep` on
+    ``jobs`` processes with a fresh cache, timed: ``wall_s``, ``runs``, ``steady`` (how many),
+    ``max_sim_time_s``. ``quick``: the ``draft`` runs, 1 s of model time each."""
+    import tempfile
+    from dataclasses import replace
+
+    from cellwet.paper.figures import fig2_specs
+    from cellwet.sim.sweep import run_sweep
+
+    specs = fig2_specs("draft" if quick else "standard")
+    if quick:
+        specs = [replace(sp, sets=tuple(sorted({**dict(sp.sets), "max_time_s": 1.0}.items()))) for sp in specs]
+    with tempfile.TemporaryDirectory(prefix="cellwet-fig2-") as cache:
+        t0 = time.perf_counter()
+        res = run_sweep(specs, Path(cache), jobs=jobs, progress=False)
+        wall = time.perf_counter() - t0
+    return {"wall_s": wall, "runs": len(res), "jobs": jobs, "preset": specs[0].preset,
+            "steady": sum(bool(r.get("steady")) for r in res),
+            "max_sim_time_s": max(float(r.get("sim_time_s") or 0.0) for r in res)}
+
+
+def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = None) -> list[str]:
     """One line per target: what was measured, the target, met or NOT met."""
     s = steady.set_index("case")
     lines = []
+    if sweep is not None:
+        ok = sweep["wall_s"] <= TARGET_FIG2_SWEEP_S and sweep["steady"] == sweep["runs"]
+        lines.append(f"sweep, Fig. 2 ({sweep['runs']} {sweep['preset']} runs on {sweep['jobs']} processes, "
+                     f"as `cellwet reproduce fig2 --jobs {sweep['jobs']}`): {sweep['wall_s']:.0f} s wall, "
+                     f"{sweep['steady']} of {sweep['runs']} steady, the longest {sweep['max_sim_time_s']:.0f} s "
+                     f"of model time (target {TARGET_FIG2_SWEEP_S:g} s, every run steady): "
+                     + ("met" if ok else "NOT met"))
     for r in profile:
         if r["kernel"] == "fused" and r["preset"] == "standard":
             ok = r["step_over_batched_floor"] <= TARGET_FLOOR_RATIO
@@ -420,14 +453,16 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
         r = rows[-1]
         print(f"[{i + 1}/{len(cases)}] {case[0]}: {r['wall_s']:.1f} s wall for {r['sim_time_s']:.3g} s, "
               f"v = {r['speed_um_per_s']:.5g} um/s", file=stream, flush=True)
+    sweep = fig2_sweep(quick=quick)
+    print(f"Fig. 2 sweep: {sweep['wall_s']:.0f} s wall", file=stream, flush=True)
     df = pd.DataFrame(rows)
     write_csv(outp / "speed.csv", df)
-    lines = verdicts(df, profile)
+    lines = verdicts(df, profile, sweep)
     table = df.to_string(index=False, float_format=lambda v: f"{v:.4g}")
     text = (f"# cellwet bench --suite speed{' --quick' if quick else ''}\n\n"
             f"{time.perf_counter() - t0:.0f} s wall in all.\n\n" + profile_table(profile)
             + f"\n\n```\n{table}\n```\n\n" + "\n".join(f"- {ln}" for ln in lines) + "\n")
     atomic_write_text(outp / "speed.md", text)
     write_json(outp / "run.json", provenance(command="bench --suite speed", quick=quick,
-                                             cases=[list(map(str, c)) for c in cases]))
-    return {"table": table, "targets": lines, "frame": df, "profile": profile}
+                                             cases=[list(map(str, c)) for c in cases], fig2_sweep=sweep))
+    return {"table": table, "targets": lines, "frame": df, "profile": profile, "sweep": sweep}

@@ -51,11 +51,23 @@ def test_verdicts_need_accuracy_and_speed_and_a_steady_run():
     assert [ln for ln in verdicts(unsteady, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
 
 
+def test_fig2_sweep_verdict_needs_two_minutes_and_every_run_steady():
+    def line(wall, steady):
+        sweep = {"wall_s": wall, "runs": 4, "jobs": 2, "preset": "standard", "steady": steady,
+                 "max_sim_time_s": 305.0}
+        return [ln for ln in verdicts(pd.DataFrame([_row("paper", 20.0, 2.0, float("nan"))]), [], sweep)
+                if ln.startswith("sweep, Fig. 2")][0]
+    assert line(88.0, 4).endswith(": met") and "88 s wall, 4 of 4 steady" in line(88.0, 4)
+    assert line(121.0, 4).endswith("NOT met")
+    assert line(60.0, 3).endswith("NOT met")
+
+
 @pytest.mark.slow
 def test_quick_speed_suite_writes_its_table_and_verdicts(tmp_path):
     res = run_speed_bench(tmp_path / "speed", quick=True)
     assert (tmp_path / "speed" / "speed.md").is_file() and (tmp_path / "speed" / "speed.csv").is_file()
     assert any(ln.startswith("per step, single") for ln in res["targets"])
     assert any(ln.startswith("steady state, standard-steady") for ln in res["targets"])
+    assert any(ln.startswith("sweep, Fig. 2 (4 draft runs") for ln in res["targets"])
     assert set(res["frame"].case) >= {"paper", "standard-steady"}
     assert (res["frame"].peak_rss_mb > 0).all()
