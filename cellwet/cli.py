@@ -295,8 +295,13 @@ def _cmd_bench(args) -> int:
     if args.suite in ("profile", "speed"):
         from cellwet.bench.speed import run_profile_bench, run_speed_bench
 
-        res = (run_profile_bench if args.suite == "profile" else run_speed_bench)(
-            args.out, quick=args.quick, force=args.force)
+        if args.suite == "profile":
+            res = run_profile_bench(args.out, quick=args.quick, force=args.force)
+        else:
+            from cellwet.paper.figures import fig2_specs
+
+            res = run_speed_bench(args.out, quick=args.quick, force=args.force,
+                                  sweep_specs=fig2_specs("draft" if args.quick else "standard"))
         print(res["table"])
         print("\n".join(res.get("targets", [])))
         return 0

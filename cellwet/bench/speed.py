@@ -361,17 +361,16 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     return cases
 
 
-def fig2_sweep(*, quick: bool, jobs: int = 2) -> dict:
-    """Fig. 2's runs (:func:`cellwet.paper.figures.fig2_specs`) through :func:`run_sweep` on
-    ``jobs`` processes with a fresh cache, timed: ``wall_s``, ``runs``, ``steady`` (how many),
-    ``max_sim_time_s``. ``quick``: the ``draft`` runs, 1 s of model time each."""
+def fig2_sweep(specs: list, *, quick: bool, jobs: int = 2) -> dict:
+    """A figure's runs (Fig. 2's: :func:`cellwet.paper.figures.fig2_specs`, given by the caller,
+    since the benchmarks sit beside the paper's figures, not above them) through
+    :func:`run_sweep` on ``jobs`` processes with a fresh cache, timed: ``wall_s``, ``runs``,
+    ``steady`` (how many), ``max_sim_time_s``. ``quick``: 1 s of model time each."""
     import tempfile
     from dataclasses import replace
 
-    from cellwet.paper.figures import fig2_specs
     from cellwet.sim.sweep import run_sweep
 
-    specs = fig2_specs("draft" if quick else "standard")
     if quick:
         specs = [replace(sp, sets=tuple(sorted({**dict(sp.sets), "max_time_s": 1.0}.items()))) for sp in specs]
     with tempfile.TemporaryDirectory(prefix="cellwet-fig2-") as cache:
@@ -436,9 +435,11 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
     return lines
 
 
-def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False, stream=None) -> dict:
+def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False, stream=None,
+                    sweep_specs: list | None = None) -> dict:
     """``cellwet bench --suite speed``: the profile, the runs of :func:`speed_cases` (each in a
-    fresh process, one at a time) and the verdict lines."""
+    fresh process, one at a time), the sweep of ``sweep_specs`` (Fig. 2's runs, from the CLI;
+    none: no sweep target) and the verdict lines."""
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)
     t0 = time.perf_counter()
@@ -453,8 +454,10 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
         r = rows[-1]
         print(f"[{i + 1}/{len(cases)}] {case[0]}: {r['wall_s']:.1f} s wall for {r['sim_time_s']:.3g} s, "
               f"v = {r['speed_um_per_s']:.5g} um/s", file=stream, flush=True)
-    sweep = fig2_sweep(quick=quick)
-    print(f"Fig. 2 sweep: {sweep['wall_s']:.0f} s wall", file=stream, flush=True)
+    sweep = None
+    if sweep_specs:
+        sweep = fig2_sweep(sweep_specs, quick=quick)
+        print(f"Fig. 2 sweep: {sweep['wall_s']:.0f} s wall", file=stream, flush=True)
     df = pd.DataFrame(rows)
     write_csv(outp / "speed.csv", df)
     lines = verdicts(df, profile, sweep)

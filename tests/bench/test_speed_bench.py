@@ -64,7 +64,9 @@ def test_fig2_sweep_verdict_needs_two_minutes_and_every_run_steady():
 
 @pytest.mark.slow
 def test_quick_speed_suite_writes_its_table_and_verdicts(tmp_path):
-    res = run_speed_bench(tmp_path / "speed", quick=True)
+    from cellwet.paper.figures import fig2_specs
+
+    res = run_speed_bench(tmp_path / "speed", quick=True, sweep_specs=fig2_specs("draft"))
     assert (tmp_path / "speed" / "speed.md").is_file() and (tmp_path / "speed" / "speed.csv").is_file()
     assert any(ln.startswith("per step, single") for ln in res["targets"])
     assert any(ln.startswith("steady state, standard-steady") for ln in res["targets"])
