@@ -54,7 +54,7 @@ def same_segment_truth(tracks: pd.DataFrame, truth: pd.DataFrame, *, lag_s: floa
     rows = []
     by_frame = dict(tuple(truth.groupby(["file", "frame"], sort=False)))
     for (f, fr), g in tracks.groupby(["file", "frame"], sort=True):
-        t = by_frame[(f, fr)] if (f, fr) in by_frame else truth.iloc[:0]
+        t = by_frame.get((f, fr), truth.iloc[:0])
         d, i = cKDTree(t[["x_um", "y_um"]].to_numpy()).query(g[["x_um", "y_um"]].to_numpy())
         rows.append(g.assign(true_cell=t["cell"].to_numpy()[i], true_x_um=t["x_um"].to_numpy()[i],
                              true_y_um=t["y_um"].to_numpy()[i], pairing_distance_um=d))
