@@ -2,14 +2,15 @@
 
 ``profile``: where the time of one ``standard`` step goes (one substrate and the 6 um chamber),
 phase by phase, with the number of FFTs a step makes and their floor: the time of those
-transforms alone, replayed with the same shapes and batching in the same process. Both kernels
-are profiled (``fused``, the default, and ``plain``, the step written term by term).
+transforms alone, replayed with the same shapes and batching in the same process. The three
+kernels are profiled (``compiled``, the default, ``fused`` and ``plain``, the step written term by
+term; :class:`cellwet.sim.model.CellModel`).
 
 ``speed``: each of issue 20's targets with its verdict, from one run that times the ``paper``
 preset beside the others (wall time and the process's peak resident memory, each case in a fresh
 process, one at a time):
 
-* per step: the fused ``standard`` step within 3x its FFT floor;
+* per step: the default (compiled) ``standard`` step within 3x its FFT floor;
 * steady state: the one-substrate ``standard`` run (A = 20 pN) from the initial cap to the
   steady-state rule, within 1% of the refined-rows reference speed (0.1833 um/s,
   docs/performance.md) at >= 400x less wall time than ``paper`` needs for 175 s of model time
@@ -54,6 +55,7 @@ TARGET_SPEEDUP = 400.0
 TARGET_FLOOR_RATIO = 3.0
 TARGET_SPEED_ERROR = 0.01
 TARGET_FIG2_SWEEP_S = 120.0
+PROFILED_KERNELS = ("compiled", "fused", "plain")
 
 
 def _model(scene: str, preset: str, kernel: str, sets: dict | None = None) -> CellModel:
@@ -98,7 +100,7 @@ def _install(model: CellModel, rec: _Recorder) -> None:
 
 def _replay(model: CellModel, calls, rng, repeats: int) -> float:
     """Seconds per step of the recorded transforms alone (same shapes, same batching)."""
-    import scipy.fft
+    from cellwet.sim.kernel import c2r, r2c
 
     g = model.grid
     inputs = []
@@ -111,9 +113,9 @@ def _replay(model: CellModel, calls, rng, repeats: int) -> float:
     for _ in range(repeats):
         for kind, a, _args in inputs:
             if kind == "r2c":
-                scipy.fft.rfft2(a, axes=(-2, -1))
+                r2c(a)
             else:
-                scipy.fft.irfft2(a, s=g.shape, axes=(-2, -1))
+                c2r(a, g.shape)
     return (time.perf_counter() - t0) / repeats
 
 
@@ -159,7 +161,7 @@ def _phases_fused(model: CellModel, state: State, t: dict) -> State:
     return new
 
 
-def profile_case(scene: str, *, preset: str = "standard", kernel: str = "fused", steps: int = 500,
+def profile_case(scene: str, *, preset: str = "standard", kernel: str = "auto", steps: int = 500,
                  warmup: int = 550, repeats: int = 3) -> dict:
     """Per-step timings of one scene and kernel: the whole step, the observers, the phases (fused
     only), the FFT count and floor and the step's allocation peak. ``warmup`` steps first (past
@@ -227,7 +229,7 @@ def profile_case(scene: str, *, preset: str = "standard", kernel: str = "fused",
            "fft_floor_ms": 1e3 * floor, "fft_floor_batched_ms": 1e3 * floor_batched,
            "step_over_floor": best / floor, "step_over_batched_floor": best / floor_batched,
            "alloc_peak_kb_per_step": alloc_peak / 1024.0, "phases": {}}
-    if model._fused is not None:
+    if model.kernel == "fused":
         t: dict = {}
         s = state
         for _ in range(steps):
@@ -280,7 +282,7 @@ def run_profile_bench(out: str | Path, *, quick: bool = False, force: bool = Fal
     outp = prepare_out_dir(out, force=force)
     rows = []
     for scene in ("single", "chamber"):
-        for kernel in ("fused", "plain"):
+        for kernel in PROFILED_KERNELS:
             rows.append(_fresh(_profile_job, (scene, kernel, quick), fresh=not quick))
             print(f"profile {scene} {kernel}: {rows[-1]['step_ms']:.3f} ms/step", file=stream, flush=True)
     table = profile_table(rows)
@@ -345,19 +347,20 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     paper_window = 0.02 if quick else 2.0
     cap = {"max_time_s": 1.0} if quick else {}
     window = {"max_time_s": paper_window, "steady_window_s": 1e3}
-    cases = [("paper", "single", "paper", "fused", window, None),
+    short = {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}
+    # paper and standard on the same (default, compiled) kernel; the fused and plain ones beside
+    cases = [("paper", "single", "paper", "compiled", window, None),
              ("paper-plain", "single", "paper", "plain", window, None),
-             ("standard-plain-window", "single", "standard", "plain",
-              {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}, None),
-             ("standard-window", "single", "standard", "fused",
-              {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}, None),
-             ("standard-steady", "single", "standard", "fused", cap, None)]
-    cases.append(("standard-steady-two-stage", "single", "standard", "fused", cap, "two-stage"))
+             ("standard-plain-window", "single", "standard", "plain", short, None),
+             ("standard-fused-window", "single", "standard", "fused", short, None),
+             ("standard-window", "single", "standard", "compiled", short, None),
+             ("standard-steady", "single", "standard", "compiled", cap, None)]
+    cases.append(("standard-steady-two-stage", "single", "standard", "compiled", cap, "two-stage"))
     if not quick:
-        cases.append(("standard-steady-from-A15", "single", "standard", "fused", {},
+        cases.append(("standard-steady-from-A15", "single", "standard", "compiled", {},
                       {"adhesion_pN": 15.0}))
         # the steady contact length itself (22.5 um): the best a flatter cap can do
-        cases.append(("standard-steady-flat-cap", "single", "standard", "fused", {}, ("cap", 22.5)))
+        cases.append(("standard-steady-flat-cap", "single", "standard", "compiled", {}, ("cap", 22.5)))
     return cases
 
 
@@ -394,9 +397,9 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
                      f"of model time (target {TARGET_FIG2_SWEEP_S:g} s, every run steady): "
                      + ("met" if ok else "NOT met"))
     for r in profile:
-        if r["kernel"] == "fused" and r["preset"] == "standard":
+        if r["kernel"] in ("compiled", "fused") and r["preset"] == "standard":
             ok = r["step_over_batched_floor"] <= TARGET_FLOOR_RATIO
-            lines.append(f"per step, {r['scene']} standard {r['grid']}: {r['step_ms']:.3f} ms, "
+            lines.append(f"per step, {r['scene']} standard {r['grid']}, {r['kernel']}: {r['step_ms']:.3f} ms, "
                          f"{r['step_over_batched_floor']:.2f}x its FFT floor ({r['fft_per_step']} "
                          f"transforms batched, {r['fft_floor_batched_ms']:.3f} ms; as the step calls "
                          f"them {r['fft_floor_ms']:.3f} ms, {r['step_over_floor']:.2f}x; target "
@@ -428,10 +431,12 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
                          + ("equal accuracy" if ok else "NOT equal accuracy"))
     if "standard-window" in s.index:
         w, wp = s.loc["standard-window"], s.loc["standard-plain-window"]
-        lines.append(f"wall per simulated second, standard: fused {w.wall_s_per_sim_s:.4f}, plain "
-                     f"{wp.wall_s_per_sim_s:.4f} s/s; paper fused {paper:.3g}, plain "
+        wf = s.loc["standard-fused-window"] if "standard-fused-window" in s.index else None
+        fused = "" if wf is None else f", fused {wf.wall_s_per_sim_s:.4f}"
+        lines.append(f"wall per simulated second, standard: compiled {w.wall_s_per_sim_s:.4f}{fused}, plain "
+                     f"{wp.wall_s_per_sim_s:.4f} s/s; paper compiled {paper:.3g}, plain "
                      f"{s.loc['paper-plain', 'wall_s_per_sim_s']:.3g} s/s: "
-                     f"{paper / w.wall_s_per_sim_s:.0f}x per simulated second (fused against fused)")
+                     f"{paper / w.wall_s_per_sim_s:.0f}x per simulated second (compiled against compiled)")
     return lines
 
 
@@ -445,7 +450,7 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
     t0 = time.perf_counter()
     profile = []
     for scene in ("single", "chamber"):
-        for kernel in ("fused", "plain"):
+        for kernel in PROFILED_KERNELS:
             profile.append(_fresh(_profile_job, (scene, kernel, quick), fresh=not quick))
     print(f"profile: {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
     rows = []

@@ -26,7 +26,7 @@ from cellwet.sim.run import RunRecord, run
 
 
 def run_two_stage(params, numerics, *, coarse_dt_factor: int = 2, coarse_steady_tol: float = 5e-3,
-                  coarse_shape_tol: float = 1.25e-3, kernel: str = "fused"
+                  coarse_shape_tol: float = 1.25e-3, kernel: str = "auto"
                   ) -> tuple[CellModel, State, RunRecord, dict]:
     """Run to the steady state in two stages.
 

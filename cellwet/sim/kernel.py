@@ -31,9 +31,46 @@ import numpy as np
 import scipy.fft
 
 from cellwet.sim.geometry import double_well_derivative, polarity_field
+from cellwet.sim.observables import centre_of_mass_x
+from cellwet.sim.phasefield import PhiDerivatives, phi_rate
 from cellwet.sim.stokes import StokesResult
 from cellwet.sim.terms.active import oscillation_amplitude
 from cellwet.sim.terms.area import area_potential
+
+
+def _pocketfft():
+    """scipy.fft's own transform routines without its Python wrapper (argument checks, the
+    backend's dispatch: about 0.1 of the 0.5-0.6 ms of a 128 x 32 step's transforms, measured),
+    where this scipy has them and they return exactly ``scipy.fft.rfft2`` / ``irfft2``'s values;
+    else None (the public functions are called)."""
+    try:
+        from scipy.fft._pocketfft import pypocketfft as pf
+
+        a = np.sin(np.arange(96.0)).reshape(2, 8, 6)
+        h = scipy.fft.rfft2(a, axes=(-2, -1))
+        ok = (np.array_equal(pf.r2c(a, (1, 2), True, 0, None, 1), h)
+              and np.array_equal(pf.c2r(h, (1, 2), 6, False, 2, None, 1),
+                                 scipy.fft.irfft2(h, s=(8, 6), axes=(-2, -1))))
+    except Exception:  # noqa: BLE001 -- any change of the private module: use the public one
+        return None
+    return pf if ok else None
+
+
+_PFFT = _pocketfft()
+
+
+def r2c(a: np.ndarray, *, workers: int = 1) -> np.ndarray:
+    """``scipy.fft.rfft2`` over the last two axes (batched over the leading ones)."""
+    if _PFFT is not None:
+        return _PFFT.r2c(a, (a.ndim - 2, a.ndim - 1), True, 0, None, workers)
+    return scipy.fft.rfft2(a, axes=(-2, -1), workers=workers)
+
+
+def c2r(a_hat: np.ndarray, shape: tuple, *, workers: int = 1) -> np.ndarray:
+    """``scipy.fft.irfft2(a_hat, s=shape)`` over the last two axes (batched over the leading ones)."""
+    if _PFFT is not None:
+        return _PFFT.c2r(a_hat, (a_hat.ndim - 2, a_hat.ndim - 1), shape[1], False, 2, None, workers)
+    return scipy.fft.irfft2(a_hat, s=shape, axes=(-2, -1), workers=workers)
 
 
 def fused_supported(numerics, grid) -> bool:
@@ -85,10 +122,10 @@ class FusedStep:
 
     # transforms ---------------------------------------------------------------------------------
     def _r2c(self, a: np.ndarray) -> np.ndarray:
-        return scipy.fft.rfft2(a, axes=(-2, -1), workers=self.workers)
+        return r2c(a, workers=self.workers)
 
     def _c2r(self, a_hat: np.ndarray) -> np.ndarray:
-        return scipy.fft.irfft2(a_hat, s=self.shape, axes=(-2, -1), workers=self.workers)
+        return c2r(a_hat, self.shape, workers=self.workers)
 
     def _norm(self, ax_hat: np.ndarray, ay_hat: np.ndarray) -> float:
         w = self.parseval
@@ -103,6 +140,32 @@ class FusedStep:
             c[...] = 0.5 * (c + np.conj(c[..., self.neg_ky]))
 
     # the step -----------------------------------------------------------------------------------
+    def advance(self, state):
+        """(Stokes result, x_c, area, phi^{n+1}, frame velocity) of one step from ``state``: the
+        plain step's arithmetic with spectra reused."""
+        m = self.model
+        n, p = m.numerics, m.params
+        phi = state.phi
+        h, phi_x, phi_y, phi_xx, phi_xy, phi_yy = self.derivatives(phi)
+        x_c = centre_of_mass_x(phi, m.grid)
+        geo, drag = m._phase(state)
+        fx_hat, fy_hat, area = self.force_hat(state, phi, phi_x, phi_y, phi_xx, phi_yy, geo, x_c)
+        res = self.solve(fx_hat, fy_hat, state.ux, state.uy,
+                         p.viscosity_pN_s_per_um * np.clip(phi, 0.0, None), drag,
+                         tol=n.stokes_tol, max_iter=n.stokes_max_iter)
+        frame_u = m.frame_velocity(state, x_c + state.frame_offset_um)
+        d = PhiDerivatives(phi_x, phi_y, phi_xx, phi_xy, phi_yy)
+        rate = phi_rate(phi, d, res.ux - frame_u, res.uy, relaxation_um_per_s=p.relaxation_um_per_s,
+                        interface_width_um=p.interface_width_um, floor=n.grad_floor)
+        st = m.stepper
+        shift = m._sweep_shift_hat if m.sweep_steps else None
+        if st.scheme == "semi_implicit":  # phi's spectrum reused: one transform fewer
+            new_hat = h + st.filter * self._r2c(st.dt * rate)
+            new = self._c2r(new_hat if shift is None else shift * new_hat)
+        else:
+            new = st.step(phi, rate, shift_hat=shift)
+        return res, x_c, area, new, frame_u
+
     def derivatives(self, phi: np.ndarray):
         """(phi_hat, phi_x, phi_y, phi_xx, phi_xy, phi_yy): one forward, one batched inverse."""
         h = self._r2c(phi)

@@ -21,7 +21,7 @@ from cellwet.sim.geometry import build_geometry, face_positions, initial_cell, p
 from cellwet.sim.grid import FaceRefinedAxis, Grid, ScipyFFT
 from cellwet.sim.kernel import FusedStep, fused_supported
 from cellwet.sim.params import Numerics, PhysicalParams
-from cellwet.sim.phasefield import PhiDerivatives, PhiStepper, phi_derivatives, phi_rate
+from cellwet.sim.phasefield import PhiStepper, phi_derivatives, phi_rate
 from cellwet.sim.stokes import (MAPPED_ROWS_PHITILDE, MappedRowsPreconditioner,
                                 SpectralPreconditioner, StokesOperator, solve_cg, solve_richardson)
 from cellwet.sim.terms.active import active_stress, oscillation_amplitude
@@ -29,6 +29,10 @@ from cellwet.sim.terms.adhesion import adhesion_potential
 from cellwet.sim.terms.area import area_potential
 from cellwet.sim.terms.friction import drag_coefficient
 from cellwet.sim.terms.tension import tension_potential
+
+
+# the step's implementations, fastest first ("auto": the first that applies; CellModel)
+KERNELS = ("auto", "compiled", "fused", "plain")
 
 
 @dataclass
@@ -66,17 +70,19 @@ class StepInfo:
 class CellModel:
     """Phase-field cell on one substrate or in a chamber (paper Eqs. S1, S2).
 
-    ``kernel``: "fused" (default) computes the step with :class:`cellwet.sim.kernel.FusedStep`
-    where it supports the numerics (uniform rows, Richardson, float64, the scipy.fft backend),
-    else and with "plain" the step as written term by term below; the two agree to
-    round-off (``tests/sim/test_kernel.py``). ``fft_workers``: scipy.fft threads of the fused
-    step.
+    ``kernel``: "compiled" computes the step with :class:`cellwet.sim.kernel_compiled.CompiledStep`
+    (the fused step with its pointwise work in numba loops), "fused" with
+    :class:`cellwet.sim.kernel.FusedStep`, both where they support the numerics (uniform rows,
+    Richardson, float64, the scipy.fft backend), and "plain" the step as written term by term
+    below; they agree to round-off (``tests/sim/test_kernel.py``). "auto" (default) takes the
+    first of them that applies; ``self.kernel`` says which one runs. ``fft_workers``: scipy.fft
+    threads of the fused steps.
     """
 
     def __init__(self, params: PhysicalParams, numerics: Numerics, fft=None, *,
-                 kernel: str = "fused", fft_workers: int = 1):
-        if kernel not in ("fused", "plain"):
-            raise CellwetError(f"CellModel kernel = {kernel!r}: expected 'fused' or 'plain'")
+                 kernel: str = "auto", fft_workers: int = 1):
+        if kernel not in KERNELS:
+            raise CellwetError(f"CellModel kernel = {kernel!r}: expected one of {', '.join(KERNELS)}")
         self.params = params
         self.numerics = numerics
         dtype = np.float32 if numerics.dtype == "float32" else np.float64
@@ -103,10 +109,17 @@ class CellModel:
             self._sweep_shift_hat = np.exp(-self.grid.iky * (self.grid.dy / self.sweep_steps))
         # the fused step calls scipy.fft itself: with another backend (NumpyFFT) the plain step
         scipy_backend = fft is None or type(fft) is ScipyFFT
-        self._fused = (FusedStep(self, workers=fft_workers if fft is None else fft.workers)
-                       if kernel == "fused" and scipy_backend and fused_supported(numerics, self.grid)
-                       else None)
-        self.kernel = "fused" if self._fused is not None else "plain"
+        workers = fft_workers if fft is None else getattr(fft, "workers", 1)
+        self._fused = None
+        self.kernel = "plain"
+        if kernel in ("auto", "compiled") and scipy_backend:
+            from cellwet.sim.kernel_compiled import CompiledStep
+
+            if fused_supported(numerics, self.grid):
+                self._fused, self.kernel = CompiledStep(self, workers=workers), "compiled"
+        if kernel in ("auto", "compiled", "fused") and self._fused is None and scipy_backend \
+                and fused_supported(numerics, self.grid):
+            self._fused, self.kernel = FusedStep(self, workers=workers), "fused"
 
     # ------------------------------------------------------------------------------------------
     def initial_state(self) -> State:
@@ -140,6 +153,17 @@ class CellModel:
         j = state.sweep_step
         if j == self._current[0]:
             return self._current[1:]
+        geo, drag = self.phase_columns(state)
+        shape = self.grid.shape
+        full = lambda col: np.ascontiguousarray(np.broadcast_to(col, shape))  # noqa: E731
+        geo = replace(geo, grid=self.grid, **{k: full(getattr(geo, k)) for k in _Y_FIELDS})
+        self._current = (j, geo, full(drag))
+        return self._current[1:]
+
+    def phase_columns(self, state: State) -> tuple:
+        """(geometry, drag) at the state's sweep step with the fields that depend on y only
+        (:data:`_Y_FIELDS`, the drag) as ``(ny, 1)`` columns (built once per sweep step)."""
+        j = state.sweep_step
         if j not in self._columns:
             if not 0 <= j < max(self.sweep_steps, 1):
                 raise CellwetError(f"state sweep_step = {j}: expected 0 <= step < "
@@ -151,12 +175,7 @@ class CellModel:
                                  face_offset_um=self.face_offset_um(state))
             drag = drag_coefficient(geo.friction, damping_Pa_s_per_um=self.params.damping_Pa_s_per_um)
             self._columns[j] = _columns(geo, drag.astype(self.grid.dtype))
-        geo, drag = self._columns[j]
-        shape = self.grid.shape
-        full = lambda col: np.ascontiguousarray(np.broadcast_to(col, shape))  # noqa: E731
-        geo = replace(geo, grid=self.grid, **{k: full(getattr(geo, k)) for k in _Y_FIELDS})
-        self._current = (j, geo, full(drag))
-        return self._current[1:]
+        return self._columns[j]
 
     def _column_grid(self) -> Grid:
         """The grid's rows on two columns (for the fields that depend on y only)."""
@@ -222,7 +241,7 @@ class CellModel:
         n = self.numerics
         p = self.params
         if self._fused is not None:
-            res, x_c, area, phi, frame_u = self._fused_step(state)
+            res, x_c, area, phi, frame_u = self._fused.advance(state)
             x_lab = x_c + state.frame_offset_um
         else:
             res, d, area, x_c = self.solve_velocity(state)
@@ -240,31 +259,6 @@ class CellModel:
         umax = float(np.sqrt((res.ux ** 2 + res.uy ** 2).max()))
         info = StepInfo(res.iterations, res.residual, res.converged, area, x_lab, umax)
         return new, info
-
-    def _fused_step(self, state: State):
-        """(Stokes result, x_c, area, phi^{n+1}, frame velocity) by the fused kernel: the plain step's
-        arithmetic with spectra reused (:mod:`cellwet.sim.kernel`)."""
-        k, n, p = self._fused, self.numerics, self.params
-        phi = state.phi
-        h, phi_x, phi_y, phi_xx, phi_xy, phi_yy = k.derivatives(phi)
-        x_c = observables.centre_of_mass_x(phi, self.grid)
-        geo, drag = self._phase(state)
-        fx_hat, fy_hat, area = k.force_hat(state, phi, phi_x, phi_y, phi_xx, phi_yy, geo, x_c)
-        res = k.solve(fx_hat, fy_hat, state.ux, state.uy,
-                      p.viscosity_pN_s_per_um * np.clip(phi, 0.0, None), drag,
-                      tol=n.stokes_tol, max_iter=n.stokes_max_iter)
-        frame_u = self.frame_velocity(state, x_c + state.frame_offset_um)
-        d = PhiDerivatives(phi_x, phi_y, phi_xx, phi_xy, phi_yy)
-        rate = phi_rate(phi, d, res.ux - frame_u, res.uy, relaxation_um_per_s=p.relaxation_um_per_s,
-                        interface_width_um=p.interface_width_um, floor=n.grad_floor)
-        st = self.stepper
-        shift = self._sweep_shift_hat if self.sweep_steps else None
-        if st.scheme == "semi_implicit":  # phi's spectrum reused: one transform fewer
-            new_hat = h + st.filter * k._r2c(st.dt * rate)
-            new = k._c2r(new_hat if shift is None else shift * new_hat)
-        else:
-            new = st.step(phi, rate, shift_hat=shift)
-        return res, x_c, area, new, frame_u
 
     def frame_velocity(self, state: State, x_lab_um: float) -> float:
         """Velocity U of the grid in the lab (``Numerics.frame``).

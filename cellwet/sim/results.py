@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import scipy
 
 from cellwet import CellwetError
 from cellwet.outputs import provenance
@@ -21,6 +22,14 @@ from cellwet.sim.model import CellModel, State
 from cellwet.sim.params import check_memory
 from cellwet.sim.run import RunRecord, has_whole_period_halves, run, whole_period_window, window_speed
 from cellwet.sim.scene import Scene
+
+
+def _numba_version() -> str | None:
+    try:
+        import numba
+    except ImportError:
+        return None
+    return numba.__version__
 
 
 def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -> dict[str, Any]:
@@ -108,7 +117,9 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "scene_source": scene.source,
         "params": p.to_dict(),
         "numerics": n.to_dict(),
-        **provenance(),
+        # the step's implementation (CellModel kernel; they agree to round-off) and its libraries
+        "kernel": model.kernel,
+        **provenance(scipy=scipy.__version__, numba=_numba_version()),
     }
 
 

@@ -7,7 +7,8 @@ from cellwet.bench.speed import _install, _model, _Recorder, run_speed_bench, ve
 
 
 @pytest.mark.parametrize("scene,kernel,per_step,per_iteration", [
-    ("single", "fused", 15, 10), ("chamber", "fused", 15, 10),
+    ("single", "fused", 15, 10), ("chamber", "fused", 15, 10), ("single", "compiled", 15, 10),
+    ("chamber", "compiled", 15, 10),
     # plain: the swept phi update transforms phi again (3 transforms), the unswept one 2; a
     # bottom-loaded chamber is swept like one substrate, a symmetric start is not
     ("single", "plain", 14, 15), ("chamber", "plain", 14, 15), ("chamber-symmetric", "plain", 13, 15)])
@@ -29,7 +30,7 @@ def _row(case, wall, sim, v, steady=True):
 
 
 def _profile(ratio):
-    return [{"kernel": "fused", "preset": "standard", "scene": "single", "grid": "128x64", "step_ms": 2.0,
+    return [{"kernel": "compiled", "preset": "standard", "scene": "single", "grid": "128x64", "step_ms": 2.0,
              "step_over_batched_floor": ratio, "step_over_floor": ratio, "fft_per_step": 25,
              "fft_floor_batched_ms": 2.0 / ratio, "fft_floor_ms": 2.0 / ratio}]
 

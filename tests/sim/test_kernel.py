@@ -1,4 +1,5 @@
-"""The fused step (:mod:`cellwet.sim.kernel`) computes the plain step's trajectory to round-off."""
+"""The fused and the compiled steps (:mod:`cellwet.sim.kernel`, :mod:`cellwet.sim.kernel_compiled`)
+compute the plain step's trajectory to round-off."""
 
 import numpy as np
 import pytest
@@ -32,11 +33,12 @@ def _rel(a, b):
     # the paper's numerics (explicit phi, lab frame, phitilde 2 without grad-div) on a small box
     ("single_substrate", "paper", {"adhesion_pN": 20.0, "nx": 64, "ny": 64, "dt_s": 0.02}, 40),
 ])
-def test_fused_step_gives_the_plain_trajectory_to_round_off(name, preset, sets, steps):
+@pytest.mark.parametrize("kernel", ["fused", "compiled"])
+def test_fused_step_gives_the_plain_trajectory_to_round_off(name, preset, sets, steps, kernel):
     sc = build_scene(name, preset_name=preset, sets=sets)
-    fused, a, it_a, res_a = _trajectory(sc, "fused", steps)
+    fused, a, it_a, res_a = _trajectory(sc, kernel, steps)
     plain, b, it_b, res_b = _trajectory(sc, "plain", steps)
-    assert fused.kernel == "fused" and plain.kernel == "plain"
+    assert fused.kernel == kernel and plain.kernel == "plain"
     assert it_a == it_b
     np.testing.assert_allclose(res_a, res_b, rtol=1e-9)
     for f in ("phi", "ux", "uy"):
@@ -47,13 +49,15 @@ def test_fused_step_gives_the_plain_trajectory_to_round_off(name, preset, sets, 
     assert _rel(a.phi, fused.initial_state().phi) > 1e-3
 
 
-def test_fused_kernel_falls_back_where_it_does_not_apply():
+def test_fused_kernels_fall_back_where_they_do_not_apply():
     sc = build_scene("single_substrate", preset_name="draft", sets={"stokes_method": "cg"})
     assert CellModel(sc.params, sc.numerics).kernel == "plain"
+    assert CellModel(sc.params, sc.numerics, kernel="compiled").kernel == "plain"
     sc = build_scene("single_substrate", preset_name="draft")
     assert CellModel(sc.params, sc.numerics, fft=NumpyFFT()).kernel == "plain"
-    assert CellModel(sc.params, sc.numerics).kernel == "fused"
-    assert CellModel(sc.params, sc.numerics, fft=ScipyFFT()).kernel == "fused"
+    assert CellModel(sc.params, sc.numerics).kernel == "compiled"
+    assert CellModel(sc.params, sc.numerics, fft=ScipyFFT()).kernel == "compiled"
+    assert CellModel(sc.params, sc.numerics, kernel="fused").kernel == "fused"
     assert CellModel(sc.params, sc.numerics, kernel="plain").kernel == "plain"
     with pytest.raises(CellwetError, match="kernel"):
         CellModel(sc.params, sc.numerics, kernel="fast")
@@ -81,3 +85,27 @@ def test_sweep_geometries_on_two_columns_equal_those_on_the_grid(name, sets):
         for f in ("chi", "chi_cells", "friction", "adhesion_potential", "band"):
             np.testing.assert_array_equal(getattr(geo, f), getattr(ref, f), err_msg=f)
         assert geo.bottom_y_um == ref.bottom_y_um and geo.top_y_um == ref.top_y_um
+
+
+def test_compiled_step_follows_the_fused_one_through_an_active_chamber_with_oscillation():
+    # the oscillating protrusion (amplitude 0 half of each cycle: the active terms switched off)
+    sc = build_scene("chamber", preset_name="draft",
+                     sets={"chamber_height_um": 6.0, "oscillation_period_s": 0.8, "oscillation_form": "rectified",
+                           "face_sweep_period_s": 0.8})
+    _, a, it_a, _ = _trajectory(sc, "compiled", 60)
+    _, b, it_b, _ = _trajectory(sc, "fused", 60)
+    assert it_a == it_b
+    for f in ("phi", "ux", "uy"):
+        assert _rel(getattr(a, f), getattr(b, f)) < 1e-10, f
+
+
+def test_pocketfft_transforms_equal_scipy_fft(rng):
+    import scipy.fft
+
+    from cellwet.sim.kernel import c2r, r2c
+
+    a = rng.normal(size=(3, 16, 12))
+    h = r2c(a)
+    np.testing.assert_array_equal(h, scipy.fft.rfft2(a, axes=(-2, -1)))
+    np.testing.assert_array_equal(c2r(h, (16, 12)), scipy.fft.irfft2(h, s=(16, 12), axes=(-2, -1)))
+    assert a.shape == (3, 16, 12) and np.array_equal(c2r(r2c(a), (16, 12)).round(12), a.round(12))
