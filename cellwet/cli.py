@@ -305,6 +305,14 @@ def _cmd_bench(args) -> int:
         print(res["table"])
         print("\n".join(res.get("targets", [])))
         return 0
+    if args.suite == "map":
+        from cellwet.bench.speed import run_map_bench
+        from cellwet.paper.figures import fig4a_map_specs
+
+        specs = fig4a_map_specs("draft", 3) if args.quick else fig4a_map_specs("standard", 8)
+        res = run_map_bench(args.out, specs, quick=args.quick, force=args.force, jobs=args.jobs)
+        print("\n".join(res["targets"]))
+        return 0
     if args.suite == "continuation":
         from cellwet.bench.simulator import run_continuation_study
 
@@ -534,14 +542,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
     sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
-                                         "profile", "speed"),
+                                         "profile", "speed", "map"),
                     default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
                     "speed: the speed targets with their verdicts, the paper preset timed beside; "
+                    "map: Fig. 4a's 8 x 8 map on --jobs processes against its 15 min target; "
                     "placement: steady values as the substrate face moves between grid rows; "
                     "rows: steady values against a reference on rows refined at the faces; "
                     "extremes: stability at extreme parameters; "
                     "continuation: sweep points started from a neighbour's steady state")
-    sp.add_argument("--jobs", type=_positive_int, default=2, help="placement, rows: processes (default 2)")
+    sp.add_argument("--jobs", type=_positive_int, default=2, help="placement, rows, map: processes (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
     sp.add_argument("--presets", help="placement, rows: comma-separated presets or steady-state "

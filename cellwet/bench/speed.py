@@ -55,6 +55,7 @@ TARGET_SPEEDUP = 400.0
 TARGET_FLOOR_RATIO = 3.0
 TARGET_SPEED_ERROR = 0.01
 TARGET_FIG2_SWEEP_S = 120.0
+TARGET_MAP_SWEEP_S = 900.0  # Fig. 4a's map, 8 x 8 runs at standard, on 2 processes
 PROFILED_KERNELS = ("compiled", "fused", "plain")
 
 
@@ -100,9 +101,14 @@ def _install(model: CellModel, rec: _Recorder) -> None:
 
 def _replay(model: CellModel, calls, rng, repeats: int) -> float:
     """Seconds per step of the recorded transforms alone (same shapes, same batching)."""
+    import scipy.fft
+
     from cellwet.sim.kernel import c2r, r2c
 
     g = model.grid
+    if model._fused is None:  # the plain step calls the public scipy.fft (grid.fft)
+        r2c = lambda a: scipy.fft.rfft2(a, axes=(-2, -1))  # noqa: E731
+        c2r = lambda a, shape: scipy.fft.irfft2(a, s=shape, axes=(-2, -1))  # noqa: E731
     inputs = []
     for kind, shape, args in calls:
         if kind == "r2c":
@@ -120,7 +126,7 @@ def _replay(model: CellModel, calls, rng, repeats: int) -> float:
 
 
 def _phases_fused(model: CellModel, state: State, t: dict) -> State:
-    """One fused step with each phase timed (the sequence of ``CellModel._fused_step`` and
+    """One fused step with each phase timed (the sequence of ``FusedStep.advance`` and
     ``CellModel.step``); returns the next state."""
     k, n, p = model._fused, model.numerics, model.params
     c = time.perf_counter
@@ -364,11 +370,11 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     return cases
 
 
-def fig2_sweep(specs: list, *, quick: bool, jobs: int = 2) -> dict:
-    """A figure's runs (Fig. 2's: :func:`cellwet.paper.figures.fig2_specs`, given by the caller,
-    since the benchmarks sit beside the paper's figures, not above them) through
-    :func:`run_sweep` on ``jobs`` processes with a fresh cache, timed: ``wall_s``, ``runs``,
-    ``steady`` (how many), ``max_sim_time_s``. ``quick``: 1 s of model time each."""
+def timed_sweep(specs: list, *, quick: bool, jobs: int = 2, progress: bool = False) -> dict:
+    """A figure's runs (Fig. 2's, :func:`cellwet.paper.figures.fig2_specs`, or Fig. 4a's map,
+    given by the caller, since the benchmarks sit beside the paper's figures, not above them)
+    through :func:`run_sweep` on ``jobs`` processes with a fresh cache, timed: ``wall_s``,
+    ``runs``, ``steady`` (how many), ``max_sim_time_s``. ``quick``: 1 s of model time each."""
     import tempfile
     from dataclasses import replace
 
@@ -376,9 +382,9 @@ def fig2_sweep(specs: list, *, quick: bool, jobs: int = 2) -> dict:
 
     if quick:
         specs = [replace(sp, sets=tuple(sorted({**dict(sp.sets), "max_time_s": 1.0}.items()))) for sp in specs]
-    with tempfile.TemporaryDirectory(prefix="cellwet-fig2-") as cache:
+    with tempfile.TemporaryDirectory(prefix="cellwet-sweep-") as cache:
         t0 = time.perf_counter()
-        res = run_sweep(specs, Path(cache), jobs=jobs, progress=False)
+        res = run_sweep(specs, Path(cache), jobs=jobs, progress=progress)
         wall = time.perf_counter() - t0
     return {"wall_s": wall, "runs": len(res), "jobs": jobs, "preset": specs[0].preset,
             "steady": sum(bool(r.get("steady")) for r in res),
@@ -396,8 +402,10 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
                      f"{sweep['steady']} of {sweep['runs']} steady, the longest {sweep['max_sim_time_s']:.0f} s "
                      f"of model time (target {TARGET_FIG2_SWEEP_S:g} s, every run steady): "
                      + ("met" if ok else "NOT met"))
+    # the target is the default step's: compiled, or fused where numba does not import
+    default = "compiled" if any(r["kernel"] == "compiled" for r in profile) else "fused"
     for r in profile:
-        if r["kernel"] in ("compiled", "fused") and r["preset"] == "standard":
+        if r["kernel"] == default and r["preset"] == "standard":
             ok = r["step_over_batched_floor"] <= TARGET_FLOOR_RATIO
             lines.append(f"per step, {r['scene']} standard {r['grid']}, {r['kernel']}: {r['step_ms']:.3f} ms, "
                          f"{r['step_over_batched_floor']:.2f}x its FFT floor ({r['fft_per_step']} "
@@ -461,7 +469,7 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
               f"v = {r['speed_um_per_s']:.5g} um/s", file=stream, flush=True)
     sweep = None
     if sweep_specs:
-        sweep = fig2_sweep(sweep_specs, quick=quick)
+        sweep = timed_sweep(sweep_specs, quick=quick)
         print(f"Fig. 2 sweep: {sweep['wall_s']:.0f} s wall", file=stream, flush=True)
     df = pd.DataFrame(rows)
     write_csv(outp / "speed.csv", df)
@@ -474,3 +482,27 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
     write_json(outp / "run.json", provenance(command="bench --suite speed", quick=quick,
                                              cases=[list(map(str, c)) for c in cases], fig2_sweep=sweep))
     return {"table": table, "targets": lines, "frame": df, "profile": profile, "sweep": sweep}
+
+
+def map_verdict(sweep: dict) -> str:
+    """The Fig. 4a map target: its runs (each to its steady state or the scene's 300 s) within
+    :data:`TARGET_MAP_SWEEP_S` of wall time."""
+    ok = sweep["wall_s"] <= TARGET_MAP_SWEEP_S
+    return (f"sweep, Fig. 4a map ({sweep['runs']} {sweep['preset']} runs on {sweep['jobs']} processes): "
+            f"{sweep['wall_s']:.0f} s wall ({sweep['wall_s'] / 60:.1f} min), {sweep['steady']} of "
+            f"{sweep['runs']} steady by their time limit, the longest {sweep['max_sim_time_s']:.0f} s of "
+            f"model time (target {TARGET_MAP_SWEEP_S:g} s): " + ("met" if ok else "NOT met"))
+
+
+def run_map_bench(out: str | Path, specs: list, *, quick: bool = False, force: bool = False,
+                  jobs: int = 2, stream=None) -> dict:
+    """``cellwet bench --suite map``: Fig. 4a's map (``specs``, 8 x 8 from the CLI; 3 x 3 runs of
+    1 s with ``--quick``) on ``jobs`` processes with a fresh cache, and its verdict."""
+    stream = stream or sys.stderr
+    outp = prepare_out_dir(out, force=force)
+    print(f"map: {len(specs)} runs on {jobs} processes ...", file=stream, flush=True)
+    sweep = timed_sweep(specs, quick=quick, jobs=jobs, progress=True)
+    line = map_verdict(sweep)
+    atomic_write_text(outp / "map.md", f"# cellwet bench --suite map{' --quick' if quick else ''}\n\n- {line}\n")
+    write_json(outp / "run.json", provenance(command="bench --suite map", quick=quick, sweep=sweep))
+    return {"table": "", "targets": [line], "sweep": sweep}

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from cellwet import CellwetError
 from cellwet.sim.observables import young_cap
 from cellwet.sim.sweep import RunSpec, spec
 
@@ -127,13 +128,28 @@ def fig3_claims(df):
                   extremum_at(cd.adhesion_pN.to_numpy(), cd.speed_um_per_s, 30.0, kind="min"), cd)]
 
 
-XI_MAP = tuple(float(v) for v in np.round(np.logspace(0, 3, 5), 3))
-A_MAP = (10.0, 17.5, 25.0, 32.5, 40.0)
+def map_axes(points: int) -> tuple[tuple, tuple]:
+    """Fig. 4a's axes with ``points`` values each: adhesion 10-40 pN evenly, substrate friction
+    1-1000 Pa s/um evenly in log (both ends kept, so the claims' corners are the same)."""
+    if int(points) != points or points < 2:
+        raise CellwetError(f"map points = {points!r}: expected a whole number >= 2")
+    a = tuple(float(v) for v in np.round(np.linspace(10.0, 40.0, int(points)), 3))
+    xi = tuple(float(v) for v in np.round(np.logspace(0, 3, int(points)), 3))
+    return a, xi
+
+
+A_MAP, XI_MAP = map_axes(5)
+
+
+def fig4a_map_specs(p, points: int = 5):
+    """Fig. 4a's map: one one-substrate run per (adhesion, friction), ``points`` x ``points``."""
+    a_axis, xi_axis = map_axes(points)
+    return [spec("single_substrate", p, {"panel": "a", "adhesion_pN": A, "friction_Pa_s_per_um": xi},
+                 adhesion_pN=A, friction_Pa_s_per_um=xi) for A in a_axis for xi in xi_axis]
 
 
 def fig4_specs(p):
-    a = [spec("single_substrate", p, {"panel": "a", "adhesion_pN": A, "friction_Pa_s_per_um": xi},
-              adhesion_pN=A, friction_Pa_s_per_um=xi) for A in A_MAP for xi in XI_MAP]
+    a = fig4a_map_specs(p)
     b = [spec("single_substrate", p, {"panel": "b", "friction_law": law, "adhesion_pN": A},
               adhesion_pN=A, friction_law=law, max_time_s=TREND_MAX_TIME_S)
          for law in ("linear", "exponential") for A in A_SWEEP]

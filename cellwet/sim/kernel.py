@@ -42,7 +42,8 @@ def _pocketfft():
     """scipy.fft's own transform routines without its Python wrapper (argument checks, the
     backend's dispatch: about 0.1 of the 0.5-0.6 ms of a 128 x 32 step's transforms, measured),
     where this scipy has them and they return exactly ``scipy.fft.rfft2`` / ``irfft2``'s values;
-    else None (the public functions are called)."""
+    else None. :func:`r2c` and :func:`c2r` call them for one worker and matching shapes, the
+    public functions otherwise (which check ``workers`` and pad or cut to ``shape``)."""
     try:
         from scipy.fft._pocketfft import pypocketfft as pf
 
@@ -61,14 +62,14 @@ _PFFT = _pocketfft()
 
 def r2c(a: np.ndarray, *, workers: int = 1) -> np.ndarray:
     """``scipy.fft.rfft2`` over the last two axes (batched over the leading ones)."""
-    if _PFFT is not None:
+    if _PFFT is not None and workers == 1:
         return _PFFT.r2c(a, (a.ndim - 2, a.ndim - 1), True, 0, None, workers)
     return scipy.fft.rfft2(a, axes=(-2, -1), workers=workers)
 
 
 def c2r(a_hat: np.ndarray, shape: tuple, *, workers: int = 1) -> np.ndarray:
     """``scipy.fft.irfft2(a_hat, s=shape)`` over the last two axes (batched over the leading ones)."""
-    if _PFFT is not None:
+    if _PFFT is not None and workers == 1 and a_hat.shape[-2] == shape[0]:
         return _PFFT.c2r(a_hat, (a_hat.ndim - 2, a_hat.ndim - 1), shape[1], False, 2, None, workers)
     return scipy.fft.irfft2(a_hat, s=shape, axes=(-2, -1), workers=workers)
 

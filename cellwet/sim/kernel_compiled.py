@@ -24,7 +24,7 @@ Richardson, float64):
   dt R``, shifted by ``S`` with a sweep).
 
 numba compiles each loop at its first call and caches the machine code beside this file
-(``cache=True``), so only the first run after an install pays the compilation (a few seconds).
+(``cache=True``), so only the first run after an install pays the compilation (about 7 s).
 """
 
 from __future__ import annotations
@@ -88,14 +88,18 @@ def _force_spectra(s, ikx, iky, fx, fy):
 
 
 @njit(**_JIT)
+def _parseval_term(w, a, b):
+    """One coefficient's share of |(a, b)|^2 on the half spectrum (weight w)."""
+    return w * (a.real ** 2 + a.imag ** 2 + b.real ** 2 + b.imag ** 2)
+
+
+@njit(**_JIT)
 def _parseval_norm(ax, ay, w):
     ny, nk = ax.shape
     s = 0.0
     for j in range(ny):
         for i in range(nk):
-            a = ax[j, i]
-            b = ay[j, i]
-            s += w[j, i] * (a.real ** 2 + a.imag ** 2 + b.real ** 2 + b.imag ** 2)
+            s += _parseval_term(w[j, i], ax[j, i], ay[j, i])
     return np.sqrt(s)
 
 
@@ -137,7 +141,7 @@ def _residual(fx, fy, t, ikx, iky, pxx, pxy, pyy, w, du_hat):
             ky = iky[j, i]
             rx = fx[j, i] - t[3, j, i] + kx * t[0, j, i] + ky * t[1, j, i]
             ry = fy[j, i] - t[4, j, i] + kx * t[1, j, i] + ky * t[2, j, i]
-            s += w[j, i] * (rx.real ** 2 + rx.imag ** 2 + ry.real ** 2 + ry.imag ** 2)
+            s += _parseval_term(w[j, i], rx, ry)
             du_hat[0, j, i] = pxx[j, i] * rx + pxy[j, i] * ry
             du_hat[1, j, i] = pxy[j, i] * rx + pyy[j, i] * ry
     return np.sqrt(s)
@@ -146,7 +150,9 @@ def _residual(fx, fy, t, ikx, iky, pxx, pxy, pyy, w, du_hat):
 @njit(**_JIT)
 def _velocity_update(ux, uy, du, new_ux, new_uy):
     """u + du into the new arrays; returns (max |du|, max |u + du|) over both components, NaN
-    for both where any value is NaN (as numpy's max gives; the iteration then does not stop)."""
+    for both where any value is NaN: the iteration then runs to its limit and reports itself not
+    converged (the fused step's Python ``max`` can miss a NaN in one component), and the run's
+    guard stops a run whose flow is not finite."""
     ny, nx = ux.shape
     change = 0.0
     scale = 0.0

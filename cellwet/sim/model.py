@@ -112,10 +112,14 @@ class CellModel:
         workers = fft_workers if fft is None else getattr(fft, "workers", 1)
         self._fused = None
         self.kernel = "plain"
-        if kernel in ("auto", "compiled") and scipy_backend:
-            from cellwet.sim.kernel_compiled import CompiledStep
-
-            if fused_supported(numerics, self.grid):
+        if kernel in ("auto", "compiled") and scipy_backend and fused_supported(numerics, self.grid):
+            try:
+                from cellwet.sim.kernel_compiled import CompiledStep
+            except ImportError as exc:  # numba missing or refusing this numpy: "auto" takes fused
+                if kernel == "compiled":
+                    raise CellwetError(f"CellModel kernel = 'compiled' needs numba, which does not import "
+                                       f"here ({exc}); pip install numba, or use kernel 'fused'") from None
+            else:
                 self._fused, self.kernel = CompiledStep(self, workers=workers), "compiled"
         if kernel in ("auto", "compiled", "fused") and self._fused is None and scipy_backend \
                 and fused_supported(numerics, self.grid):

@@ -1,8 +1,10 @@
-"""The speed benchmarks (``cellwet bench --suite profile|speed``): transform counts, verdicts."""
+"""The speed benchmarks (``cellwet bench --suite profile|speed|map``): transform counts, verdicts."""
 
+import numpy as np
 import pandas as pd
 import pytest
 
+from cellwet import CellwetError
 from cellwet.bench.speed import _install, _model, _Recorder, run_speed_bench, verdicts
 
 
@@ -74,3 +76,37 @@ def test_quick_speed_suite_writes_its_table_and_verdicts(tmp_path):
     assert any(ln.startswith("sweep, Fig. 2 (4 draft runs") for ln in res["targets"])
     assert set(res["frame"].case) >= {"paper", "standard-steady"}
     assert (res["frame"].peak_rss_mb > 0).all()
+
+
+def test_map_verdict_is_the_fifteen_minute_target():
+    from cellwet.bench.speed import map_verdict
+
+    def line(wall):
+        return map_verdict({"wall_s": wall, "runs": 64, "jobs": 2, "preset": "standard", "steady": 40,
+                            "max_sim_time_s": 300.0})
+    assert line(899.0).endswith(": met") and "64 standard runs on 2 processes" in line(899.0)
+    assert "40 of 64 steady" in line(899.0)
+    assert line(901.0).endswith("NOT met")
+
+
+def test_map_axes_keep_the_claims_corners_and_the_five_point_map():
+    from cellwet.paper.figures import A_MAP, XI_MAP, fig4a_map_specs, map_axes
+
+    assert A_MAP == (10.0, 17.5, 25.0, 32.5, 40.0) and XI_MAP == (1.0, 5.623, 31.623, 177.828, 1000.0)
+    a, xi = map_axes(8)
+    assert len(a) == len(xi) == 8 and (a[0], a[-1], xi[0], xi[-1]) == (10.0, 40.0, 1.0, 1000.0)
+    assert np.all(np.diff(np.log(xi)) == pytest.approx(np.log(10.0) * 3 / 7, rel=1e-3))
+    specs = fig4a_map_specs("standard", 8)
+    assert len(specs) == 64 and len({s.key() for s in specs}) == 64
+    with pytest.raises(CellwetError, match="map points"):
+        map_axes(1)
+
+
+@pytest.mark.slow
+def test_quick_map_suite_runs_its_nine_runs(tmp_path):
+    from cellwet.bench.speed import run_map_bench
+    from cellwet.paper.figures import fig4a_map_specs
+
+    res = run_map_bench(tmp_path / "map", fig4a_map_specs("draft", 3), quick=True)
+    assert res["sweep"]["runs"] == 9 and (tmp_path / "map" / "map.md").is_file()
+    assert res["targets"][0].startswith("sweep, Fig. 4a map (9 draft runs on 2 processes)")

@@ -109,3 +109,25 @@ def test_pocketfft_transforms_equal_scipy_fft(rng):
     np.testing.assert_array_equal(h, scipy.fft.rfft2(a, axes=(-2, -1)))
     np.testing.assert_array_equal(c2r(h, (16, 12)), scipy.fft.irfft2(h, s=(16, 12), axes=(-2, -1)))
     assert a.shape == (3, 16, 12) and np.array_equal(c2r(r2c(a), (16, 12)).round(12), a.round(12))
+
+
+def test_compiled_step_follows_the_fused_one_with_explicit_phi_under_the_face_sweep():
+    sc = build_scene("single_substrate", preset_name="draft",
+                     sets={"adhesion_pN": 20.0, "phase_field_scheme": "explicit", "dt_s": 0.005,
+                           "face_sweep_period_s": 0.2})
+    model, a, it_a, _ = _trajectory(sc, "compiled", 100)
+    _, b, it_b, _ = _trajectory(sc, "fused", 100)
+    assert model.sweep_steps == 40 and it_a == it_b
+    for f in ("phi", "ux", "uy"):
+        assert _rel(getattr(a, f), getattr(b, f)) < 1e-10, f
+
+
+def test_auto_kernel_takes_the_fused_step_where_numba_does_not_import(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba -> ImportError
+    monkeypatch.delitem(sys.modules, "cellwet.sim.kernel_compiled", raising=False)
+    sc = build_scene("single_substrate", preset_name="draft")
+    assert CellModel(sc.params, sc.numerics).kernel == "fused"
+    with pytest.raises(CellwetError, match="needs numba"):
+        CellModel(sc.params, sc.numerics, kernel="compiled")
