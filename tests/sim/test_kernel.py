@@ -30,6 +30,8 @@ def _rel(a, b):
     # one substrate, swept faces, co-moving frame: through a whole 1 s sweep period (50 steps)
     ("single_substrate", "standard", {"adhesion_pN": 20.0, "face_sweep_period_s": 1.0}, 120),
     ("chamber", "standard", {"chamber_height_um": 6.0}, 120),
+    # unswept, semi-implicit (the symmetric start has the sweep off)
+    ("chamber", "standard", {"chamber_height_um": 6.0, "chamber_start": "symmetric"}, 60),
     # the paper's numerics (explicit phi, lab frame, phitilde 2 without grad-div) on a small box
     ("single_substrate", "paper", {"adhesion_pN": 20.0, "nx": 64, "ny": 64, "dt_s": 0.02}, 40),
 ])
