@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cellwet.sim.geometry import polarity_field
 from cellwet.sim.kernel import FusedStep, _RowGrid
 from cellwet.sim.observables import centre_of_mass_x
 from cellwet.sim.stokes import StokesResult
@@ -258,8 +259,6 @@ class CompiledStep(FusedStep):
         amp = oscillation_amplitude(state.t_s, p.oscillation_period_s, p.oscillation_form) if p.active else 0.0
         active = amp != 0.0
         if active:
-            from cellwet.sim.geometry import polarity_field
-
             self._rho = polarity_field(_RowGrid(self.x_row, g.lx_um), x_c, p.polarity, eps)[0]
         r = self._real5
         _force_terms(phi, phi_x, phi_y, phi_xx, phi_yy, geo.adhesion_potential[:, 0], geo.band[:, 0],
