@@ -59,6 +59,15 @@ TARGET_MAP_SWEEP_S = 900.0  # Fig. 4a's map, 8 x 8 runs at standard, on 2 proces
 PROFILED_KERNELS = ("compiled", "fused", "plain")
 
 
+def profiled_kernels() -> tuple:
+    """:data:`PROFILED_KERNELS`, without ``compiled`` where numba does not import."""
+    try:
+        import cellwet.sim.kernel_compiled  # noqa: F401
+    except ImportError:
+        return tuple(k for k in PROFILED_KERNELS if k != "compiled")
+    return PROFILED_KERNELS
+
+
 def _model(scene: str, preset: str, kernel: str, sets: dict | None = None) -> CellModel:
     name, base = SCENES[scene]
     sc = build_scene(name, preset_name=preset, sets={**base, **(sets or {})})
@@ -288,7 +297,7 @@ def run_profile_bench(out: str | Path, *, quick: bool = False, force: bool = Fal
     outp = prepare_out_dir(out, force=force)
     rows = []
     for scene in ("single", "chamber"):
-        for kernel in PROFILED_KERNELS:
+        for kernel in profiled_kernels():
             rows.append(_fresh(_profile_job, (scene, kernel, quick), fresh=not quick))
             print(f"profile {scene} {kernel}: {rows[-1]['step_ms']:.3f} ms/step", file=stream, flush=True)
     table = profile_table(rows)
@@ -354,19 +363,19 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     cap = {"max_time_s": 1.0} if quick else {}
     window = {"max_time_s": paper_window, "steady_window_s": 1e3}
     short = {"max_time_s": 0.4 if quick else 20.0, "steady_window_s": 1e3}
-    # paper and standard on the same (default, compiled) kernel; the fused and plain ones beside
-    cases = [("paper", "single", "paper", "compiled", window, None),
+    # paper and standard on the same (default: compiled) kernel; the fused and plain ones beside
+    cases = [("paper", "single", "paper", "auto", window, None),
              ("paper-plain", "single", "paper", "plain", window, None),
              ("standard-plain-window", "single", "standard", "plain", short, None),
              ("standard-fused-window", "single", "standard", "fused", short, None),
-             ("standard-window", "single", "standard", "compiled", short, None),
-             ("standard-steady", "single", "standard", "compiled", cap, None)]
-    cases.append(("standard-steady-two-stage", "single", "standard", "compiled", cap, "two-stage"))
+             ("standard-window", "single", "standard", "auto", short, None),
+             ("standard-steady", "single", "standard", "auto", cap, None)]
+    cases.append(("standard-steady-two-stage", "single", "standard", "auto", cap, "two-stage"))
     if not quick:
-        cases.append(("standard-steady-from-A15", "single", "standard", "compiled", {},
+        cases.append(("standard-steady-from-A15", "single", "standard", "auto", {},
                       {"adhesion_pN": 15.0}))
         # the steady contact length itself (22.5 um): the best a flatter cap can do
-        cases.append(("standard-steady-flat-cap", "single", "standard", "compiled", {}, ("cap", 22.5)))
+        cases.append(("standard-steady-flat-cap", "single", "standard", "auto", {}, ("cap", 22.5)))
     return cases
 
 
@@ -441,10 +450,12 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
         w, wp = s.loc["standard-window"], s.loc["standard-plain-window"]
         wf = s.loc["standard-fused-window"] if "standard-fused-window" in s.index else None
         fused = "" if wf is None else f", fused {wf.wall_s_per_sim_s:.4f}"
-        lines.append(f"wall per simulated second, standard: compiled {w.wall_s_per_sim_s:.4f}{fused}, plain "
-                     f"{wp.wall_s_per_sim_s:.4f} s/s; paper compiled {paper:.3g}, plain "
+        kp = s.loc["paper", "kernel"] if "kernel" in s.columns else "default"
+        kw = w.kernel if "kernel" in s.columns else "default"
+        lines.append(f"wall per simulated second, standard: {kw} {w.wall_s_per_sim_s:.4f}{fused}, plain "
+                     f"{wp.wall_s_per_sim_s:.4f} s/s; paper {kp} {paper:.3g}, plain "
                      f"{s.loc['paper-plain', 'wall_s_per_sim_s']:.3g} s/s: "
-                     f"{paper / w.wall_s_per_sim_s:.0f}x per simulated second (compiled against compiled)")
+                     f"{paper / w.wall_s_per_sim_s:.0f}x per simulated second ({kw} against {kp})")
     return lines
 
 
@@ -458,7 +469,7 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
     t0 = time.perf_counter()
     profile = []
     for scene in ("single", "chamber"):
-        for kernel in PROFILED_KERNELS:
+        for kernel in profiled_kernels():
             profile.append(_fresh(_profile_job, (scene, kernel, quick), fresh=not quick))
     print(f"profile: {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
     rows = []
