@@ -167,17 +167,22 @@ def test_adhesion_wells_integrate_to_minus_a_on_any_grid():
 
 
 @pytest.mark.slow
-def test_young_error_at_a10_is_smaller_at_eps_1_than_at_eps_2():
-    """Opt-in (about 8 min): measured 5.5 deg at eps = 2, 4.3 deg at eps = 1 (5.6 at 1.5)."""
+def test_young_error_at_a30_falls_with_the_interface_width():
+    """Opt-in (about 11 min). At A = 30 pN (Young 60 deg) the static cap's angle at the cell's own
+    contact line is 67.2 deg at eps = 2 um and 63.8 at eps = 1 um (docs/validation.md: the gap is
+    the diffuse interface's and falls linearly with eps). At 10 pN the errors are too small to
+    order (0.76 deg at eps = 2, 1.19 at eps = 1, measured 2026-12-21 by this test's earlier form,
+    which asserted the 10 pN order from face-line angles of 5.5 / 4.3 deg)."""
     from cellwet.paper.validation import BASE_DX, refined_sets
 
     errors = {}
     for eps in (2.0, 1.0):
-        sets = {**refined_sets(BASE_DX * eps / 2.0), "adhesion_pN": 10.0, "interface_width_um": eps,
+        sets = {**refined_sets(BASE_DX * eps / 2.0), "adhesion_pN": 30.0, "interface_width_um": eps,
                 "substrate_width_um": eps / 2}
         *_, s = run_scene(build_scene("static_wetting", sets=sets))
-        errors[eps] = abs(s["contact_angle_deg"] - 120.0)
-    assert errors[1.0] < errors[2.0]
+        errors[eps] = s["contact_angle_deg"] - 60.0
+    assert errors[2.0] > 5.0  # the diffuse interface's gap at the paper's eps
+    assert 0.0 < errors[1.0] < errors[2.0] - 2.0  # about halved at half the width
 
 
 def test_effective_height_moves_with_a_face_between_grid_rows():
