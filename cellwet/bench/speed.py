@@ -42,7 +42,7 @@ import pandas as pd
 
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, write_csv, write_json
 from cellwet.sim import observables
-from cellwet.sim.model import CellModel, State
+from cellwet.sim.model import CellModel, State, compiled_step
 from cellwet.sim.phasefield import PhiDerivatives, phi_rate
 from cellwet.sim.run import default_observers, run
 from cellwet.sim.scene import build_scene
@@ -61,9 +61,7 @@ PROFILED_KERNELS = ("compiled", "fused", "plain")
 
 def profiled_kernels() -> tuple:
     """:data:`PROFILED_KERNELS`, without ``compiled`` where numba does not import."""
-    try:
-        import cellwet.sim.kernel_compiled  # noqa: F401
-    except ImportError:
+    if compiled_step()[0] is None:
         return tuple(k for k in PROFILED_KERNELS if k != "compiled")
     return PROFILED_KERNELS
 
@@ -110,14 +108,14 @@ def _install(model: CellModel, rec: _Recorder) -> None:
 
 def _replay(model: CellModel, calls, rng, repeats: int) -> float:
     """Seconds per step of the recorded transforms alone (same shapes, same batching)."""
-    import scipy.fft
-
-    from cellwet.sim.kernel import c2r, r2c
+    from cellwet.sim import kernel
+    from cellwet.sim.grid import ScipyFFT
 
     g = model.grid
-    if model._fused is None:  # the plain step calls the public scipy.fft (grid.fft)
-        r2c = lambda a: scipy.fft.rfft2(a, axes=(-2, -1))  # noqa: E731
-        c2r = lambda a, shape: scipy.fft.irfft2(a, s=shape, axes=(-2, -1))  # noqa: E731
+    # the fused steps call pocketfft directly, the plain one the public scipy.fft (its backend;
+    # a fresh one, not the grid's, which _install wrapped)
+    plain = ScipyFFT()
+    r2c, c2r = ((kernel.r2c, kernel.c2r) if model._fused is not None else (plain.rfft2, plain.irfft2))
     inputs = []
     for kind, shape, args in calls:
         if kind == "r2c":

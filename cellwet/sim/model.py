@@ -35,6 +35,16 @@ from cellwet.sim.terms.tension import tension_potential
 KERNELS = ("auto", "compiled", "fused", "plain")
 
 
+def compiled_step() -> tuple:
+    """(:class:`cellwet.sim.kernel_compiled.CompiledStep`, None), or (None, the ImportError) where
+    numba does not import (missing, or refusing this numpy)."""
+    try:
+        from cellwet.sim.kernel_compiled import CompiledStep
+    except ImportError as exc:
+        return None, exc
+    return CompiledStep, None
+
+
 @dataclass
 class State:
     """Everything needed to continue a run (a checkpoint holds exactly this)."""
@@ -112,18 +122,13 @@ class CellModel:
         workers = fft_workers if fft is None else getattr(fft, "workers", 1)
         self._fused = None
         self.kernel = "plain"
-        if kernel in ("auto", "compiled") and scipy_backend and fused_supported(numerics, self.grid):
-            try:
-                from cellwet.sim.kernel_compiled import CompiledStep
-            except ImportError as exc:  # numba missing or refusing this numpy: "auto" takes fused
-                if kernel == "compiled":
-                    raise CellwetError(f"CellModel kernel = 'compiled' needs numba, which does not import "
-                                       f"here ({exc}); pip install numba, or use kernel 'fused'") from None
-            else:
-                self._fused, self.kernel = CompiledStep(self, workers=workers), "compiled"
-        if kernel in ("auto", "compiled", "fused") and self._fused is None and scipy_backend \
-                and fused_supported(numerics, self.grid):
-            self._fused, self.kernel = FusedStep(self, workers=workers), "fused"
+        if kernel != "plain" and scipy_backend and fused_supported(numerics, self.grid):
+            step, why = compiled_step() if kernel in ("auto", "compiled") else (None, None)
+            if step is None and kernel == "compiled":
+                raise CellwetError(f"CellModel kernel = 'compiled' needs numba, which does not import "
+                                   f"here ({why}); pip install numba, or use kernel 'fused'")
+            self._fused = (step or FusedStep)(self, workers=workers)
+            self.kernel = "fused" if step is None else "compiled"
 
     # ------------------------------------------------------------------------------------------
     def initial_state(self) -> State:

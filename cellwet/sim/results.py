@@ -7,6 +7,7 @@ height, lengths, contact angle, steady flag, provenance), its time series and it
 from __future__ import annotations
 
 import io
+import sys
 import time
 from dataclasses import asdict
 from typing import Any
@@ -22,14 +23,6 @@ from cellwet.sim.model import CellModel, State
 from cellwet.sim.params import check_memory
 from cellwet.sim.run import RunRecord, has_whole_period_halves, run, whole_period_window, window_speed
 from cellwet.sim.scene import Scene
-
-
-def _numba_version() -> str | None:
-    try:
-        import numba
-    except ImportError:
-        return None
-    return numba.__version__
 
 
 def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -> dict[str, Any]:
@@ -119,7 +112,9 @@ def summarise(model: CellModel, state: State, record: RunRecord, scene: Scene) -
         "numerics": n.to_dict(),
         # the step's implementation (CellModel kernel; they agree to round-off) and its libraries
         "kernel": model.kernel,
-        **provenance(scipy=scipy.__version__, numba=_numba_version()),
+        # numba's version where it ran (imported by the compiled step; no import for the others)
+        **provenance(scipy=scipy.__version__,
+                     numba=getattr(sys.modules.get("numba"), "__version__", None)),
     }
 
 
