@@ -14,7 +14,7 @@ from cellwet import CellwetError
 from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
                              save_figure, write_csv, write_json)
 from cellwet.paper.figures import FIGURES, Figure
-from cellwet.sim.sweep import require_scheduler_support, run_sweep
+from cellwet.sim.sweep import RunSpec, require_scheduler_support, run_sweep
 
 TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "contact_length_bottom_um",
                  "contact_length_top_um", "contact_ratio_bottom_over_top", "contact_angle_deg",
@@ -69,66 +69,137 @@ def stopped_runs_evidence(df: pd.DataFrame, label_keys: list[str], max_chars: in
     return text if len(text) <= max_chars else text[:max_chars - 3] + "..."
 
 
+def _axis_name(x: str) -> str:
+    """A table column as an axis label with typeset units: ``chamber_height_um`` -> ``chamber height (µm)``."""
+    from cellwet.report.style import UM, XI_S
+
+    names = {"adhesion_pN": "adhesion $A$ (pN)", "chamber_height_um": f"chamber height ({UM})",
+             "friction_Pa_s_per_um": f"substrate friction {XI_S} (Pa s/{UM})"}
+    if x in names:
+        return names[x]
+    return (x.replace("_Pa_s_per_um", f" (Pa s/{UM})").replace("_um", f" ({UM})").replace("_pN", " (pN)")
+            .replace("_s", " (s)").replace("_", " "))
+
+
 def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) -> None:
-    f, axes = plt.subplots(1, 3, figsize=(15, 4))
-    groups = df.groupby(fig.series, sort=True) if fig.series and fig.series in df else [("", df)]
-    xnames: list[str] = []
-    for i, (name, g) in enumerate(groups):
+    """The figure as the paper's panels: speed and H_eff against each swept quantity, one pair of
+    axes per quantity (Fig. 3: the height sweep in a,b, the adhesion sweep in c,d), and the runs'
+    outlines to scale; fonts >= 7 pt at the saved size, units typeset."""
+    from cellwet.report.style import HEFF, TWO_COLUMN_IN, UM, UM_PER_MIN, paper_style
+
+    groups = list(df.groupby(fig.series, sort=True)) if fig.series and fig.series in df else [("", df)]
+    swept = []
+    for name, g in groups:
         x = fig.x if fig.x in g and g[fig.x].notna().any() else next(
-            c for c in ("adhesion_pN", "chamber_height_um") if c in g and g[c].notna().any())
-        g = g.sort_values(x)
-        c = plt.cm.tab10(i % 10)
-        xname = x.replace("_um", " (um)").replace("_pN", " (pN)").replace("_", " ")
-        xnames.append(xname)
-        lab = f"{fig.series} {name}" + (f" (x: {xname})" if x != fig.x else "") if fig.series else None
-        axes[0].plot(g[x], 60 * g.speed_um_per_s, "o-", color=c, label=lab)
-        axes[1].plot(g[x], g.effective_height_um, "^-", color=c)
-    for ax in axes[:2]:
-        ax.set_xlabel(" / ".join(dict.fromkeys(xnames)))
-    axes[0].set_ylabel("speed (um/min)")
-    axes[1].set_ylabel("H_eff (um)")
-    if fig.series:
-        axes[0].legend(fontsize=7)
-    # shapes to scale, stacked
-    off = 0.0
-    for r in results:
-        pts = np.asarray(r.get("outline_um") or [])
-        if len(pts) == 0:
-            continue
-        pts = pts - [pts[:, 0].mean(), pts[:, 1].min()]
-        axes[2].plot(pts[:, 0], pts[:, 1] + off, lw=1)
-        lab = ", ".join(f"{k}={r[k]}" for k in sorted(_label_keys(fig)) if k in r)
-        axes[2].text(pts[:, 0].max() + 1, off + 1, lab, fontsize=6)
-        off += pts[:, 1].max() + 2
-    axes[2].set_aspect("equal")
-    axes[2].set_xlabel("x (um)")
-    axes[2].set_title("outlines (phi = 1/2), to scale")
-    f.suptitle(fig.title)
-    f.tight_layout()
-    save_figure(f, path, dpi=100)
+            (c for c in ("adhesion_pN", "chamber_height_um") if c in g and g[c].notna().any()), fig.x)
+        swept.append((name, g, x))
+    xs = list(dict.fromkeys(x for _, _, x in swept))
+    with paper_style():
+        f = plt.figure(figsize=(TWO_COLUMN_IN, 2.4 * len(xs) + 0.3))
+        gs = f.add_gridspec(len(xs), 3, width_ratios=(1, 1, 1.2))
+        letters = iter("abcdefghijklmnop")
+        rows = {}
+        for k, x in enumerate(xs):
+            a0, a1 = f.add_subplot(gs[k, 0]), f.add_subplot(gs[k, 1])
+            rows[x] = (a0, a1)
+            for ax, label in ((a0, f"speed ({UM_PER_MIN})"), (a1, f"{HEFF} ({UM})")):
+                ax.set_xlabel(_axis_name(x))
+                ax.set_ylabel(label)
+                ax.set_title(next(letters), loc="left", fontweight="bold")
+        for i, (name, g, x) in enumerate(swept):
+            g = g.sort_values(x)
+            c = plt.cm.tab10(i % 10)
+            lab = f"{fig.series} {name}" if fig.series else None
+            a0, a1 = rows[x]
+            a0.plot(g[x], 60 * g.speed_um_per_s, "o-", color=c, label=lab)
+            a1.plot(g[x], g.effective_height_um, "^-", color=c)
+        if fig.series and len(xs) < len(swept):  # several series share an axis: name them
+            for a0, _ in rows.values():
+                if a0.get_legend_handles_labels()[0]:
+                    a0.legend(frameon=False)
+        # shapes to scale, stacked
+        ax = f.add_subplot(gs[:, 2])
+        off = 0.0
+        for r in results:
+            pts = np.asarray(r.get("outline_um") or [])
+            if len(pts) == 0:
+                continue
+            pts = pts - [pts[:, 0].mean(), pts[:, 1].min()]
+            ax.plot(pts[:, 0], pts[:, 1] + off, lw=0.8)
+            lab = ", ".join(f"{k} = {r[k]}" for k in sorted(_label_keys(fig)) if k in r and k != "panel")
+            ax.text(pts[:, 0].max() + 1, off + 0.5, lab, fontsize=7, va="bottom")
+            off += pts[:, 1].max() + 2
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"x ({UM})")
+        ax.set_ylabel(f"y ({UM}), stacked")
+        ax.set_title(rf"{next(letters)}  outlines ($\phi$ = 1/2), to scale", loc="left")
+        f.suptitle(fig.title)
+        f.tight_layout()
+        save_figure(f, path, dpi=300)
     plt.close(f)
+
+
+def figure_specs(names: list[str], preset: str, sets: dict | None = None) -> dict[str, list[RunSpec]]:
+    """Each figure's runs, with ``sets`` (a reading's overrides, ``--set``) applied to every run.
+
+    A key that a figure's own runs set (the quantity it sweeps, or one it fixes such as Fig. 3c,d's
+    height) is refused: overriding it would void the figure."""
+    sets = dict(sets or {})
+    out = {}
+    for n in names:
+        specs = FIGURES[n].specs(preset)
+        if sets:
+            clash = sorted({k for s in specs for k, _ in s.sets} & set(sets))
+            if clash:
+                raise CellwetError(f"--set {clash[0]}: figure {n} sets {clash[0]} in its own runs (it sweeps or "
+                                   f"fixes it); a reading may set only keys the figure leaves at their defaults")
+            specs = [RunSpec(s.scene, tuple(sorted({**sets, **dict(s.sets)}.items())), s.preset, s.labels)
+                     for s in specs]
+        out[n] = specs
+    return out
+
+
+def _check_names(names: list[str]) -> list[str]:
+    if names == ["all"]:
+        return list(FIGURES)
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise CellwetError(f"figure {unknown[0]!r}: expected one of {', '.join(FIGURES)} or all")
+    return names
 
 
 @releases_out_dirs
 def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jobs: int = 1,
-              force: bool = False, resume: bool = True, scheduler=None) -> dict:
-    if names == ["all"]:
-        names = list(FIGURES)
-    unknown = [n for n in names if n not in FIGURES]
-    if unknown:
-        raise CellwetError(f"figure {unknown[0]!r}: expected one of {', '.join(FIGURES)} or all")
+              force: bool = False, resume: bool = True, scheduler=None, sets: dict | None = None) -> dict:
+    """Run the figures' sweeps and write each figure's table, plot and claims.
+
+    ``sets``: overrides applied to every run of every figure (``cellwet reproduce --set``; a
+    reading of the paper, docs/paper-figures.md "Readings"); recorded in claims.json, claims.md and
+    run.json, and part of every run's cache key."""
+    names = _check_names(names)
+    sets = dict(sets or {})
     if scheduler is not None:
         require_scheduler_support()
+    specs = figure_specs(names, preset, sets)
     outp = prepare_out_dir(out, force=force, resume=resume)
-    all_claims = []
-    tables = {}
-    timings = []
     where = f"on the Dask cluster {scheduler}" if scheduler is not None else f"on {jobs} process(es)"
     logging.getLogger(__name__).info("reproduce: %d figure(s) %s", len(names), where)
     # one sweep over every figure's runs, the costliest first: figure by figure, each figure's
     # last run held the next figure's start with the other processes idle
-    specs = {n: FIGURES[n].specs(preset) for n in names}
     flat = run_sweep([s for n in names for s in specs[n]], outp / "cache", jobs=jobs, scheduler=scheduler)
+    all_claims = write_figures(outp, names, specs, flat, preset=preset, sets=sets)
+    write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset, sets=sets,
+                                             scheduler=None if scheduler is None else str(scheduler)))
+    return {"claims": all_claims}
+
+
+def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]], flat: list[dict], *,
+                  preset: str, sets: dict) -> list[dict]:
+    """The figures' tables, plots, the theory comparison and the claims (claims.json, claims.md)
+    from the sweep's results ``flat`` (in the order of ``specs``); returns the claims."""
+    all_claims = []
+    tables = {}
+    timings = []
     at = 0
     for n in names:
         fig = FIGURES[n]
@@ -148,6 +219,7 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
              "evidence": stopped_runs_evidence(df, sorted(_label_keys(fig)))}]
         for c in claims:
             c["figure"] = n
+            c["sets"] = dict(sets)
         all_claims += claims
     pred = theory_table(tables)
     if len(pred):
@@ -155,65 +227,86 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
         plot_theory_vs_simulation(pred, outp / "theory_vs_simulation.png")
     write_csv(outp / "timings.csv", pd.concat(timings, ignore_index=True))
     write_json(outp / "claims.json", all_claims)
-    atomic_write_text(outp / "claims.md", claims_markdown(all_claims, preset=preset))
-    write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset,
-                                             scheduler=None if scheduler is None else str(scheduler)))
-    return {"claims": all_claims}
+    atomic_write_text(outp / "claims.md", claims_markdown(all_claims, preset=preset, sets=sets))
+    return all_claims
 
 
 def plot_speed_map(df: pd.DataFrame, path: Path) -> None:
     """Fig. 4a: steady speed over adhesion x substrate friction (log-spaced), as a colour map."""
+    from cellwet.report.style import ONE_COLUMN_IN, UM, UM_PER_MIN, XI_S, paper_style
+
     m = df.pivot_table(index="adhesion_pN", columns="friction_Pa_s_per_um", values="speed_um_per_s")
-    f, ax = plt.subplots(figsize=(6, 4.5))
-    im = ax.imshow(60 * m.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
-    ax.set_xticks(range(m.shape[1]), [f"{v:g}" for v in m.columns])
-    ax.set_yticks(range(m.shape[0]), [f"{v:g}" for v in m.index])
-    for i in range(m.shape[0]):
-        for j in range(m.shape[1]):
-            ax.text(j, i, f"{60 * m.iat[i, j]:.1f}", ha="center", va="center", fontsize=7, color="w")
-    ax.set_xlabel("substrate friction xi_s (Pa s/um)")
-    ax.set_ylabel("adhesion A (pN)")
-    f.colorbar(im, ax=ax, label="speed (um/min)")
-    ax.set_title("Fig. 4a: speed map")
-    f.tight_layout()
-    save_figure(f, path, dpi=110)
+    with paper_style():
+        f, ax = plt.subplots(figsize=(ONE_COLUMN_IN + 0.8, 3.0))
+        im = ax.imshow(60 * m.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(m.shape[1]), [f"{v:g}" for v in m.columns], rotation=45)
+        ax.set_yticks(range(m.shape[0]), [f"{v:g}" for v in m.index])
+        for i in range(m.shape[0]):
+            for j in range(m.shape[1]):
+                ax.text(j, i, f"{60 * m.iat[i, j]:.1f}", ha="center", va="center", fontsize=7, color="w")
+        ax.set_xlabel(f"substrate friction {XI_S} (Pa s/{UM})")
+        ax.set_ylabel("adhesion $A$ (pN)")
+        f.colorbar(im, ax=ax, label=f"speed ({UM_PER_MIN})")
+        ax.set_title("Fig. 4a: speed map", loc="left")
+        f.tight_layout()
+        save_figure(f, path, dpi=300)
     plt.close(f)
 
 
 def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) -> None:
-    """One panel per run: the cell (phi = 1/2), the substrates and the flow in the cell's frame."""
+    """One panel per run: the cell (phi = 1/2), the substrates and the flow in the cell's frame,
+    the arrows inside the cell (phi > 1/2), one arrow scale for all panels (the key in µm/min)."""
+    from cellwet.report.style import TWO_COLUMN_IN, UM, UM_PER_MIN, paper_style
+
     runs = [r for r in results if r.get("flow_field")]
-    f, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), squeeze=False)
-    for ax, r in zip(axes[:, 0], runs):
+    vmax = 0.0
+    for r in runs:
         ff = r["flow_field"]
-        x, y = np.asarray(ff["x_um"]), np.asarray(ff["y_um"])
-        phi = np.asarray(ff["phi"])
-        ax.contourf(x, y, np.asarray(ff["substrate"]), levels=[0.5, 2], colors=["0.8"])
-        ax.contour(x, y, phi, levels=[0.5], colors="k", linewidths=1)
-        m = phi > 0.1
-        ux, uy = np.asarray(ff["ux_cell_frame_um_per_s"]), np.asarray(ff["uy_um_per_s"])
-        X, Y = np.meshgrid(x, y)
-        ax.quiver(X[m], Y[m], ux[m], uy[m], color="tab:blue", scale_units="xy", angles="xy",
-                  scale=max(float(np.hypot(ux[m], uy[m]).max()), 1e-9) / 2.0, width=0.002)
-        ax.set_aspect("equal")
-        ax.set_ylabel("y (um)")
-        lab = ", ".join(f"{k}={r[k]}" for k in label_keys if k in r)
-        ax.set_title(f"{lab}: v = {60 * r['speed_um_per_s']:.3g} um/min; arrows: flow in the cell frame", fontsize=8)
-    axes[-1, 0].set_xlabel("x (um)")
-    f.tight_layout()
-    save_figure(f, path, dpi=110)
+        m = np.asarray(ff["phi"]) > 0.5
+        if m.any():
+            vmax = max(vmax, 60 * float(np.hypot(np.asarray(ff["ux_cell_frame_um_per_s"])[m],
+                                                 np.asarray(ff["uy_um_per_s"])[m]).max()))
+    with paper_style():
+        f, axes = plt.subplots(len(runs), 1, figsize=(TWO_COLUMN_IN, 2.0 * len(runs) + 0.3), squeeze=False)
+        for ax, r in zip(axes[:, 0], runs):
+            ff = r["flow_field"]
+            x, y = np.asarray(ff["x_um"]), np.asarray(ff["y_um"])
+            phi = np.asarray(ff["phi"])
+            ax.contourf(x, y, np.asarray(ff["substrate"]), levels=[0.5, 2], colors=["0.8"])
+            ax.contour(x, y, phi, levels=[0.5], colors="k", linewidths=1)
+            m = phi > 0.5
+            ux, uy = 60 * np.asarray(ff["ux_cell_frame_um_per_s"]), 60 * np.asarray(ff["uy_um_per_s"])
+            X, Y = np.meshgrid(x, y)
+            spacing = float(np.median(np.diff(x))) if len(x) > 1 else 1.0
+            if vmax > 0 and m.any():
+                # the longest arrow of all panels spans two grid spacings: arrows stay inside the cell
+                q = ax.quiver(X[m], Y[m], ux[m], uy[m], color="tab:blue", scale_units="xy", angles="xy",
+                              scale=vmax / (2 * spacing), width=0.002)
+                key = float(f"{vmax:.1g}")
+                ax.quiverkey(q, 0.88, 1.05, key, f"{key:g} {UM_PER_MIN}", labelpos="E", coordinates="axes",
+                             fontproperties={"size": 7})
+            ax.set_aspect("equal")
+            ax.set_ylabel(f"y ({UM})")
+            lab = ", ".join(f"{k} = {r[k]}" for k in label_keys if k in r)
+            ax.set_title(f"{lab}: v = {60 * r['speed_um_per_s']:.3g} {UM_PER_MIN}; arrows: flow in the cell frame",
+                         loc="left")
+        axes[-1, 0].set_xlabel(f"x ({UM})")
+        f.tight_layout()
+        save_figure(f, path, dpi=300)
     plt.close(f)
 
 
-def claims_markdown(claims: list[dict], *, preset: str) -> str:
-    """The claims as a markdown table (figure, claim, holds, evidence)."""
+def claims_markdown(claims: list[dict], *, preset: str, sets: dict | None = None) -> str:
+    """The claims as a markdown table (figure, claim, holds, evidence), under a title that names
+    the preset and the overrides (``sets``) every run had."""
     df = pd.DataFrame([{"figure": c["figure"], "claim": c["claim"],
                         "result": "holds" if c["holds"] else "**fails**",
                         "evidence": str(c["evidence"])} for c in claims],
                       columns=["figure", "claim", "result", "evidence"])
     n_ok = sum(bool(c["holds"]) for c in claims)
     table = markdown_table(df, {k: "{" + k + "}" for k in df.columns})
-    return f"# Paper claims, preset `{preset}`: {n_ok} of {len(claims)} hold\n\n{table}\n"
+    over = ("; every run with " + ", ".join(f"`{k} = {v}`" for k, v in sorted(sets.items()))) if sets else ""
+    return f"# Paper claims, preset `{preset}`{over}: {n_ok} of {len(claims)} hold\n\n{table}\n"
 
 
 def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
@@ -237,16 +330,20 @@ def theory_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 def plot_theory_vs_simulation(df: pd.DataFrame, path: Path) -> None:
-    f, ax = plt.subplots(figsize=(5, 4.5))
-    for i, (name, g) in enumerate(df.groupby("figure")):
-        ax.scatter(60 * g.predicted_speed_um_per_s, 60 * g.speed_um_per_s, label=name, color=plt.cm.tab10(i))
-    hi = 60 * float(np.nanmax(df[["speed_um_per_s", "predicted_speed_um_per_s"]].to_numpy()))
-    lo = min(0.0, 60 * float(np.nanmin(df[["speed_um_per_s", "predicted_speed_um_per_s"]].to_numpy())))
-    ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="simulated = predicted")
-    ax.set_xlabel("Eq. 6 from the run's shape, lambda beta / (4 nu H_eff) (um/min)")
-    ax.set_ylabel("simulated speed (um/min)")
-    ax.set_title("analytical model vs simulation")
-    ax.legend(fontsize=8)
-    f.tight_layout()
-    save_figure(f, path, dpi=110)
+    from cellwet.report.style import ONE_COLUMN_IN, UM_PER_MIN, paper_style
+
+    with paper_style():
+        f, ax = plt.subplots(figsize=(ONE_COLUMN_IN, 3.0))
+        for i, (name, g) in enumerate(df.groupby("figure")):
+            ax.scatter(60 * g.predicted_speed_um_per_s, 60 * g.speed_um_per_s, label=name, color=plt.cm.tab10(i),
+                       s=14)
+        hi = 60 * float(np.nanmax(df[["speed_um_per_s", "predicted_speed_um_per_s"]].to_numpy()))
+        lo = min(0.0, 60 * float(np.nanmin(df[["speed_um_per_s", "predicted_speed_um_per_s"]].to_numpy())))
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="simulated = predicted")
+        ax.set_xlabel(r"Eq. 6, $\lambda\beta / (4 \nu H_\mathrm{eff})$" + f" ({UM_PER_MIN})")
+        ax.set_ylabel(f"simulated speed ({UM_PER_MIN})")
+        ax.set_title("analytical model vs simulation", loc="left")
+        ax.legend(frameon=False)
+        f.tight_layout()
+        save_figure(f, path, dpi=300)
     plt.close(f)

@@ -5,9 +5,15 @@ Both are frozen dataclasses: build a new one with :func:`dataclasses.replace` or
 
 Unit system of the 2D cross-section (docs/model.md, "Readings at a glance"): lengths in um, time in s,
 tension and adhesion are energies per length (pN), 2D stresses pN/um, force densities pN/um^2,
-friction pN s/um^3 (= Pa s/um), viscosity pN s/um. Table S1 lists ``eta_a`` in pN um^2, which does
-not match the stress formula ``sigma = -eta_a G(psi) phi rho eps |grad phi|^2 n n`` dimensionally;
-we use the number 1e3 with unit pN so that sigma is a 2D stress (pN/um).
+friction pN s/um^3 (= Pa s/um), viscosity pN s/um. Table S1 lists ``eta_a`` = 10^3 pN um^2, which
+does not match the stress formula ``sigma = -eta_a G(psi) phi rho eps |grad phi|^2 n n``
+dimensionally (a 2D stress, pN/um, needs eta_a in pN). The default is the unit reading: the printed
+10^3 pN um^2 divided by the only length of the term squared, eps^2 = lambda^2 = 4 um^2, gives
+``protrusion_coefficient = 250`` pN; and a chamber's two bands add (``band_rule = "sum"``, whose band
+integral is lambda at every height, as the paper's scaling argument needs). The reasons and every
+other reading's claims: docs/model.md "Readings at a glance" and docs/paper-figures.md "Readings"
+(the previous default, 1000 pN with ``max``, is the reading ``printed`` of
+``cellwet/paper/readings.toml``).
 """
 
 from __future__ import annotations
@@ -50,7 +56,7 @@ class PhysicalParams:
     viscosity_pN_s_per_um: float = 100.0
     damping_Pa_s_per_um: float = 0.05
     friction_Pa_s_per_um: float = 5.0
-    protrusion_coefficient: float = 1000.0
+    protrusion_coefficient: float = 250.0
     band_width_um: float = 2.0
     substrate_width_um: float = 1.0
     repulsion_pN_per_um: float = 5000.0
@@ -76,8 +82,8 @@ class PhysicalParams:
     # max(0, sin(2 pi t/T)) (terms.active.oscillation_amplitude)
     oscillation_period_s: float | None = None
     oscillation_form: str = "raised"
-    # a chamber's two protrusion bands: "max", "sum", "nearest", "bottom" (geometry.combine_bands)
-    band_rule: str = "max"
+    # a chamber's two protrusion bands: "sum" (default), "max", "nearest", "bottom" (geometry.combine_bands)
+    band_rule: str = "sum"
 
     def __post_init__(self) -> None:
         positive = (

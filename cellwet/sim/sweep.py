@@ -63,11 +63,31 @@ class RunSpec:
         return n.nx * n.ny * n.max_time_s / n.dt_s
 
     def key(self) -> str:
+        """The cache key: a hash of the resolved parameters and numerics (less the keys the scene
+        does not use, :func:`unused_keys`), the code and the libraries."""
         sc = self.resolved()
-        blob = json.dumps({"params": asdict(sc.params), "numerics": asdict(sc.numerics),
+        params, numerics = asdict(sc.params), asdict(sc.numerics)
+        for k in unused_keys(sc.params):
+            params.pop(k, None)
+            numerics.pop(k, None)
+        blob = json.dumps({"params": params, "numerics": numerics,
                            "version": __version__, "model_code": _CODE_HASH,
                            "numpy": np.__version__, "scipy": scipy.__version__}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def unused_keys(params) -> tuple[str, ...]:
+    """Keys that cannot change a scene's result, left out of its cache key so that readings
+    differing only there share the run: with one substrate the band rule (every rule gives the one
+    band, :func:`cellwet.sim.geometry.combine_bands`) and the chamber's starting shape; without an
+    active stress every protrusion key."""
+    out: tuple[str, ...] = ()
+    if params.chamber_height_um is None:
+        out += ("band_rule", "chamber_start")
+    if not params.active:
+        out += ("protrusion_coefficient", "band_rule", "band_fraction", "oscillation_period_s",
+                "oscillation_form")
+    return out
 
 
 def spec(scene: str, preset: str = "standard", labels: dict | None = None, **sets: Any) -> RunSpec:
@@ -109,8 +129,17 @@ def _execute(s: RunSpec) -> dict:
     return summary
 
 
-def _dask_client(scheduler):
-    """A ``distributed.Client`` for an address (or an existing client/cluster, for tests)."""
+def _dask_client(scheduler, *, timeout_s: float = 10.0):
+    """(a ``distributed.Client`` for an address, whether it was opened here), or an existing
+    client given (tests); ``cellwet analyze`` uses it too. A ``tcp://HOST:PORT`` (or
+    ``HOST:PORT``) address is first asked for Dask's handshake, which a scheduler sends as soon as
+    it accepts a connection: a port where nothing listens, or where another service answers (or
+    says nothing, on which distributed would wait for ever), is one line saying which, never
+    distributed's own failure (an 'out of memory' from reading another protocol's bytes as a
+    frame length)."""
+    import socket
+    import struct
+
     try:
         from distributed import Client
     except ImportError:
@@ -118,31 +147,153 @@ def _dask_client(scheduler):
                            "package (pip install 'cellwet[dask]')") from None
     if isinstance(scheduler, Client):
         return scheduler, False
+    name = f"--scheduler {str(scheduler)!r}"
+    text = str(scheduler).strip()
+    hostport = text[len("tcp://"):] if text.startswith("tcp://") else (text if "://" not in text else None)
+    if hostport is not None:
+        host, _, port = hostport.rpartition(":")
+        host = host.strip("[]")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise CellwetError(f"{name}: expected tcp://HOST:PORT (a Dask scheduler's address)")
+        where = f"{host}:{port}"
+        try:
+            sock = socket.create_connection((host, int(port)), timeout=timeout_s)
+        except socket.timeout:
+            raise CellwetError(f"{name}: cannot connect to a Dask scheduler (no answer from {where} within "
+                               f"{timeout_s:g} s)") from None
+        except OSError as exc:
+            raise CellwetError(f"{name}: cannot connect to a Dask scheduler ({where}: "
+                               f"{exc.strerror or type(exc).__name__})") from None
+        got = b""
+        try:
+            sock.settimeout(timeout_s)
+            while len(got) < 4096:
+                (size,) = struct.unpack("<Q", got[:8]) if len(got) >= 8 else (None,)
+                if size is not None and (size > 65536 or len(got) >= 8 + size):
+                    break
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                got += chunk
+            problem = None
+        except socket.timeout:
+            problem = f"{where} accepted the connection but sent no Dask handshake within {timeout_s:g} s"
+        except OSError as exc:
+            problem = f"{where} accepted the connection, then {exc.strerror or type(exc).__name__}"
+        finally:
+            sock.close()
+        if problem is None and not got:
+            problem = f"{where} accepted the connection and closed it without a Dask handshake"
+        elif problem is None and (len(got) < 8 or struct.unpack("<Q", got[:8])[0] > 65536
+                                  or b"pickle-protocol" not in got[8:]):
+            problem = f"{where} answers, but not with Dask's handshake ({got[:24]!r}...)"
+        if problem is not None:
+            raise CellwetError(f"{name}: cannot talk to a Dask scheduler there ({problem}; another "
+                               "service on that port?)")
     try:
-        return Client(scheduler, timeout="10s"), True
+        return Client(scheduler, timeout=f"{timeout_s:g}s"), True
     except (OSError, TimeoutError, ValueError) as exc:
-        raise CellwetError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler ({exc})") from exc
+        raise CellwetError(f"{name}: cannot connect to a Dask scheduler "
+                           f"({' '.join(str(exc).split())[:200]})") from None
+    except Exception as exc:  # MemoryError included: whatever answered is no scheduler
+        raise CellwetError(f"{name}: cannot talk to a Dask scheduler there ({type(exc).__name__}: "
+                           f"{' '.join(str(exc).split())[:120]})") from None
+
+
+CACHE_FORMAT = 2  # entries carry ``cache_format`` and ``cache_sha256``; those without are recomputed
+_NUM, _NUM_OR_NULL = "a number", "a number or null"
+# the keys every cached result has, with their types; a finished run (``error`` "") has the others too
+_SCHEMA = {"error": str, "steady": bool, "wall_s": _NUM}
+_SCHEMA_FINISHED = {"speed_um_per_s": _NUM_OR_NULL, "effective_height_um": _NUM_OR_NULL,
+                    "cell_length_um": _NUM_OR_NULL, "contact_length_bottom_um": _NUM_OR_NULL,
+                    "contact_length_top_um": _NUM_OR_NULL, "sim_time_s": _NUM, "stop_reason": str,
+                    "params": dict, "numerics": dict, "outline_um": list, "y_um": list, "flow_field": dict,
+                    "lambda_beta_pN": _NUM_OR_NULL, "predicted_speed_um_per_s": _NUM_OR_NULL}
+
+
+def _cache_checksum(key: str, result: dict) -> str:
+    """sha256 of the run's key and the canonical JSON (sorted keys, no spaces) of its result."""
+    canonical = json.dumps(result, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return hashlib.sha256(f"{key}\n{canonical}".encode()).hexdigest()
+
+
+def cache_entry(key: str, result: dict) -> dict:
+    """The cache file's content for a result: the result as strict JSON (NaN as null) with
+    ``cache_format`` and ``cache_sha256`` (:func:`_cache_checksum`) added."""
+    from cellwet.outputs import json_text
+
+    r = json.loads(json_text(result))
+    r.pop("cache_format", None)
+    r.pop("cache_sha256", None)
+    return {**r, "cache_format": CACHE_FORMAT, "cache_sha256": _cache_checksum(key, r)}
+
+
+def _type_problem(name: str, v, want) -> str | None:
+    if want in (_NUM, _NUM_OR_NULL):
+        ok = (v is None and want == _NUM_OR_NULL) or (
+            isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v))
+    else:
+        ok = isinstance(v, want)
+    if ok:
+        return None
+    what = want if isinstance(want, str) else {str: "a string", bool: "true or false", dict: "an object",
+                                                 list: "a list"}[want]
+    return f"key {name!r} is {json.dumps(v)[:40]} (expected {what})"
+
+
+def entry_problem(key: str, entry) -> str | None:
+    """Why a cache entry cannot be used (None when it can): not a JSON object, no or a wrong
+    checksum (an entry of an older cellwet, an edited or damaged one), a key of :data:`_SCHEMA`
+    (and for a finished run :data:`_SCHEMA_FINISHED`) missing or of the wrong type."""
+    if not isinstance(entry, dict):
+        return "not a JSON object"
+    if "cache_sha256" not in entry:
+        return ("no checksum (an entry of a cellwet older than the cache format "
+                f"{CACHE_FORMAT}, or not written by cellwet)")
+    if entry.get("cache_format") != CACHE_FORMAT:
+        return f"cache format {json.dumps(entry.get('cache_format'))[:20]} (expected {CACHE_FORMAT})"
+    r = {k: v for k, v in entry.items() if k not in ("cache_format", "cache_sha256")}
+    try:
+        ok = entry["cache_sha256"] == _cache_checksum(key, r)
+    except (TypeError, ValueError):  # NaN or another value canonical JSON cannot hold
+        ok = False
+    if not ok:
+        return "its checksum does not match its content (edited or damaged)"
+    schema = dict(_SCHEMA)
+    if r.get("error") == "":
+        schema.update(_SCHEMA_FINISHED)
+    for k, want in schema.items():
+        if k not in r:
+            return f"key {k!r} missing"
+        if (p := _type_problem(k, r[k], want)) is not None:
+            return p
+    if r["error"] and r["steady"]:
+        return "a failed run (non-empty 'error') marked steady"
+    return None
 
 
 def _read_cached(f: Path, stream) -> dict | None:
-    """A cached result, or None when there is none; a corrupt cache file (empty, truncated, not
-    JSON: an interrupted write by another tool, a full disk) is named, discarded and recomputed."""
+    """A cached result, or None when there is none. A bad cache file is named on ``stream``,
+    discarded and recomputed: a corrupt one (empty, truncated, not JSON: an interrupted write by
+    another tool, a full disk) and one :func:`entry_problem` refuses (no or a wrong checksum, a
+    required key missing or mistyped)."""
     if not f.exists():
         return None
     try:
-        r = json.loads(f.read_text(encoding="utf-8"))
-        if not isinstance(r, dict):
-            raise ValueError("not a JSON object")
-        return r
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        if stream is not None:
-            print(f"sweep: cache file {f} is corrupt ({type(exc).__name__}); discarded, the run is "
-                  "recomputed", file=stream, flush=True)
-        try:
-            f.unlink()
-        except OSError:
-            pass
-        return None
+        entry = json.loads(f.read_text(encoding="utf-8"))
+        why = None if (p := entry_problem(f.stem, entry)) is None else f"is not a valid entry: {p}"
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        why = f"is corrupt ({type(exc).__name__})"
+    if why is None:
+        return {k: v for k, v in entry.items() if k not in ("cache_format", "cache_sha256")}
+    if stream is not None:
+        print(f"sweep: cache file {f} {why}; discarded, the run is recomputed",
+              file=stream, flush=True)
+    try:
+        f.unlink()
+    except OSError:
+        pass
+    return None
 
 
 def require_scheduler_support() -> None:
@@ -169,7 +320,7 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
     todo = []
     for s, k in zip(specs, keys):
         f = cache_dir / f"{k}.json"
-        cached = _read_cached(f, stream if progress else None)
+        cached = _read_cached(f, stream)  # a bad entry is named even without progress
         if cached is not None:
             results[k] = cached
         elif k not in [t[1] for t in todo]:
@@ -185,7 +336,7 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
 
     def store(k, r):
         nonlocal n_done
-        write_json(cache_dir / f"{k}.json", r)
+        write_json(cache_dir / f"{k}.json", cache_entry(k, r))
         results[k] = r
         n_done += 1
         if progress:

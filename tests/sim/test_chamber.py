@@ -169,11 +169,24 @@ def test_contact_line_of_an_exact_cap_is_its_base_not_the_face():
         assert a["contact_angle_at_face_deg"] == pytest.approx(expected_face, abs=1.5)
 
 
-def test_bottom_loaded_start_settles_on_the_bottom_heavy_side_of_a_symmetric_chamber():
-    # the symmetric 6 um state is unstable; the bottom-loaded start chooses the bottom-heavy branch
-    # (standard, steady: 17.16 / 13.42 um at 136 s; docs/investigations/2026-12-16-chamber-symmetry.md)
+def test_bottom_loaded_start_relaxes_to_equal_contacts_under_the_default_reading():
+    # eta_a = 250 pN, bands summed: the bottom-loaded start (contacts 13.3 / 16.8 um) relaxes to
+    # the mirror-symmetric 6 um state (docs/investigations/2026-12-24-chamber-stability.md)
     sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 60.0})
     assert sc.numerics.chamber_start == "bottom_loaded"
+    model = CellModel(sc.params, sc.numerics)
+    _, rec = run(model)
+    first, last = rec.samples[0], rec.samples[-1]
+    assert abs(first.contact_length_bottom_um - first.contact_length_top_um) > 3.0
+    assert abs(last.contact_length_bottom_um - last.contact_length_top_um) < 0.5
+
+
+def test_bottom_loaded_start_settles_on_the_bottom_heavy_side_under_the_printed_reading():
+    # eta_a = 1000 pN, max: the symmetric 6 um state is unstable; the bottom-loaded start chooses the
+    # bottom-heavy branch (standard, steady: 17.16 / 13.42 um at 136 s;
+    # docs/investigations/2026-12-16-chamber-symmetry.md)
+    sc = build_scene("chamber", preset_name="draft", sets={"max_time_s": 60.0, "protrusion_coefficient": 1000.0,
+                                                           "band_rule": "max"})
     model = CellModel(sc.params, sc.numerics)
     _, rec = run(model)
     last = rec.samples[-1]

@@ -194,13 +194,15 @@ def test_helmholtz_solver_inverts_the_mapped_operator(rng):
 def test_rows_preconditioner_converges_where_the_spectral_bound_stalls():
     """From the initial state's forces, cold start: the spectral bound ``max(m)^2 k_s^2`` makes
     the steps too short in the cell body (residual 0.38 after 10 sweeps at 4x, 0.64 at 8x); the
-    rows-exact preconditioner does not depend on the refinement (0.086 / 0.094)."""
+    rows-exact preconditioner does not depend on the refinement (0.086 / 0.094). The forces are
+    those of eta_a = 1000 pN (the reading ``printed``), where these numbers were measured; the
+    default 250 pN's weaker active stress is an easier case for both."""
     from cellwet.sim.phasefield import phi_derivatives
     from cellwet.sim.stokes import relative_residual, solve_richardson
 
     out = {}
     for pc in ("spectral", "rows"):
-        m = CellModel(PhysicalParams(adhesion_pN=20.0),
+        m = CellModel(PhysicalParams(adhesion_pN=20.0, protrusion_coefficient=1000.0, band_rule="max"),
                       preset("standard", ny=128, face_refinement=4.0, repulsion_refinement=4.0,
                              stokes_preconditioner=pc))
         st = m.initial_state()

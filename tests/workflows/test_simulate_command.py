@@ -30,16 +30,18 @@ def test_simulate_cli_writes_the_promised_outputs(tmp_path, capsys):
 
 def test_stopped_simulation_is_one_line_and_leaves_its_state(tmp_path, capsys):
     """A run past the advective CFL limit stops at its first step with one line naming the limit
-    and what it wrote for diagnosis; there is no summary to mistake for a result."""
+    and what it wrote for diagnosis; there is no summary to mistake for a result. (dt_s = 0.8 s:
+    CFL 1.01 at step 1 under the default eta_a = 250 pN; 0.2 s, which stopped the 1000 pN cell at
+    step 1, passes the guard for three steps.)"""
     from cellwet.cli import main
 
     out = tmp_path / "run"
-    rc = main(["simulate", "single_substrate", "--set", "dt_s=0.2", "--quiet", "--out", str(out)])
+    rc = main(["simulate", "single_substrate", "--set", "dt_s=0.8", "--quiet", "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "CFL" in err[0] and "fields_at_stop.npz" in err[0]
     assert not (out / "summary.json").exists()
     with np.load(out / "fields_at_stop.npz") as z:
-        assert z["phi"].shape == (64, 128) and float(z["t_s"]) == pytest.approx(0.2)
+        assert z["phi"].shape == (64, 128) and float(z["t_s"]) == pytest.approx(0.8)
     assert (out / "timeseries.csv").read_text().startswith("t_s,")
 
 

@@ -1,0 +1,212 @@
+"""Readings of the paper as data: named sets of overrides, each reproduced, side by side.
+
+Where the paper is ambiguous (the unit of eta_a, how a chamber's two protrusion bands combine,
+the chamber's starting shape), each defensible reading is a named set of ``--set`` overrides in a
+TOML file (the shipped one: ``cellwet/paper/readings.toml``)::
+
+    [unit]
+    description = "eta_a = 10^3 pN um^2 / eps^2 = 250 pN; the two bands summed"
+    sets = { protrusion_coefficient = 250.0, band_rule = "sum" }
+
+``cellwet reproduce FIGURE...|all --matrix FILE.toml --out DIR`` runs every reading's figures in
+one sweep over one run cache (``DIR/cache``: a run that two readings share, such as a one-substrate
+run under two band rules, runs once), writes each reading's figures and claims under
+``DIR/readings/NAME/`` as ``cellwet reproduce --set`` would, and the claim x reading matrix as
+``claims_matrix.csv`` (one row per claim, one column per reading: ``holds`` / ``fails``),
+``claims_by_reading.csv`` (one row per claim and reading, with the evidence), ``claims_matrix.md``
+and ``claims_matrix.png``.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from cellwet import CellwetError
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
+                             save_figure, write_csv, write_json)
+from cellwet.paper.reproduce import _check_names, figure_specs, write_figures
+from cellwet.sim.scene import NUMERIC_KEYS, PARAM_KEYS, build_scene
+from cellwet.sim.sweep import require_scheduler_support, run_sweep
+
+BUILTIN = "builtin"
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+MATRIX_ID_COLUMNS = ["figure", "id", "claim"]
+
+
+def builtin_readings_path() -> Path:
+    """The shipped readings file (``cellwet/paper/readings.toml``)."""
+    return Path(str(resources.files("cellwet.paper") / "readings.toml"))
+
+
+def read_readings(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read and validate a readings file: ``{name: {"description": str, "sets": {key: value}}}``
+    in the file's order. ``path`` = ``"builtin"`` reads the shipped file.
+
+    Every key is checked: a reading is a TOML table with ``sets`` (a table of physical or numerical
+    keys, as ``--set`` takes them) and an optional ``description``; each reading's overrides must
+    build a one-substrate and a chamber scene. Errors name the file, the reading and the key."""
+    p = builtin_readings_path() if str(path) == BUILTIN else Path(path)
+    try:
+        table = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CellwetError(f"--matrix {p}: no such file (a TOML file of readings, or 'builtin')") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CellwetError(f"--matrix {p}: cannot read it ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CellwetError(f"--matrix {p}: not valid TOML ({exc})") from None
+    if not table:
+        raise CellwetError(f"--matrix {p}: no readings (expected one [NAME] table per reading)")
+    out: dict[str, dict[str, Any]] = {}
+    for name, r in table.items():
+        where = f"--matrix {p}: reading {name!r}"
+        if not _NAME.match(name):
+            raise CellwetError(f"{where}: a reading's name must be letters, digits, '_', '-' or '.' "
+                               "(it names a folder)")
+        if not isinstance(r, dict):
+            raise CellwetError(f"{where}: expected a table with sets = {{...}}, got {r!r}")
+        unknown = sorted(set(r) - {"description", "sets"})
+        if unknown:
+            raise CellwetError(f"{where}: unknown key {unknown[0]!r} (expected description, sets)")
+        desc = r.get("description", "")
+        if not isinstance(desc, str):
+            raise CellwetError(f"{where}: description = {desc!r}; expected a string")
+        sets = r.get("sets", {})
+        if not isinstance(sets, dict):
+            raise CellwetError(f"{where}: sets = {sets!r}; expected a table of KEY = VALUE")
+        for k, v in sets.items():
+            if k not in PARAM_KEYS and k not in NUMERIC_KEYS:
+                raise CellwetError(f"{where}: sets.{k}: unknown key (a physical or numerical key, as --set takes)")
+            if isinstance(v, (dict, list)):
+                raise CellwetError(f"{where}: sets.{k} = {v!r}; expected a single value")
+        for scene in ("single_substrate", "chamber"):
+            try:
+                build_scene(scene, preset_name="draft", sets=sets)
+            except CellwetError as exc:
+                raise CellwetError(f"{where}: {exc}") from None
+        out[name] = {"description": desc, "sets": dict(sets)}
+    return out
+
+
+def claims_matrix(claims_by_reading: dict[str, list[dict]]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The claim x reading table (wide: ``figure, id, claim`` and one column per reading holding
+    ``holds`` or ``fails``) and the long table (``reading, figure, id, claim, holds, evidence``).
+
+    Rows are the paper's claims. Under a reading where some run of a figure stopped (a cell that
+    split, a blow-up), :func:`cellwet.paper.reproduce.reproduce` reports one ``<figure>-runs``
+    claim instead of the figure's own; here each of the figure's claims then reads ``fails``, with
+    that claim's evidence (which runs stopped and why): the reading does not support it."""
+    own = [c for claims in claims_by_reading.values() for c in claims if not c["id"].endswith("-runs")]
+    ids = pd.DataFrame([{"figure": c["figure"], "id": c["id"], "claim": c["claim"]} for c in own],
+                       columns=MATRIX_ID_COLUMNS).drop_duplicates("id").reset_index(drop=True)
+    rows = []
+    for name, claims in claims_by_reading.items():
+        by_id = {c["id"]: c for c in claims}
+        for _, r in ids.iterrows():
+            c = by_id.get(r["id"])
+            if c is None:
+                stopped = by_id.get(f"{r['figure']}-runs")
+                evidence = (f"not evaluated: {stopped['evidence']}" if stopped is not None
+                            else "not evaluated: the figure was not reproduced under this reading")
+                rows.append({"reading": name, **r.to_dict(), "holds": False, "evidence": evidence})
+            else:
+                rows.append({"reading": name, **r.to_dict(), "holds": bool(c["holds"]),
+                             "evidence": str(c["evidence"])})
+    long = pd.DataFrame(rows, columns=["reading"] + MATRIX_ID_COLUMNS + ["holds", "evidence"])
+    wide = ids.copy()
+    for name in claims_by_reading:
+        h = long[long.reading == name].set_index("id")["holds"]
+        wide[name] = ["holds" if h[i] else "fails" for i in ids["id"]]
+    return wide, long
+
+
+def claims_from_folder(folder: str | Path) -> dict[str, list[dict]]:
+    """The claims of each reading of a finished matrix folder (``FOLDER/readings/NAME/claims.json``,
+    in the order of the folder's run.json), to redraw the matrix without rerunning."""
+    import json
+
+    folder = Path(folder)
+    order = list(json.loads((folder / "run.json").read_text())["readings"])
+    return {n: json.loads((folder / "readings" / n / "claims.json").read_text()) for n in order}
+
+
+def matrix_markdown(wide: pd.DataFrame, long: pd.DataFrame, readings: dict[str, dict], *, preset: str) -> str:
+    names = list(readings)
+    lines = [f"# Paper claims under each reading, preset `{preset}`", ""]
+    lines.append(markdown_table(pd.DataFrame([{"reading": n, "sets": ", ".join(
+        f"{k} = {v}" for k, v in readings[n]["sets"].items()) or "(defaults)",
+        "holds": int((wide[n] == "holds").sum()), "of": len(wide), "description": readings[n]["description"]}
+        for n in names]), {"reading": "{reading}", "overrides": "{sets}", "claims that hold": "{holds} of {of}",
+                           "description": "{description}"}))
+    lines += ["", "## Claim x reading", ""]
+    cols = {"figure": "{figure}", "claim": "{id}"}
+    cols.update({n: "{" + n + "}" for n in names})
+    lines.append(markdown_table(wide, cols))
+    lines += ["", "## Evidence", ""]
+    for n in names:
+        lines += [f"### {n}", ""]
+        lines.append(markdown_table(long[long.reading == n].assign(
+            result=lambda d: np.where(d.holds, "holds", "**fails**")),
+            {"claim": "{id}", "result": "{result}", "evidence": "{evidence}"}))
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def plot_matrix(wide: pd.DataFrame, path: Path) -> None:
+    names = [c for c in wide.columns if c not in MATRIX_ID_COLUMNS]
+    m = np.array([[1.0 if v == "holds" else 0.0 for v in wide[n]] for n in names]).T
+    f, ax = plt.subplots(figsize=(1.9 + 1.1 * len(names), 1.2 + 0.28 * len(wide)))
+    ax.imshow(m, cmap=plt.matplotlib.colors.ListedColormap(["#d95f02", "#1b9e77"]), vmin=0, vmax=1,
+              aspect="auto")
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            ax.text(j, i, "holds" if m[i, j] else "fails", ha="center", va="center", fontsize=7, color="w")
+    ax.set_xticks(range(len(names)), [f"{n}\n{int(m[:, j].sum())}/{len(wide)}" for j, n in enumerate(names)],
+                  fontsize=8, rotation=30, ha="right")
+    ax.set_yticks(range(len(wide)), wide["id"].tolist(), fontsize=7)
+    ax.set_title("the paper's claims under each reading (count: claims that hold)", fontsize=9)
+    f.tight_layout()
+    save_figure(f, path, dpi=120)
+    plt.close(f)
+
+
+@releases_out_dirs
+def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, preset: str = "standard",
+                     jobs: int = 1, force: bool = False, resume: bool = True, scheduler=None) -> dict:
+    """Reproduce the figures ``names`` under every reading of the file ``matrix`` (one sweep, one
+    run cache), write each reading's outputs under ``out/readings/NAME/`` and the matrix files.
+    Returns ``{"readings": ..., "matrix": wide DataFrame, "claims": {name: claims}}``."""
+    names = _check_names(names)
+    readings = read_readings(matrix)
+    if scheduler is not None:
+        require_scheduler_support()
+    specs = {r: figure_specs(names, preset, readings[r]["sets"]) for r in readings}
+    outp = prepare_out_dir(out, force=force, resume=resume)
+    flat = run_sweep([s for r in readings for n in names for s in specs[r][n]], outp / "cache", jobs=jobs,
+                     scheduler=scheduler)
+    claims: dict[str, list[dict]] = {}
+    at = 0
+    for r in readings:
+        n_runs = sum(len(specs[r][n]) for n in names)
+        sub = outp / "readings" / r
+        sub.mkdir(parents=True, exist_ok=True)
+        claims[r] = write_figures(sub, names, specs[r], flat[at:at + n_runs], preset=preset,
+                                  sets=readings[r]["sets"])
+        at += n_runs
+    wide, long = claims_matrix(claims)
+    write_csv(outp / "claims_matrix.csv", wide)
+    write_csv(outp / "claims_by_reading.csv", long)
+    atomic_write_text(outp / "claims_matrix.md", matrix_markdown(wide, long, readings, preset=preset))
+    plot_matrix(wide, outp / "claims_matrix.png")
+    src = builtin_readings_path() if str(matrix) == BUILTIN else Path(matrix)
+    write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
+                                             matrix_file=str(src), readings=readings,
+                                             scheduler=None if scheduler is None else str(scheduler)))
+    return {"readings": readings, "matrix": wide, "claims": claims}

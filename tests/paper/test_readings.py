@@ -1,0 +1,132 @@
+"""Readings as data: ``reproduce --set`` reaches every run and its cache key, the matrix writes one
+row per claim and one column per reading, the default reading is the documented one."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cellwet import CellwetError
+from cellwet.cli import main
+from cellwet.paper import readings as RD
+from cellwet.paper import reproduce as R
+from cellwet.sim.params import PhysicalParams
+from cellwet.sim.sweep import spec
+
+
+def _fake_sweep(calls):
+    def fake(specs, cache, *, jobs, scheduler):
+        calls.append(list(specs))
+        out = []
+        for s in specs:
+            sets = dict(s.sets)
+            a = sets.get("adhesion_pN", 20.0)
+            eta = sets.get("protrusion_coefficient", 250.0)
+            # speed rises with A under eta = 250 and falls under eta = 1000: a claim that flips
+            v = 0.1 + (a if eta < 500 else -a) / 1000
+            out.append({"speed_um_per_s": v, "effective_height_um": 5.0 - a / 20, "speed_scatter_um_per_s": 1e-4,
+                        "steady": True, "error": "", "wall_s": 1.0,
+                        "contact_angle_deg": float(np.degrees(np.arccos(a / 20.0 - 1.0))), **dict(s.labels)})
+        return out
+    return fake
+
+
+def test_reproduce_set_reaches_every_run_its_cache_key_and_claims_json(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(R, "run_sweep", _fake_sweep(calls))
+    res = R.reproduce(["fig2", "fig3"], out=tmp_path / "r", preset="draft",
+                      sets={"protrusion_coefficient": 400.0, "band_rule": "max"})
+    specs = calls[0]
+    assert len(specs) == 4 + 8
+    assert all(dict(s.sets)["protrusion_coefficient"] == 400.0 for s in specs)
+    assert all(s.resolved().params.protrusion_coefficient == 400.0 for s in specs)
+    assert all(s.resolved().params.band_rule == "max" for s in specs)
+    # the figure's own keys are kept
+    assert sorted(dict(s.sets)["adhesion_pN"] for s in specs[:4]) == [10.0, 20.0, 30.0, 40.0]
+    plain = [s for n in ("fig2", "fig3") for s in R.FIGURES[n].specs("draft")]
+    assert not ({s.key() for s in specs} & {s.key() for s in plain})
+    claims = json.loads((tmp_path / "r" / "claims.json").read_text())
+    assert claims and all(c["sets"] == {"protrusion_coefficient": 400.0, "band_rule": "max"} for c in claims)
+    assert "`protrusion_coefficient = 400.0`" in (tmp_path / "r" / "claims.md").read_text().splitlines()[0]
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["sets"]["band_rule"] == "max"
+    assert res["claims"][0]["sets"]["protrusion_coefficient"] == 400.0
+
+
+def test_reproduce_set_refuses_a_key_the_figure_sweeps(tmp_path):
+    with pytest.raises(CellwetError, match=r"--set adhesion_pN: figure fig2 sets adhesion_pN"):
+        R.reproduce(["fig2"], out=tmp_path / "r", preset="draft", sets={"adhesion_pN": 25.0})
+    assert not (tmp_path / "r").exists()
+
+
+def test_one_substrate_runs_share_a_cache_key_across_band_rules_chambers_do_not():
+    one = [spec("single_substrate", "draft", band_rule=r) for r in ("max", "sum")]
+    assert one[0].key() == one[1].key()
+    static = [spec("static_wetting", "draft", protrusion_coefficient=e) for e in (250.0, 1000.0)]
+    assert static[0].key() == static[1].key()
+    ch = [spec("chamber", "draft", band_rule=r) for r in ("max", "sum")]
+    assert ch[0].key() != ch[1].key()
+    eta = [spec("single_substrate", "draft", protrusion_coefficient=e) for e in (250.0, 1000.0)]
+    assert eta[0].key() != eta[1].key()
+
+
+def test_matrix_has_one_row_per_claim_and_one_column_per_reading(tmp_path, monkeypatch):
+    (tmp_path / "m.toml").write_text(
+        '[low]\ndescription = "eta 250"\nsets = { protrusion_coefficient = 250.0, band_rule = "sum" }\n'
+        '[high]\nsets = { protrusion_coefficient = 1000.0, band_rule = "sum" }\n')
+    calls = []
+    monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
+    res = RD.reproduce_matrix(["fig2", "s3"], matrix=tmp_path / "m.toml", out=tmp_path / "out", preset="draft")
+    assert len(calls) == 1  # one sweep for every reading
+    wide = pd.read_csv(tmp_path / "out" / "claims_matrix.csv")
+    assert list(wide.columns) == ["figure", "id", "claim", "low", "high"]
+    assert wide["id"].tolist() == ["fig2-speed-rises", "fig2-heff-falls", "s3-A10", "s3-A20"]
+    row = wide.set_index("id").loc["fig2-speed-rises"]
+    assert (row["low"], row["high"]) == ("holds", "fails")
+    long = pd.read_csv(tmp_path / "out" / "claims_by_reading.csv")
+    assert len(long) == 2 * 4 and set(long.reading) == {"low", "high"}
+    for name, eta in (("low", 250.0), ("high", 1000.0)):
+        cl = json.loads((tmp_path / "out" / "readings" / name / "claims.json").read_text())
+        assert {c["sets"]["protrusion_coefficient"] for c in cl} == {eta}
+    md = (tmp_path / "out" / "claims_matrix.md").read_text()
+    assert "| low | protrusion_coefficient = 250.0, band_rule = sum | 4 of 4 | eta 250 |" in md
+    assert (tmp_path / "out" / "claims_matrix.png").stat().st_size > 1000
+    assert res["matrix"].shape == (4, 5)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("[a]\nsets = { protrusion_coeff = 1.0 }\n", r"reading 'a': sets.protrusion_coeff: unknown key"),
+    ("[a]\nsets = { protrusion_coefficient = -1.0 }\n", r"reading 'a': parameter protrusion_coefficient"),
+    ("[a]\nset = { band_rule = 'sum' }\n", r"reading 'a': unknown key 'set'"),
+    ('["a b"]\nsets = {}\n', r"a reading's name must be"),
+    ("", r"no readings"),
+    ("[a\n", r"not valid TOML"),
+])
+def test_readings_file_errors_name_the_file_the_reading_and_the_key(tmp_path, text, match):
+    f = tmp_path / "r.toml"
+    f.write_text(text)
+    with pytest.raises(CellwetError, match=match) as e:
+        RD.read_readings(f)
+    assert str(f) in str(e.value)
+
+
+def test_the_default_reading_is_the_documented_unit_reading():
+    p = PhysicalParams()
+    assert (p.protrusion_coefficient, p.band_rule) == (250.0, "sum")
+    r = RD.read_readings("builtin")
+    assert r["unit"]["sets"] == {"protrusion_coefficient": 250.0, "band_rule": "sum"}
+    assert r["printed"]["sets"] == {"protrusion_coefficient": 1000.0, "band_rule": "max"}
+    scan = sorted(v["sets"]["protrusion_coefficient"] for v in r.values()
+                  if v["sets"].get("band_rule") == "sum" and "chamber_start" not in v["sets"])
+    assert scan == [100.0, 250.0, 500.0, 750.0, 1000.0]
+    lines = Path("docs/parameters.md").read_text().splitlines()
+    rows = {ln.split("|")[1].strip(): ln for ln in lines if ln.startswith("| `")}
+    assert rows["`protrusion_coefficient`"].rstrip().endswith("| 250 | pN |")
+    assert rows["`band_rule`"].rstrip().endswith("| `sum` | |")
+
+
+def test_cli_refuses_set_with_matrix(tmp_path, capsys):
+    rc = main(["reproduce", "fig2", "--matrix", "builtin", "--set", "band_rule=max", "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "--set with --matrix" in capsys.readouterr().err
