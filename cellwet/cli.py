@@ -58,11 +58,11 @@ def _cmd_scenes(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from cellwet.sim.scene import build_scene, parse_sets
-    from cellwet.workflows.simulate import simulate_scene
+    from cellwet.workflows.simulate import StoredSummary, simulate_scene
 
     scene = build_scene(args.scene, preset_name=args.preset, sets=parse_sets(args.set))
     s = simulate_scene(scene, args.out, force=args.force, resume=args.resume,
-                       progress=not args.quiet)
+                       progress=not args.quiet, checkpoint_every_s=args.checkpoint_every_s)
     print(f"{scene.name}: speed {_num(s['speed_um_per_s'], '.4g')} um/s "
           f"({_num(s['speed_um_per_min'], '.3g')} um/min), "
           f"H_eff {_num(s['effective_height_um'], '.3g')} um, length {_num(s['cell_length_um'], '.3g')} um, "
@@ -73,7 +73,10 @@ def _cmd_simulate(args) -> int:
     if s["cell_pieces"] != 1:
         print(f"warning: the cell ends in {s['cell_pieces']} pieces; speed and H_eff describe no "
               "single cell")
-    print(f"wrote {args.out}/summary.json, timeseries.csv, fields.npz, shape.png")
+    if isinstance(s, StoredSummary):
+        print(f"finished earlier: {args.out}/summary.json (nothing rerun)")
+    else:
+        print(f"wrote {args.out}/summary.json, timeseries.csv, fields.npz, shape.png")
     return 0
 
 
@@ -88,19 +91,51 @@ def _num(v, fmt: str) -> str:
 
 def _cmd_reproduce(args) -> int:
     from cellwet.paper.reproduce import reproduce
+    from cellwet.sim.scene import parse_sets
 
+    if args.matrix is not None:
+        from cellwet.paper.readings import reproduce_matrix
+
+        if args.set:
+            raise CellwetError("--set with --matrix: put the overrides in the matrix file's readings "
+                               "(each reading's sets = {...})")
+        res = reproduce_matrix(args.figure, matrix=args.matrix, out=args.out, preset=args.preset,
+                               jobs=args.jobs, force=args.force, scheduler=args.scheduler)
+        wide = res["matrix"]
+        for name in res["readings"]:
+            print(f"{name}: {int((wide[name] == 'holds').sum())} of {len(wide)} claims hold "
+                  f"({', '.join(f'{k}={v}' for k, v in res['readings'][name]['sets'].items())})")
+        print(f"wrote {args.out}/claims_matrix.csv, claims_matrix.md, claims_matrix.png and readings/NAME/")
+        return 0
     res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,
-                    scheduler=args.scheduler)
+                    scheduler=args.scheduler, sets=parse_sets(args.set))
     for c in res["claims"]:
         print(f"[{'holds' if c['holds'] else 'FAILS'}] {c['id']}: {c['claim']} -- {c['evidence'][:160]}")
     print(f"wrote {args.out}/claims.json and per-figure CSV and PNG")
     return 0
 
 
+# validate's options: the ranges of cellwet.paper.validation (not imported: the CLI starts light;
+# a test keeps them equal)
+_eps_um = _number(float, lambda v: 0.5 <= v <= 4.0, "an interface width from 0.5 to 4 um")
+_young_adhesion = _number(float, lambda v: 0.0 < v < 40.0,
+                          "an adhesion above 0 and below 40 pN (Young's law needs 0 < A < 2 gamma)")
+_grid_nx = _number(int, lambda v: 16 <= v <= 1024, "a grid size from 16 to 1024")
+_even_grid_nx = _number(int, lambda v: 16 <= v <= 1024 and v % 2 == 0, "an even grid size from 16 to 1024")
+_validate_time_s = _number(float, lambda v: 2.0 <= v <= 1e4, "a time limit from 2 to 10000 s")
+# the validate options that only some studies read: naming one for a study not run is refused
+_VALIDATE_OPTION_STUDIES = {"eps": ("young",), "young_adhesion": ("young",), "finest_nx": ("convergence",),
+                            "convergence_nx": ("convergence",), "max_time_s": ("fig2", "convergence")}
+
+
 def _cmd_validate(args) -> int:
     from cellwet.paper.validation import run_validation
 
-    studies = tuple(args.study) if args.study else ("young", "fig2", "convergence")
+    studies = tuple(dict.fromkeys(args.study)) if args.study else ("young", "fig2", "convergence")
+    for opt, needs in _VALIDATE_OPTION_STUDIES.items():
+        if getattr(args, opt) is not None and not set(needs) & set(studies):
+            raise CellwetError(f"--{opt.replace('_', '-')}: only for --study {' or '.join(needs)}, which "
+                               f"is not run (--study {' '.join(studies)})")
     res = run_validation(args.out, studies=studies, jobs=args.jobs, quick=args.quick, force=args.force,
                          eps_list=args.eps, young_adhesions=args.young_adhesion,
                          finest_nx=args.finest_nx, max_time_s=args.max_time_s,
@@ -138,7 +173,7 @@ def _cmd_track(args) -> int:
                       cell_diameter_um=args.cell_diameter_um, lag_s=args.lag_s, force=args.force,
                       channel=args.channel, series=args.series, masks=args.masks,
                       linker=args.linker, segmenter=args.segmenter, cellpose_model=args.cellpose_model,
-                      **_dic_options(args))
+                      z=args.z, z_project=args.z_project, **_dic_options(args))
     print(f"tracked {res['n_tracks']} cells over {res['n_frames']} frames; wrote {args.out}/tracks.csv, "
           "labels.tif, tracks.xml")
     return 0
@@ -150,10 +185,21 @@ def _cmd_segment(args) -> int:
     res = segment_stack(args.stack, out=args.out, modality=args.modality, pixel_size_um=args.pixel_size_um,
                         cell_diameter_um=args.cell_diameter_um, force=args.force, channel=args.channel,
                         series=args.series, segmenter=args.segmenter, cellpose_model=args.cellpose_model,
-                        **_dic_options(args))
+                        z=args.z, z_project=args.z_project, **_dic_options(args))
     print(f"segmented {res['n_objects']} objects in {res['n_frames']} frames; wrote {args.out}/labels.tif, "
           "objects.csv")
     return 0
+
+
+def _z_args(sp) -> None:
+    """--z and --z-project of track and segment: the plane of each time point of a T x Z x Y x X stack."""
+    sp.add_argument("--z", type=_index, default=None, metavar="INDEX",
+                    help="a stack with z slices (T x Z x Y x X: an ImageJ hyperstack, an OME-TIFF, or a plain "
+                    "4D array, then read as T x Z): segment z slice INDEX of each time point, from 0 (default: "
+                    "none; such a stack needs --z or --z-project, a stack without z slices takes neither)")
+    sp.add_argument("--z-project", choices=("max", "mean"), default=None,
+                    help="a stack with z slices: segment the maximum or mean projection of each time point's "
+                    "z slices instead of one slice (default: none)")
 
 
 def _cmd_contact(args) -> int:
@@ -175,17 +221,44 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+# train-segmenter --samples's default (cellwet.analysis.trainable.DEFAULT_SAMPLES; not imported here:
+# --help stays fast)
+_TRAIN_SAMPLES = 100_000
+
+
 def _cmd_train_segmenter(args) -> int:
+    import json
+    import time
+
+    from cellwet.analysis import trainable
     from cellwet.analysis.pipeline import train_segmenter
 
-    res = train_segmenter(args.images, args.masks, pixel_size_um=args.pixel_size_um, out=args.out,
-                          force=args.force, seed=args.seed, smooth_px=args.smooth_px)
-    print(f"trained on {res['n_images']} image(s), {res['n_objects']} cells, {res['n_pixels']} sampled "
-          f"pixels; wrote {args.out}/model.joblib, model.json")
+    pixel_size_um = trainable.pixel_size_of(args.images, args.pixel_size_um)
+    t0 = time.perf_counter()
+    with trainable.training_options(samples=args.samples, jobs=args.jobs):
+        res = train_segmenter(args.images, args.masks, pixel_size_um=pixel_size_um, out=args.out,
+                              force=args.force, seed=args.seed, smooth_px=args.smooth_px)
+    meta = json.loads((Path(args.out) / trainable.MODEL_JSON).read_text(encoding="utf-8"))
+    print(f"trained on {res['n_images']} frame(s), {res['n_objects']} cells at {pixel_size_um:g} um/px "
+          f"({'--pixel-size-um' if args.pixel_size_um is not None else 'from the file metadata'}): "
+          f"{res['n_pixels']} sampled pixels from {meta.get('n_training_frames', res['n_images'])} frame(s) "
+          f"(budget --samples {args.samples}, split across frames and the 3 classes), {args.jobs} job(s), "
+          f"{time.perf_counter() - t0:.1f} s; wrote {args.out}/model.joblib, model.json")
     return 0
 
 
 def _cmd_synth(args) -> int:
+    # an option another one makes void is refused, not ignored
+    void = [(o, "--from-run", "it renders one run, not the model table's experiment")
+            for o, given in (("--small", args.small), ("--cache", args.cache), ("--preset", args.preset),
+                             ("--jobs", args.jobs)) if given and args.from_run]
+    void += [(o, "--cache", "it only applies to the model stage, which runs with --cache")
+             for o, given in (("--preset", args.preset), ("--jobs", args.jobs)) if given and not args.cache
+             and not args.from_run]
+    if void:
+        o, other, why = void[0]
+        raise CellwetError(f"{o} with{'' if other == '--from-run' else 'out'} {other}: {o} would be ignored "
+                           f"({why}); drop {o}")
     if args.from_run:
         from cellwet.synth.from_run import write_from_run
 
@@ -198,10 +271,10 @@ def _cmd_synth(args) -> int:
     cfg = SynthConfig.small() if args.small else SynthConfig()
     model = None
     if args.cache:
-        print(f"model stage: one {args.preset} chamber simulation per height and coating "
+        print(f"model stage: one {args.preset or 'standard'} chamber simulation per height and coating "
               f"(cache {args.cache}) ...", flush=True)
-        model, _ = run_model_stage(cfg.heights_um, cfg.coatings, preset=args.preset, cache_dir=args.cache,
-                                   jobs=args.jobs)
+        model, _ = run_model_stage(cfg.heights_um, cfg.coatings, preset=args.preset or "standard",
+                                   cache_dir=args.cache, jobs=args.jobs or 1)
         diff = table_differences(model, read_table(BUNDLED_TABLE))
         print("model stage: " + ("reproduces the committed model table" if not diff else
                                  "differs from the committed model table: " + "; ".join(diff)), flush=True)
@@ -274,7 +347,29 @@ def _cmd_theory(args) -> int:
 
 
 # the bench options that only some suites read: naming one for another suite is refused, not ignored
-_BENCH_OPTION_SUITES = {"presets": ("placement", "rows"), "window_s": ("sim",), "large": ("analysis",)}
+_BENCH_OPTION_SUITES = {"presets": ("placement", "rows"), "window_s": ("sim",), "large": ("analysis",),
+                        "jobs": ("placement", "rows", "map", "train"),
+                        "quick": ("sim", "placement", "analysis", "profile", "speed", "map", "train")}
+
+
+def _preset_list(text: str | None) -> tuple[str, ...] | None:
+    """bench --presets: comma-separated names, none empty, none twice (None: not given)."""
+    if text is None:
+        return None
+    names = tuple(x.strip() for x in text.split(","))
+    if not any(names):
+        raise CellwetError(f"--presets: expected at least one preset or variant (comma-separated names), "
+                           f"got {text!r}")
+    if any(not n for n in names):
+        raise CellwetError(f"--presets: expected comma-separated preset or variant names, got an empty "
+                           f"name in {text!r}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise CellwetError(f"--presets: expected each preset once, got {twice[0]!r} twice in {text!r}")
+    return names
+
+
+_bench_window_s = _number(float, lambda v: 2.0 <= v <= 3600.0, "a window from 2 to 3600 s of model time")
 
 
 def _cmd_bench(args) -> int:
@@ -290,6 +385,12 @@ def _cmd_bench(args) -> int:
         from cellwet.bench.analysis import run_analysis_bench
 
         res = run_analysis_bench(args.out, quick=args.quick, large=args.large, force=args.force)
+        print(res["table"])
+        return 0
+    if args.suite == "train":
+        from cellwet.bench.analysis import run_train_bench
+
+        res = run_train_bench(args.out, quick=args.quick, jobs=args.jobs, force=args.force)
         print(res["table"])
         return 0
     if args.suite in ("profile", "speed"):
@@ -310,7 +411,8 @@ def _cmd_bench(args) -> int:
         from cellwet.paper.figures import fig4a_map_specs
 
         specs = fig4a_map_specs("draft", 3) if args.quick else fig4a_map_specs("standard", 8)
-        res = run_map_bench(args.out, specs, quick=args.quick, force=args.force, jobs=args.jobs)
+        res = run_map_bench(args.out, specs, quick=args.quick, force=args.force,
+                            jobs=2 if args.jobs is None else args.jobs)
         print("\n".join(res["targets"]))
         return 0
     if args.suite == "continuation":
@@ -319,21 +421,21 @@ def _cmd_bench(args) -> int:
         res = run_continuation_study(args.out, force=args.force)
         print(res["table"])
         return 0
-    presets = (None if args.presets is None else
-               tuple(x.strip() for x in args.presets.split(",") if x.strip()))
+    presets = _preset_list(args.presets)
+    jobs = 2 if args.jobs is None else args.jobs
     if args.suite == "placement":
         from cellwet.bench.simulator import run_placement_study
 
         if presets is None:
             presets = ("draft", "standard") if args.quick else ("draft", "standard", "accurate")
-        res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene=args.scene,
+        res = run_placement_study(args.out, force=args.force, jobs=jobs, scene=args.scene,
                                   presets=presets)
         print(res["text"])
         return 0
     if args.suite == "rows":
         from cellwet.bench.simulator import ROWS_STUDY, run_placement_study
 
-        res = run_placement_study(args.out, force=args.force, jobs=args.jobs, scene="single",
+        res = run_placement_study(args.out, force=args.force, jobs=jobs, scene="single",
                                   presets=ROWS_STUDY if presets is None else presets, offsets=1,
                                   title="rows", paper_window_s=5.0)
         print(res["text"])
@@ -395,7 +497,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a physical or numerical key (repeatable)")
     sp.add_argument("--preset", default="standard",
                     help="numerics preset: " + ", ".join(PRESET_NAMES) + " (docs/performance.md)")
-    sp.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
+    sp.add_argument("--resume", action="store_true",
+                    help="continue an interrupted or killed run from its newest checkpoint (DIR/checkpoint.npz "
+                    "or a killed run's staging folder beside DIR); a finished DIR is not rerun")
+    sp.add_argument("--checkpoint-every-s", type=_positive, default=20.0, metavar="S",
+                    help="write the checkpoint every S seconds of model time (default 20)")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     out_arg(sp)
     sp.set_defaults(func=_cmd_simulate)
@@ -405,6 +511,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--preset", default="standard")
     sp.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel (processes)")
     sp.add_argument("--scheduler", help="run the sweep on a Dask distributed cluster (tcp://HOST:PORT)")
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a physical or numerical key in every run of every figure (repeatable; "
+                    "recorded in claims.json); a key a figure sweeps or fixes itself is refused")
+    sp.add_argument("--matrix", metavar="FILE.toml",
+                    help="reproduce under each reading of FILE.toml (named sets of overrides; 'builtin': the "
+                    "shipped readings) with one shared run cache; writes claims_matrix.csv/.md/.png")
     sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
     sp.add_argument("--force", action="store_true")
     verbosity_args(sp)
@@ -414,11 +526,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))
     sp.add_argument("--jobs", type=_positive_int, default=2)
     sp.add_argument("--quick", action="store_true", help="eps = 2 only, two grids, short runs")
-    sp.add_argument("--eps", type=_positive, action="append", help="Young study: interface width(s) in um")
-    sp.add_argument("--young-adhesion", type=_non_negative, action="append", help="Young study: A in pN")
-    sp.add_argument("--finest-nx", type=int, help="convergence: the finest grid (nx) to run")
-    sp.add_argument("--convergence-nx", type=int, action="append", help="convergence: run only these nx")
-    sp.add_argument("--max-time-s", type=_positive, help="time limit of the crawling runs")
+    sp.add_argument("--eps", type=_eps_um, action="append",
+                    help="Young study: interface width(s) in um, 0.5 to 4 (the grid is refined with it)")
+    sp.add_argument("--young-adhesion", type=_young_adhesion, action="append",
+                    help="Young study: A in pN, above 0 and below 40 (2 gamma)")
+    sp.add_argument("--finest-nx", type=_grid_nx, help="convergence: the finest grid (nx) to run, 16 to 1024")
+    sp.add_argument("--convergence-nx", type=_even_grid_nx, action="append",
+                    help="convergence: run only these nx (even, 16 to 1024)")
+    sp.add_argument("--max-time-s", type=_validate_time_s, help="time limit of the crawling runs, 2 to 10000 s")
     out_arg(sp)
     sp.set_defaults(func=_cmd_validate)
 
@@ -464,6 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
     sp.add_argument("--lag-s", type=_positive, default=45.0,
                     help="time between the positions that give V_x (paper: 45 s)")
+    _z_args(sp)
     out_arg(sp)
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_track)
@@ -476,6 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--series", type=_index, default=None, help="series of a multi-series file, from 0")
     segmenter_arg(sp)
     sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
+    _z_args(sp)
     out_arg(sp)
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_segment)
@@ -484,9 +601,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--images", nargs="+", required=True, metavar="IMG",
                     help="2D images or T x Y x X stacks (TIFF, PNG)")
     sp.add_argument("--masks", nargs="+", required=True, metavar="MASK",
-                    help="their instance masks, in the same order (0 = background, one id per cell)")
-    sp.add_argument("--pixel-size-um", type=_positive, required=True)
-    sp.add_argument("--seed", type=int, default=0, help="seed of the pixel sampling and the forest")
+                    help="their instance masks, in the same order (0 = background, one id per cell; "
+                    "lossless: TIFF or PNG, not JPEG)")
+    sp.add_argument("--pixel-size-um", type=_positive, default=None,
+                    help="default: the images' file metadata (refused when absent, or when given and the "
+                    "metadata disagree)")
+    sp.add_argument("--samples", type=_positive_int, default=_TRAIN_SAMPLES, metavar="N",
+                    help="the total number of training pixels, split evenly across the 3 classes "
+                    "(background, interior, boundary) and across all frames (default "
+                    f"{_TRAIN_SAMPLES:,}); the forest's fitting time grows with it, not with the frames")
+    sp.add_argument("--jobs", type=_positive_int, default=1,
+                    help="threads for the features and the forest (default 1; the model does not depend on it)")
+    sp.add_argument("--seed", type=_index, default=0,
+                    help="seed of the pixel sampling and the forest, an integer >= 0 (default 0)")
     sp.add_argument("--smooth-px", type=_non_negative, default=None,
                     help="smooth the class probabilities by a Gaussian of this many (working) pixels before "
                     "the watershed: fewer fragments on noisy images, but thin boundaries between small "
@@ -524,8 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--small", action="store_true", help="the small bundled-size experiment")
     sp.add_argument("--cache", help="run the model stage (or read it from this sweep cache) instead of "
                     "rendering from the committed model table")
-    sp.add_argument("--preset", default="standard", help="the model stage's preset (with --cache)")
-    sp.add_argument("--jobs", type=_positive_int, default=1, help="model-stage processes (with --cache)")
+    sp.add_argument("--preset", help="the model stage's preset (with --cache; default standard)")
+    sp.add_argument("--jobs", type=_positive_int, help="model-stage processes (with --cache; default 1)")
     sp.add_argument("--from-run", metavar="RUN_DIR", help="render one `cellwet simulate` output folder")
     out_arg(sp)
     sp.set_defaults(func=_cmd_synth)
@@ -542,22 +669,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
     sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
-                                         "profile", "speed", "map"),
+                                         "profile", "speed", "map", "train"),
                     default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
                     "speed: the speed targets with their verdicts, the paper preset timed beside; "
                     "map: Fig. 4a's 8 x 8 map on --jobs processes against its 15 min target; "
                     "placement: steady values as the substrate face moves between grid rows; "
                     "rows: steady values against a reference on rows refined at the faces; "
                     "extremes: stability at extreme parameters; "
-                    "continuation: sweep points started from a neighbour's steady state")
-    sp.add_argument("--jobs", type=_positive_int, default=2, help="placement, rows, map: processes (default 2)")
+                    "continuation: sweep points started from a neighbour's steady state; "
+                    "analysis: segmentation and linking throughput; train: train-segmenter on two 41-frame "
+                    "synthetic DIC stacks against a 2 min target, its held-out F1 beside the classical one")
+    sp.add_argument("--jobs", type=_positive_int, help="placement, rows, map: processes; train: "
+                    "train-segmenter --jobs (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")
     sp.add_argument("--presets", help="placement, rows: comma-separated presets or steady-state "
                     "variants (cellwet/bench/variants.toml, e.g. rows8-ny192); the last is "
                     "the reference (rows: default the whole study)")
     sp.add_argument("--quick", action="store_true")
-    sp.add_argument("--window-s", type=_positive, help="sim: simulated window per case (default 30, quick 10)")
+    sp.add_argument("--window-s", type=_bench_window_s,
+                    help="sim: simulated window per case, 2 to 3600 s (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")
     out_arg(sp)
     sp.set_defaults(func=_cmd_bench)

@@ -22,6 +22,7 @@ import errno
 import fcntl
 import functools
 import json
+import logging
 import math
 import os
 import platform
@@ -159,6 +160,9 @@ def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tupl
 _HELD_LOCKS: dict[Path, list[int]] = {}
 # file systems without flock (some network mounts): the claim is then taken without exclusion
 _NO_LOCKING = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL}
+# the claims taken there, without exclusion (a staging folder beside one is never taken for stale
+# unless its owner file says so)
+_UNLOCKED: set[Path] = set()
 
 
 def _lock_path(p: Path) -> Path:
@@ -198,9 +202,11 @@ def claim(path: str | os.PathLike) -> Path:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
             raise CellwetError(f"output {p}: cannot create the lock {lock} ({exc.strerror})") from None
+        exclusive = True
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
+            exclusive = False
             if exc.errno not in _NO_LOCKING:
                 holder = _read_lock(fd)
                 os.close(fd)
@@ -220,6 +226,8 @@ def claim(path: str | os.PathLike) -> Path:
         os.ftruncate(fd, 0)
         os.pwrite(fd, info.encode(), 0)
         _HELD_LOCKS[lock] = [fd, 1]
+        if not exclusive:
+            _UNLOCKED.add(lock)
         return lock
     raise CellwetError(f"output folder {p}: cannot claim it ({lock} keeps being replaced)")
 
@@ -248,9 +256,14 @@ def release(path: str | os.PathLike) -> None:
     _release_lock(_lock_path(Path(path).absolute()))
 
 
-def _release_lock(lock: Path) -> None:
+def release_lock(lock: Path) -> None:
     """Release one claim by the lock :func:`claim` returned (the folder may have been renamed or
     replaced since: the lock is what was claimed)."""
+    _release_lock(lock)
+
+
+def _release_lock(lock: Path) -> None:
+    """:func:`release_lock`."""
     held = _HELD_LOCKS.get(lock)
     if held is None:
         return
@@ -258,6 +271,7 @@ def _release_lock(lock: Path) -> None:
     if held[1] > 0:
         return
     del _HELD_LOCKS[lock]
+    _UNLOCKED.discard(lock)
     _drop_lock(lock, held[0])
 
 
@@ -266,6 +280,132 @@ def _release_all() -> None:
     for lock, (fd, _) in list(_HELD_LOCKS.items()):
         _drop_lock(lock, fd)
     _HELD_LOCKS.clear()
+
+
+# ------------------------------------------------------------------------------------ staging
+# every staging folder (``.NAME.cellwet-tmp-*``, and ``.NAME.cellwet-old-*`` that holds previous
+# results while they are replaced) records its owner: pid, host, the process's start and the boot,
+# so that one left by a process that died (SIGKILL, a crash, a reboot) is known for stale
+OWNER_FILE = ".cellwet-owner.json"
+_STAGING_KINDS = (".cellwet-tmp-", ".cellwet-old-")
+_ACTIVE_STAGING: set[Path] = set()  # this process's staging folders in use
+log = logging.getLogger(__name__)
+
+
+def _process_start(pid: int) -> str | None:
+    """When process ``pid`` started (clock ticks after boot, Linux), to tell a reused pid."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _boot_id() -> str | None:
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+    except OSError:
+        return None
+
+
+def owner_record(**extra: Any) -> dict:
+    """This process as the owner of a staging folder."""
+    pid = os.getpid()
+    return {"pid": pid, "host": socket.gethostname(), "since": time.time(), "start": _process_start(pid),
+            "boot": _boot_id(), **extra}
+
+
+def _write_owner(folder: Path, **extra: Any) -> None:
+    atomic_write_text(folder / OWNER_FILE, json.dumps(owner_record(**extra)) + "\n")
+
+
+def _read_owner(folder: Path) -> dict | None:
+    try:
+        d = json.loads((folder / OWNER_FILE).read_text())
+        return d if isinstance(d, dict) and isinstance(d.get("pid"), int) else None
+    except (OSError, ValueError):
+        return None
+
+
+def _owner_state(folder: Path, owner: dict | None, *, exclusive: bool) -> str:
+    """``"dead"``, ``"alive"`` or ``"elsewhere"`` (another host: it cannot be checked from here).
+    A folder without an owner file (an earlier release's, or one whose owner died before writing
+    it) is stale when this process holds the folder's lock with exclusion: its writer would."""
+    if owner is None:
+        return "dead" if exclusive else "alive"
+    if owner.get("host") != socket.gethostname():
+        return "elsewhere"
+    boot = _boot_id()
+    if owner.get("boot") and boot and owner["boot"] != boot:
+        return "dead"  # written before a reboot
+    pid = owner["pid"]
+    if pid == os.getpid():
+        return "alive" if folder.absolute() in _ACTIVE_STAGING else "dead"
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return "dead"
+    except OSError:  # EPERM: a process of another user has that pid
+        pass
+    start = _process_start(pid)
+    if owner.get("start") and start and owner["start"] != start:
+        return "dead"  # the pid was reused
+    return "alive"
+
+
+def _staging_beside(p: Path) -> list[Path]:
+    """The staging folders of output folder ``p``: ``.NAME.cellwet-tmp-XXXX`` and ``-old-`` beside it."""
+    parent = p.absolute().parent
+    found = []
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return []
+    for e in entries:
+        for kind in _STAGING_KINDS:
+            head = f".{p.name}{kind}"
+            if e.name.startswith(head) and "." not in e.name[len(head):] and e.is_dir() and not e.is_symlink():
+                found.append(e)
+    return sorted(found)
+
+
+def _describe(owner: dict | None) -> str:
+    if owner is None:
+        return "no owner recorded"
+    since = owner.get("since")
+    when = f", started {time.strftime('%Y-%m-%d %H:%M', time.localtime(since))}" if isinstance(
+        since, (int, float)) else ""
+    return f"process {owner.get('pid')} on {owner.get('host')}{when}"
+
+
+def tidy_staging(p: Path, *, lock: Path, keep: tuple[str, ...] = ()) -> list[Path]:
+    """Clean the staging folders that processes which died left beside output folder ``p`` (the
+    caller holds ``p``'s claim ``lock``), one log line each: a replacement cut short between its
+    two renames is undone (``p`` is restored from ``.NAME.cellwet-old-*``), the rest is removed.
+    Those holding a file named in ``keep`` (a checkpoint to resume from) are kept and returned,
+    newest last; folders of live processes, or of another host, are left alone."""
+    exclusive = lock in _HELD_LOCKS and lock not in _UNLOCKED
+    kept = []
+    for d in _staging_beside(p):
+        owner = _read_owner(d)
+        state = _owner_state(d, owner, exclusive=exclusive)
+        if state == "elsewhere":
+            log.warning("left %s alone: the staging folder of %s, which cannot be checked from here",
+                        d, _describe(owner))
+            continue
+        if state != "dead":
+            continue
+        if ".cellwet-old-" in d.name and (d / p.name).is_dir() and not p.exists():
+            os.rename(d / p.name, p)
+            log.warning("restored %s from %s, where a replacement by %s (no longer running) had left "
+                        "the previous results", p, d.name, _describe(owner))
+        elif ".cellwet-tmp-" in d.name and any((d / k).is_file() for k in keep):
+            kept.append(d)
+            continue
+        else:
+            log.warning("removed %s, the staging folder of a cellwet run that did not finish (%s, no "
+                        "longer running)", d, _describe(owner))
+        shutil.rmtree(d, ignore_errors=True)
+    return kept
 
 
 # names an earlier release wrote that a user's own experiment folder may hold too: without the
@@ -319,12 +459,14 @@ def _check_target(p: Path, *, force: bool, resume: bool) -> None:
         if entries and not (force or resume):
             raise CellwetError(f"output folder {p} is not empty; pass --force to replace its "
                                "cellwet outputs")
-        if entries and force and not resume:
+        if entries and (force or resume):
+            # a resumed run's outputs replace the folder as a whole too, when they are committed
             foreign = _foreign_entries(p)
             if foreign:
                 raise CellwetError(f"output folder {p}: holds {len(foreign)} file(s) cellwet did not "
                                    f"write ({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); "
-                                   "--force replaces only cellwet output folders: choose another --out")
+                                   f"{'--force' if force else '--resume'} replaces only cellwet output "
+                                   "folders: choose another --out")
 
 
 class ClaimedDir(type(Path())):
@@ -360,6 +502,7 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
     if p.exists() and not p.is_dir():
         raise CellwetError(f"output {p}: exists and is not a folder")
     with _claimed_for_setup(p, "cannot create it") as lock:
+        tidy_staging(p, lock=lock)
         if p.is_dir() and not (force or resume) and any(e.name != MARKER for e in p.iterdir()):
             raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
         p.mkdir(parents=True, exist_ok=True)
@@ -408,8 +551,8 @@ def _claimed_for_setup(p: Path, oserror_what: str):
         raise
 
 
-def _has_entries(p: Path) -> bool:
-    return p.is_dir() and any(e.name != MARKER for e in p.iterdir())
+def _has_entries(p: Path, ignore: tuple[str, ...] = ()) -> bool:
+    return p.is_dir() and any(e.name != MARKER and e.name not in ignore for e in p.iterdir())
 
 
 class OutDir:
@@ -422,36 +565,71 @@ class OutDir:
     Such a partial result never replaces previous results: when ``path`` already holds outputs
     (``force``), it goes beside them, to :attr:`partial_path` (``NAME.stopped``, or
     ``NAME.stopped-2``, ... when that one holds files cellwet did not write or is in use),
-    claimed from the start. :attr:`committed_to` says where the outputs went (None: nowhere)."""
+    claimed from the start. :attr:`committed_to` says where the outputs went (None: nowhere).
+
+    The staging folder records its owner (:data:`OWNER_FILE`: pid, host); staging folders that
+    dead processes left beside ``path`` are removed with a log line (:func:`tidy_staging`).
+    ``resume`` continues what ``path`` or such a folder holds: the newest of the files named in
+    ``adopt`` (a checkpoint) found there is carried into the new staging folder
+    (:attr:`adopted` maps each name to where it was found), the dead folders go when the outputs
+    are committed, and a folder holding only cellwet's files is replaced as a whole then."""
 
     def __init__(self, path: str | os.PathLike, *, force: bool = False, command: str = "",
-                 keep_on: tuple[type[BaseException], ...] = (), keep_if=None):
+                 keep_on: tuple[type[BaseException], ...] = (), keep_if=None, resume: bool = False,
+                 adopt: tuple[str, ...] = ()):
         _require_path(path)
         self.path = Path(path)
         self.force = force
         self.command = command
         self.keep_on = keep_on
         self.keep_if = keep_if
+        self.resume = resume
+        self.adopt = tuple(adopt) if resume else ()
+        self.adopted: dict[str, Path] = {}
         self.tmp: Path | None = None
         self.partial_path: Path = self.path
         self.committed_to: Path | None = None
         self._locks: list[Path] = []
+        self._superseded: list[Path] = []
 
     def __enter__(self) -> Path:
         p = self.path
         with _claimed_for_setup(p, "cannot create a folder beside it") as lock:
-            _check_target(p, force=self.force, resume=False)
-            if (self.keep_on or self.keep_if is not None) and _has_entries(p):
-                self.partial_path, aside = _claim_aside(p)
-                self._locks.append(aside)
+            stale = tidy_staging(p, lock=lock, keep=self.adopt)
+            _check_target(p, force=self.force, resume=self.resume)
             try:
                 self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
+                _ACTIVE_STAGING.add(self.tmp.absolute())
                 os.chmod(self.tmp, dir_mode())
+                _write_owner(self.tmp, command=self.command)
+                self._adopt(p, stale)
+                if (self.keep_on or self.keep_if is not None) and _has_entries(p, ignore=self.adopt):
+                    self.partial_path, aside = _claim_aside(p)
+                    self._locks.append(aside)
             except BaseException:
+                self._discard_tmp()
                 self._release()
                 raise
             self._locks.append(lock)
         return self.tmp
+
+    def _adopt(self, p: Path, stale: list[Path]) -> None:
+        """Carry the newest of each ``adopt`` file (in ``p`` or a dead staging folder) into the new
+        staging folder, as a hard link (a copy where links fail): the original stays where it
+        is until the outputs are committed, so a refusal or a crash loses nothing."""
+        for name in self.adopt:
+            found = [d / name for d in stale if (d / name).is_file()]
+            if (p / name).is_file():
+                found.append(p / name)
+            if not found:
+                continue
+            src = max(found, key=lambda f: f.stat().st_mtime)
+            try:
+                os.link(src, self.tmp / name)
+            except OSError:
+                shutil.copy2(src, self.tmp / name)
+            self.adopted[name] = src
+        self._superseded = stale
 
     def __exit__(self, etype, exc, tb) -> bool:
         try:
@@ -462,10 +640,15 @@ class OutDir:
                   or (interrupted and self.keep_if is not None and self.keep_if(self.tmp))):
                 self.commit(self.partial_path)
             else:
-                shutil.rmtree(self.tmp, ignore_errors=True)
+                self._discard_tmp()
         finally:
             self._release()
         return False
+
+    def _discard_tmp(self) -> None:
+        if self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            _ACTIVE_STAGING.discard(self.tmp.absolute())
 
     def _release(self) -> None:
         while self._locks:
@@ -475,7 +658,10 @@ class OutDir:
         """Move the staged folder to ``target`` (default: the output folder), replacing what a
         previous cellwet run left there as a whole."""
         p, tmp = (target or self.path), self.tmp
-        force = self.force or p != self.path  # the aside folder was checked to hold only cellwet's
+        # the aside folder was checked to hold only cellwet's; a resumed run replaces the folder
+        # it resumed (checked for files cellwet did not write when it started)
+        force = self.force or self.resume or p != self.path
+        (tmp / OWNER_FILE).unlink(missing_ok=True)
         files = sorted(str(f.relative_to(tmp)) for f in tmp.rglob("*") if f.is_file())
         write_json(tmp / MARKER, {"command": self.command, "files": files, **provenance()})
         old = None
@@ -483,6 +669,7 @@ class OutDir:
             _check_target(p, force=force, resume=False)  # again: it may have changed meanwhile
             if any(p.iterdir()):
                 old = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-old-"))
+                _write_owner(old, command=self.command)  # a crash before the rename back is undone
                 os.rename(p, old / p.name)
             else:
                 p.rmdir()
@@ -491,10 +678,15 @@ class OutDir:
         except OSError as exc:
             if old is not None:
                 os.rename(old / p.name, p)  # put the previous results back
-            shutil.rmtree(tmp, ignore_errors=True)
+                shutil.rmtree(old, ignore_errors=True)
+            self._discard_tmp()
             raise CellwetError(f"output {p}: cannot move the results into place ({exc.strerror})") from None
+        _ACTIVE_STAGING.discard(tmp.absolute())
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
+        for d in self._superseded:  # the dead runs' staging folders this one continued
+            shutil.rmtree(d, ignore_errors=True)
+        self._superseded = []
         self.committed_to = p
 
 

@@ -193,6 +193,29 @@ def cases(d: Path, out: Path):
         (["bench", "--suite", "rows", "--scene", "chamber", *o("b")], "--scene", []),
         (["bench", "--suite", "extremes", "--window-s", "5", *o("b")], "--window-s", []),
         (["bench", "--suite", "sim", "--large", *o("b")], "--large", []),
+        # issue 29: every numeric option of validate and bench is range-checked before anything runs,
+        # naming the option and its range; an empty or repeated preset name is refused
+        (["validate", "--eps", "1e9", *o("v")], "argument --eps: expected an interface width from 0.5 to 4 um", []),
+        (["validate", "--eps", "0.1", *o("v")], "argument --eps: expected an interface width", []),
+        (["validate", "--young-adhesion", "45", *o("v")], "argument --young-adhesion: expected an adhesion", []),
+        (["validate", "--study", "convergence", "--convergence-nx", "0", *o("v")],
+         "argument --convergence-nx: expected an even grid size from 16 to 1024, got '0'", []),
+        (["validate", "--study", "convergence", "--convergence-nx", "63", *o("v")], "--convergence-nx", []),
+        (["validate", "--study", "convergence", "--finest-nx", "1", *o("v")],
+         "argument --finest-nx: expected a grid size from 16 to 1024, got '1'", []),
+        (["validate", "--study", "convergence", "--finest-nx", "32", *o("v")],
+         "--finest-nx 32: expected at least 64, the convergence ladder's coarsest grid", []),
+        (["validate", "--max-time-s", "0.01", *o("v")], "argument --max-time-s: expected a time limit from 2", []),
+        (["validate", "--study", "young", "--finest-nx", "64", *o("v")],
+         "--finest-nx: only for --study convergence", []),
+        (["validate", "--study", "fig2", "--eps", "1", *o("v")], "--eps: only for --study young", []),
+        (["bench", "--suite", "placement", "--presets", "draft,,standard", *o("b")],
+         "--presets: expected comma-separated preset or variant names, got an empty name in 'draft,,standard'", []),
+        (["bench", "--suite", "rows", "--presets", "draft,draft", *o("b")], "got 'draft' twice", []),
+        (["bench", "--suite", "sim", "--window-s", "0.001", *o("b")], "argument --window-s: expected a window", []),
+        (["bench", "--suite", "extremes", "--jobs", "2", *o("b")], "--jobs: only for --suite", []),
+        (["bench", "--suite", "continuation", "--quick", *o("b")], "--quick: only for --suite", []),
+        (["simulate", "single_substrate", "--checkpoint-every-s", "0", *o("s1")], "--checkpoint-every-s", []),
     ]
 
 
@@ -270,3 +293,33 @@ def test_out_that_holds_an_input_the_current_folder_or_a_link_is_refused(tmp_pat
         err = capsys.readouterr().err.strip()
         assert word in err and "\n" not in err
     assert sorted(p.name for p in data.iterdir()) == ["movie.tif"]  # nothing written, nothing lost
+
+
+def test_validate_ranges_are_the_librarys_and_it_refuses_them_too(tmp_path):
+    """The command line's ranges for validate (parse time, without importing the numerics) are
+    cellwet.paper.validation's, which refuses the same values before anything runs."""
+    from cellwet import CellwetError
+    from cellwet.paper import validation as v
+
+    cases = [("--eps", "eps_list", [v.EPS_RANGE_UM[0] - 0.01], [v.EPS_RANGE_UM[1]]),
+             ("--young-adhesion", "young_adhesions", [v.YOUNG_ADHESION_RANGE_PN[1]], [39.0]),
+             ("--convergence-nx", "convergence_nx", [v.NX_RANGE[1] + 2], [v.NX_RANGE[0]]),
+             ("--finest-nx", "finest_nx", v.NX_RANGE[0] - 1, 64),
+             ("--max-time-s", "max_time_s", v.MAX_TIME_RANGE_S[0] / 2, v.MAX_TIME_RANGE_S[1])]
+    from cellwet.cli import build_parser
+
+    parser = build_parser()
+    for option, key, bad, good in cases:
+        with pytest.raises(CellwetError, match=f"^{option} "):
+            v.check_options(**{key: bad})
+        v.check_options(**{key: good})
+        for value, ok in ((bad, False), (good, True)):
+            text = str(value[0] if isinstance(value, list) else value)
+            if ok:
+                parser.parse_args(["validate", option, text, "--out", "o"])
+            else:
+                with pytest.raises(SystemExit):
+                    parser.parse_args(["validate", option, text, "--out", "o"])
+    with pytest.raises(CellwetError, match="^--finest-nx 100: expected at least 128"):
+        v.check_options(studies=("convergence",), finest_nx=100, convergence_nx=[128, 256])
+    assert not (tmp_path / "o").exists()

@@ -8,10 +8,10 @@ marker's rim, so by default each footprint's edge is then moved to the membrane,
 of the edge's intensity profile (:func:`fitted_footprints`); ``footprint_edge="ridge"`` moves it
 to the rim's ridge instead (:func:`ridge_footprints`, a little inward of the membrane) and
 ``"threshold"`` keeps the paper's edge.
-Cells are matched between the top and bottom images by overlap of their masks (greatest
-overlap, then nearest centroid). The ratio is named in full: ``area_ratio_bottom_over_top`` (the
-quantity the Results discuss) and its inverse ``area_ratio_top_over_bottom`` (the Methods'
-wording), see NOTES.md.
+Cells are matched one to one between the top and bottom images by the overlap of their masks
+(the assignment of greatest total overlap, then of least centroid distance). The ratio is named
+in full: ``area_ratio_bottom_over_top`` (the quantity the Results discuss) and its inverse
+``area_ratio_top_over_bottom`` (the Methods' wording), see NOTES.md.
 """
 
 from __future__ import annotations
@@ -78,17 +78,34 @@ def fluorescence_mask(image: np.ndarray, *, pixel_size_um: float, min_area_um2: 
     return morphology.remove_small_objects(mask, max_size=min_px - 1) if min_px > 1 else mask
 
 
+MEASURE_COLUMNS = ["label", "area_um2", "x_um", "y_um", "perimeter_um"]
+
+
 def measure_objects(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame:
-    """Area (um^2), centroid (um) and outline length of each labelled object."""
+    """Area, centroid and outline length of each labelled object.
+
+    Parameters
+    ----------
+    labels : 2D integer array
+        0 = background (not modified).
+    pixel_size_um : float
+
+    Returns
+    -------
+    DataFrame
+        One row per object in increasing ``label`` order, columns :data:`MEASURE_COLUMNS`
+        (``label`` int64; ``area_um2``, ``x_um``, ``y_um``, ``perimeter_um`` float, scikit-image's
+        ``regionprops_table``), typed also when empty.
+    """
     from skimage import measure
 
-    rows = []
-    for r in measure.regionprops(labels):
-        cy, cx = r.centroid
-        rows.append(dict(label=r.label, area_um2=r.area * pixel_size_um ** 2,
-                         x_um=cx * pixel_size_um, y_um=cy * pixel_size_um,
-                         perimeter_um=r.perimeter * pixel_size_um))
-    return pd.DataFrame(rows, columns=["label", "area_um2", "x_um", "y_um", "perimeter_um"])
+    p = measure.regionprops_table(labels, properties=("label", "area", "centroid", "perimeter"))
+    return pd.DataFrame({"label": np.asarray(p["label"], dtype=np.int64),
+                         "area_um2": np.asarray(p["area"], dtype=float) * pixel_size_um ** 2,
+                         "x_um": np.asarray(p["centroid-1"], dtype=float) * pixel_size_um,
+                         "y_um": np.asarray(p["centroid-0"], dtype=float) * pixel_size_um,
+                         "perimeter_um": np.asarray(p["perimeter"], dtype=float) * pixel_size_um},
+                        columns=MEASURE_COLUMNS)
 
 
 FOOTPRINT_EDGES = ("fit", "ridge", "threshold")
@@ -402,54 +419,86 @@ def contact_labels(image: np.ndarray, *, pixel_size_um: float, cell_diameter_um:
     return lab
 
 
+def _assign(score: np.ndarray, allowed: np.ndarray, *, maximize: bool) -> list[tuple[int, int]]:
+    """The (row, column) pairs of a one-to-one assignment over the ``allowed`` entries of ``score``
+    by scipy's ``linear_sum_assignment``: with ``maximize`` the greatest total score (a disallowed
+    entry scores 0); else as many pairs as possible, then the least total score. Pairs on a
+    disallowed entry are dropped."""
+    from scipy.optimize import linear_sum_assignment
+
+    if not allowed.any():
+        return []
+    if maximize:
+        cost = np.where(allowed, -score, 0.0)
+    else:  # a disallowed pair costs more than all allowed ones together
+        cost = np.where(allowed, score, np.abs(score[allowed]).sum() + 1.0)
+    r, c = linear_sum_assignment(cost)
+    return [(int(i), int(j)) for i, j in zip(r, c) if allowed[i, j]]
+
+
+MATCH_COLUMNS = ["label_top", "label_bottom", "x_um", "y_um", "area_top_um2", "area_bottom_um2",
+                 "area_ratio_bottom_over_top", "area_ratio_top_over_bottom"]
+
+
 def match_top_bottom(top_labels: np.ndarray, bottom_labels: np.ndarray, *,
                      pixel_size_um: float, max_distance_um: float = 10.0) -> pd.DataFrame:
-    """Pair cells between the top and bottom masks: greatest overlap, else nearest centroid
-    within ``max_distance_um``. One row per cell: a cell seen on one face with no partner on the
-    other has a contact area of zero there (label 0), a valid measurement (a cell that left that
-    face): its ratio ``other / this`` is 0 and ``this / other`` is undefined (NaN)."""
+    """Pair cells between the top and bottom masks, one to one.
+
+    First the overlapping cells, by the assignment of greatest total overlap (the pixel overlaps
+    of scikit-image's ``contingency_table``, solved by scipy's ``linear_sum_assignment``); then,
+    among the cells left, the assignment of least total centroid distance within
+    ``max_distance_um``. A cell seen on one face with no partner on the other has a contact area
+    of zero there (label 0), a valid measurement (a cell that left that face): its ratio
+    ``other / this`` is 0 and ``this / other`` is undefined (NaN).
+
+    Parameters
+    ----------
+    top_labels, bottom_labels : 2D integer arrays of one shape
+        The footprints of the two faces, 0 = background (not modified).
+    pixel_size_um : float
+    max_distance_um : float
+        The largest centroid distance of a pair that does not overlap.
+
+    Returns
+    -------
+    DataFrame
+        Columns :data:`MATCH_COLUMNS` (labels int, the rest float): the pairs by ``label_top``,
+        then the top cells without a partner, then the bottom cells without one.
+    """
+    from skimage.metrics import contingency_table
+
     top = measure_objects(top_labels, pixel_size_um=pixel_size_um).set_index("label")
     bot = measure_objects(bottom_labels, pixel_size_um=pixel_size_um).set_index("label")
-    rows = []
-    used_b: set[int] = set()
-    for lt, rt in top.iterrows():
-        overlap = bottom_labels[top_labels == lt]
-        overlap = overlap[overlap > 0]
-        cand = None
-        if overlap.size:
-            vals, counts = np.unique(overlap, return_counts=True)
-            for v in vals[np.argsort(-counts)]:
-                if int(v) not in used_b:
-                    cand = int(v)
-                    break
-        if cand is None and len(bot):
-            d = np.hypot(bot.x_um - rt.x_um, bot.y_um - rt.y_um)
-            d = d[~d.index.isin(list(used_b))]
-            if len(d) and d.min() <= max_distance_um:
-                cand = int(d.idxmin())
-        if cand is None:
-            continue
-        used_b.add(cand)
-        rb = bot.loc[cand]
-        rows.append(dict(label_top=int(lt), label_bottom=cand, x_um=0.5 * (rt.x_um + rb.x_um),
-                         y_um=0.5 * (rt.y_um + rb.y_um), area_top_um2=rt.area_um2,
-                         area_bottom_um2=rb.area_um2,
-                         area_ratio_bottom_over_top=rb.area_um2 / rt.area_um2,
-                         area_ratio_top_over_bottom=rt.area_um2 / rb.area_um2))
-    for lt, rt in top.iterrows():  # top cells with no bottom partner: no bottom contact
-        if int(lt) not in {r["label_top"] for r in rows}:
-            rows.append(dict(label_top=int(lt), label_bottom=0, x_um=rt.x_um, y_um=rt.y_um,
-                             area_top_um2=rt.area_um2, area_bottom_um2=0.0,
-                             area_ratio_bottom_over_top=0.0, area_ratio_top_over_bottom=np.nan))
-    for lb, rb in bot.iterrows():  # bottom cells with no top partner: no top contact
-        if int(lb) not in used_b:
-            rows.append(dict(label_top=0, label_bottom=int(lb), x_um=rb.x_um, y_um=rb.y_um,
-                             area_top_um2=0.0, area_bottom_um2=rb.area_um2,
-                             area_ratio_bottom_over_top=np.nan, area_ratio_top_over_bottom=0.0))
-    cols = ["label_top", "label_bottom", "x_um", "y_um", "area_top_um2", "area_bottom_um2",
-            "area_ratio_bottom_over_top", "area_ratio_top_over_bottom"]
-    out = pd.DataFrame(rows, columns=cols)
-    return out.astype({c: int if c.startswith("label") else float for c in cols})
+    pairs: list[tuple[int, int]] = []
+    if len(top) and len(bot):
+        ov = contingency_table(np.asarray(top_labels), np.asarray(bottom_labels), ignore_labels=[0])
+        ov = ov[top.index.to_numpy()][:, bot.index.to_numpy()].toarray()
+        pairs = _assign(ov, ov > 0, maximize=True)
+        free_t = np.setdiff1d(np.arange(len(top)), [i for i, _ in pairs])
+        free_b = np.setdiff1d(np.arange(len(bot)), [j for _, j in pairs])
+        d = np.hypot(top.x_um.to_numpy()[free_t, None] - bot.x_um.to_numpy()[None, free_b],
+                     top.y_um.to_numpy()[free_t, None] - bot.y_um.to_numpy()[None, free_b])
+        pairs += [(int(free_t[i]), int(free_b[j])) for i, j in _assign(d, d <= max_distance_um, maximize=False)]
+    pairs.sort()
+    rt, rb = top.iloc[[i for i, _ in pairs]], bot.iloc[[j for _, j in pairs]]
+    matched = pd.DataFrame({"label_top": rt.index.to_numpy(), "label_bottom": rb.index.to_numpy(),
+                            "x_um": 0.5 * (rt.x_um.to_numpy() + rb.x_um.to_numpy()),
+                            "y_um": 0.5 * (rt.y_um.to_numpy() + rb.y_um.to_numpy()),
+                            "area_top_um2": rt.area_um2.to_numpy(), "area_bottom_um2": rb.area_um2.to_numpy(),
+                            "area_ratio_bottom_over_top": rb.area_um2.to_numpy() / rt.area_um2.to_numpy(),
+                            "area_ratio_top_over_bottom": rt.area_um2.to_numpy() / rb.area_um2.to_numpy()})
+    # top cells with no bottom partner: no bottom contact; bottom cells with no top partner: no top contact
+    lone_t = top.drop(index=rt.index)
+    lone_b = bot.drop(index=rb.index)
+    only_top = pd.DataFrame({"label_top": lone_t.index.to_numpy(), "label_bottom": 0, "x_um": lone_t.x_um,
+                             "y_um": lone_t.y_um, "area_top_um2": lone_t.area_um2, "area_bottom_um2": 0.0,
+                             "area_ratio_bottom_over_top": 0.0, "area_ratio_top_over_bottom": np.nan})
+    only_bot = pd.DataFrame({"label_top": 0, "label_bottom": lone_b.index.to_numpy(), "x_um": lone_b.x_um,
+                             "y_um": lone_b.y_um, "area_top_um2": 0.0, "area_bottom_um2": lone_b.area_um2,
+                             "area_ratio_bottom_over_top": np.nan, "area_ratio_top_over_bottom": 0.0})
+    parts = [p.reset_index(drop=True) for p in (matched, only_top, only_bot) if len(p)]
+    out = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=MATCH_COLUMNS)
+    return out[MATCH_COLUMNS].astype({c: int if c.startswith("label") else float for c in MATCH_COLUMNS})
 
 
 def outlines(labels: np.ndarray, *, pixel_size_um: float) -> pd.DataFrame:

@@ -15,14 +15,15 @@ import pandas as pd
 from cellwet import CellwetError
 from cellwet.analysis import contact as contact_mod
 from cellwet.analysis import tracking
-from cellwet.analysis.io import Stack, open_stack, reconcile, write_ome_tiff
+from cellwet.analysis.io import (PLAIN_4D_NOTE, Stack, check_finite_plane, check_label_dtype, check_label_file,
+                                 check_label_ids, check_positive_option, open_stack, reconcile, write_ome_tiff)
 from cellwet.analysis.segment import (DEFAULT_DIC_METHOD, DEFAULT_SHEAR_ANGLE_DEG, MODALITIES, check_dic_options,
                                       segment)
 from cellwet.analysis import trainable
 from cellwet.analysis.cellpose_seg import CELLPOSE, cellpose_labels, check_cellpose
 from cellwet.analysis.provenance import run_record, sha256_file
 from cellwet.analysis.trackmate import write_trackmate_xml
-from cellwet.analysis.trainable import MODEL_FILE, load_model, predict_labels, read_model_json
+from cellwet.analysis.trainable import MODEL_FILE, load_model, predict_labels
 from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
 from cellwet.progress import progress
 
@@ -32,6 +33,10 @@ MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating"
 TRACKED_KINDS = ("dic", "phase", "fluorescence")
 KINDS = TRACKED_KINDS + ("confocal_top", "confocal_bottom", "zstack")
 CLASSICAL = "classical"
+# how track and segment make one plane of each time point of a T x Z x Y x X stack (--z-project)
+Z_PROJECTIONS = ("max", "mean")
+# the median training cell's diameter must lie in this range (um): outside it the pixel size is wrong
+TRAINING_CELL_UM = (1.0, 1000.0)
 
 
 @dataclass(frozen=True)
@@ -77,9 +82,11 @@ class TrackSettings:
                 raise CellwetError(f"{name}: expected a number >= 0, got {v!r}")
 
 
-def check_scale(stack, *, cell_diameter_um: float, what: str = "") -> None:
+def check_scale(stack, *, cell_diameter_um: float, what: str = "",
+                diameter_from: str = "--cell-diameter-um") -> None:
     """Refuse a pixel size at which the cell diameter is not a plausible number of pixels (a
-    wrong unit or a typo gives nonsense, or a failure deep in the segmentation)."""
+    wrong unit or a typo gives nonsense, or a failure deep in the segmentation); ``diameter_from``
+    names where the diameter came from in the message."""
     px = stack.pixel_size_um
     d_px = cell_diameter_um / px
     src = stack.pixel_size_source or "the file metadata"
@@ -89,26 +96,67 @@ def check_scale(stack, *, cell_diameter_um: float, what: str = "") -> None:
     if d_px < 3:
         raise CellwetError(f"{stack.path}: a {cell_diameter_um:g} um cell spans {d_px:.3g} px at the "
                            f"pixel size {px:g} um (from {src}); expected at least 3 px: check the "
-                           "pixel size or --cell-diameter-um")
+                           f"pixel size or {diameter_from}")
     if d_px > max(stack.frame_shape):
         raise CellwetError(f"{stack.path}: a {cell_diameter_um:g} um cell spans {d_px:.3g} px at the "
                            f"pixel size {px:g} um (from {src}), more than the "
                            f"{stack.frame_shape[1]}x{stack.frame_shape[0]} px frame: check the pixel "
-                           "size (in um) or --cell-diameter-um")
+                           f"size (in um) or {diameter_from}")
 
 
 def checked_frame(stack, t: int, z: int = 0) -> np.ndarray:
     """Frame ``t`` of ``stack``, refused with the file and frame named when it holds NaN or inf."""
     a = stack.frame(t, z)
-    where = f"{stack.path}, frame {t}{f', z {z}' if z else ''}"
-    if a.dtype.kind == "f":
-        if not np.isfinite(a).all():
-            n = int((~np.isfinite(a)).sum())
-            raise CellwetError(f"{where}: {n} pixel(s) hold NaN or infinite values")
-        if a.size and float(np.abs(a).max()) > 1e30:
-            raise CellwetError(f"{where}: pixel values up to {float(np.abs(a).max()):.3g}, beyond what the "
-                               "segmentation's float32 arithmetic holds (expected at most 1e30)")
+    check_finite_plane(a, f"{stack.path}, frame {t}{f', z {z}' if z else ''}")
     return a
+
+
+def check_z_options(stack, *, z: int | None = None, z_project: str | None = None) -> None:
+    """Refuse a z choice that does not fit the stack, naming the file and its z size: a T x Z x Y x X
+    stack needs ``z`` (a slice, from 0) or ``z_project`` (max or mean of the slices); a stack of one
+    plane per time point takes neither (an option that would do nothing is refused)."""
+    if z is not None and (isinstance(z, bool) or not isinstance(z, (int, np.integer)) or z < 0):
+        raise CellwetError(f"--z: expected an integer >= 0, got {z!r}")
+    if z_project is not None and z_project not in Z_PROJECTIONS:
+        raise CellwetError(f"--z-project {z_project!r}: expected one of {', '.join(Z_PROJECTIONS)}")
+    if z is not None and z_project is not None:
+        raise CellwetError(f"--z {z} and --z-project {z_project}: give one of them (a slice or a projection)")
+    n = stack.n_slices
+    plain = "; the file names no axes: read as T x Z" if PLAIN_4D_NOTE in stack.notes else ""
+    if n > 1 and z is None and z_project is None:
+        raise CellwetError(f"{stack.path}: holds {n} z slices per time point (axes {stack.axes}{plain}); "
+                           f"choose one with --z 0..{n - 1} or a projection with --z-project max|mean")
+    if n == 1 and (z is not None or z_project is not None):
+        opt = f"--z {z}" if z is not None else f"--z-project {z_project}"
+        raise CellwetError(f"{stack.path}: {opt}: the file holds one plane per time point (axes "
+                           f"{stack.axes}); --z and --z-project choose among the z slices of a T x Z x Y x X "
+                           "stack")
+    if z is not None and z >= n:
+        raise CellwetError(f"{stack.path}: --z {z}: the file holds {n} z slices per time point (0..{n - 1}, "
+                           f"axes {stack.axes}{plain})")
+
+
+def z_frame(stack, t: int, *, z: int | None = None, z_project: str | None = None) -> np.ndarray:
+    """The plane of time point ``t`` (:func:`checked_frame`): z slice ``z`` (default 0), or the
+    ``z_project`` ("max" or "mean", float32) of all its slices, read one slice at a time."""
+    if z_project is None:
+        return checked_frame(stack, t, z or 0)
+    acc = None
+    for k in range(stack.n_slices):
+        a = checked_frame(stack, t, k)
+        if z_project == "max":
+            acc = a if acc is None else np.maximum(acc, a)
+        else:
+            acc = a.astype(np.float64) if acc is None else acc + a
+    return acc if z_project == "max" else (acc / stack.n_slices).astype(np.float32)
+
+
+def z_info(stack, *, z: int | None, z_project: str | None) -> dict:
+    """What run.json records of the z choice."""
+    n = stack.n_slices
+    plane = ("the only plane" if n == 1 else f"z slice {z} of {n}" if z is not None else
+             f"{z_project} projection of {n} z slices" if z_project is not None else "none (not segmented)")
+    return dict(z_slices=n, z=z, z_project=z_project, plane=plane)
 
 
 def open_masks(path: str | Path, *, like: Stack) -> Stack:
@@ -118,11 +166,10 @@ def open_masks(path: str | Path, *, like: Stack) -> Stack:
     Refused in one line naming the file: a shape other than the stack's, z slices, a non-integer
     (float or boolean) image, a pixel size in its metadata that disagrees with the stack's."""
     path = Path(path)
+    check_label_file(path, image=like.path)
     ms = open_stack(path, require_pixel=False, sequence_axis="T")
     try:
-        if ms.dtype.kind not in "iu":
-            raise CellwetError(f"{path}: a {ms.dtype} image is not a label image; expected "
-                               "integers (0 = background, one id per object)")
+        check_label_dtype(ms.dtype, path)
         want = (like.n_frames,) + tuple(like.frame_shape)
         got = (ms.n_frames,) + tuple(ms.frame_shape)
         if ms.n_slices > 1 or got != want:
@@ -142,9 +189,7 @@ def mask_frame(masks, t: int) -> np.ndarray:
     """Frame ``t`` of a label image opened by :func:`open_masks`, as uint32 (negative ids and
     ids beyond uint32 refused, naming the file and frame)."""
     a = masks.frame(t)
-    if a.size and (int(a.min()) < 0 or int(a.max()) > np.iinfo(np.uint32).max):
-        raise CellwetError(f"{masks.path}, frame {t}: labels range {int(a.min())}..{int(a.max())}; "
-                           "expected ids 0 (background) to 4294967295")
+    check_label_ids(a, f"{masks.path}, frame {t}")
     return a.astype(np.uint32)
 
 
@@ -155,38 +200,47 @@ def label_stack(frames: list[np.ndarray]) -> np.ndarray:
     return np.stack([np.asarray(f).astype(dtype) for f in frames])
 
 
-def segment_frame(stack: Stack, t: int, *, settings: TrackSettings) -> np.ndarray:
-    """The labels of frame ``t`` by ``settings.segmenter``: the classical segmentation of
-    ``settings.modality``, or a trained model folder (:mod:`cellwet.analysis.trainable`); errors
-    name the file and frame."""
-    frame = checked_frame(stack, t)
+def segment_frame(stack: Stack, t: int, *, settings: TrackSettings, z: int | None = None,
+                  z_project: str | None = None) -> np.ndarray:
+    """The labels of frame ``t`` (its plane :func:`z_frame`) by ``settings.segmenter``: the
+    classical segmentation of ``settings.modality``, or a trained model folder
+    (:mod:`cellwet.analysis.trainable`); errors name the file and frame."""
+    frame = z_frame(stack, t, z=z, z_project=z_project)
+    where = f"{stack.path}, frame {t}"
     try:
         if settings.segmenter == CELLPOSE:
             return cellpose_labels(frame, model_path=settings.cellpose_model, pixel_size_um=stack.pixel_size_um,
                                    cell_diameter_um=settings.cell_diameter_um)
         if settings.segmenter != CLASSICAL:
             return predict_labels(load_model(settings.segmenter), frame, pixel_size_um=stack.pixel_size_um,
-                                  what=f"{stack.path}, frame {t}")
+                                  what=where)
         return segment(frame, modality=settings.modality, pixel_size_um=stack.pixel_size_um,
                        cell_diameter_um=settings.cell_diameter_um, dic_method=settings.dic_method,
                        shear_angle_deg=settings.shear_angle_deg)
     except CellwetError as e:
-        raise CellwetError(f"{stack.path}, frame {t}: {e}") from None
+        if str(e).startswith(where):
+            raise
+        raise CellwetError(f"{where}: {e}") from None
 
 
 def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: float | None = None,
                frame_interval_s: float | None = None, channel: int | None = None,
                series: int | None = None, masks: str | Path | None = None,
-               labels_out: list | None = None) -> tuple[pd.DataFrame, dict]:
+               labels_out: list | None = None, z: int | None = None,
+               z_project: str | None = None) -> tuple[pd.DataFrame, dict]:
     """Segment every frame of a stack (or take the objects of ``masks``, a label image of the
     stack's shape: see :func:`open_masks`) and link the cells. Returns (tracks, info); the tracks'
     ``label`` is each detection's id in its frame of the label image. The label frames used are
-    appended to ``labels_out`` when given."""
+    appended to ``labels_out`` when given. A T x Z x Y x X stack (an ImageJ hyperstack, an
+    OME-TIFF, a plain 4D array read as T x Z) is segmented on z slice ``z`` or on the
+    ``z_project`` of its slices (:func:`check_z_options`)."""
     with open_stack(path, pixel_size_um=pixel_size_um, frame_interval_s=frame_interval_s,
-                    require_time=True, channel=channel, series=series) as stack:
-        if stack.n_slices > 1:
-            raise CellwetError(f"{path}: holds {stack.n_slices} z slices per time point (axes "
-                               f"{stack.axes}); track reads one plane per frame")
+                    require_time=True, channel=channel, series=series, sequence_axis="TZ") as stack:
+        if masks is None:
+            check_z_options(stack, z=z, z_project=z_project)
+        elif z is not None or z_project is not None:
+            raise CellwetError(f"{'--z' if z is not None else '--z-project'}: an option of the segmentation, "
+                               "which --masks replaces")
         if stack.n_frames < 2:
             raise CellwetError(f"{path}: a time-lapse needs at least 2 frames, found "
                                f"{stack.n_frames} (axes {stack.axes}, shape {stack.shape})")
@@ -201,7 +255,7 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
                 if ms is not None:
                     lab = mask_frame(ms, t)
                 else:
-                    lab = segment_frame(stack, t, settings=settings)
+                    lab = segment_frame(stack, t, settings=settings, z=z, z_project=z_project)
                 d = tracking.detect(lab, t)
                 empty_frames += d.empty
                 dets.append(d)
@@ -213,7 +267,8 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
         info = dict(stack.info(), path=str(path), n_frames=stack.n_frames, pixel_size_um=px,
                     frame_interval_s=stack.frame_interval_s, frame_shape=list(stack.frame_shape),
                     masks=None if masks is None else str(masks),
-                    objects="masks" if masks is not None else f"segmented ({settings.modality})")
+                    objects="masks" if masks is not None else f"segmented ({settings.modality})",
+                    **z_info(stack, z=z, z_project=z_project))
     det = pd.concat(dets, ignore_index=True)
     try:
         tracks = tracking.link(det, search_range_px=settings.max_step_um / px,
@@ -221,6 +276,7 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
     except CellwetError as e:
         raise CellwetError(f"{path}: {e}") from None
     tracks = tracking.add_physical(tracks, pixel_size_um=px, frame_interval_s=info["frame_interval_s"])
+    tracks = tracking.label_by_track(tracks)  # label = particle + 1; the detected id is source_label
     info.update(n_detections=len(det), empty_frames=int(empty_frames))
     return tracks, info
 
@@ -245,7 +301,7 @@ def filter_and_measure(tracks: pd.DataFrame, *, settings: TrackSettings, frame_i
     return seg, cells
 
 
-TRACK_COLUMNS = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", "area_px"]
+TRACK_COLUMNS = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", "area_px", "source_label"]
 
 
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
@@ -253,14 +309,17 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                 lag_s: float = 45.0, force: bool = False, channel: int | None = None,
                 series: int | None = None, masks: str | None = None, linker: str = "trackpy",
                 segmenter: str = CLASSICAL, cellpose_model: str | None = None,
-                dic_method: str = DEFAULT_DIC_METHOD, shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> dict:
-    """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``), labels.tif (the
-    label image used, T x Y x X), tracks.xml (TrackMate), cells.csv, run.json. ``masks``: a label
-    image to track instead of segmenting (:func:`open_masks`); ``segmenter``: ``classical`` or a
-    model folder of ``cellwet train-segmenter``, or ``cellpose`` with the weights file
+                dic_method: str = DEFAULT_DIC_METHOD, shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG,
+                z: int | None = None, z_project: str | None = None) -> dict:
+    """``cellwet track``: tracks.csv (trackpy columns + physical + ``label``, ``source_label``),
+    labels.tif (the objects used, T x Y x X, each with its track's id ``label = particle + 1``; the
+    id it was detected with is ``source_label``), tracks.xml (TrackMate), cells.csv, run.json.
+    ``masks``: a label image to track instead of segmenting (:func:`open_masks`); ``segmenter``:
+    ``classical`` or a model folder of ``cellwet train-segmenter``, or ``cellpose`` with the weights file
     ``cellpose_model``; ``dic_method``, ``shear_angle_deg``: the classical DIC segmentation's
     (:func:`cellwet.analysis.segment.segment`). ``masks`` with another segmenter than the classical
-    is refused: the masks replace the segmentation."""
+    is refused: the masks replace the segmentation. ``z``, ``z_project``: the plane of a T x Z x Y x X
+    stack (:func:`check_z_options`), recorded in run.json's ``input``."""
     if masks is not None and segmenter != CLASSICAL:
         raise CellwetError(f"--segmenter {segmenter}: the segmentation is replaced by --masks; give one of them")
     segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
@@ -273,17 +332,20 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
         frames: list = []
         tracks, info = track_file(stack, settings=settings, pixel_size_um=pixel_size_um,
                                   frame_interval_s=frame_interval_s, channel=channel, series=series,
-                                  masks=masks, labels_out=frames)
+                                  masks=masks, labels_out=frames, z=z, z_project=z_project)
         seg, cells = filter_and_measure(tracks, settings=settings,
                                         frame_interval_s=info["frame_interval_s"])
         write_csv(outp / "tracks.csv", tracks.reindex(columns=TRACK_COLUMNS))
+        for t, f in enumerate(frames):  # one id per track: particle + 1 (new arrays; frames is ours)
+            frames[t] = tracking.relabel_by_track(f, tracks, frame=t)
         write_ome_tiff(outp / "labels.tif", label_stack(frames), axes="TYX",
                        pixel_size_um=info["pixel_size_um"], frame_interval_s=info["frame_interval_s"])
         del frames
         write_trackmate_xml(outp / "tracks.xml", tracks, pixel_size_um=info["pixel_size_um"],
                             frame_interval_s=info["frame_interval_s"],
                             frame_shape=tuple(info["frame_shape"]), n_frames=info["n_frames"],
-                            image_path=stack)
+                            image_path=stack, linker=settings.linker, max_step_um=settings.max_step_um,
+                            gap_frames=settings.gap_frames)
         write_csv(outp / "cells.csv", cells)
         write_json(outp / "run.json", provenance(command="track", input=info, settings=asdict(settings),
                                                  **run_record([stack, masks] + _model_inputs(settings))))
@@ -304,7 +366,7 @@ def checked_segmenter(segmenter: str, cellpose_model: str | None = None) -> tupl
         raise CellwetError(f"--cellpose-model: only with --segmenter cellpose, not {segmenter!r}")
     if segmenter == CLASSICAL:
         return segmenter, None
-    read_model_json(segmenter)
+    load_model(segmenter)  # model.json and the forest checked, and together, before any frame is read
     return str(Path(segmenter).resolve()), None
 
 
@@ -314,55 +376,109 @@ def _model_inputs(settings: TrackSettings) -> list:
     return [] if settings.segmenter == CLASSICAL else [Path(settings.segmenter) / MODEL_FILE]
 
 
-def _read_annotated(path, *, what: str, labels: bool) -> list[np.ndarray]:
-    """The 2D frames of an image or T x Y x X stack (TIFF through :func:`open_stack`; PNG and other
-    formats Pillow reads as one frame)."""
+def _read_annotated(path, *, what: str, labels: bool, pixel_size_um: float,
+                    image: str | Path | None = None) -> list[np.ndarray]:
+    """The 2D frames of an image or T x Y x X stack (TIFF through :func:`open_stack`, its pixel size
+    reconciled with ``pixel_size_um``; PNG and other formats Pillow reads as one frame), checked by
+    the validators ``track`` and ``segment`` use: image pixels finite
+    (:func:`~cellwet.analysis.io.check_finite_plane`); a label image (``labels``) lossless and not
+    the ``image`` itself (:func:`~cellwet.analysis.io.check_label_file`), of integers with ids 0 to
+    uint32 (:func:`~cellwet.analysis.io.check_label_dtype`, :func:`~cellwet.analysis.io.check_label_ids`)."""
     p = Path(path)
+    if labels:
+        check_label_file(p, image=image)
     if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"):
         from PIL import Image
 
         try:
-            frame = np.array(Image.open(p))
+            with Image.open(p) as im:
+                frame = np.array(im)
         except OSError as exc:
             raise CellwetError(f"{p}: cannot read the {what} ({exc})") from None
         if frame.ndim != 2:
             raise CellwetError(f"{p}: a {frame.ndim}-D image (shape {frame.shape}, colour?); expected a 2D "
                                f"single-channel {what}")
-        return [frame]
-    with open_stack(p, require_pixel=False, sequence_axis="T") as st:
-        if st.n_slices > 1:
-            raise CellwetError(f"{p}: holds {st.n_slices} z slices (axes {st.axes}); expected 2D {what} "
-                               "or a T x Y x X stack")
-        frames = [st.frame(t) for t in range(st.n_frames)]
-    if labels and frames[0].dtype.kind not in "iu":
-        raise CellwetError(f"{p}: a {frames[0].dtype} image is not a label image; expected integers "
-                           "(0 = background, one id per cell)")
+        frames = [frame]
+    else:
+        with open_stack(p, pixel_size_um=pixel_size_um, require_pixel=False, sequence_axis="T") as st:
+            if st.n_slices > 1:
+                raise CellwetError(f"{p}: holds {st.n_slices} z slices (axes {st.axes}); expected 2D {what} "
+                                   "or a T x Y x X stack")
+            frames = [st.frame(t) for t in range(st.n_frames)]
+    for t, a in enumerate(frames):
+        where = f"{p}, frame {t}" if len(frames) > 1 else str(p)
+        if labels:
+            check_label_dtype(a.dtype, p)
+            check_label_ids(a, where)
+        else:
+            check_finite_plane(a, where)
     return frames
+
+
+class _Plane:
+    """What :func:`check_scale` reads of a stack, for one training frame."""
+
+    def __init__(self, path, shape, pixel_size_um):
+        self.path, self.frame_shape, self.pixel_size_um = path, tuple(shape), pixel_size_um
+        self.pixel_size_source = "--pixel-size-um"
 
 
 def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str, force: bool = False,
                     seed: int = 0, smooth_px: float | None = None) -> dict:
     """``cellwet train-segmenter``: fit :func:`cellwet.analysis.trainable.train` on images and
     their instance masks (paired in order; a stack pairs frame by frame) and write the model folder
-    (model.joblib, model.json with the features, pixel size, training files and sha256, versions)."""
+    (model.joblib, model.json with the features, pixel size, training files and sha256, versions).
+
+    Refused in one line naming the file or option, as ``track`` and ``segment`` refuse them (the
+    same validators): a pixel size that is not finite and positive, or that disagrees with an
+    image's metadata; NaN or infinite pixels; a mask that is lossy (JPEG), not of integers, with
+    negative ids, the image itself, or of another shape; masks without objects, with a median cell
+    under 3 px or larger than the frame, or (at this pixel size) outside 1-1000 um; masks without
+    background, interior or boundary pixels; a seed that is not an integer >= 0."""
+    check_positive_option(pixel_size_um, "--pixel-size-um")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise CellwetError(f"--seed: expected an integer >= 0, got {seed!r}")
+    if smooth_px is not None and (isinstance(smooth_px, bool) or not isinstance(smooth_px, (int, float))
+                                  or not math.isfinite(smooth_px) or smooth_px < 0):
+        raise CellwetError(f"--smooth-px: expected a finite number >= 0, got {smooth_px!r}")
     if len(images) != len(masks):
         raise CellwetError(f"train-segmenter: {len(images)} --images but {len(masks)} --masks; expected "
                            "one mask file per image file, in the same order")
-    imgs, labs = [], []
+    imgs, labs, sources = [], [], []
     for ip, mp in zip(images, masks):
-        fi = _read_annotated(ip, what="images", labels=False)
-        fm = _read_annotated(mp, what="masks", labels=True)
+        fi = _read_annotated(ip, what="images", labels=False, pixel_size_um=pixel_size_um)
+        fm = _read_annotated(mp, what="masks", labels=True, pixel_size_um=pixel_size_um, image=ip)
         if len(fi) != len(fm) or any(a.shape != b.shape for a, b in zip(fi, fm)):
             raise CellwetError(f"{mp}: {len(fm)} frame(s) of {fm[0].shape}; expected the image's {len(fi)} "
                                f"frame(s) of {fi[0].shape} ({ip})")
+        if any(np.array_equal(a, b) for a, b in zip(fi, fm)):
+            raise CellwetError(f"{mp}: holds the same pixels as the image {ip}; expected its instance mask "
+                               "(0 = background, one id per cell)")
         imgs += fi
         labs += fm
+        sources += [str(mp)] * len(fm)
+    areas = [np.bincount(m.ravel().astype(np.int64))[1:] for m in labs]
+    areas = np.concatenate([a[a > 0] for a in areas])
+    if not areas.size:
+        raise CellwetError(f"{', '.join(map(str, masks))}: the masks hold no objects (expected labelled cells, "
+                           "0 = background)")
+    d_px = 2 * np.sqrt(float(np.median(areas)) / np.pi)
+    d_um = d_px * pixel_size_um
+    for ip, a in zip(images, imgs):
+        check_scale(_Plane(ip, a.shape, pixel_size_um), cell_diameter_um=d_um,
+                    diameter_from=f"the masks ({', '.join(map(str, masks))}: their median cell spans {d_px:.3g} px)")
+    lo, hi = TRAINING_CELL_UM
+    if not lo <= d_um <= hi:
+        raise CellwetError(f"--pixel-size-um {pixel_size_um:g}: the masks' median cell spans {d_px:.3g} px, "
+                           f"{d_um:.3g} um at this pixel size; expected cells of {lo:g} to {hi:g} um: check the "
+                           "pixel size (in um)")
     with OutDir(out, force=force, command="train-segmenter") as outp:
         forest, meta = trainable.train(imgs, labs, pixel_size_um=pixel_size_um, rng=np.random.default_rng(seed),
+                                       sources=sources,
                                        **({} if smooth_px is None else dict(smooth_px=smooth_px)))
-        meta.update(seed=seed, training=[dict(image=str(Path(i).resolve()), image_sha256=sha256_file(i),
-                                              masks=str(Path(m).resolve()), masks_sha256=sha256_file(m))
-                                         for i, m in zip(images, masks)],
+        meta.update(seed=int(seed), training=[dict(image=str(Path(i).resolve()), image_sha256=sha256_file(i),
+                                                   masks=str(Path(m).resolve()), masks_sha256=sha256_file(m))
+                                              for i, m in zip(images, masks)],
                     versions=trainable.versions())
         trainable.save_model(outp, forest, meta)
     n_obj = sum(int(len(np.unique(m)) - (m.min() == 0)) for m in labs)
@@ -373,24 +489,26 @@ def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um:
                   cell_diameter_um: float = 10.0, force: bool = False, channel: int | None = None,
                   series: int | None = None, segmenter: str = CLASSICAL,
                   cellpose_model: str | None = None, dic_method: str = DEFAULT_DIC_METHOD,
-                  shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> dict:
+                  shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG, z: int | None = None,
+                  z_project: str | None = None) -> dict:
     """``cellwet segment``: labels.tif (T x Y x X; a 2D image is one frame), objects.csv (one row
     per object: centroid in px and um, label, area), run.json. ``segmenter``: the classical
     segmentation of ``modality`` or a model folder of ``cellwet train-segmenter``. The labels.tif
-    is what ``cellwet track --masks`` reads."""
+    is what ``cellwet track --masks`` reads. ``z``, ``z_project``: the plane of each time point of
+    a stack with z slices (:func:`check_z_options`), recorded in run.json's ``input``."""
     segmenter, cellpose_model = checked_segmenter(segmenter, cellpose_model)
     settings = TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, segmenter=segmenter,
                              cellpose_model=cellpose_model, dic_method=dic_method,
                              shear_angle_deg=shear_angle_deg)
     with OutDir(out, force=force, command="segment") as outp:
-        with open_stack(stack, pixel_size_um=pixel_size_um, channel=channel, series=series) as st:
-            if st.n_slices > 1:
-                raise CellwetError(f"{stack}: holds {st.n_slices} z slices per time point (axes "
-                                   f"{st.axes}); segment reads one plane per frame")
+        with open_stack(stack, pixel_size_um=pixel_size_um, channel=channel, series=series,
+                        sequence_axis="TZ") as st:
+            check_z_options(st, z=z, z_project=z_project)
             check_scale(st, cell_diameter_um=cell_diameter_um)
-            frames = [segment_frame(st, t, settings=settings)
+            frames = [segment_frame(st, t, settings=settings, z=z, z_project=z_project)
                       for t in progress(range(st.n_frames), total=st.n_frames, desc="segment: frames")]
-            info = dict(st.info(), path=str(stack), frame_shape=list(st.frame_shape))
+            info = dict(st.info(), path=str(stack), frame_shape=list(st.frame_shape),
+                        **z_info(st, z=z, z_project=z_project))
         px = info["pixel_size_um"]
         det = pd.concat([tracking.detect(f, t) for t, f in enumerate(frames)], ignore_index=True)
         det = det.assign(x_um=det["x"] * px, y_um=det["y"] * px, area_um2=det["area_px"] * px ** 2)

@@ -3,7 +3,9 @@ column names (trackpy's ``frame, x, y, particle`` in pixels, plus ``t_s, x_um, y
 
 Linking is trackpy's (``trackpy.link``, a well-kept nearest-neighbour/subnet linker) with
 ``memory`` bridging gaps; the ids are then renumbered by first appearance (frame, then y, then
-x), so the same input always gives the same ids.
+x), so the same input always gives the same ids. A linked table's objects take one label id per
+track, ``particle + 1`` (:func:`label_by_track`, :func:`relabel_by_track`), as napari, TrackMate and
+the Cell Tracking Challenge keep them.
 """
 
 from __future__ import annotations
@@ -19,17 +21,83 @@ DETECTION_COLUMNS = ["frame", "x", "y", "area_px", "label"]
 
 
 def detect(labels: np.ndarray, frame: int) -> pd.DataFrame:
-    """Centroids (pixels) and areas of a labelled frame."""
+    """Centroids and areas of the objects of a labelled frame.
+
+    Parameters
+    ----------
+    labels : 2D integer array
+        0 = background, one id per object (not modified).
+    frame : int
+        The frame index written in the ``frame`` column.
+
+    Returns
+    -------
+    DataFrame
+        One row per object in increasing ``label`` order, columns :data:`DETECTION_COLUMNS`
+        (``x, y``: the centroid in pixels, column and row; ``area_px``; typed, also when empty).
+    """
     from skimage import measure
 
-    props = measure.regionprops(labels)
+    p = measure.regionprops_table(labels, properties=("label", "centroid", "area"))
     # typed columns, so that a frame with no cells does not turn the concatenation into objects
-    return pd.DataFrame({"frame": np.full(len(props), frame, dtype=np.int64),
-                         "x": np.array([r.centroid[1] for r in props], dtype=float),
-                         "y": np.array([r.centroid[0] for r in props], dtype=float),
-                         "area_px": np.array([r.area for r in props], dtype=float),
-                         "label": np.array([r.label for r in props], dtype=np.int64)},
+    return pd.DataFrame({"frame": np.full(len(p["label"]), frame, dtype=np.int64),
+                         "x": np.asarray(p["centroid-1"], dtype=float),
+                         "y": np.asarray(p["centroid-0"], dtype=float),
+                         "area_px": np.asarray(p["area"], dtype=float),
+                         "label": np.asarray(p["label"], dtype=np.int64)},
                         columns=DETECTION_COLUMNS)
+
+
+def label_by_track(tracks: pd.DataFrame) -> pd.DataFrame:
+    """One label id per track: ``label = particle + 1`` (0 stays the background), the detection's
+    id in its frame's label image kept as ``source_label``.
+
+    Parameters
+    ----------
+    tracks : DataFrame
+        A linked table (:func:`link`) with ``frame``, ``particle`` and ``label`` (the id in the
+        label image the object was detected in); not modified.
+
+    Returns
+    -------
+    DataFrame
+        A copy with ``label`` (int64) = ``particle + 1`` and ``source_label`` (int64) the input's
+        ``label``. Refused (:class:`~cellwet.CellwetError`) where a track holds two objects in one
+        frame, which one id per track could not tell apart.
+    """
+    if tracks.duplicated(["frame", "particle"]).any():
+        f, pid = tracks.loc[tracks.duplicated(["frame", "particle"]), ["frame", "particle"]].iloc[0]
+        raise CellwetError(f"track {int(pid)} holds two objects in frame {int(f)}; expected one per frame")
+    return tracks.assign(source_label=tracks["label"].astype(np.int64),
+                         label=tracks["particle"].astype(np.int64) + 1)
+
+
+def relabel_by_track(labels: np.ndarray, tracks: pd.DataFrame, *, frame: int) -> np.ndarray:
+    """Frame ``frame`` of a label image with each object's id replaced by its track's
+    (:func:`label_by_track`): ``source_label`` -> ``label``.
+
+    Parameters
+    ----------
+    labels : 2D integer array
+        The frame's label image, as detected (ids ``source_label``); not modified.
+    tracks : DataFrame
+        A table of :func:`label_by_track` (``frame, source_label, label``).
+    frame : int
+        Which frame of ``tracks`` ``labels`` is.
+
+    Returns
+    -------
+    ndarray
+        A new array of the shape of ``labels`` (int64): 0 = background, ``particle + 1`` on each
+        object of the frame's rows; an id of ``labels`` that no row of the frame names is dropped
+        (0): ``cellwet track`` links every object it detects, so none is.
+    """
+    from skimage.util import map_array
+
+    rows = tracks[tracks["frame"] == frame]
+    # writable copies: map_array's compiled loop refuses read-only buffers (pandas' copy-on-write views)
+    return map_array(np.array(labels, dtype=np.int64), np.array(rows["source_label"], dtype=np.int64),
+                     np.array(rows["label"], dtype=np.int64))
 
 
 LINKERS = ("trackpy", "laptrack")

@@ -6,8 +6,17 @@ Positions are physical (``spatialunits="micron"``, ``timeunits="sec"``): ``POSIT
 table (IDs 0, 1, ... in the table's order by particle and frame); one ``Track`` per particle with
 at least two spots, holding an ``Edge`` between each pair of consecutive spots (a gap the linker
 bridged is one edge); ``RADIUS`` is the radius of the circle of the object's area (``area_px``),
-``QUALITY`` is 1 (the objects are segmented, not detected with a score). ``Settings/ImageData``
-gives the image size, pixel size and frame interval.
+``QUALITY`` is 1 (the objects are segmented, not detected with a score).
+
+``Settings`` holds the elements TrackMate 7 writes, in its order and with its attribute names
+(checked against a file TrackMate 7.11.1 wrote): ``ImageData`` (the image's file name and folder,
+size, pixel size, voxel depth and frame interval), ``BasicSettings`` (the whole image),
+``DetectorSettings`` (TrackMate's label image detector, ``LABEL_IMAGE_DETECTOR``: the spots are
+the objects of ``labels.tif``, id = ``TRACK_ID + 1``), ``InitialSpotFilter``,
+``SpotFilterCollection``, ``TrackerSettings`` (TrackMate's LAP tracker,
+``SIMPLE_SPARSE_LAP_TRACKER``, with cellwet's linking range and gaps: the closest TrackMate
+tracker to cellwet's linkers, trackpy or laptrack, which the ``Log`` names) and
+``TrackFilterCollection``.
 """
 
 from __future__ import annotations
@@ -54,11 +63,54 @@ def _declare(parent: ET.Element, tag: str, features) -> None:
                       isint=isint)
 
 
+def _tracker_settings(parent: ET.Element, *, max_step_um: float, gap_frames: int) -> None:
+    """TrackMate's ``TrackerSettings`` of its simple LAP tracker: linking within ``max_step_um``,
+    gap closing within the same distance across up to ``gap_frames`` missing frames (TrackMate's
+    ``MAX_FRAME_GAP`` is the largest frame difference bridged, ``gap_frames + 1``), no splitting
+    or merging."""
+    d = _num(max_step_um)
+    tr = ET.SubElement(parent, "TrackerSettings", TRACKER_NAME="SIMPLE_SPARSE_LAP_TRACKER",
+                       CUTOFF_PERCENTILE="0.9", ALTERNATIVE_LINKING_COST_FACTOR="1.05",
+                       BLOCKING_VALUE="Infinity")
+    ET.SubElement(ET.SubElement(tr, "Linking", LINKING_MAX_DISTANCE=d), "FeaturePenalties")
+    ET.SubElement(ET.SubElement(tr, "GapClosing", ALLOW_GAP_CLOSING="true" if gap_frames > 0 else "false",
+                                GAP_CLOSING_MAX_DISTANCE=d, MAX_FRAME_GAP=str(int(gap_frames) + 1)),
+                  "FeaturePenalties")
+    ET.SubElement(ET.SubElement(tr, "TrackSplitting", ALLOW_TRACK_SPLITTING="false",
+                                SPLITTING_MAX_DISTANCE=d), "FeaturePenalties")
+    ET.SubElement(ET.SubElement(tr, "TrackMerging", ALLOW_TRACK_MERGING="false",
+                                MERGING_MAX_DISTANCE=d), "FeaturePenalties")
+
+
 def trackmate_tree(tracks: pd.DataFrame, *, pixel_size_um: float, frame_interval_s: float,
-                   frame_shape: tuple[int, int], n_frames: int,
-                   image_path: str | Path | None = None) -> ET.ElementTree:
-    """The TrackMate document of a tracks table (columns ``frame, particle, x_um, y_um, t_s``,
-    optional ``area_px``); the table is not modified."""
+                   frame_shape: tuple[int, int], n_frames: int, image_path: str | Path | None = None,
+                   linker: str = "trackpy", max_step_um: float = 8.0, gap_frames: int = 2) -> ET.ElementTree:
+    """The TrackMate document of a tracks table.
+
+    Parameters
+    ----------
+    tracks : DataFrame
+        Columns ``frame, particle, x_um, y_um, t_s``, optional ``area_px``; not modified.
+    pixel_size_um, frame_interval_s : float
+        ``ImageData``'s ``pixelwidth`` = ``pixelheight`` and ``timeinterval``.
+    frame_shape : (int, int)
+        The frames' (rows, columns): ``ImageData``'s ``height``, ``width``.
+    n_frames : int
+        ``ImageData``'s ``nframes``.
+    image_path : path, optional
+        The image tracked: ``ImageData``'s ``filename`` and ``folder`` (absolute, with a trailing
+        ``/``); empty without it.
+    linker : str
+        cellwet's linker (``trackpy`` or ``laptrack``), named in the ``Log``.
+    max_step_um, gap_frames : float, int
+        The linking search range per frame and the missing frames bridged (``TrackSettings``'s
+        ``max_step_um``, ``gap_frames``; defaults theirs): ``TrackerSettings``.
+
+    Returns
+    -------
+    ElementTree
+        The ``TrackMate`` document (``Log``, ``Model``, ``Settings``, ``GUIState``).
+    """
     need = ["frame", "particle", "x_um", "y_um", "t_s"]
     missing = [c for c in need if c not in tracks]
     if missing:
@@ -69,7 +121,10 @@ def trackmate_tree(tracks: pd.DataFrame, *, pixel_size_um: float, frame_interval
     radius_um = np.where(np.isfinite(area_um2), np.sqrt(np.nan_to_num(area_um2) / np.pi), pixel_size_um)
 
     root = ET.Element("TrackMate", version=TRACKMATE_VERSION)
-    ET.SubElement(root, "Log").text = f"Written by cellwet {__version__} (cellwet track)."
+    ET.SubElement(root, "Log").text = (
+        f"Written by cellwet {__version__} (cellwet track). Spots: the objects of labels.tif (label image "
+        f"detector; id = TRACK_ID + 1). Tracks: linked by {linker} within {max_step_um:g} um per frame, "
+        f"across up to {int(gap_frames)} missing frames (TrackerSettings: TrackMate's closest tracker).")
     model = ET.SubElement(root, "Model", spatialunits="micron", timeunits="sec")
     decl = ET.SubElement(model, "FeatureDeclarations")
     _declare(decl, "SpotFeatures", _SPOT_FEATURES)
@@ -116,8 +171,11 @@ def trackmate_tree(tracks: pd.DataFrame, *, pixel_size_um: float, frame_interval
                   pixelheight=_num(pixel_size_um), voxeldepth="1.0", timeinterval=_num(frame_interval_s))
     ET.SubElement(settings, "BasicSettings", xstart="0", xend=str(nx - 1), ystart="0", yend=str(ny - 1),
                   zstart="0", zend="0", tstart="0", tend=str(max(n_frames - 1, 0)))
+    ET.SubElement(settings, "DetectorSettings", DETECTOR_NAME="LABEL_IMAGE_DETECTOR", TARGET_CHANNEL="1",
+                  SIMPLIFY_CONTOURS="false")
     ET.SubElement(settings, "InitialSpotFilter", feature="QUALITY", value="0.0", isabove="true")
     ET.SubElement(settings, "SpotFilterCollection")
+    _tracker_settings(settings, max_step_um=max_step_um, gap_frames=gap_frames)
     ET.SubElement(settings, "TrackFilterCollection")
     ET.SubElement(root, "GUIState", state="ConfigureViews")
     tree = ET.ElementTree(root)

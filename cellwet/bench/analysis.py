@@ -164,3 +164,123 @@ def run_analysis_bench(out, *, quick: bool = False, large: bool = False, force: 
     write_json(outp / "bench_analysis.json", provenance(command="bench analysis", results=res,
                                                         segmenters=seg_rows))
     return {"table": table}
+
+
+# the train suite: which day's stacks train the segmenter, which one is held out to score it
+TRAIN_DAY, HELD_OUT_DAY = 1, 3
+TRAIN_STACKS = ("h7_PDMS", "h7_PEG")
+
+
+def _dic_pair(experiment: Path, day: int, condition: str) -> tuple[Path, Path]:
+    name = f"day{day}_L360_{condition}_dic"
+    return (experiment / "images" / f"{name}.ome.tif",
+            experiment / "truth" / "masks" / f"{name}_labels.ome.tif")
+
+
+def _first_frames(src: Path, dst: Path, n: int) -> None:
+    """The first ``n`` frames of an OME-TIFF stack, with its pixel size and frame interval."""
+    import tifffile
+
+    from cellwet.analysis.io import write_ome_tiff
+
+    st = open_stack(src, require_pixel=False, frame_interval_s=None)
+    with tifffile.TiffFile(src) as tf:
+        data = tf.series[0].asarray()[:n]
+    write_ome_tiff(dst, data, axes="TYX", pixel_size_um=st.pixel_size_um, frame_interval_s=st.frame_interval_s)
+
+
+def held_out_f1(experiment: Path, model_dir: Path | None, *, day: int = HELD_OUT_DAY, every: int = 8) -> dict:
+    """Per-object F1 at IoU 0.5 and mean IoU (:func:`cellwet.analysis.segment.match_instances`,
+    as :func:`cellwet.analysis.quality.synthetic_dic_quality` scores them) over every ``every``-th
+    frame of each DIC stack of ``day`` against its true masks: the trained model at ``model_dir``,
+    or the classical DIC segmenter (default method) when it is None."""
+    import tifffile
+
+    from cellwet.analysis import trainable
+    from cellwet.analysis.segment import match_instances
+
+    model = None if model_dir is None else trainable.load_model(model_dir)
+    f1, iou, frames = [], [], 0
+    for img in sorted((experiment / "images").glob(f"day{day}_*_dic.ome.tif")):
+        st = open_stack(img)
+        truth = tifffile.imread(experiment / "truth" / "masks" / img.name.replace("_dic.", "_dic_labels."))
+        for t in range(0, st.n_frames, every):
+            a, px = st.frame(t), st.pixel_size_um
+            pred = (segment(a, modality="dic", pixel_size_um=px, cell_diameter_um=10.0) if model is None
+                    else trainable.predict_labels(model, a, pixel_size_um=px))
+            r = match_instances(pred, truth[t])
+            f1.append(r["f1"])
+            iou.append(r["mean_iou"])
+            frames += 1
+    return dict(frames=frames, f1=float(np.mean(f1)), mean_iou=float(np.mean(iou)))
+
+
+def train_run(images: list, masks: list, out: Path, *, jobs: int, samples: int | None = None) -> dict:
+    """``cellwet train-segmenter`` in a child process (its wall time and peak RSS: the figures a
+    user sees), reading the pixel size from the files."""
+    cmd = [sys.executable, "-c", "import sys; from cellwet.cli import main; sys.exit(main(sys.argv[1:]))",
+           "-q", "train-segmenter", "--images", *map(str, images),
+           "--masks", *map(str, masks), "--jobs", str(jobs), "--out", str(out)]
+    if samples is not None:
+        cmd += ["--samples", str(samples)]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"train-segmenter failed ({done.returncode}): {done.stderr.strip()[-400:]}")
+    meta = json.loads((out / "model.json").read_text())
+    return dict(wall_s=wall, peak_rss_mb=resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+                n_training_pixels=meta["n_training_pixels"], n_training_frames=meta["n_training_frames"],
+                samples=meta.get("samples"), output=done.stdout.strip())
+
+
+@releases_out_dirs
+def run_train_bench(out, *, quick: bool = False, jobs: int | None = None, force: bool = False) -> dict:
+    """``cellwet bench --suite train``: ``cellwet train-segmenter`` on two 41-frame DIC stacks of the
+    bundled synthetic experiment (``cellwet synth --small --seed 2019``, rendered into ``out``; day
+    1, 7 um chambers, PDMS and PEG) with their true masks, on ``jobs`` threads (default 2) against a
+    2 min target, and the per-object F1 (IoU 0.5) of that model on the held-out day 3 (every 8th
+    frame of its six DIC stacks) beside the classical DIC segmenter's. ``quick``: 11 frames per
+    stack, every 20th held-out frame."""
+    from cellwet.synth.experiment import SynthConfig, write_experiment
+
+    jobs = 2 if jobs is None else int(jobs)
+    outp = prepare_out_dir(out, force=force)
+    exp = outp / "synthetic"
+    t0 = time.perf_counter()
+    write_experiment(exp, SynthConfig.small(), seed=2019)
+    t_render = time.perf_counter() - t0
+    pairs = [_dic_pair(exp, TRAIN_DAY, c) for c in TRAIN_STACKS]
+    if quick:
+        short = []
+        for i, (img, msk) in enumerate(pairs):
+            short.append((outp / f"train{i}.ome.tif", outp / f"train{i}_labels.ome.tif"))
+            _first_frames(img, short[-1][0], 11)
+            _first_frames(msk, short[-1][1], 11)
+        pairs = short
+    n_frames = [open_stack(p[0], require_pixel=False).n_frames for p in pairs]
+    run = train_run([p[0] for p in pairs], [p[1] for p in pairs], outp / "model", jobs=jobs)
+    every = 20 if quick else 8
+    trained = held_out_f1(exp, outp / "model", every=every)
+    classical = held_out_f1(exp, None, every=every)
+    target_s = 120.0
+    res = dict(training=dict(stacks=[str(p[0].name) for p in pairs], frames=n_frames, jobs=jobs, **run,
+                             target_s=target_s, meets_target=run["wall_s"] < target_s),
+               held_out=dict(day=HELD_OUT_DAY, every=every, trained=trained, classical=classical),
+               render_s=t_render)
+    lines = [f"train-segmenter on {len(pairs)} stacks of {' + '.join(map(str, n_frames))} frames "
+             f"(synthetic day {TRAIN_DAY}: {', '.join(TRAIN_STACKS)}; true masks), --jobs {jobs}: "
+             f"{run['wall_s']:.1f} s wall (target < {target_s:.0f} s: "
+             f"{'met' if run['wall_s'] < target_s else 'NOT met'}), peak RSS {run['peak_rss_mb']:.0f} MB, "
+             f"{run['n_training_pixels']} sampled pixels from {run['n_training_frames']} frames "
+             f"(budget {run['samples']})", "",
+             f"Held-out synthetic day {HELD_OUT_DAY} (every {every}th frame of its DIC stacks, per-object F1 "
+             "at IoU 0.5 against the true masks):", ""]
+    table = pd.DataFrame([dict(segmenter="trained (random forest)", **trained),
+                          dict(segmenter="classical (dic, reconstruct)", **classical)])
+    lines.append(markdown_table(table, {"segmenter": "{segmenter}", "frames": "{frames}", "F1": "{f1:.3f}",
+                                        "mean IoU": "{mean_iou:.3f}"}))
+    text = "\n".join(lines)
+    atomic_write_text(outp / "bench_train.md", text + "\n")
+    write_json(outp / "bench_train.json", provenance(command="bench train", results=res))
+    return {"table": text, **res}

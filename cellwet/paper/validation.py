@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from cellwet import CellwetError
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
 from cellwet.sim.observables import young_cap
 from cellwet.sim.params import preset
@@ -100,6 +101,51 @@ def young_table(df: pd.DataFrame) -> pd.DataFrame:
 
 
 CONVERGENCE_NX = (64, 96, 128, 192, 256)
+# the options' ranges (the command line checks the same at parse time, cellwet/cli.py)
+EPS_RANGE_UM = (0.5, 4.0)  # 0.5 um: a 512 x 256 grid at dt 6e-4 s; 4 um: half the cell's radius
+YOUNG_ADHESION_RANGE_PN = (0.0, 40.0)  # open: Young's law needs 0 < A < 2 gamma = 40 pN
+NX_RANGE = (16, 1024)  # the convergence grids (even nx; ny = nx / 2)
+MAX_TIME_RANGE_S = (2.0, 1e4)  # a speed needs samples over a few seconds
+
+
+def check_options(*, studies=("young", "fig2", "convergence"), jobs: int = 2, eps_list=None,
+                  young_adhesions=None, finest_nx=None, max_time_s=None, convergence_nx=None,
+                  quick: bool = False) -> None:
+    """Refuse, before anything runs, an option out of its range or one that leaves a study
+    nothing to run, in one line naming the option and what it expects."""
+    def bad(option: str, value, expected: str) -> CellwetError:
+        return CellwetError(f"{option} {value!r}: expected {expected}")
+
+    unknown = [s for s in studies if s not in ("young", "fig2", "convergence")]
+    if unknown or not studies:
+        raise bad("--study", unknown[0] if unknown else "", "young, fig2 or convergence")
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise bad("--jobs", jobs, "an integer >= 1")
+    lo, hi = EPS_RANGE_UM
+    for e in eps_list or ():
+        if not (isinstance(e, (int, float)) and lo <= e <= hi):
+            raise bad("--eps", e, f"an interface width from {lo:g} to {hi:g} um")
+    lo, hi = YOUNG_ADHESION_RANGE_PN
+    for a in young_adhesions or ():
+        if not (isinstance(a, (int, float)) and lo < a < hi):
+            raise bad("--young-adhesion", a, f"an adhesion above {lo:g} and below {hi:g} pN (Young's law "
+                      "needs 0 < A < 2 gamma)")
+    lo, hi = NX_RANGE
+    for n in convergence_nx or ():
+        if not (isinstance(n, int) and lo <= n <= hi and n % 2 == 0):
+            raise bad("--convergence-nx", n, f"an even grid size from {lo} to {hi}")
+    if finest_nx is not None and not (isinstance(finest_nx, int) and lo <= finest_nx <= hi):
+        raise bad("--finest-nx", finest_nx, f"a grid size from {lo} to {hi}")
+    lo, hi = MAX_TIME_RANGE_S
+    if max_time_s is not None and not (isinstance(max_time_s, (int, float)) and lo <= max_time_s <= hi):
+        raise bad("--max-time-s", max_time_s, f"a time limit from {lo:g} to {hi:g} s")
+    if "convergence" in studies and finest_nx is not None:
+        ladder = tuple(convergence_nx or ((64, 128) if quick else CONVERGENCE_NX))
+        if not [n for n in ladder if n <= finest_nx]:
+            raise bad("--finest-nx", finest_nx, f"at least {min(ladder)}, the convergence ladder's coarsest "
+                      f"grid ({', '.join(map(str, ladder))}), or it leaves nothing to run")
+
+
 
 
 @releases_out_dirs
@@ -108,7 +154,10 @@ def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"),
                    finest_nx: int | None = None, max_time_s: float | None = None,
                    convergence_nx=None) -> dict:
     """Run the chosen studies. ``eps_list`` and ``young_adhesions`` narrow the Young study,
-    ``finest_nx`` caps the convergence ladder (``convergence_nx`` picks its levels), ``max_time_s`` the crawling runs' time limit."""
+    ``finest_nx`` caps the convergence ladder (``convergence_nx`` picks its levels), ``max_time_s`` the crawling runs' time limit.
+    Each is range-checked first (:func:`check_options`)."""
+    check_options(studies=studies, jobs=jobs, eps_list=eps_list, young_adhesions=young_adhesions,
+                  finest_nx=finest_nx, max_time_s=max_time_s, convergence_nx=convergence_nx, quick=quick)
     outp = prepare_out_dir(out, force=force)
     t_max = max_time_s or (100.0 if quick else 400.0)
     todo = []

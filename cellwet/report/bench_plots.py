@@ -36,7 +36,7 @@ def plot_pareto(df: pd.DataFrame, path: Path) -> None:
         ax.axhline(0.01, color="g", lw=0.6, ls=":")
         ax.axhline(0.05, color="orange", lw=0.6, ls=":")
         ax.set_xlabel("wall time per simulated second (s/s)")
-        ax.set_ylabel("max relative error of speed and H_eff vs reference")
+        ax.set_ylabel(r"max relative error of speed and $H_\mathrm{eff}$ vs reference")
         ax.set_title(f"{scene}: error vs cost")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -48,7 +48,7 @@ def plot_placement(df: pd.DataFrame, path: Path) -> None:
     """Steady speed and H_eff against the face's offset within a grid row, one line per preset."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for ax, q, label in zip(axes, ("speed_um_per_s", "effective_height_um"),
-                            ("steady speed (um/s)", "H_eff (um)")):
+                            ("steady speed (µm/s)", r"$H_\mathrm{eff}$ (µm)")):
         for p, d in df.groupby("preset", sort=False):
             ax.plot(d.offset_rows, d[q], "o-", label=p)
             ax.plot(d.offset_rows[~d.steady], d[q][~d.steady], "kx", ms=9)
@@ -68,7 +68,8 @@ def plot_steady_pareto(sm: pd.DataFrame, path: Path) -> None:
     d = d[np.isfinite(d.mean_wall_s) & (d.mean_wall_s > 0)]
     for q, mk in (("speed_um_per_s", "o"), ("effective_height_um", "s")):
         err = 100 * d[f"{q}_mean_vs_finest_mean"].abs()
-        ax.scatter(d.mean_wall_s, err.clip(lower=1e-3), marker=mk, label=q.replace("_", " "))
+        name = {"speed_um_per_s": "speed", "effective_height_um": r"$H_\mathrm{eff}$"}[q]
+        ax.scatter(d.mean_wall_s, err.clip(lower=1e-3), marker=mk, label=name)
     for _, r in d.iterrows():
         ax.annotate(r.preset, (r.mean_wall_s, max(100 * abs(r.speed_um_per_s_mean_vs_finest_mean), 1e-3)),
                     fontsize=7, xytext=(3, 3), textcoords="offset points")

@@ -1,5 +1,5 @@
 """Model-vs-experiment plots: V_x vs chamber height per coating, experiment (mean +/- SEM over
-cells, day means shown) beside the model, absolute and normalised to each series' mean (the paper
+the day means, n days; the day means shown) beside the model, absolute and normalised to each series' mean (the paper
 compares only qualitatively); area ratio vs the model's bottom/top contact ratio where the model
 gives one."""
 
@@ -80,46 +80,71 @@ def agreement(table: pd.DataFrame) -> dict:
             "pearson_r": r}
 
 
+MARKERS = "osD^vP*X"
+
+
 def _compare_into(outp, cells, mod, exp, model, plt):
+    from cellwet.report.style import TWO_COLUMN_IN, UM, UM_PER_MIN, VX, paper_style
+
     v = cells[cells["vx_um_per_s"].notna()]
     g = v.groupby(["bottom_coating", "chamber_height_um"])["vx_um_per_s"]
     e = g.agg(["mean", "sem", "size"]).reset_index()
     dm = v.groupby(["bottom_coating", "chamber_height_um", "day"])["vx_um_per_s"].mean().reset_index()
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
-    for i, (coat, ge) in enumerate(e.groupby("bottom_coating")):
-        c = plt.cm.tab10(i)
-        axes[0].errorbar(ge.chamber_height_um, 60 * ge["mean"], yerr=60 * ge["sem"], marker="o",
-                         color=c, capsize=3, label=f"experiment {coat}")
-        d = dm[dm.bottom_coating == coat]
-        axes[0].scatter(d.chamber_height_um, 60 * d.vx_um_per_s, color=c, s=12, alpha=0.5)
-        gm = mod[mod.bottom_coating == coat].sort_values("chamber_height_um")
-        if len(gm):
-            axes[0].plot(gm.chamber_height_um, 60 * gm.speed_um_per_s, "--", color=c, label=f"model {coat}")
-            axes[1].plot(gm.chamber_height_um, gm.speed_um_per_s / gm.speed_um_per_s.mean(), "--", color=c)
-        axes[1].errorbar(ge.chamber_height_um, ge["mean"] / ge["mean"].mean(),
-                         yerr=ge["sem"] / ge["mean"].mean(), marker="o", color=c, capsize=3)
-    axes[0].set_xlabel("chamber height (um)")
-    axes[0].set_ylabel("V_x (um/min)")
-    axes[0].legend(fontsize=7)
-    axes[0].set_title("absolute (dots: day means)")
-    axes[1].set_xlabel("chamber height (um)")
-    axes[1].set_ylabel("V_x / mean over heights")
-    axes[1].set_title("normalised per series")
-    if "area_ratio_bottom_over_top" in cells and "contact_ratio_bottom_over_top" in mod:
-        r = cells.dropna(subset=["area_ratio_bottom_over_top"]).groupby(
-            ["bottom_coating", "chamber_height_um"])["area_ratio_bottom_over_top"].median().reset_index()
-        j = r.merge(mod, on=["bottom_coating", "chamber_height_um"])
-        axes[2].scatter(j.contact_ratio_bottom_over_top, j.area_ratio_bottom_over_top)
-        for _, row in j.iterrows():
-            axes[2].annotate(f"{row.bottom_coating} {row.chamber_height_um:g}",
-                             (row.contact_ratio_bottom_over_top, row.area_ratio_bottom_over_top), fontsize=7)
-        lim = [0, max(1.5, float(np.nanmax(j[["contact_ratio_bottom_over_top",
-                                               "area_ratio_bottom_over_top"]].to_numpy(), initial=1)))]
-        axes[2].plot(lim, lim, color="grey", lw=0.8)
-    axes[2].set_xlabel("model contact length ratio, bottom/top")
-    axes[2].set_ylabel("experiment area ratio, bottom/top (median)")
-    fig.tight_layout()
-    save_figure(fig, outp / "compare.png", dpi=110)
+    # the error bars: mean +/- SEM over the day means (days are the replicates), n days per point
+    dd = dm.groupby(["bottom_coating", "chamber_height_um"])["vx_um_per_s"].agg(
+        d_mean="mean", d_sem="sem", n_days="size").reset_index()
+    n_days = sorted(set(dd.n_days.astype(int)))
+    n_text = f"{n_days[0]}" if len(n_days) == 1 else f"{n_days[0]}-{n_days[-1]}"
+    with paper_style():
+        fig, axes = plt.subplots(1, 3, figsize=(TWO_COLUMN_IN, 2.6))
+        for i, (coat, ge) in enumerate(dd.groupby("bottom_coating")):
+            c = plt.cm.tab10(i)
+            ge = ge.sort_values("chamber_height_um")
+            axes[0].errorbar(ge.chamber_height_um, 60 * ge.d_mean, yerr=60 * ge.d_sem.fillna(0), marker="o",
+                             color=c, capsize=2, label=f"experiment, {coat}")
+            d = dm[dm.bottom_coating == coat]
+            axes[0].scatter(d.chamber_height_um, 60 * d.vx_um_per_s, color=c, s=8, alpha=0.5, lw=0)
+            gm = mod[mod.bottom_coating == coat].sort_values("chamber_height_um")
+            if len(gm):
+                axes[0].plot(gm.chamber_height_um, 60 * gm.speed_um_per_s, "--", color=c, label=f"model, {coat}")
+                axes[1].plot(gm.chamber_height_um, gm.speed_um_per_s / gm.speed_um_per_s.mean(), "--", color=c)
+            norm = ge.d_mean.mean()
+            axes[1].errorbar(ge.chamber_height_um, ge.d_mean / norm, yerr=ge.d_sem.fillna(0) / norm, marker="o",
+                             color=c, capsize=2)
+        for ax in axes[:2]:
+            ax.set_xlabel(f"chamber height ({UM})")
+        axes[0].set_ylabel(f"{VX} ({UM_PER_MIN})")
+        axes[0].legend(loc="best", frameon=False)
+        axes[0].set_title("a  absolute", loc="left")
+        axes[1].set_ylabel(f"{VX} / mean over heights")
+        axes[1].set_title("b  normalised per series", loc="left")
+        if "area_ratio_bottom_over_top" in cells and "contact_ratio_bottom_over_top" in mod:
+            r = cells.dropna(subset=["area_ratio_bottom_over_top"]).groupby(
+                ["bottom_coating", "chamber_height_um"])["area_ratio_bottom_over_top"].median().reset_index()
+            j = r.merge(mod, on=["bottom_coating", "chamber_height_um"])
+            # colour = coating, marker = height, named in a legend: no labels beside the points to overlap
+            coats = sorted(j.bottom_coating.unique())
+            heights = sorted(j.chamber_height_um.unique())
+            for _, row in j.iterrows():
+                axes[2].scatter(row.contact_ratio_bottom_over_top, row.area_ratio_bottom_over_top, s=18,
+                                color=plt.cm.tab10(coats.index(row.bottom_coating)),
+                                marker=MARKERS[heights.index(row.chamber_height_um) % len(MARKERS)])
+            handles = [plt.Line2D([], [], ls="", marker="o", color=plt.cm.tab10(k), label=cname)
+                       for k, cname in enumerate(coats)]
+            handles += [plt.Line2D([], [], ls="", marker=MARKERS[k % len(MARKERS)], color="0.3",
+                                   label=f"{h:g} {UM}") for k, h in enumerate(heights)]
+            lim = [0, max(1.5, float(np.nanmax(j[["contact_ratio_bottom_over_top",
+                                                   "area_ratio_bottom_over_top"]].to_numpy(), initial=1)))]
+            axes[2].plot(lim, lim, color="grey", lw=0.8)
+            if handles:
+                axes[2].legend(handles=handles, loc="upper left", frameon=False, handletextpad=0.2)
+        axes[2].set_xlabel("model contact ratio, bottom/top")
+        axes[2].set_ylabel("median area ratio, bottom/top")
+        axes[2].set_title("c  contact ratio", loc="left")
+        fig.text(0.01, 0.01, f"Points and error bars: mean ± SEM over days (n = {n_text} days per point); "
+                 "small dots: day means; dashed: model.", fontsize=7, ha="left", va="bottom")
+        fig.tight_layout(rect=(0, 0.06, 1, 1))
+        save_figure(fig, outp / "compare.png", dpi=300)
     plt.close(fig)
     table = e.rename(columns={"mean": "exp_mean_vx_um_per_s", "sem": "exp_sem_vx_um_per_s",
                               "size": "n_cells"}).merge(

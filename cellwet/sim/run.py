@@ -577,24 +577,36 @@ class Checkpoint(Observer):
 
     def __call__(self, model, state, info, record):
         if state.step % self.every == 0:
-            save_checkpoint(self.path, state, record)
+            save_checkpoint(self.path, state, record,
+                            settings={"params": model.params.to_dict(), "numerics": model.numerics.to_dict()})
         return None
 
 
-def save_checkpoint(path: Path, state: State, record: RunRecord) -> None:
+def save_checkpoint(path: Path, state: State, record: RunRecord, *, settings: dict | None = None) -> None:
+    """The state and samples, and ``settings`` (the run's ``params`` and ``numerics``, which a
+    resume checks against its own: :func:`checkpoint_settings`)."""
     import io
     import json
     from dataclasses import asdict
 
     buf = io.BytesIO()
-    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy,
-                        meta=json.dumps({"t_s": state.t_s, "step": state.step,
-                                         "frame_offset_um": state.frame_offset_um,
-                                         "x_c_lab_um": state.x_c_lab_um,
-                                         "sweep_step": state.sweep_step,
-                                         "samples": [asdict(s) for s in record.samples],
-                                         "max_area_drift": record.max_area_drift}))
+    meta = {"t_s": state.t_s, "step": state.step, "frame_offset_um": state.frame_offset_um,
+            "x_c_lab_um": state.x_c_lab_um, "sweep_step": state.sweep_step,
+            "samples": [asdict(s) for s in record.samples], "max_area_drift": record.max_area_drift}
+    if settings is not None:
+        meta["settings"] = settings
+    np.savez_compressed(buf, phi=state.phi, ux=state.ux, uy=state.uy, meta=json.dumps(meta, default=str))
     atomic_write_bytes(path, buf.getvalue())
+
+
+def checkpoint_settings(path: Path) -> dict | None:
+    """The ``params`` and ``numerics`` a checkpoint was written with (None for one written
+    without them, by an earlier release)."""
+    import json
+
+    with np.load(path) as z:
+        s = json.loads(str(z["meta"])).get("settings")
+    return s if isinstance(s, dict) else None
 
 
 def load_checkpoint(path: Path) -> tuple[State, RunRecord]:

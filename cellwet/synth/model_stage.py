@@ -175,9 +175,17 @@ def model_specs(heights_um, coatings, *, preset: str, max_time_s: float | None =
 
 
 def conditions_from_results(specs, results) -> list[ModelCondition]:
-    """Model conditions from a sweep's specs and results (same order)."""
-    return [condition_from_summary(r, bottom_coating=r["bottom_coating"], cache_key=s.key())
-            for s, r in zip(specs, results)]
+    """Model conditions from a sweep's specs and results (same order). A result without the
+    values the renderer takes (the sweep cache checks its entries' schema, so only a result of
+    another origin) is one line naming its cache key."""
+    out = []
+    for s, r in zip(specs, results):
+        try:
+            out.append(condition_from_summary(r, bottom_coating=r["bottom_coating"], cache_key=s.key()))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CellwetError(f"model run {s.key()}: its result has no usable {exc} "
+                               f"({type(exc).__name__}; expected a finished chamber run's summary)") from None
+    return out
 
 
 def run_model_stage(heights_um, coatings, *, preset: str = "standard", cache_dir: str | Path,

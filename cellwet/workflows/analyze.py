@@ -39,16 +39,12 @@ def require_scheduler_support() -> None:
 
 
 def _dask_client(scheduler):
-    """(client, whether we opened it) for an address, or a ``distributed.Client`` given (tests)."""
-    from distributed import Client
+    """(client, whether we opened it) for an address, or a ``distributed.Client`` given (tests):
+    the sweep's, which asks a ``tcp://`` address for Dask's handshake first, so that a port where
+    another service answers is one line saying so."""
+    from cellwet.sim.sweep import _dask_client as connect
 
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    try:
-        return Client(scheduler, timeout="10s"), True
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise CellwetError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler "
-                           f"({' '.join(str(exc).split())})") from None
+    return connect(scheduler)
 
 
 def _opt(v):

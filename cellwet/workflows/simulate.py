@@ -5,6 +5,8 @@ effective height, lengths, contact angle, steady flag, provenance), ``timeseries
 
 from __future__ import annotations
 
+import json
+import math
 import sys
 import zipfile
 from pathlib import Path
@@ -14,35 +16,61 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from cellwet import CellwetError
-from cellwet.outputs import OutDir, atomic_write_bytes, prepare_out_dir, save_figure, write_csv, write_json
+from cellwet.outputs import (OutDir, atomic_write_bytes, claim, json_text, release_lock, save_figure, write_csv,
+                             write_json)
 from cellwet.report.sim_plots import plot_shape
 from cellwet.sim.model import CellModel
 from cellwet.sim.params import check_memory, check_run_length
 from cellwet.sim.results import fields_npz, summarise, timeseries_frame
-from cellwet.sim.run import SimulationError, default_observers, load_checkpoint, run
+from cellwet.sim.run import SimulationError, checkpoint_settings, default_observers, load_checkpoint, run
 from cellwet.sim.scene import Scene
 
 
+class StoredSummary(dict):
+    """The summary of a run that had finished before: what ``--resume`` of a finished output
+    folder returns (nothing was run, nothing written)."""
+
+
+CHECKPOINT = "checkpoint.npz"
+
+
 def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume: bool = False,
-                   progress: bool = True) -> dict[str, Any]:
+                   progress: bool = True, checkpoint_every_s: float = 20.0) -> dict[str, Any]:
     """Run a scene to steady state (or its time limit) and write the outputs to ``out``.
 
-    A fresh run writes into a staged folder moved into place at the end (a stopped run's
-    diagnosis too); ``resume`` continues in place from ``out/checkpoint.npz``. With ``force``
-    over previous results, a run that stops (its diagnosis) or is interrupted (its checkpoint)
-    leaves them as they are and goes beside them, to ``OUT.stopped``
-    (:class:`cellwet.outputs.OutDir`); the message says where."""
+    A run writes into a staged folder moved into place at the end (a stopped run's diagnosis
+    too), with a checkpoint every ``checkpoint_every_s`` of model time. ``resume`` continues from
+    the newest checkpoint: ``out/checkpoint.npz`` (an interrupted run's) or the one in the
+    staging folder of a run that was killed (``.OUT.cellwet-tmp-*``, its owner process dead),
+    with a line saying from where and when (or that there is none: it starts at t = 0). A
+    finished ``out`` is never rerun by ``resume``: with the same settings its summary is
+    returned (:class:`StoredSummary`) with a line saying so; with other settings it is refused
+    (``--force`` reruns). With ``force`` over previous results, a run that stops (its diagnosis)
+    or is interrupted (its checkpoint) leaves them as they are and goes beside them, to
+    ``OUT.stopped`` (:class:`cellwet.outputs.OutDir`); the message says where."""
     check_run_length(scene.numerics)
     check_memory(scene.numerics)
-    if resume:
-        with prepare_out_dir(out, force=force, resume=True) as outp:
-            return _simulate_into(scene, outp, resume=True, progress=progress, shown=Path(out))
+    if not (math.isfinite(checkpoint_every_s) and checkpoint_every_s > 0):
+        raise CellwetError(f"--checkpoint-every-s: expected a finite positive number of seconds, got "
+                           f"{checkpoint_every_s!r}")
     # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from)
     od = OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
-                keep_if=lambda tmp: (tmp / "checkpoint.npz").exists())
+                keep_if=lambda tmp: (tmp / CHECKPOINT).exists(), resume=resume, adopt=(CHECKPOINT,))
+    if resume:
+        lock = claim(out)  # held over the check and the run: the finished folder cannot change meanwhile
+        try:
+            if not force and (Path(out) / "summary.json").exists():
+                return _finished(scene, Path(out))
+            return _run_staged(scene, od, out, progress=progress, checkpoint_every_s=checkpoint_every_s)
+        finally:
+            release_lock(lock)
+    return _run_staged(scene, od, out, progress=progress, checkpoint_every_s=checkpoint_every_s)
+
+
+def _run_staged(scene: Scene, od: OutDir, out, *, progress: bool, checkpoint_every_s: float) -> dict[str, Any]:
     try:
         with od as tmp:
-            return _simulate_into(scene, tmp, resume=False, progress=progress, shown=od.partial_path)
+            return _simulate_into(scene, tmp, od=od, progress=progress, checkpoint_every_s=checkpoint_every_s)
     except SimulationError as exc:
         if od.committed_to is not None and od.committed_to != od.path:
             raise SimulationError(f"{exc}; the previous results in {out} are kept") from None
@@ -55,31 +83,76 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
         raise
 
 
-def _simulate_into(scene: Scene, out: Path, *, resume: bool, progress: bool, shown: Path) -> dict[str, Any]:
+def _settings(params: dict, numerics: dict) -> dict:
+    return json.loads(json_text({"params": params, "numerics": numerics}))
+
+
+def _differences(have: dict, want: dict, *, ignore: tuple[str, ...] = ()) -> list[str]:
+    """``key: THERE there, HERE here`` for each parameter or numerics key that differs."""
+    out = []
+    for part in ("params", "numerics"):
+        a, b = have.get(part) or {}, want.get(part) or {}
+        for k in sorted(set(a) | set(b)):
+            if k not in ignore and a.get(k) != b.get(k):
+                out.append(f"{k} {a.get(k, 'unset')} there, {b.get(k, 'unset')} here")
+    return out
+
+
+def _finished(scene: Scene, out: Path) -> StoredSummary:
+    """``--resume`` of a folder holding a finished run: its summary when it is of these settings
+    (nothing is rerun), else a refusal naming what differs."""
+    f = out / "summary.json"
+    try:
+        s = json.loads(f.read_text(encoding="utf-8"))
+        if not isinstance(s, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CellwetError(f"output folder {out}: holds {f.name}, unreadable ({type(exc).__name__}); "
+                           "--resume never replaces a finished run: pass --force to run it again") from None
+    diff = _differences(_settings(s.get("params"), s.get("numerics")),
+                        _settings(scene.params.to_dict(), scene.numerics.to_dict()))
+    if diff:
+        raise CellwetError(f"output folder {out}: holds a finished run of other settings "
+                           f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); --resume never "
+                           "replaces a finished run: pass --force to replace it, or choose another --out")
+    print(f"cellwet simulate: {out} holds this run, finished (t = {_t(s.get('sim_time_s'))} s); "
+          "nothing to resume, nothing rerun (--force runs it again)", file=sys.stderr, flush=True)
+    return StoredSummary(s)
+
+
+def _t(v) -> str:
+    try:
+        return f"{float(v):.1f}"
+    except (TypeError, ValueError):
+        return "?"
+
+
+def _simulate_into(scene: Scene, out: Path, *, od: OutDir, progress: bool,
+                   checkpoint_every_s: float) -> dict[str, Any]:
     model = CellModel(scene.params, scene.numerics)
-    ckpt = out / "checkpoint.npz"
+    ckpt = out / CHECKPOINT
     state = record = None
-    if resume and ckpt.exists():
-        try:
-            with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
-                bad = z.testzip()
-                if bad is not None or "meta.npy" not in z.namelist():
-                    raise ValueError(f"member {bad or 'meta.npy'} is damaged or missing")
-            state, record = load_checkpoint(ckpt)
-        except Exception as exc:
-            raise CellwetError(f"checkpoint {shown / ckpt.name}: corrupt or unreadable "
-                               f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
-                               "delete it to start again, or run without --resume") from None
-        if state.phi.shape != model.grid.shape:
-            raise CellwetError(f"checkpoint {shown / ckpt.name}: grid {state.phi.shape} does not "
-                               f"match the scene's {model.grid.shape}")
-    observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ")
+    resumed_from = None
+    if od.resume:
+        src = od.adopted.get(CHECKPOINT)
+        if src is None:
+            print(f"cellwet simulate: --resume: no checkpoint in {od.path} nor in a staging folder of a "
+                  "killed run beside it; starting at t = 0", file=sys.stderr, flush=True)
+        else:
+            state, record = _load_checked(ckpt, src, model, scene)
+            resumed_from = state.t_s
+            print(f"cellwet simulate: resuming from {src} at t = {state.t_s:.2f} s (step {state.step})",
+                  file=sys.stderr, flush=True)
+    observers = default_observers(model, progress=progress, checkpoint=ckpt, label=f"[{scene.name}] ",
+                                  checkpoint_every_s=checkpoint_every_s)
     try:
         state, record = run(model, state, observers, record)
     except SimulationError as exc:
         written = write_stopped_run(out, model, exc)
-        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in {shown})") from None
+        raise SimulationError(f"{exc} (written for diagnosis: {', '.join(written)} in "
+                              f"{od.partial_path})") from None
     summary = summarise(model, state, record, scene)
+    summary["resumed_from_t_s"] = resumed_from
     write_csv(out / "timeseries.csv", timeseries_frame(record))
     atomic_write_bytes(out / "fields.npz", fields_npz(model, state))
     fig = plot_shape(model, state, f"{scene.name}: v = {summary['speed_um_per_s']:.4g} um/s, "
@@ -90,6 +163,35 @@ def _simulate_into(scene: Scene, out: Path, *, resume: bool, progress: bool, sho
     if ckpt.exists() and record.stop_reason:
         ckpt.unlink()
     return summary
+
+
+def _load_checked(ckpt: Path, shown: Path, model: CellModel, scene: Scene):
+    """The state and record of checkpoint ``ckpt`` (found at ``shown``), refused in one line
+    naming it when it is damaged or of another grid or other settings."""
+    try:
+        with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
+            bad = z.testzip()
+            if bad is not None or "meta.npy" not in z.namelist():
+                raise ValueError(f"member {bad or 'meta.npy'} is damaged or missing")
+        state, record = load_checkpoint(ckpt)
+        written_by = checkpoint_settings(ckpt)
+    except Exception as exc:
+        raise CellwetError(f"checkpoint {shown}: corrupt or unreadable "
+                           f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
+                           "delete it to start again, or run without --resume") from None
+    if state.phi.shape != model.grid.shape:
+        raise CellwetError(f"checkpoint {shown}: grid {state.phi.shape} does not "
+                           f"match the scene's {model.grid.shape}")
+    if written_by is not None:
+        # a longer or shorter time limit continues the same run; anything else is another run
+        diff = _differences(_settings(written_by.get("params"), written_by.get("numerics")),
+                            _settings(scene.params.to_dict(), scene.numerics.to_dict()),
+                            ignore=("max_time_s",))
+        if diff:
+            raise CellwetError(f"checkpoint {shown}: written by a run of other settings "
+                               f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); resume it with "
+                               "the same --preset and --set, or run without --resume")
+    return state, record
 
 
 def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list[str]:

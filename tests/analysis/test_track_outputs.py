@@ -41,7 +41,9 @@ def test_label_column_points_into_labels_tif(tmp_path):
     stack = disc_movie(tmp_path)
     assert run("track", stack, "--out", tmp_path / "out", "--cell-diameter-um", 12.8) == 0
     tr = pd.read_csv(tmp_path / "out" / "tracks.csv")
-    assert list(tr.columns[:8]) == ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label"]
+    assert list(tr.columns) == ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", "area_px",
+                                "source_label"]
+    assert (tr.label == tr.particle + 1).all()  # one id per track in labels.tif
     assert len(tr) == 20 and tr.particle.nunique() == 2
     labels = tifffile.imread(tmp_path / "out" / "labels.tif")
     assert labels.shape == (10,) + SHAPE and labels.dtype == np.uint16
@@ -118,14 +120,15 @@ def masked(tmp_path):
 def check_centroids(tr, lab):
     exp = expected_centroids(lab)
     assert len(tr) == len(exp) == 3 * N_T
-    got = {(int(r.frame), int(r.label)): (r.x, r.y, r.x_um, r.y_um) for r in tr.itertuples()}
+    got = {(int(r.frame), int(r.source_label)): (r.x, r.y, r.x_um, r.y_um) for r in tr.itertuples()}
     assert set(got) == set(exp)
     for key, (x, y) in exp.items():
         gx, gy, gxu, gyu = got[key]
         assert gx == pytest.approx(x, abs=1e-9) and gy == pytest.approx(y, abs=1e-9)
         assert gxu == pytest.approx(x * PX, abs=1e-9) and gyu == pytest.approx(y * PX, abs=1e-9)
-    assert tr.groupby("label").particle.nunique().eq(1).all()  # one track per object
-    assert tr.groupby("particle").label.nunique().eq(1).all()
+    assert tr.groupby("source_label").particle.nunique().eq(1).all()  # one track per object
+    assert tr.groupby("particle").source_label.nunique().eq(1).all()
+    assert (tr.label == tr.particle + 1).all()
 
 
 def test_masks_are_tracked_with_their_exact_centroids(masked, tmp_path):
@@ -134,8 +137,10 @@ def test_masks_are_tracked_with_their_exact_centroids(masked, tmp_path):
     tr = pd.read_csv(tmp_path / "out" / "tracks.csv")
     check_centroids(tr, lab)
     written = tifffile.imread(tmp_path / "out" / "labels.tif")
-    assert written.dtype == np.uint32  # an id beyond uint16
-    np.testing.assert_array_equal(written, lab)
+    # the masks' objects under their tracks' ids (particle + 1: 1..3, so uint16 though 70000 was given)
+    assert written.dtype == np.uint16
+    track_id = dict(zip(tr.source_label, tr.label))
+    np.testing.assert_array_equal(written, np.vectorize(lambda v: track_id.get(v, 0))(lab))
     cells = pd.read_csv(tmp_path / "out" / "cells.csv").sort_values("vx_um_per_s")
     np.testing.assert_allclose(cells.vx_um_per_s, np.array([-1, 1, 2]) * PX / DT, atol=1e-12)
 
@@ -202,10 +207,11 @@ def test_analyze_uses_the_manifest_masks_column(masked, tmp_path):
     assert len(cells) == 3
     np.testing.assert_allclose(cells.vx_um_per_s, np.array([-1, 1, 2]) * PX / DT, atol=1e-12)
     tr = pd.read_csv(tmp_path / "an" / "tracks.csv")
-    assert len(tr) == 3 * N_T and set(tr.label) == set(MOVES)
+    assert len(tr) == 3 * N_T and set(tr.source_label) == set(MOVES)
+    assert (tr.label == tr.particle + 1).all()
     exp = expected_centroids(lab)
     for r in tr.itertuples():  # the kept positions are the masks' centroids
-        assert (r.x, r.y) == pytest.approx(exp[(r.frame, r.label)], abs=1e-9)
+        assert (r.x, r.y) == pytest.approx(exp[(r.frame, r.source_label)], abs=1e-9)
     man.write_text("path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,"
                    f"frame_interval_s,masks\n../{stack.name},dic,1,5,PDMS,128,,,../missing.tif\n")
     assert run("analyze", man, "--out", tmp_path / "an2") == 2
@@ -256,7 +262,7 @@ def test_tracks_xml_reads_back_as_trackmate(masked, tmp_path):
         assert len(edges) == len(rows) - 1
         chain = [(tr.frame[row_of[a]], tr.frame[row_of[b]]) for a, b in edges]
         assert sorted(chain) == list(zip(rows.frame[:-1], rows.frame[1:]))
-        if tr.label[row_of[edges[0][0]]] == 42:
+        if tr.source_label[row_of[edges[0][0]]] == 42:
             assert (4, 6) in chain  # the bridged gap is one edge
     filtered = {int(e.get("TRACK_ID")) for e in model.find("FilteredTracks").findall("TrackID")}
     assert filtered == {int(el.get("TRACK_ID")) for el in tracks_el}
@@ -304,7 +310,7 @@ def test_laptrack_linker_gives_the_trackpy_tracks_on_known_masks(masked, tmp_pat
         out[linker] = pd.read_csv(tmp_path / linker / "tracks.csv")
     lt = out["laptrack"]
     assert lt.particle.nunique() == 4  # 42 bridged, 7 split in two, 70000 whole
-    assert lt[lt.label == 42].particle.nunique() == 1 and lt[lt.label == 7].particle.nunique() == 2
+    assert lt[lt.source_label == 42].particle.nunique() == 1 and lt[lt.source_label == 7].particle.nunique() == 2
     pd.testing.assert_frame_equal(lt, out["trackpy"])
     import json
 

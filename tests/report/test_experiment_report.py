@@ -1,5 +1,6 @@
 """The experiment report (``cellwet analyze``'s report.md): well-formed markdown tables whose cells
-sit under their headings, speeds in one unit (um/min) in every table, a SuperPlot legend of days."""
+sit under their headings, speeds in one unit (um/min) in every table, a SuperPlot legend of days,
+and sentences about the comparisons only where stats.csv has the numbers they state."""
 
 import re
 
@@ -8,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cellwet.report.experiment import md_cell, speeds_per_min, superplot_figure
+from cellwet import stats as cstats
+from cellwet.report.experiment import comparison_sections, md_cell, speeds_per_min, superplot_figure
 from cellwet.synth.experiment import SynthConfig, write_experiment
 from cellwet.workflows.analyze import analyze_manifest
 
@@ -48,7 +50,7 @@ def report_dir(tmp_path_factory):
 
 def test_every_report_table_row_has_its_headers_cells(report_dir):
     tables = md_tables((report_dir / "report.md").read_text())
-    assert len(tables) == 2  # conditions, comparisons
+    assert len(tables) == 3  # conditions, speed comparisons, area-ratio comparisons
     for rows in tables:
         header, rule, body = rows[0], rows[1], rows[2:]
         assert all(set(c) == {"-"} for c in rule) and len(rule) == len(header)
@@ -59,6 +61,7 @@ def test_every_report_table_row_has_its_headers_cells(report_dir):
 
 def test_comparisons_table_holds_the_stats_numbers_under_their_headings(report_dir):
     stats = pd.read_csv(report_dir / "stats.csv")
+    stats = stats[stats.quantity == "vx_um_per_s"]
     comp = md_tables((report_dir / "report.md").read_text())[1]
     header, body = comp[0], comp[2:]
     assert len(body) == len(stats) == 6  # 4 conditions, all pairs
@@ -103,3 +106,70 @@ def test_superplot_has_a_legend_of_days():
         assert [t.get_text() for t in leg.get_texts()] == ["day 1", "day 2", "day 3"]
     finally:
         plt.close(fig)
+
+
+def test_ratio_table_holds_the_ratio_rows_of_stats_csv(report_dir):
+    s = pd.read_csv(report_dir / "stats.csv")
+    s = s[s.quantity == "area_ratio_bottom_over_top"]
+    rows = md_tables((report_dir / "report.md").read_text())[2]
+    header, body = rows[0], rows[2:]
+    assert len(s) >= 3 and len(body) == len(s) and s.p_ranksum_ratio_cells.notna().all()
+    col = {h: i for i, h in enumerate(header)}
+    for r, (_, x) in zip(body, s.iterrows()):
+        for c in ("median_ratio_a", "median_ratio_b", "p_ranksum_ratio_cells", "p_ranksum_ratio_day_medians",
+                  "p_ranksum_ratio_day_medians_holm"):
+            assert float(r[col[c]]) == pytest.approx(x[c], rel=1e-3, abs=1e-12), c
+        assert int(r[col["n_cells_a"]]) == x.n_cells_a and int(r[col["n_days_b"]]) == x.n_days_b
+    text = (report_dir / "report.md").read_text()
+    assert "exact Wilcoxon rank-sum (Mann-Whitney U) test on the day medians" in text
+    assert "(see stats.csv)" not in text
+
+
+def _comparisons():
+    """stats.csv of two speed conditions and three ratio conditions on 3 days each."""
+    rng = np.random.default_rng(7)
+    rows = []
+    for h, coat, v, ratio in ((5.0, "PDMS", 0.20, 0.9), (10.0, "PDMS", 0.12, 2.2), (5.0, "PEG", np.nan, 0.45)):
+        for day in (1, 2, 3):
+            if np.isfinite(v):
+                rows += [dict(source="dic", day=day, chamber_height_um=h, bottom_coating=coat, chamber_length_um=360.0,
+                              vx_um_per_s=x, area_ratio_bottom_over_top=np.nan) for x in rng.normal(v, 0.02, 8)]
+            rows += [dict(source="confocal", day=day, chamber_height_um=h, bottom_coating=coat,
+                          chamber_length_um=np.nan, vx_um_per_s=np.nan, area_ratio_bottom_over_top=x)
+                     for x in rng.normal(ratio, 0.05, 4)]
+    return cstats.compare_conditions(pd.DataFrame(rows))
+
+
+def test_sentences_state_the_day_level_headline_and_the_caveats():
+    c = _comparisons()
+    before = c.copy()
+    text = "\n".join(comparison_sections(c))
+    pd.testing.assert_frame_equal(c, before)
+    sp = c[c.quantity == "vx_um_per_s"].iloc[0]
+    assert "Day level (the headline; a day is one replicate): Welch t-test on the day means" in text
+    assert f"p = {sp.p_t_day_means:.2g}, Holm {sp.p_t_day_means_holm:.2g}" in text
+    assert "Cell level (the paper's tests" in text and "overstate the evidence when days differ" in text
+    assert "Mixed model (`p_mixed_model_day`" in text and "anticonservative" in text and "not a headline" in text
+    assert "exact Wilcoxon rank-sum (Mann-Whitney U) test on the day medians" in text
+    assert "With 3 vs 3 days the smallest p this test can give is 0.1" in text
+    assert "Cell level (the paper's test: Wilcoxon rank-sum on cells" in text
+    assert "3 comparison(s); each row of the table gives both medians" in text
+
+
+def test_no_sentence_claims_a_number_that_is_absent():
+    c = _comparisons()
+    speed_only = "\n".join(comparison_sections(c[c.quantity == "vx_um_per_s"]))
+    assert "No contact-area ratios to compare" in speed_only and "Mann-Whitney" not in speed_only
+    ratio_only = "\n".join(comparison_sections(c[c.quantity == "area_ratio_bottom_over_top"]))
+    assert "No two conditions with tracked cells to compare for V_x." in ratio_only
+    assert "Welch t-test on the day means" not in ratio_only and "Mixed model" not in ratio_only
+    # no day-level p-values (one day per condition), no mixed-model p-value: no sentence quoting them
+    blank = c.assign(p_t_day_means=np.nan, p_t_day_means_holm=np.nan, p_mixed_model_day=np.nan,
+                     p_ranksum_ratio_day_medians=np.nan, p_ranksum_ratio_day_medians_holm=np.nan,
+                     mixed_model_warnings="")
+    text = "\n".join(comparison_sections(blank))
+    assert "the headline" not in text and "Mann-Whitney" not in text and "Mixed model (" not in text
+    assert text.count("no day-level p-value is computed") == 2 and "Mixed model: no p-value" in text
+    assert "Cell level (the paper's tests" in text  # those numbers are there
+    empty = "\n".join(comparison_sections(cstats.compare_conditions(pd.DataFrame(columns=cstats.CONDITION_KEYS))))
+    assert "p =" not in empty and "p <" not in empty

@@ -88,3 +88,82 @@ def test_sweep_starts_the_costliest_runs_first_and_returns_them_in_spec_order(tm
     assert started == [40.0, 20.0, 10.0]
     assert [r["speed_um_per_s"] for r in out] == [10.0, 40.0, 20.0]
     assert [r["i"] for r in out] == [0, 1, 2]
+
+
+# ------------------------------------------------------------------ cache entries are checked (issue 29)
+def _same_run(a: dict, b: dict) -> bool:
+    import json
+    strip = lambda r: json.dumps({k: v for k, v in r.items() if k != "wall_s"}, sort_keys=True)  # noqa: E731
+    return strip(a) == strip(b)
+
+
+@pytest.fixture(scope="module")
+def fresh(tmp_path_factory):
+    """One tiny run's spec, its fresh result (as read back from its cache) and its valid entry."""
+    import json
+    s = spec("single_substrate", "draft", {"tag": 1}, adhesion_pN=20.0, max_time_s=1.0)
+    d = tmp_path_factory.mktemp("fresh")
+    run_sweep([s], d, progress=False)
+    text = (d / f"{s.key()}.json").read_text()
+    return s, run_sweep([s], d, progress=False)[0], json.loads(text)
+
+
+def _bad_entries(key, entry):
+    import json
+    result = {k: v for k, v in entry.items() if not k.startswith("cache_")}
+    edited = dict(entry, speed_um_per_s=entry["speed_um_per_s"] * 10)
+    return [
+        ("{}", "no checksum"),
+        ('{"error": 5, "steady": "x"}', "no checksum"),
+        ("", "is corrupt"),
+        ("   \n", "is corrupt"),
+        ("[1, 2]", "not a JSON object"),
+        (json.dumps(edited), "checksum does not match"),
+        (json.dumps(result), "no checksum (an entry of a cellwet older"),  # an old entry
+        (json.dumps(sweep.cache_entry("0" * 20, result)), "checksum does not match"),  # another run's
+        (json.dumps(sweep.cache_entry(key, {"error": 5, "steady": "x"})), "key 'error' is 5 (expected a string)"),
+        (json.dumps(sweep.cache_entry(key, {"error": "", "steady": True, "wall_s": 1.0})),
+         "key 'speed_um_per_s' missing"),
+        (json.dumps(sweep.cache_entry(key, {"error": "boom", "steady": True, "wall_s": 1.0})), "marked steady"),
+        (json.dumps(dict(entry, cache_format=1)), "cache format 1 (expected 2)"),
+    ]
+
+
+def test_a_bad_cache_entry_is_named_and_recomputed(fresh, tmp_path):
+    """The fuzz findings: `{}` was a finished run (an empty row; a claim failing with "angle nan
+    deg"), `{"error": 5, "steady": "x"}` a stopped one, an edited value was used. Each bad entry
+    is named on the progress stream with why, and the run is recomputed: the result equals a fresh
+    run's, and the entry written in its place is valid."""
+    import io
+    import json
+    s, want, entry = fresh
+    f = tmp_path / f"{s.key()}.json"
+    for text, why in _bad_entries(s.key(), entry):
+        f.write_text(text)
+        stream = io.StringIO()
+        got = run_sweep([s], tmp_path, progress=False, stream=stream)[0]
+        lines = stream.getvalue().strip().splitlines()
+        assert len(lines) == 1 and str(f) in lines[0] and why in lines[0] and "recomputed" in lines[0], (text, lines)
+        assert _same_run(got, want), text
+        assert sweep.entry_problem(s.key(), json.loads(f.read_text())) is None
+
+
+def test_a_valid_cache_entry_is_used_as_it_is(fresh, tmp_path):
+    import io
+    import json
+    s, want, entry = fresh
+    (tmp_path / f"{s.key()}.json").write_text(json.dumps(entry))
+    stream = io.StringIO()
+    got = run_sweep([s], tmp_path, progress=True, stream=stream)[0]
+    assert "1 cached, 0 to run" in stream.getvalue() and "not a valid entry" not in stream.getvalue()
+    assert got["wall_s"] == want["wall_s"] and _same_run(got, want)
+    assert not any(k.startswith("cache_") for k in got)  # the checksum is not a table label
+
+
+def test_a_failed_run_is_cached_with_its_checksum(tmp_path):
+    s = spec("single_substrate", "draft", {"case": "unstable"}, dt_s=2.0, max_time_s=50.0)
+    first = run_sweep([s], tmp_path, progress=False)[0]
+    import json
+    assert sweep.entry_problem(s.key(), json.loads((tmp_path / f"{s.key()}.json").read_text())) is None
+    again = run_sweep([s], tmp_path, progress=False)[0]
+    assert again["error"] == first["error"] and again["steady"] is False

@@ -62,3 +62,20 @@ def test_model_condition_is_what_cellwet_simulate_gives(tmp_path, capsys):
     assert quantise(s["speed_um_per_s"], digits=4) == c.speed_um_per_s
     assert quantise(s["contact_length_top_um"], step=0.01) == c.contact_length_top_um
     assert max(c.thickness_um) <= c.chamber_height_um + 0.05 and c.section_length_um[0] > 0
+
+
+def test_a_bad_model_stage_cache_entry_is_named_and_recomputed(tmp_path, capsys):
+    """The fuzz finding: a `synth --cache` entry `{}` crashed (KeyError 'params'); an edited speed
+    in a valid entry was rendered. Both are named on stderr and recomputed to the fresh condition."""
+    kw = dict(preset="draft", cache_dir=tmp_path / "cache", max_time_s=2.0)
+    (c,), _ = run_model_stage((7.0,), ("PDMS",), progress=False, **kw)
+    f = tmp_path / "cache" / f"{c.cache_key}.json"
+    good = json.loads(f.read_text())
+    capsys.readouterr()
+    for text, why in (("{}", "no checksum"),
+                      (json.dumps(dict(good, speed_um_per_s=9.0)), "its checksum does not match")):
+        f.write_text(text)
+        (again,), _ = run_model_stage((7.0,), ("PDMS",), progress=False, **kw)
+        err = capsys.readouterr().err
+        assert f"cache file {f} is not a valid entry: {why}" in err and "recomputed" in err
+        assert again == c

@@ -61,6 +61,7 @@ def test_the_bundle_design_keeps_fast_cells_and_long_movies_drop_them(bundled, a
 @pytest.mark.e2e
 def test_statistics_find_the_designed_height_effect(analysed):
     s = pd.read_csv(analysed / "stats.csv")
+    s = s[s.quantity == "vx_um_per_s"]
     row = s[(s.condition_a.str.contains("height_um=5.0 \\| bottom_coating=PDMS"))
             & (s.condition_b.str.contains("height_um=10.0 \\| bottom_coating=PDMS"))].iloc[0]
     assert row.p_t_welch_cells < 1e-3 and row.p_mixed_model_day < 1e-3

@@ -1,0 +1,285 @@
+"""Resume and staging (issue 29): a run killed with SIGKILL resumes from the checkpoint in its
+staging folder (its owner process dead) to the uninterrupted run's result; a live run's folder is
+refused to a second process naming it and its pid; ``--resume`` never reruns a finished folder;
+staging folders of dead processes are cleaned with a line (simulate and analyze); and a
+``--scheduler`` port where something other than Dask answers is said to be so."""
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cellwet import CellwetError
+from cellwet.cli import main
+from cellwet.outputs import MARKER, OWNER_FILE, OutDir, claim, owner_record, release_lock, tidy_staging
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_analyze_scheduler import experiment  # noqa: E402
+
+DRAFT = ["single_substrate", "--preset", "draft", "--quiet"]
+
+
+def cli(*args):
+    """Start ``cellwet ARGS`` as a separate process (this checkout first on the path)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "cellwet.cli", *map(str, args)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(pred, proc, what, timeout=60.0):
+    t0 = time.time()
+    while not pred() and proc.poll() is None and time.time() - t0 < timeout:
+        time.sleep(0.01)
+    assert pred(), f"never saw {what} (the run ended: rc {proc.poll()})"
+
+
+def dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def fake_staging(parent: Path, name: str, owner: dict | None, files=("partial.csv",)) -> Path:
+    d = parent / f".{name}.cellwet-tmp-{len(list(parent.iterdir()))}abc"
+    d.mkdir()
+    if owner is not None:
+        (d / OWNER_FILE).write_text(json.dumps(owner))
+    for f in files:
+        (d / f).write_bytes(b"x")
+    return d
+
+
+# ------------------------------------------------------------------------------------ resume
+def test_a_sigkilled_run_resumes_from_its_staged_checkpoint_to_the_uninterrupted_result(tmp_path):
+    from cellwet.sim.scene import build_scene
+    from cellwet.workflows.simulate import simulate_scene
+
+    out = tmp_path / "run"
+    sets = ["--set", "max_time_s=120", "--set", "adhesion_pN=20"]
+    a = cli("simulate", *DRAFT, *sets, "--checkpoint-every-s", "5", "--out", out)
+    staged = lambda: list(tmp_path.glob(".run.cellwet-tmp-*/checkpoint.npz"))  # noqa: E731
+    try:
+        wait_for(staged, a, "the first checkpoint in the staging folder")
+        # while it runs, a second process is refused, naming the folder and the run's pid
+        assert main(["simulate", *DRAFT, *sets, "--resume", "--out", str(out)]) == 2
+        os.kill(a.pid, signal.SIGKILL)
+    finally:
+        a.kill()
+        a.communicate(timeout=60)
+    assert a.returncode == -signal.SIGKILL
+    (stage,) = [p.parent for p in staged()]
+    owner = json.loads((stage / OWNER_FILE).read_text())
+    assert owner["pid"] == a.pid and owner["host"] == socket.gethostname()
+    assert not out.exists()
+
+    b = cli("simulate", *DRAFT, *sets, "--checkpoint-every-s", "5", "--resume", "--out", out)
+    _, err = b.communicate(timeout=300)
+    assert b.returncode == 0, err
+    m = re.search(rf"resuming from {re.escape(str(stage / 'checkpoint.npz'))} at t = ([0-9.]+) s", err)
+    assert m, err
+    s = json.loads((out / "summary.json").read_text())
+    assert float(m.group(1)) > 0 and s["resumed_from_t_s"] == pytest.approx(float(m.group(1)), abs=0.01)
+    # the killed run's staging folder is gone, the outputs committed with their marker, no claim left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [MARKER, "fields.npz", "shape.png", "summary.json", "timeseries.csv"])
+
+    # the uninterrupted run, to the resume's accuracy (tests/sim/test_physics.py: the same steps,
+    # phi within 1e-12)
+    scene = build_scene("single_substrate", preset_name="draft", sets={"max_time_s": 120.0, "adhesion_pN": 20.0})
+    ref = simulate_scene(scene, tmp_path / "ref", progress=False)
+    assert ref["resumed_from_t_s"] is None
+    assert s["steps"] == ref["steps"] and s["stop_reason"] == ref["stop_reason"]
+    for k in ("speed_um_per_s", "effective_height_um", "cell_length_um", "sim_time_s", "max_area_drift"):
+        assert s[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), k
+    with np.load(out / "fields.npz") as f, np.load(tmp_path / "ref" / "fields.npz") as g:
+        np.testing.assert_allclose(f["phi"], g["phi"], atol=1e-12)
+    pd.testing.assert_frame_equal(pd.read_csv(out / "timeseries.csv"), pd.read_csv(tmp_path / "ref" / "timeseries.csv"),
+                                  rtol=1e-9, atol=1e-12)
+
+
+def test_the_refusal_of_a_live_folder_names_the_folder_and_the_pid(tmp_path, capsys):
+    out = tmp_path / "run"
+    a = cli("simulate", *DRAFT, "--set", "max_time_s=2000", "--out", out)
+    try:
+        wait_for(lambda: (tmp_path / ".run.cellwet.lock").exists(), a, "the run's claim")
+        time.sleep(0.2)  # the claim's record is written right after the lock
+        for argv in (["simulate", *DRAFT, "--resume", "--out", str(out)],
+                     ["simulate", *DRAFT, "--force", "--out", str(out)]):
+            assert main(argv) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and f"output folder {out}: in use" in err[0] and f"process {a.pid}" in err[0]
+    finally:
+        a.kill()
+        a.communicate(timeout=60)
+
+
+def test_resume_of_a_finished_run_reruns_nothing_and_other_settings_are_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=3", "--out", str(out)]) == 0
+    before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=3", "--resume", "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert f"{out} holds this run, finished (t = 3.0 s); nothing to resume, nothing rerun" in cap.err
+    assert "finished earlier" in cap.out and "wrote" not in cap.out
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=5", "--resume", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"output folder {out}: holds a finished run of other settings" in err[0]
+    assert "max_time_s 3.0 there, 5.0 here" in err[0] and "--force" in err[0]
+    assert {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_resume_without_a_checkpoint_says_so_and_a_foreign_one_is_refused(tmp_path, capsys):
+    out = tmp_path / "new"
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=2", "--resume", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"--resume: no checkpoint in {out} nor in a staging folder of a killed run beside it; " \
+           "starting at t = 0" in err
+    assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] is None
+    # a checkpoint of other settings (here: another adhesion) is not continued as this run
+    from cellwet.sim.model import CellModel
+    from cellwet.sim.run import default_observers, run
+    from cellwet.sim.scene import build_scene
+
+    sc = build_scene("single_substrate", preset_name="draft", sets={"max_time_s": 1.0, "adhesion_pN": 30.0})
+    other = tmp_path / "other"
+    other.mkdir()
+    model = CellModel(sc.params, sc.numerics)
+    run(model, observers=default_observers(model, checkpoint=other / "checkpoint.npz", checkpoint_every_s=0.5))
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=2", "--resume", "--out", str(other)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"checkpoint {other / 'checkpoint.npz'}: written by a run of other settings" in err[0]
+    assert "adhesion_pN 30.0 there, 20.0 here" in err[0]
+    assert sorted(p.name for p in other.iterdir()) == ["checkpoint.npz"]  # kept as it was
+
+
+# ------------------------------------------------------------------------------------ staging
+def test_stale_staging_of_dead_processes_is_cleaned_with_a_line_live_ones_are_kept(tmp_path, capsys):
+    man = experiment(tmp_path, n=1)
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        dead = fake_staging(tmp_path, "a", {**owner_record(), "pid": dead_pid()})
+        unowned = fake_staging(tmp_path, "a", None)  # an earlier release's, or killed before its record
+        live = fake_staging(tmp_path, "a", {**owner_record(), "pid": sleeper.pid,
+                                            "start": Path(f"/proc/{sleeper.pid}/stat").read_text()
+                                            .rsplit(")", 1)[1].split()[19]})
+        reused = fake_staging(tmp_path, "a", {**owner_record(), "pid": sleeper.pid, "start": "1"})
+        remote = fake_staging(tmp_path, "a", {**owner_record(), "host": "elsewhere.example"})
+        assert main(["analyze", str(man), "--out", str(tmp_path / "a")]) == 0
+        err = capsys.readouterr().err
+        for d in (dead, unowned, reused):
+            assert not d.exists() and f"removed {d}, the staging folder of a cellwet run that did not finish" in err
+        assert live.exists() and remote.exists()
+        assert f"left {remote} alone: the staging folder of process" in err and "elsewhere.example" in err
+        assert (tmp_path / "a" / "cells.csv").exists() and not (tmp_path / "a" / OWNER_FILE).exists()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    # simulate too, and a replacement cut short between its two renames is undone
+    old = tmp_path / ".b.cellwet-old-xyz"
+    (old / "b").mkdir(parents=True)
+    (old / OWNER_FILE).write_text(json.dumps({**owner_record(), "pid": dead_pid()}))
+    (old / "b" / "summary.json").write_text('{"previous": true}\n')
+    dead = fake_staging(tmp_path, "b", {**owner_record(), "pid": dead_pid()}, files=("checkpoint.npz",))
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=2", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert f"restored {tmp_path / 'b'} from {old.name}" in err and "not empty" in err.strip().splitlines()[-1]
+    assert (tmp_path / "b" / "summary.json").read_text() == '{"previous": true}\n'
+    assert not old.exists() and not dead.exists()
+
+
+def test_a_resume_keeps_the_killed_runs_checkpoint_until_its_outputs_are_committed(tmp_path):
+    out = tmp_path / "c"
+    stale = fake_staging(tmp_path, "c", {**owner_record(), "pid": dead_pid()}, files=("checkpoint.npz",))
+    lock = claim(out)
+    try:
+        assert tidy_staging(out, lock=lock, keep=("checkpoint.npz",)) == [stale]
+    finally:
+        release_lock(lock)
+    od = OutDir(out, resume=True, adopt=("checkpoint.npz",))
+    with pytest.raises(CellwetError, match="refused"):
+        with od as tmp:
+            assert od.adopted == {"checkpoint.npz": stale / "checkpoint.npz"}
+            assert (tmp / "checkpoint.npz").read_bytes() == b"x" and json.loads(
+                (tmp / OWNER_FILE).read_text())["pid"] == os.getpid()
+            raise CellwetError("refused")
+    assert (stale / "checkpoint.npz").read_bytes() == b"x"  # a refusal loses nothing
+    with OutDir(out, resume=True, adopt=("checkpoint.npz",)) as tmp:
+        (tmp / "summary.json").write_text("{}\n")
+    assert not stale.exists() and sorted(p.name for p in out.iterdir()) == [MARKER, "checkpoint.npz", "summary.json"]
+
+
+# ------------------------------------------------------------------------------------ scheduler
+class NotDask:
+    """A TCP server on 127.0.0.1 that is not a Dask scheduler: it accepts and closes, sends
+    another protocol's banner, or holds the connection saying nothing."""
+
+    def __init__(self, mode: str):
+        self.mode, self.held = mode, []
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while True:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            if self.mode == "banner":
+                c.sendall(b"SSH-2.0-OpenSSH_8.9p1 Ubuntu-3ubuntu0.1\r\n")
+            if self.mode == "silent":
+                self.held.append(c)
+            else:
+                c.close()
+
+    def close(self):
+        self.sock.close()
+        for c in self.held:
+            c.close()
+
+
+@pytest.mark.parametrize("mode", ["close", "banner"])
+def test_a_scheduler_port_that_is_not_dask_is_said_to_be_so(tmp_path, capsys, mode):
+    pytest.importorskip("distributed")
+    man = experiment(tmp_path, n=1)
+    srv = NotDask(mode)
+    try:
+        assert main(["analyze", str(man), "--scheduler", srv.address, "--out", str(tmp_path / "x")]) == 2
+    finally:
+        srv.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--scheduler '{srv.address}': cannot talk to a Dask scheduler there" in err[0]
+    assert "memory" not in err[0] and not (tmp_path / "x").exists()
+
+
+def test_a_silent_port_and_a_closed_one_are_one_line_each_for_the_sweep_too():
+    pytest.importorskip("distributed")
+    from cellwet.sim.sweep import _dask_client
+
+    srv = NotDask("silent")
+    try:
+        t0 = time.time()
+        with pytest.raises(CellwetError, match=r"cannot talk to a Dask scheduler there \(.* sent no Dask "
+                                               r"handshake within 0.5 s"):
+            _dask_client(srv.address, timeout_s=0.5)
+        assert time.time() - t0 < 5
+    finally:
+        srv.close()
+    with pytest.raises(CellwetError, match=r"--scheduler 'tcp://127.0.0.1:1': cannot connect to a Dask scheduler"):
+        _dask_client("tcp://127.0.0.1:1", timeout_s=0.5)
+    with pytest.raises(CellwetError, match=r"--scheduler 'tcp://nohost': expected tcp://HOST:PORT"):
+        _dask_client("tcp://nohost")
