@@ -18,8 +18,28 @@ PRESET_NAMES = ("paper", "standard", "accurate", "draft")
 FOOTPRINT_EDGES = ("fit", "ridge", "threshold")
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """--help with every option's default: "(default: X)" appended to a help text that does not
+    already say its default (an option without a default, a flag, says nothing). Epilogs keep their
+    lines (the config keys of ``analyze --help``)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if ("default" in text or d is None or d is False or d is argparse.SUPPRESS or action.nargs == 0
+                or isinstance(d, list) or not action.option_strings):
+            return text
+        shown = f"{d:g}" if isinstance(d, float) else f"{d:,}" if isinstance(d, int) and d >= 10_000 else str(d)
+        return f"{text} (default: {shown})" if text else f"default: {shown}"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: ``cellwet CMD: error: ...`` and exit 2 (no usage dump)."""
+    """argparse with one-line errors: ``cellwet CMD: error: ...`` and exit 2 (no usage dump); every
+    command's --help shows each option's default (:class:`_HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -224,6 +244,7 @@ def _cmd_analyze(args) -> int:
 # train-segmenter --samples's default (cellwet.analysis.trainable.DEFAULT_SAMPLES; not imported here:
 # --help stays fast)
 _TRAIN_SAMPLES = 100_000
+_train_samples = _number(int, lambda v: v >= 3, "an integer >= 3 (one pixel per class at least)")
 
 
 def _cmd_train_segmenter(args) -> int:
@@ -294,6 +315,22 @@ def _cmd_compare(args) -> int:
           f"(slope through the origin; per condition {a['min_exp_over_model']:.3f}-{a['max_exp_over_model']:.3f}), "
           f"Pearson r {a['pearson_r']:.3f}")
     print(f"wrote {res['figure']}, compare.csv, agreement.json")
+    return 0
+
+
+def _cmd_fit(args) -> int:
+    from cellwet.workflows.fit import fit_command
+
+    res = fit_command(args.analysis_dir, config=args.config, out=args.out, force=args.force, cache=args.cache,
+                      jobs=args.jobs, scheduler=args.scheduler, progress=not args.log_quiet)
+    r = res["result"]
+    for _, row in r.summary.iterrows():
+        print(f"{row['parameter']}: {row['median']:.4g} (95% {row['q2_5']:.4g} - {row['q97_5']:.4g}), "
+              f"{row['identification']}")
+    d = r.info["diagnostics"]
+    print(f"{r.info['design']['n_runs']} runs ({r.info['design']['n_runs_excluded']} excluded), acceptance "
+          f"{d['acceptance_fraction_mean']:.2f}, autocorrelation time {max(d['autocorr_time_steps']):.1f} steps")
+    print(f"wrote {args.out}/fit.md, fit.json, posterior.csv, corner.png, predictive.png")
     return 0
 
 
@@ -454,6 +491,34 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+# analyze --help's epilog: the config keys (cellwet.analysis.config; not imported: --help stays fast;
+# a test keeps the two equal)
+_ANALYZE_EPILOG = """\
+--config FILE.toml: one table per kind of time-lapse in the manifest ([dic], [phase], [fluorescence]);
+every key optional, a missing one keeps the paper's protocol, an unknown one is refused:
+
+  [dic]
+  modality = "dic"              # dic | phase | fluorescence
+  segmenter = "classical"       # or a train-segmenter model folder, or "cellpose" with cellpose_model
+  cellpose_model = "FILE"       # segmenter = "cellpose": the weights file
+  cell_diameter_um = 10.0       # um
+  dic_method = "reconstruct"    # modality dic: reconstruct | texture
+  shear_angle_deg = 45.0        # degrees from the image's +x axis towards +y
+  lag_s = 45.0                  # s between the positions that give V_x
+  [dic.linking]
+  linker = "trackpy"            # trackpy | laptrack
+  search_range_um = 8.0         # um a cell may move between frames
+  memory_frames = 2             # frames a cell may be missed and still linked
+  [dic.filters]
+  encounter_distance_um = 12.0  # um: track pieces nearer another cell are cut
+  min_frames = 5                # keep pieces longer than this many frames
+  end_margin_um = 30.0          # um from a chamber end
+
+Full description: docs/analysis.md ("Configuring an experiment") and the command reference
+docs/commands.md, in the cellwet repository.
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cellwet", description="cellwet: phase-field model of crawling "
                                 "cells and analysis of confined-migration experiments")
@@ -508,7 +573,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("reproduce", help="reproduce the paper's simulation figures with checked claims")
     sp.add_argument("figure", nargs="+", help="fig2 fig3 fig4 s2 s3 s4 s6 s7 s8 s12, or all")
-    sp.add_argument("--preset", default="standard")
+    sp.add_argument("--preset", default="standard",
+                    help="numerics preset: " + ", ".join(PRESET_NAMES) + " (docs/performance.md)")
     sp.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel (processes)")
     sp.add_argument("--scheduler", help="run the sweep on a Dask distributed cluster (tcp://HOST:PORT)")
     sp.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -518,43 +584,52 @@ def build_parser() -> argparse.ArgumentParser:
                     help="reproduce under each reading of FILE.toml (named sets of overrides; 'builtin': the "
                     "shipped readings) with one shared run cache; writes claims_matrix.csv/.md/.png")
     sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
-    sp.add_argument("--force", action="store_true")
+    sp.add_argument("--force", action="store_true", help="replace what cellwet wrote in a non-empty --out")
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_reproduce)
 
     sp = sub.add_parser("validate", help="the simulator's validation study (Young's law, Fig. 2, convergence)")
-    sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"))
-    sp.add_argument("--jobs", type=_positive_int, default=2)
+    sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"),
+                    help="the studies to run (repeatable; default: all three)")
+    sp.add_argument("--jobs", type=_positive_int, default=2, help="runs in parallel (processes)")
     sp.add_argument("--quick", action="store_true", help="eps = 2 only, two grids, short runs")
     sp.add_argument("--eps", type=_eps_um, action="append",
-                    help="Young study: interface width(s) in um, 0.5 to 4 (the grid is refined with it)")
+                    help="Young study: interface width(s) in um, 0.5 to 4 (the grid is refined with it; repeatable; "
+                    "default: 2, 1.5 and 1 um, --quick 2 um)")
     sp.add_argument("--young-adhesion", type=_young_adhesion, action="append",
-                    help="Young study: A in pN, above 0 and below 40 (2 gamma)")
-    sp.add_argument("--finest-nx", type=_grid_nx, help="convergence: the finest grid (nx) to run, 16 to 1024")
+                    help="Young study: A in pN, above 0 and below 40 (2 gamma) (repeatable; default: 10, 20 and 30 pN)")
+    sp.add_argument("--finest-nx", type=_grid_nx, help="convergence: the finest grid (nx, points) to run, 16 to 1024 "
+                    "(default: the whole ladder)")
     sp.add_argument("--convergence-nx", type=_even_grid_nx, action="append",
-                    help="convergence: run only these nx (even, 16 to 1024)")
-    sp.add_argument("--max-time-s", type=_validate_time_s, help="time limit of the crawling runs, 2 to 10000 s")
+                    help="convergence: run only these nx (grid points, even, 16 to 1024; repeatable; default: the "
+                    "whole ladder, --quick 64 and 128)")
+    sp.add_argument("--max-time-s", type=_validate_time_s,
+                    help="time limit of the crawling runs in s of model time, 2 to 10000 (default: 400 s, "
+                    "--quick 100 s)")
     out_arg(sp)
     sp.set_defaults(func=_cmd_validate)
 
     sp = sub.add_parser("theory", help="analytical model (Eqs. 5-6, S9-S15) and its checks")
     tsub = sp.add_subparsers(dest="theory", required=True)
     tp = tsub.add_parser("point", help="Eq. 6: v = lambda beta / (4 nu H)")
-    tp.add_argument("--height-um", type=float, required=True)
-    tp.add_argument("--band-width-um", type=float, default=2.0)
-    tp.add_argument("--stress-pN-per-um", type=float, default=250.0)
-    tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0)
+    tp.add_argument("--height-um", type=float, required=True, help="the cell's height H (um)")
+    tp.add_argument("--band-width-um", type=float, default=2.0, help="the protrusion band's width lambda (um)")
+    tp.add_argument("--stress-pN-per-um", type=float, default=250.0,
+                    help="the active stress at the front beta (pN/um)")
+    tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0, help="the viscosity nu (pN s/um)")
     tp = tsub.add_parser("two-rect", help="two-rectangle cell (S14, S15)")
-    tp.add_argument("--h1-um", type=float, required=True)
-    tp.add_argument("--h2-um", type=float, required=True)
-    tp.add_argument("--length-um", type=float, default=10.0)
-    tp.add_argument("--beta", type=float, default=1.0)
-    tp.add_argument("--band-width-um", type=float, default=1.0)
-    tp.add_argument("--stress-pN-per-um", type=float, default=250.0)
-    tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0)
-    tp.add_argument("--friction-Pa-s-per-um", type=float, default=5.0)
+    tp.add_argument("--h1-um", type=float, required=True, help="the first rectangle's height (um)")
+    tp.add_argument("--h2-um", type=float, required=True, help="the second rectangle's height (um)")
+    tp.add_argument("--length-um", type=float, default=10.0, help="each rectangle's length (um)")
+    tp.add_argument("--beta", type=float, default=1.0, help="the fraction of the front stress on the second "
+                    "rectangle (S14, S15; dimensionless)")
+    tp.add_argument("--band-width-um", type=float, default=1.0, help="the protrusion band's width (um)")
+    tp.add_argument("--stress-pN-per-um", type=float, default=250.0, help="the active stress at the front (pN/um)")
+    tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0, help="the viscosity nu (pN s/um)")
+    tp.add_argument("--friction-Pa-s-per-um", type=float, default=5.0,
+                    help="the substrate friction xi_s (Pa s/um)")
     tp = tsub.add_parser("check", help="rectangle theory vs the 2D Stokes solver, H = 4-12 um")
-    tp.add_argument("--dx-um", type=float, default=0.25)
+    tp.add_argument("--dx-um", type=float, default=0.25, help="the 2D solver's grid spacing (um)")
     out_arg(tp)
     tp = tsub.add_parser("predict", help="predict a simulation's speed from its H_eff and front stress")
     tp.add_argument("run", help="a cellwet simulate output folder")
@@ -562,13 +637,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("track", help="segment and track cells in a time-lapse stack")
     sp.add_argument("stack", help="TIFF/OME-TIFF stack or a folder of per-frame TIFFs")
-    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic")
-    sp.add_argument("--pixel-size-um", type=_positive, default=None)
-    sp.add_argument("--frame-interval-s", type=_positive, default=None)
+    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic",
+                    help="how the frames are segmented: dic (thickness reconstruction), phase (local texture) "
+                    "or fluorescence (the paper's threshold)")
+    sp.add_argument("--pixel-size-um", type=_positive, default=None,
+                    help="pixel size in um (default: the file's metadata; refused when both are absent, or "
+                    "given and the metadata disagree)")
+    sp.add_argument("--frame-interval-s", type=_positive, default=None,
+                    help="time between frames in s (default: the file's metadata; as --pixel-size-um)")
     sp.add_argument("--channel", type=_index, default=None,
-                    help="channel (or colour sample) to read, from 0 (needed when the file has several)")
+                    help="channel (or colour sample) to read, from 0 (needed when the file has several; default: the "
+                    "only one)")
     sp.add_argument("--series", type=_index, default=None,
-                    help="series (position) of a multi-series file to read, from 0")
+                    help="series (position) of a multi-series file to read, from 0 (default: the only one)")
     sp.add_argument("--masks", metavar="LABELS", default=None,
                     help="track these objects instead of segmenting: a label TIFF (T x Y x X, 0 = "
                     "background, the stack's shape) or a folder of per-frame label TIFFs")
@@ -576,9 +657,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="trackpy (default) or laptrack (global LAP linker; the optional extra "
                     "cellwet[laptrack])")
     segmenter_arg(sp)
-    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
+    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0,
+                    help="the cells' diameter in um: the segmentation's scale; the linking search range is 0.8 "
+                    "of it per frame (at least 8 um), the encounter distance 1.2 of it (at least 12 um)")
     sp.add_argument("--lag-s", type=_positive, default=45.0,
-                    help="time between the positions that give V_x (paper: 45 s)")
+                    help="time in s between the positions that give V_x (the paper's: 45 s)")
     _z_args(sp)
     out_arg(sp)
     verbosity_args(sp)
@@ -586,12 +669,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("segment", help="segment the cells of an image or stack (labels.tif)")
     sp.add_argument("stack", help="TIFF/OME-TIFF image or stack, or a folder of per-frame TIFFs")
-    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic")
-    sp.add_argument("--pixel-size-um", type=_positive, default=None)
-    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
-    sp.add_argument("--series", type=_index, default=None, help="series of a multi-series file, from 0")
+    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic",
+                    help="how the frames are segmented: dic (thickness reconstruction), phase (local texture) "
+                    "or fluorescence (the paper's threshold)")
+    sp.add_argument("--pixel-size-um", type=_positive, default=None,
+                    help="pixel size in um (default: the file's metadata; refused when both are absent, or "
+                    "given and the metadata disagree)")
+    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0 (default: the only one)")
+    sp.add_argument("--series", type=_index, default=None,
+                    help="series of a multi-series file, from 0 (default: the only one)")
     segmenter_arg(sp)
-    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0)
+    sp.add_argument("--cell-diameter-um", type=_positive, default=10.0,
+                    help="the cells' diameter in um: the segmentation's scale")
     _z_args(sp)
     out_arg(sp)
     verbosity_args(sp)
@@ -604,9 +693,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="their instance masks, in the same order (0 = background, one id per cell; "
                     "lossless: TIFF or PNG, not JPEG)")
     sp.add_argument("--pixel-size-um", type=_positive, default=None,
-                    help="default: the images' file metadata (refused when absent, or when given and the "
-                    "metadata disagree)")
-    sp.add_argument("--samples", type=_positive_int, default=_TRAIN_SAMPLES, metavar="N",
+                    help="pixel size in um (default: the images' file metadata; refused when absent, or when "
+                    "given and the metadata disagree)")
+    sp.add_argument("--samples", type=_train_samples, default=_TRAIN_SAMPLES, metavar="N",
                     help="the total number of training pixels, split evenly across the 3 classes "
                     "(background, interior, boundary) and across all frames (default "
                     f"{_TRAIN_SAMPLES:,}); the forest's fitting time grows with it, not with the frames")
@@ -623,10 +712,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_train_segmenter)
 
     sp = sub.add_parser("contact", help="top/bottom contact areas from confocal images")
-    sp.add_argument("top")
-    sp.add_argument("bottom")
-    sp.add_argument("--pixel-size-um", type=_positive, default=None)
-    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0")
+    sp.add_argument("top", help="the top confocal slice: a 2D image or a T x Y x X stack (TIFF/OME-TIFF)")
+    sp.add_argument("bottom", help="the bottom confocal slice, of the top's size and time points")
+    sp.add_argument("--pixel-size-um", type=_positive, default=None,
+                    help="pixel size in um (default: the files' metadata)")
+    sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0 (default: the only one)")
     sp.add_argument("--footprint-edge", choices=FOOTPRINT_EDGES, default=FOOTPRINT_EDGES[0],
                     help="fit (default: each footprint's edge at its membrane, by a fit of the edge's "
                     "intensity profile), ridge (at its membrane rim's ridge, a little inward) or threshold "
@@ -634,20 +724,24 @@ def build_parser() -> argparse.ArgumentParser:
     out_arg(sp)
     sp.set_defaults(func=_cmd_contact)
 
-    sp = sub.add_parser("analyze", help="analyse a whole experiment from its manifest")
-    sp.add_argument("manifest")
+    sp = sub.add_parser("analyze", help="analyse a whole experiment from its manifest",
+                        epilog=_ANALYZE_EPILOG)
+    sp.add_argument("manifest", help="the manifest CSV: one row per image file (path, kind, day, "
+                    "chamber_height_um, bottom_coating, ...; docs/outputs.md, 'The manifest')")
     sp.add_argument("--config", metavar="FILE.toml", help="the analysis settings per kind (modality, "
-                    "segmenter, cell diameter, linking, filters, lag): see analysis/README.md")
+                    "segmenter, cell diameter, linking, filters, lag): the keys below (default: the paper's "
+                    "protocol)")
     sp.add_argument("--linker", choices=("trackpy", "laptrack"), default=None,
                     help="replace every kind's linker (default: the config's, else trackpy)")
-    sp.add_argument("--jobs", type=_positive_int, default=1)
+    sp.add_argument("--jobs", type=_positive_int, default=1,
+                    help="local processes for the per-file work (stacks and confocal pairs)")
     sp.add_argument("--scheduler", help="run the per-stack work on a Dask distributed cluster (tcp://HOST:PORT)")
     out_arg(sp)
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_analyze)
 
     sp = sub.add_parser("synth", help="render a synthetic experiment with ground truth")
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=int, default=0, help="the seed of the rendering (the bundle's: 2019)")
     sp.add_argument("--small", action="store_true", help="the small bundled-size experiment")
     sp.add_argument("--cache", help="run the model stage (or read it from this sweep cache) instead of "
                     "rendering from the committed model table")
@@ -662,6 +756,17 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--model", required=True, help="a model predictions folder or CSV")
     out_arg(sp)
     sp.set_defaults(func=_cmd_compare)
+
+    sp = sub.add_parser("fit", help="fit the chamber model's free parameters to an analysed experiment")
+    sp.add_argument("analysis_dir", metavar="ANALYSIS_DIR", help="a `cellwet analyze` output folder")
+    sp.add_argument("--config", required=True, metavar="FIT.toml",
+                    help="free parameters (bounds, priors), fixed ones, preset, observables: docs/fit.md")
+    sp.add_argument("--cache", metavar="DIR", help="the chamber runs' sweep cache (default OUT/runs)")
+    sp.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel (processes)")
+    sp.add_argument("--scheduler", help="run the chamber runs on a Dask distributed cluster (tcp://HOST:PORT)")
+    out_arg(sp)
+    verbosity_args(sp)
+    sp.set_defaults(func=_cmd_fit)
 
     sp = sub.add_parser("demo", help="the whole chain on the bundled synthetic experiment")
     out_arg(sp)
@@ -686,7 +791,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--presets", help="placement, rows: comma-separated presets or steady-state "
                     "variants (cellwet/bench/variants.toml, e.g. rows8-ny192); the last is "
                     "the reference (rows: default the whole study)")
-    sp.add_argument("--quick", action="store_true")
+    sp.add_argument("--quick", action="store_true", help="a shorter version of the suite")
     sp.add_argument("--window-s", type=_bench_window_s,
                     help="sim: simulated window per case, 2 to 3600 s (default 30, quick 10)")
     sp.add_argument("--large", action="store_true", help="analysis: also a 121 x 2048^2 (1 GB) stack")
@@ -746,7 +851,7 @@ def _log_internal_error(command: str, argv) -> str:
 
 # the arguments that name a command's input files or folders
 _INPUT_ARGS = ("stack", "masks", "top", "bottom", "manifest", "experiment", "model", "run_dir", "summary",
-               "config", "images", "segmenter", "cellpose_model")
+               "config", "images", "segmenter", "cellpose_model", "analysis_dir")
 
 
 def _check_out_against_inputs(args) -> None:

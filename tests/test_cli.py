@@ -92,3 +92,86 @@ def test_contact_footprint_edge_choices_are_the_analysis_ones():
     from cellwet.cli import FOOTPRINT_EDGES as CLI_EDGES
 
     assert CLI_EDGES == FOOTPRINT_EDGES and CLI_EDGES[0] == DEFAULT_FOOTPRINT_EDGE
+
+
+# ------------------------------------------------------------------ --help and the command reference
+def _commands(parser, name="cellwet"):
+    import argparse
+
+    yield name, parser
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sub, sp in a.choices.items():
+                yield from _commands(sp, f"{name} {sub}")
+
+
+def _help_of(parser, option: str) -> str:
+    a = next(a for a in parser._actions if option in a.option_strings)
+    return " ".join(parser._get_formatter()._expand_help(a).split())
+
+
+def test_every_numeric_option_says_its_default_in_help():
+    """Each option that takes a number (or has a default) says its default in --help; the flags
+    and the required options need not."""
+    import argparse
+
+    from cellwet.cli import build_parser
+
+    missing = []
+    for name, p in _commands(build_parser()):
+        for a in p._actions:
+            if (not a.option_strings or a.nargs == 0 or a.required
+                    or isinstance(a, (argparse._HelpAction, argparse._VersionAction))):
+                continue
+            numeric = isinstance(a.default, (int, float)) or getattr(a.type, "__name__", "") in ("float", "int",
+                                                                                                 "parse")
+            if (numeric or a.default is not None) and "default" not in _help_of(p, a.option_strings[-1]):
+                missing.append(f"{name} {a.option_strings[-1]}")
+    assert not missing, missing
+
+
+def test_analysis_options_give_unit_and_default():
+    from cellwet.cli import build_parser
+
+    cmds = dict(_commands(build_parser()))
+    for cmd in ("cellwet track", "cellwet segment"):
+        assert "(default: dic)" in _help_of(cmds[cmd], "--modality")
+        assert "in um (default: the file's metadata" in _help_of(cmds[cmd], "--pixel-size-um")
+        assert "diameter in um" in _help_of(cmds[cmd], "--cell-diameter-um")
+        assert "(default: 10)" in _help_of(cmds[cmd], "--cell-diameter-um")
+    assert "in s (default: the file's metadata" in _help_of(cmds["cellwet track"], "--frame-interval-s")
+    for cmd in ("cellwet analyze", "cellwet reproduce", "cellwet validate", "cellwet train-segmenter"):
+        assert "default" in _help_of(cmds[cmd], "--jobs"), cmd
+
+
+def test_analyze_help_lists_the_config_keys_not_a_repository_file(capsys):
+    """An installed package has no analysis/README.md: analyze --help names every config key itself."""
+    from cellwet.analysis.config import KEYS
+    from cellwet.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["analyze", "--help"])
+    text = capsys.readouterr().out
+    assert "analysis/README.md" not in text
+    for table, keys in KEYS.items():
+        for key in keys:
+            assert f"  {key} = " in text, key
+        if table:
+            assert f"[dic.{table}]" in text
+
+
+def test_the_command_reference_is_generated_from_the_parser():
+    """docs/commands.md is the parser's reference: regenerate it after changing an option with
+    the command in cellwet/report/commands.py's docstring."""
+    from pathlib import Path
+
+    from cellwet.cli import build_parser
+    from cellwet.report.commands import command_reference
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "commands.md"
+    want = command_reference(build_parser())
+    assert page.read_text(encoding="utf-8") == want, (
+        "docs/commands.md is out of date: python3 -c \"from cellwet.cli import build_parser; from "
+        "cellwet.report.commands import write_reference; write_reference(build_parser(), 'docs/commands.md')\"")
+    for cmd in ("track", "segment", "contact", "analyze", "train-segmenter", "theory point"):
+        assert f"## `cellwet {cmd}`" in want

@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "cellwet"
 # __version__) is below everything
 RANK = {"outputs": 0, "progress": 0,
         "sim": 1, "theory": 1, "analysis": 1, "stats": 1,
-        "synth": 2, "report": 2,
+        "synth": 2, "report": 2, "fit": 2,
         "workflows": 3, "paper": 3, "bench": 3,
         "cli": 4}
 

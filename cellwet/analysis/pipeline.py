@@ -21,7 +21,7 @@ from cellwet.analysis.segment import (DEFAULT_DIC_METHOD, DEFAULT_SHEAR_ANGLE_DE
                                       segment)
 from cellwet.analysis import trainable
 from cellwet.analysis.cellpose_seg import CELLPOSE, cellpose_labels, check_cellpose
-from cellwet.analysis.provenance import run_record, sha256_file
+from cellwet.analysis.provenance import run_record, settings_record, sha256_file
 from cellwet.analysis.trackmate import write_trackmate_xml
 from cellwet.analysis.trainable import MODEL_FILE, load_model, predict_labels
 from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
@@ -347,7 +347,7 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
                             image_path=stack, linker=settings.linker, max_step_um=settings.max_step_um,
                             gap_frames=settings.gap_frames)
         write_csv(outp / "cells.csv", cells)
-        write_json(outp / "run.json", provenance(command="track", input=info, settings=asdict(settings),
+        write_json(outp / "run.json", provenance(command="track", input=info, settings=settings_record(settings),
                                                  **run_record([stack, masks] + _model_inputs(settings))))
     return dict(n_tracks=int(tracks["particle"].nunique()) if len(tracks) else 0,
                 n_frames=info["n_frames"], n_cells=len(cells))

@@ -9,29 +9,88 @@ import shlex
 import sys
 from pathlib import Path
 
-LIBRARIES = ("numpy", "scipy", "pandas", "scikit-image", "opencv-python-headless", "tifffile", "trackpy",
-             "scikit-learn", "laptrack")
+NOT_INSTALLED = "not installed"
+# the extras whose packages are tools around cellwet, not libraries its numbers depend on
+_TOOL_EXTRAS = ("test",)
 _IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".npz", ".npy", ".czi", ".nd2", ".lif")
+# TrackSettings fields that run.json records under the analysis config's names (linking.search_range_um,
+# linking.memory_frames of ``analyze --config``), so that a recorded setting reads as the key that sets it
+CONFIG_NAMES = {"max_step_um": "search_range_um", "gap_frames": "memory_frames"}
+
+
+def _requirement_name(req: str) -> str:
+    """The distribution name of a requirement string (``"numba>=0.59"``, ``'bioio; extra == "vendor"'``)."""
+    import re
+
+    return re.split(r"[\s;<>=!~\[(@]", req.strip(), maxsplit=1)[0]
+
+
+def _declared_requirements() -> list[str]:
+    """cellwet's declared requirements: the installed metadata's, else (a source tree run without
+    installing) pyproject.toml's beside the package."""
+    from importlib.metadata import PackageNotFoundError, requires
+
+    try:
+        reqs = requires("cellwet")
+    except PackageNotFoundError:
+        reqs = None
+    if reqs is not None:
+        return list(reqs)
+    import tomllib
+
+    pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
+    if not pyproject.is_file():
+        return []
+    project = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("project", {})
+    out = list(project.get("dependencies", []))
+    for extra, names in project.get("optional-dependencies", {}).items():
+        out += [f'{n}; extra == "{extra}"' for n in names]
+    return out
+
+
+def libraries() -> tuple[str, ...]:
+    """The libraries run.json records: every package cellwet declares (``dependencies`` and the
+    optional extras, from ``importlib.metadata.requires("cellwet")``), the test tools left out;
+    core first, in the declared order, each once."""
+    core, extras = [], []
+    for req in _declared_requirements():
+        marker = req.split(";", 1)[1] if ";" in req else ""
+        if any(f'extra == "{e}"' in marker or f"extra == '{e}'" in marker for e in _TOOL_EXTRAS):
+            continue
+        (extras if "extra" in marker else core).append(_requirement_name(req))
+    seen: dict = {}
+    for name in core + extras:
+        seen.setdefault(name, None)
+    return tuple(seen)
 
 
 def library_versions() -> dict:
-    """Installed version of each library in :data:`LIBRARIES` (None when not installed)."""
+    """Installed version of each library of :func:`libraries` (the core dependencies and the
+    extras: distributed, bioio, laptrack, cellpose, ...); ``"not installed"`` for one that is not."""
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
-    for name in LIBRARIES:
+    for name in libraries():
         try:
             out[name] = version(name)
         except PackageNotFoundError:
-            out[name] = None
-    if out.get("opencv-python-headless") is None:
-        try:
+            out[name] = NOT_INSTALLED
+    if out.get("opencv-python-headless") == NOT_INSTALLED:
+        try:  # another OpenCV wheel (opencv-python, a conda build) provides cv2
             import cv2
 
             out["opencv-python-headless"] = cv2.__version__
         except ImportError:
             pass
     return out
+
+
+def settings_record(settings) -> dict:
+    """What run.json records of the analysis settings (a ``TrackSettings``): its fields, the linking
+    ones under the config's names (:data:`CONFIG_NAMES`: ``search_range_um``, ``memory_frames``)."""
+    from dataclasses import asdict
+
+    return {CONFIG_NAMES.get(k, k): v for k, v in asdict(settings).items()}
 
 
 _ARGV: dict = {"argv": None}

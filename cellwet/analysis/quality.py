@@ -5,6 +5,11 @@ numbers the docs quote: per-object F1 at IoU 0.5 and mean IoU on the real phase-
 manual masks, the T98G tracks against Usiigaci's, and F1 / mean IoU of synthetic DIC (every 8th
 frame) against the experiment's true masks (``truth/masks``). ``--trained``: only the trainable
 segmenter, trained and evaluated on separate annotations of the real sets.
+
+The real sets are not part of cellwet: each comes from its public source under its own licence, into a
+folder the user chooses (docs/analysis.md, "The real sets", gives the commands). ``--real DIR`` names
+that folder, else the environment variable ``CELLWET_REAL_DATA`` (which the tests read too); without
+either the real sets are skipped.
 """
 
 from __future__ import annotations
@@ -20,6 +25,19 @@ from cellwet.analysis.pipeline import TrackSettings, track_file
 from cellwet.analysis.segment import (DEFAULT_DIC_METHOD, DEFAULT_SHEAR_ANGLE_DEG, DIC_METHODS, match_instances,
                                       segment)
 from cellwet.analysis.track_compare import compare_tracks
+
+# the environment variable naming the folder of the real sets (the tests skip them without it)
+REAL_DATA_ENV = "CELLWET_REAL_DATA"
+
+
+def real_data_dir(path: str | Path | None = None) -> Path | None:
+    """The folder of the real sets: ``path`` if given, else ``$CELLWET_REAL_DATA``, else None (no
+    default: the sets are brought in by hand, docs/analysis.md "The real sets")."""
+    import os
+
+    if path is None:
+        path = os.environ.get(REAL_DATA_ENV) or None
+    return None if path is None else Path(path).expanduser()
 
 
 def real_phase_quality(real: Path) -> list[dict]:
@@ -190,7 +208,9 @@ def synthetic_dic_quality(experiment: Path, *, every: int = 8, dic_method: str =
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python3 -m cellwet.analysis.quality", description=__doc__)
-    ap.add_argument("--real", type=Path, default=Path("../shared/data/real"))
+    ap.add_argument("--real", type=Path, default=None, metavar="DIR",
+                    help="the folder holding usiigaci-t98g-phase/ and laptrack-c2c12-phase/ (docs/analysis.md, "
+                    f"'The real sets'; default: ${REAL_DATA_ENV}, else the real sets are skipped)")
     ap.add_argument("--synthetic", type=Path, help="a cellwet synth output folder")
     ap.add_argument("--dic-method", choices=DIC_METHODS, default=DEFAULT_DIC_METHOD,
                     help="--synthetic: the DIC segmentation to score (default %(default)s)")
@@ -210,6 +230,10 @@ def main(argv=None) -> int:
     ap.add_argument("--cv-train", type=int, nargs="+", metavar="I",
                     help="--cv: only these entries of the round's training grid (0-based)")
     args = ap.parse_args(argv)
+    args.real = real_data_dir(args.real)
+    if (args.cv is not None or args.trained) and (args.real is None or not args.real.is_dir()):
+        ap.error(f"--cv and --trained need the real sets: give --real DIR or set {REAL_DATA_ENV} "
+                 f"(got {args.real}; docs/analysis.md, 'The real sets', says how to bring them in)")
     if args.cv is not None:
         from cellwet.outputs import write_csv
 
@@ -228,14 +252,14 @@ def main(argv=None) -> int:
                   f"{r['f1_classical']:.3f}); training {r['train_s']:.0f} s, {r['predict_s_per_frame']:.2f} "
                   "s per frame")
         return 0
-    if args.real.exists():
+    if args.real is not None and args.real.exists():
         for r in real_phase_quality(args.real):
             print(f"{r['set']}: F1 {r['f1']:.3f}, mean IoU {r['mean_iou']:.3f}")
         t = t98g_track_agreement(args.real)
         print(f"T98G tracks vs Usiigaci: recall {t['recall']:.3f}, precision {t['precision']:.3f}, "
               f"links {t['link_agreement']:.3f} of {t['reference_links_compared']}")
     else:
-        print(f"{args.real}: not found; real sets skipped")
+        print(f"{args.real or '--real DIR / $' + REAL_DATA_ENV}: not found; real sets skipped")
     if args.synthetic is not None:
         s = synthetic_dic_quality(args.synthetic, dic_method=args.dic_method, shear_angle_deg=args.shear_angle_deg)
         print(f"synthetic DIC ({s['frames']} frames, {args.dic_method}): F1 {s['f1']:.3f}, mean IoU "

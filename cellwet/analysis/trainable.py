@@ -351,8 +351,13 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
                            f"size {work:g} um; a forest that never saw a class cannot segment: expected cells "
                            "(ids > 0) of several pixels on a background (0)")
     # grown TREE_CHUNK trees at a time (warm start: the same trees as one fit) for the progress bar
+    from sklearn.utils.class_weight import compute_class_weight
+
+    # "balanced" weights of the whole sample, given explicitly (the preset warns with warm_start)
+    present = np.unique(y)
+    weights = dict(zip(present.tolist(), compute_class_weight("balanced", classes=present, y=y).tolist()))
     forest = RandomForestClassifier(n_estimators=min(TREE_CHUNK, n_estimators), max_depth=max_depth,
-                                    n_jobs=jobs, class_weight="balanced", warm_start=True,
+                                    n_jobs=jobs, class_weight=weights, warm_start=True,
                                     random_state=int(rng.integers(2 ** 31)))
     _log.info("train-segmenter: fitting %d trees on %d pixels (%d features) on %d thread(s)", n_estimators,
               len(y), X.shape[1], jobs)

@@ -81,6 +81,16 @@ def _axis_name(x: str) -> str:
             .replace("_s", " (s)").replace("_", " "))
 
 
+def _run_label(key: str, value) -> str:
+    """A run's label in a figure: ``A = 20 pN``, ``h = 6 µm``, else ``key = value``."""
+    from cellwet.report.style import UM
+
+    short = {"adhesion_pN": ("A", "pN"), "chamber_height_um": ("h", UM)}
+    if key in short and isinstance(value, (int, float)):
+        return f"{short[key][0]} = {value:g} {short[key][1]}"
+    return f"{key} = {value}"
+
+
 def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) -> None:
     """The figure as the paper's panels: speed and H_eff against each swept quantity, one pair of
     axes per quantity (Fig. 3: the height sweep in a,b, the adhesion sweep in c,d), and the runs'
@@ -126,7 +136,8 @@ def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) 
                 continue
             pts = pts - [pts[:, 0].mean(), pts[:, 1].min()]
             ax.plot(pts[:, 0], pts[:, 1] + off, lw=0.8)
-            lab = ", ".join(f"{k} = {r[k]}" for k in sorted(_label_keys(fig)) if k in r and k != "panel")
+            lab = ", ".join(_run_label(k, r[k]) for k in sorted(_label_keys(fig))
+                            if k in r and k != "panel" and not (isinstance(r[k], float) and np.isnan(r[k])))
             ax.text(pts[:, 0].max() + 1, off + 0.5, lab, fontsize=7, va="bottom")
             off += pts[:, 1].max() + 2
         ax.set_aspect("equal")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import logging
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,7 @@ from cellwet.analysis.config import default_settings, read_config
 from cellwet.analysis.pipeline import (CELLPOSE, CLASSICAL, TRACKED_KINDS, TrackSettings,
                                        average_over_time_points, checked_frame, checked_segmenter,
                                        contact_table, filter_and_measure, read_manifest, track_file)
-from cellwet.analysis.provenance import run_record
+from cellwet.analysis.provenance import run_record, settings_record
 from cellwet.analysis.trainable import MODEL_FILE
 from cellwet.outputs import OutDir, provenance, write_csv, write_json
 from cellwet.progress import progress
@@ -241,8 +241,8 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
     if config is not None:
         inputs.append(config["path"])
     run_info = provenance(command="analyze", manifest=str(Path(manifest).resolve()),
-                          settings=asdict(by_kind["dic"] if "dic" in used or not used else by_kind[used[0]]),
-                          settings_by_kind={k: asdict(by_kind[k]) for k in used},
+                          settings=settings_record(by_kind["dic"] if "dic" in used or not used else by_kind[used[0]]),
+                          settings_by_kind={k: settings_record(by_kind[k]) for k in used},
                           config=None if config is None else dict(path=config["path"], sha256=config["sha256"]),
                           contact=dict(footprint_edge=contact_mod.DEFAULT_FOOTPRINT_EDGE),
                           scheduler=None if scheduler is None else str(scheduler),

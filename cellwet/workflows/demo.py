@@ -44,26 +44,49 @@ def bundle_check(experiment: Path, sums: Path = SUMS) -> str:
 
 
 def model_notes(pred) -> str:
-    """What the model side's table means: the trend with coating, and each condition whose run did
-    not reach a steady state (docs/investigations/2026-12-16-chamber-symmetry.md)."""
+    """What the model side's table means, each sentence from the table's own numbers: the trend with
+    height per coating, the trend with coating, the PEG-bottom cell's contacts, a cell that let go of
+    the top face, and each condition whose run did not reach a steady state
+    (docs/investigations/2026-12-24-chamber-stability.md)."""
     lines = []
     by = pred.set_index(["chamber_height_um", "bottom_coating"]).speed_um_per_s
     heights = sorted({h for h, _ in by.index})
+    ratio_all = pd.to_numeric(pred.get("contact_ratio_bottom_over_top", pd.Series(np.nan, index=pred.index)),
+                              errors="coerce")
+    for coating in sorted(pred.bottom_coating.unique()):
+        d = pred[pred.bottom_coating.eq(coating) & pred.speed_um_per_s.notna()].sort_values("chamber_height_um")
+        if len(d) < 2:
+            continue
+        v = 60 * d.speed_um_per_s.to_numpy()
+        hs = " / ".join(f"{h:g}" for h in d.chamber_height_um)
+        vs = " / ".join(f"{x:.2f}" for x in v)
+        word = ("falls" if (np.diff(v) < 0).all() else "rises" if (np.diff(v) > 0).all() else "is not monotone")
+        lines.append(f"The model's {coating}-bottom speed {word} with the chamber height: {vs} um/min at "
+                     f"h = {hs} um.")
     faster = [h for h in heights if ("PEG" in by[h].index and "PDMS" in by[h].index
                                      and by[h]["PEG"] > by[h]["PDMS"])]
     if faster:
-        lines.append("The model's PEG-bottom cell is faster than its PDMS-bottom one at h = "
-                     + ", ".join(f"{h:g}" for h in faster) + " um: on the weak (10 pN) bottom it spreads "
-                     "onto the 30 pN top face and crawls there with a small bottom contact or none.")
-    ratio = pd.to_numeric(pred.get("contact_ratio_bottom_over_top", pd.Series(1.0, index=pred.index)),
-                          errors="coerce")
-    released = pred[pred.bottom_coating.eq("PDMS") & ratio.isna() & pred.speed_um_per_s.notna()]
+        text = ("The model's PEG-bottom cell is faster than its PDMS-bottom one at h = "
+                + ", ".join(f"{h:g}" for h in faster) + " um")
+        peg = pred[pred.bottom_coating.eq("PEG")].assign(_r=ratio_all).sort_values("chamber_height_um")
+        if peg["_r"].notna().any():
+            rs = " / ".join("none" if r == 0 else f"{r:.2f}" for r in peg["_r"].fillna(np.nan))
+            text += (f": on the weak (10 pN) bottom its bottom contact is {rs} of its top one at h = "
+                     + " / ".join(f"{h:g}" for h in peg.chamber_height_um)
+                     + " um, so it holds the chamber with less of the weak face")
+        lines.append(text + ".")
+    pdms = pred[pred.bottom_coating.eq("PDMS")].assign(_r=ratio_all).sort_values("chamber_height_um")
+    if len(pdms) and pdms["_r"].notna().all() and (pdms["_r"] - 1).abs().max() < 0.05:
+        lines.append("The PDMS-bottom cell touches both faces alike (bottom/top contact "
+                     + " / ".join(f"{r:.2f}" for r in pdms["_r"]) + "): with equal adhesion the chamber's "
+                     "steady state is mirror-symmetric.")
+    released = pred[pred.bottom_coating.eq("PDMS") & ratio_all.isna() & pred.speed_um_per_s.notna()
+                    & ("contact_ratio_bottom_over_top" in pred)]
     if len(released):
         lines.append("At h = " + ", ".join(f"{h:g}" for h in released.chamber_height_um) + " um the PDMS-bottom "
                      "cell let go of the top face and crawls on the bottom alone under the ceiling, like a cell "
-                     "on one substrate, faster than where it holds both faces: the model's speed is not "
-                     "monotone in the height (docs/investigations/2026-12-16-chamber-symmetry.md in the "
-                     "cellwet sources).")
+                     "on one substrate (docs/investigations/2026-12-16-chamber-symmetry.md in the cellwet "
+                     "sources).")
     unsteady = pred[~pred.steady.astype(bool)]
     if len(unsteady):
         which = "; ".join(f"h = {r.chamber_height_um:g} um {r.bottom_coating}" for _, r in unsteady.iterrows())

@@ -8,7 +8,6 @@ import hashlib
 import json
 import shutil
 import tomllib
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ import tifffile
 from cellwet.analysis.config import read_config
 from cellwet.analysis.io import write_ome_tiff
 from cellwet.analysis.pipeline import TrackSettings
+from cellwet.analysis.provenance import settings_record
 from cellwet.cli import main
 from cellwet.synth.experiment import render_dic
 
@@ -124,8 +124,8 @@ def test_paper_protocol_drives_analyze(experiment, tmp_path):
     phase_cells_exact(cells)
     rj = json.loads((tmp_path / "an" / "run.json").read_text())
     assert rj["config"] == dict(path=str(cfg.resolve()), sha256=sha(cfg))
-    assert rj["settings_by_kind"]["dic"] == asdict(TrackSettings())
-    assert rj["settings_by_kind"]["phase"] == asdict(TrackSettings(modality="phase"))
+    assert rj["settings_by_kind"]["dic"] == settings_record(TrackSettings())
+    assert rj["settings_by_kind"]["phase"] == settings_record(TrackSettings(modality="phase"))
     # provenance: libraries, the command line, the sha256 of every input
     for lib in ("numpy", "scipy", "pandas", "scikit-image", "opencv-python-headless", "tifffile", "trackpy"):
         assert rj["libraries"][lib]
@@ -141,9 +141,9 @@ def test_each_kind_takes_its_own_settings(experiment, tmp_path):
     assert run("analyze", experiment / "manifest.csv", "--config", cfg, "--out", tmp_path / "an") == 0
     rj = json.loads((tmp_path / "an" / "run.json").read_text())
     fl, ph, dic = (rj["settings_by_kind"][k] for k in ("fluorescence", "phase", "dic"))
-    assert (fl["linker"], fl["gap_frames"], fl["min_frames"], fl["lag_s"]) == ("laptrack", 3, 8, 60.0)
-    assert (ph["linker"], ph["max_step_um"], ph["min_frames"]) == ("trackpy", 10.0, 8)
-    assert dic == asdict(TrackSettings())  # not in this config: the paper's protocol
+    assert (fl["linker"], fl["memory_frames"], fl["min_frames"], fl["lag_s"]) == ("laptrack", 3, 8, 60.0)
+    assert (ph["linker"], ph["search_range_um"], ph["min_frames"]) == ("trackpy", 10.0, 8)
+    assert dic == settings_record(TrackSettings())  # not in this config: the paper's protocol
     cells = pd.read_csv(tmp_path / "an" / "cells.csv")
     phase_cells_exact(cells)
     assert (cells[cells.source == "fluorescence"].n_frames > 8).all()

@@ -1,6 +1,5 @@
 """Analysis on constructed images with known answers, on the real sets, and error paths."""
 
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -14,8 +13,11 @@ from cellwet.analysis.io import open_stack, write_ome_tiff
 from cellwet.analysis.pipeline import TrackSettings, filter_and_measure, read_manifest, track_file
 from cellwet.analysis.segment import match_instances, segment
 from cellwet.synth.experiment import render_dic
+from cellwet.analysis.quality import real_data_dir
 
-REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+# the real sets, brought in by hand (docs/analysis.md, "The real sets"): $CELLWET_REAL_DATA
+REAL = real_data_dir()
+HAVE_REAL = REAL is not None and REAL.is_dir()
 
 
 def disc_stack(rng, positions_px, shape=(120, 200), radius_px=8):
@@ -186,7 +188,8 @@ def test_instance_matching_scores():
     assert r["precision"] == 1.0 and r["recall"] == 0.5
 
 
-@pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
+@pytest.mark.skipif(not HAVE_REAL, reason="real sets not present: set CELLWET_REAL_DATA "
+                    "(docs/analysis.md, 'The real sets')")
 def test_real_phase_contrast_segmentation_floor():
     """Measured (python3 -m cellwet.analysis.quality): T98G set2 F1 0.32 / mean IoU 0.40
     (d = 50 um); C2C12 F1 0.34 (d = 15 um)."""
@@ -197,7 +200,8 @@ def test_real_phase_contrast_segmentation_floor():
     assert r["C2C12 (10 frames)"]["f1"] >= 0.3
 
 
-@pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
+@pytest.mark.skipif(not HAVE_REAL, reason="real sets not present: set CELLWET_REAL_DATA "
+                    "(docs/analysis.md, 'The real sets')")
 def test_t98g_tracks_agree_with_usiigaci_reference():
     """Measured: detection recall 0.58, precision 0.76 within 30 px, 97% of the reference's
     frame-to-frame links reproduced (the reference is Usiigaci's automated output, in um)."""

@@ -16,8 +16,11 @@ from cellwet.analysis import trainable
 from cellwet.analysis.io import write_ome_tiff
 from cellwet.analysis.segment import match_instances
 from cellwet.cli import main
+from cellwet.analysis.quality import real_data_dir
 
-REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+# the real sets, brought in by hand (docs/analysis.md, "The real sets"): $CELLWET_REAL_DATA
+REAL = real_data_dir()
+HAVE_REAL = REAL is not None and REAL.is_dir()
 SHAPE = (128, 160)
 
 
@@ -232,7 +235,8 @@ MARGIN = 0.03
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not REAL.exists(), reason="shared real data not present")
+@pytest.mark.skipif(not HAVE_REAL, reason="real sets not present: set CELLWET_REAL_DATA "
+                    "(docs/analysis.md, 'The real sets')")
 def test_real_sets_held_out_f1_floors():
     from cellwet.analysis.quality import trained_segmenter_quality
 
@@ -261,3 +265,52 @@ def test_manifest_segmenter_column_selects_the_model(model_dir, tmp_path, capsys
     assert run("analyze", man, "--out", tmp_path / "an2") == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "row 2: segmenter 'no_model': no such model folder" in err
+
+
+def test_sample_budget_is_split_across_frames_and_classes_and_jobs_change_nothing():
+    """``samples`` is the whole training sample: split evenly over the classes and frames (sum
+    exact, remainders spread), so many frames cost no more fitting than few; ``jobs`` threads give
+    the same forest."""
+    plan = trainable.sample_plan(7, 100)
+    assert plan.sum() == 100 and plan.shape == (7, 3) and plan.max() - plan.min() <= 1
+    assert (trainable.sample_plan(82, 100_000).sum(axis=0) == [33334, 33333, 33333]).all()
+    rng = np.random.default_rng(5)
+    pairs = [scene(rng, shift=(i % 3, i % 2)) for i in range(6)]
+    imgs, labs = [p[0] for p in pairs], [p[1] for p in pairs]
+    kw = dict(pixel_size_um=1.0, samples=3000, n_estimators=12)
+    f1, m1 = trainable.train(imgs, labs, rng=np.random.default_rng(0), jobs=1, **kw)
+    f2, m2 = trainable.train(imgs, labs, rng=np.random.default_rng(0), jobs=2, **kw)
+    assert m1["n_training_pixels"] <= 3000 and m1["samples"] == 3000 and m1["n_training_frames"] == 6
+    p = trainable.probabilities(f1, m1, imgs[0], pixel_size_um=1.0)
+    np.testing.assert_array_equal(p, trainable.probabilities(f2, m2, imgs[0], pixel_size_um=1.0))
+    with trainable.training_options(samples=900):
+        assert trainable.train(imgs[:2], labs[:2], rng=np.random.default_rng(0), pixel_size_um=1.0,
+                               n_estimators=5)[1]["n_training_pixels"] <= 900
+
+
+def test_pixel_size_from_the_file_and_the_budget_in_help_and_output(tmp_path, capsys):
+    """Without --pixel-size-um the images' metadata gives it; a file without one is refused, and so
+    is --pixel-size-um disagreeing with the metadata (as track refuses both); --help states the
+    sample budget's default and the run says what it sampled."""
+    rng = np.random.default_rng(3)
+    img, lab = scene(rng)
+    write_ome_tiff(tmp_path / "i.ome.tif", img.astype(np.float32)[None], axes="TYX", pixel_size_um=1.0)
+    write_ome_tiff(tmp_path / "m.ome.tif", lab[None], axes="TYX", pixel_size_um=1.0)
+    assert run("train-segmenter", "--images", tmp_path / "i.ome.tif", "--masks", tmp_path / "m.ome.tif",
+               "--samples", 3000, "--jobs", 2, "--out", tmp_path / "mdl") == 0
+    out = capsys.readouterr().out
+    assert "at 1 um/px (from the file metadata)" in out and "budget --samples 3000" in out
+    assert json.loads((tmp_path / "mdl" / "model.json").read_text())["pixel_size_um"] == 1.0
+    assert run("train-segmenter", "--images", tmp_path / "i.ome.tif", "--masks", tmp_path / "m.ome.tif",
+               "--pixel-size-um", 0.5, "--out", tmp_path / "mdl2") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "i.ome.tif" in err and "metadata" in err
+    tifffile.imwrite(tmp_path / "bare.tif", img.astype(np.float32))
+    assert run("train-segmenter", "--images", tmp_path / "bare.tif", "--masks", tmp_path / "m.ome.tif",
+               "--out", tmp_path / "mdl3") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "bare.tif" in err and "--pixel-size-um" in err
+    with pytest.raises(SystemExit):
+        main(["train-segmenter", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"(default {trainable.DEFAULT_SAMPLES:,})" in text and "--jobs" in text

@@ -1,0 +1,332 @@
+"""FIT.toml: what a fit of the chamber model to an experiment frees, fixes and compares.
+
+A configuration names the preset, the observables that enter the likelihood, the free parameters
+(each with bounds and a prior), the fixed ones, and the settings of the likelihood, the design and
+the sampler::
+
+    preset = "draft"
+    observables = ["vx_um_per_s", "contact_ratio_bottom_over_top"]
+
+    [free]
+    "adhesion_pN[PDMS]" = {min = 10.0, max = 50.0}
+    "adhesion_pN[PEG]" = {min = 2.0, max = 30.0}
+    adhesion_top_pN = {min = 10.0, max = 50.0, prior = "normal", mean = 30.0, sd = 10.0}
+
+    [fixed]
+    max_time_s = 600.0
+
+    [likelihood]
+    form = "student_t"            # or "normal"
+    discrepancy_relative = 0.0    # model discrepancy, a fraction of the model's value
+    min_days = 2
+
+    [design]
+    n_points = 24
+    refine_points = 8
+    seed = 0
+
+    [sampler]
+    n_walkers = 32
+    n_steps = 3000
+    burn = 1000
+    seed = 1
+
+``adhesion_pN[COATING]`` is the bottom adhesion of the experiment's ``bottom_coating`` COATING;
+every coating in the data needs one, free or fixed. Any other key of the chamber scene's physical
+parameters (``protrusion_coefficient``, ``friction_Pa_s_per_um``, ...) may be free (global: the
+same in every condition) or fixed; numerics keys (``max_time_s``, ...) may be fixed. The chamber
+height is the data's and cannot be set. H_eff is not an observable: an experiment does not measure
+it. Every refusal is one :class:`cellwet.CellwetError` line naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cellwet import CellwetError
+
+OBSERVABLES = ("vx_um_per_s", "contact_ratio_bottom_over_top")
+OBSERVABLE_ALIASES = {"vx": "vx_um_per_s", "v_x": "vx_um_per_s", "speed": "vx_um_per_s",
+                      "contact_ratio": "contact_ratio_bottom_over_top"}
+NEVER_OBSERVED = {"effective_height_um", "h_eff", "H_eff", "effective_height"}
+PRIORS = ("uniform", "normal")
+TOP_KEYS = {"preset", "scene", "observables", "free", "fixed", "likelihood", "design", "sampler"}
+LIKELIHOOD_KEYS = {"form", "discrepancy_relative", "model_relative_error", "min_days"}
+DESIGN_KEYS = {"n_points", "refine_points", "seed"}
+SAMPLER_KEYS = {"n_walkers", "n_steps", "burn", "thin", "seed"}
+FREE_KEYS = {"min", "max", "prior", "mean", "sd"}
+
+# The model's own numerical error in speed, relative, per preset. Sources: `standard` 3%: the
+# largest speed gap between `standard` and `accurate` over the steady chamber points of
+# docs/validation.md ("Chambers": -0.4 to +2.8%); `accurate` 1%: against the refined-rows run at
+# h = 4 um (-0.81%, same section); `draft` 5%: its steady error against the reference on one
+# substrate is +3.0% (docs/performance.md) and its bench target is 5%; no chamber row measures it.
+# The same fraction is used for the contact ratio (no preset comparison measures contact lengths:
+# an assumption, stated in fit.json). `paper` is not measured at steady state: give
+# likelihood.model_relative_error.
+MODEL_RELATIVE_ERROR = {"accurate": 0.01, "standard": 0.03, "draft": 0.05}
+
+_COATING_KEY = re.compile(r"^adhesion_pN\[([^\[\]]+)\]$")
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """One free parameter: its name (a scene key, or ``adhesion_pN[COATING]``), bounds and prior.
+
+    ``prior`` "uniform" on [``min``, ``max``], or "normal" (``mean``, ``sd``) truncated to the bounds.
+    """
+
+    name: str
+    min: float
+    max: float
+    prior: str = "uniform"
+    mean: float | None = None
+    sd: float | None = None
+
+    @property
+    def coating(self) -> str | None:
+        """The bottom coating of an ``adhesion_pN[COATING]`` parameter (None otherwise)."""
+        m = _COATING_KEY.match(self.name)
+        return m.group(1) if m else None
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """A checked FIT.toml (:func:`read_fit_config`, :func:`parse_fit_config`)."""
+
+    source: str
+    preset: str
+    observables: tuple[str, ...]
+    free: tuple[FreeParameter, ...]
+    fixed: dict = field(default_factory=dict)
+    likelihood_form: str = "student_t"
+    discrepancy_relative: float = 0.0
+    model_relative_error: float = 0.05
+    model_relative_error_source: str = ""
+    min_days: int = 2
+    n_design: int = 0
+    n_refine: int = 0
+    design_seed: int = 0
+    n_walkers: int = 0
+    n_steps: int = 3000
+    burn: int = 1000
+    thin: int = 1
+    sampler_seed: int = 1
+    sha256: str = ""
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.free)
+
+    def to_dict(self) -> dict[str, Any]:
+        from dataclasses import asdict
+
+        return asdict(self)
+
+
+def read_fit_config(path: str | Path, **kw) -> FitConfig:
+    """Read and check FIT.toml; one :class:`CellwetError` line naming the file (and key) otherwise."""
+    p = Path(path)
+    if not p.is_file():
+        raise CellwetError(f"--config {p}: file not found (expected a FIT.toml fit configuration)")
+    try:
+        raw = p.read_bytes()
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise CellwetError(f"{p}: not a valid TOML file ({' '.join(str(exc).split())})") from None
+    except OSError as exc:
+        raise CellwetError(f"--config {p}: cannot read it ({exc.strerror or exc})") from None
+    return parse_fit_config(doc, source=str(p), sha256=hashlib.sha256(raw).hexdigest(), **kw)
+
+
+def _number(src: str, key: str, v, *, integer: bool = False, lo: float | None = None,
+            lo_open: bool = False) -> float:
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if integer:
+        ok = ok and float(v).is_integer()
+    if ok and lo is not None:
+        ok = v > lo if lo_open else v >= lo
+    if not ok:
+        what = "an integer" if integer else "a finite number"
+        if lo is not None:
+            what += f" {'>' if lo_open else '>='} {lo:g}"
+        raise CellwetError(f"{src}: {key} = {v!r}; expected {what}")
+    return int(v) if integer else float(v)
+
+
+def _table(src: str, doc: dict, name: str, allowed: set[str]) -> dict:
+    t = doc.get(name, {})
+    if not isinstance(t, dict):
+        raise CellwetError(f"{src}: {name} must be a table ([{name}]), got {t!r}")
+    for k in t:
+        if k not in allowed:
+            raise CellwetError(f"{src}: unknown key {name}.{k}; expected one of {', '.join(sorted(allowed))}")
+    return t
+
+
+def _scene_keys() -> tuple[set[str], set[str]]:
+    from cellwet.sim.scene import NUMERIC_KEYS, PARAM_KEYS
+
+    return set(PARAM_KEYS), set(NUMERIC_KEYS)
+
+
+def _free_parameter(src: str, name: str, spec, param_keys: set[str]) -> FreeParameter:
+    key = f"free.{name}"
+    if name in ("chamber_height_um", "adhesion_pN"):
+        why = ("the chamber height is the data's (chamber_height_um of cells.csv)" if name == "chamber_height_um"
+               else "name the bottom coating: adhesion_pN[COATING], e.g. adhesion_pN[PDMS]")
+        raise CellwetError(f"{src}: {key} cannot be free ({why})")
+    if not _COATING_KEY.match(name) and name not in param_keys:
+        raise CellwetError(f"{src}: unknown key {key}; expected adhesion_pN[COATING], adhesion_top_pN or a "
+                           f"physical parameter of the chamber scene")
+    if not isinstance(spec, dict):
+        raise CellwetError(f"{src}: {key} = {spec!r}; expected a table {{min = ..., max = ...}}")
+    for k in spec:
+        if k not in FREE_KEYS:
+            raise CellwetError(f"{src}: unknown key {key}.{k}; expected one of {', '.join(sorted(FREE_KEYS))}")
+    for k in ("min", "max"):
+        if k not in spec:
+            raise CellwetError(f"{src}: {key}.{k} missing (a free parameter needs bounds min and max)")
+    lo, hi = _number(src, f"{key}.min", spec["min"]), _number(src, f"{key}.max", spec["max"])
+    if not lo < hi:
+        raise CellwetError(f"{src}: {key}: bounds min = {lo:g}, max = {hi:g}; expected min < max")
+    prior = spec.get("prior", "uniform")
+    if prior not in PRIORS:
+        raise CellwetError(f"{src}: {key}.prior = {prior!r}; expected one of {', '.join(PRIORS)}")
+    mean = sd = None
+    if prior == "normal":
+        for k in ("mean", "sd"):
+            if k not in spec:
+                raise CellwetError(f"{src}: {key}.{k} missing (a normal prior needs mean and sd)")
+        mean = _number(src, f"{key}.mean", spec["mean"])
+        sd = _number(src, f"{key}.sd", spec["sd"], lo=0.0, lo_open=True)
+    else:
+        for k in ("mean", "sd"):
+            if k in spec:
+                raise CellwetError(f"{src}: {key}.{k}: only for prior = \"normal\" (the prior is {prior})")
+    return FreeParameter(name, lo, hi, prior, mean, sd)
+
+
+def parse_fit_config(doc: dict, *, source: str = "FIT.toml", sha256: str = "") -> FitConfig:
+    """A :class:`FitConfig` from a parsed TOML document (see the module doc for the keys)."""
+    src = source
+    for k in doc:
+        if k not in TOP_KEYS:
+            raise CellwetError(f"{src}: unknown key {k!r}; expected one of {', '.join(sorted(TOP_KEYS))}")
+    scene = doc.get("scene", "chamber")
+    if scene != "chamber":
+        raise CellwetError(f"{src}: scene = {scene!r}; only the chamber scene is fitted")
+    preset = doc.get("preset", "standard")
+    from cellwet.sim.params import PRESETS
+
+    if not isinstance(preset, str) or preset not in PRESETS:
+        raise CellwetError(f"{src}: preset = {preset!r}; expected one of {', '.join(sorted(PRESETS))}")
+
+    obs = doc.get("observables")
+    if obs is None:
+        raise CellwetError(f"{src}: observables missing; expected a list of {', '.join(OBSERVABLES)}")
+    if isinstance(obs, str):
+        obs = [obs]
+    if not isinstance(obs, list) or not obs:
+        raise CellwetError(f"{src}: observables = {obs!r}; expected a non-empty list of {', '.join(OBSERVABLES)}")
+    names = []
+    for o in obs:
+        if o in NEVER_OBSERVED:
+            raise CellwetError(f"{src}: observables: {o!r} is not an observable (H_eff is not measured by "
+                               "the experiment; it never enters a fit)")
+        o2 = OBSERVABLE_ALIASES.get(o, o)
+        if o2 not in OBSERVABLES:
+            raise CellwetError(f"{src}: observables: unknown observable {o!r}; expected {', '.join(OBSERVABLES)}")
+        if o2 in names:
+            raise CellwetError(f"{src}: observables: {o!r} given twice")
+        names.append(o2)
+
+    param_keys, numeric_keys = _scene_keys()
+    free_t = doc.get("free")
+    if not isinstance(free_t, dict) or not free_t:
+        raise CellwetError(f"{src}: free missing or empty; expected a [free] table with at least one "
+                           "parameter {min = ..., max = ...}")
+    free = tuple(_free_parameter(src, n, s, param_keys) for n, s in free_t.items())
+
+    fixed_t = doc.get("fixed", {})
+    if not isinstance(fixed_t, dict):
+        raise CellwetError(f"{src}: fixed must be a table ([fixed]), got {fixed_t!r}")
+    fixed = {}
+    for k, v in fixed_t.items():
+        key = f"fixed.{k}"
+        if k == "chamber_height_um":
+            raise CellwetError(f"{src}: {key}: the chamber height is the data's (cells.csv), not the config's")
+        if k == "adhesion_pN":
+            raise CellwetError(f"{src}: {key}: name the bottom coating, adhesion_pN[COATING]")
+        if not _COATING_KEY.match(k) and k not in param_keys and k not in numeric_keys:
+            raise CellwetError(f"{src}: unknown key {key}; expected a parameter or numerics key of the "
+                               "chamber scene, or adhesion_pN[COATING]")
+        if k in free_t:
+            raise CellwetError(f"{src}: {key}: also free; a parameter is free or fixed, not both")
+        if isinstance(v, (dict, list)):
+            raise CellwetError(f"{src}: {key} = {v!r}; expected a single value")
+        fixed[k] = v
+    if "adhesion_top_pN" not in free_t and "adhesion_top_pN" not in fixed:
+        raise CellwetError(f"{src}: adhesion_top_pN missing; give it in [free] or [fixed] (the top face's "
+                           "adhesion, pN)")
+
+    lk = _table(src, doc, "likelihood", LIKELIHOOD_KEYS)
+    form = lk.get("form", "student_t")
+    if form not in ("student_t", "normal"):
+        raise CellwetError(f"{src}: likelihood.form = {form!r}; expected \"student_t\" or \"normal\"")
+    disc = _number(src, "likelihood.discrepancy_relative", lk.get("discrepancy_relative", 0.0), lo=0.0)
+    if "model_relative_error" in lk:
+        mre = _number(src, "likelihood.model_relative_error", lk["model_relative_error"], lo=0.0)
+        mre_src = f"{src}: likelihood.model_relative_error"
+    elif preset in MODEL_RELATIVE_ERROR:
+        mre = MODEL_RELATIVE_ERROR[preset]
+        mre_src = (f"preset {preset}: cellwet.fit.config.MODEL_RELATIVE_ERROR (docs/validation.md, "
+                   "docs/performance.md; see docs/fit.md)")
+    else:
+        raise CellwetError(f"{src}: likelihood.model_relative_error missing: preset {preset!r} has no measured "
+                           f"steady-state error (measured: {', '.join(sorted(MODEL_RELATIVE_ERROR))})")
+    min_days = _number(src, "likelihood.min_days", lk.get("min_days", 2), integer=True, lo=2)
+
+    d = len(free)
+    ds = _table(src, doc, "design", DESIGN_KEYS)
+    n_design = _number(src, "design.n_points", ds.get("n_points", max(10 * d, 12)), integer=True, lo=d + 2)
+    n_refine = _number(src, "design.refine_points", ds.get("refine_points", 0), integer=True, lo=0)
+    dseed = _number(src, "design.seed", ds.get("seed", 0), integer=True, lo=0)
+
+    sm = _table(src, doc, "sampler", SAMPLER_KEYS)
+    nw_default = max(16, 4 * d + (4 * d) % 2)
+    n_walkers = _number(src, "sampler.n_walkers", sm.get("n_walkers", nw_default), integer=True, lo=2 * d + 2)
+    if n_walkers % 2:
+        raise CellwetError(f"{src}: sampler.n_walkers = {n_walkers}; expected an even number")
+    n_steps = _number(src, "sampler.n_steps", sm.get("n_steps", 3000), integer=True, lo=10)
+    burn = _number(src, "sampler.burn", sm.get("burn", n_steps // 3), integer=True, lo=0)
+    if burn >= n_steps:
+        raise CellwetError(f"{src}: sampler.burn = {burn}; expected fewer than sampler.n_steps = {n_steps}")
+    thin = _number(src, "sampler.thin", sm.get("thin", 1), integer=True, lo=1)
+    sseed = _number(src, "sampler.seed", sm.get("seed", 1), integer=True, lo=0)
+    return FitConfig(source=src, preset=preset, observables=tuple(names), free=free, fixed=fixed,
+                     likelihood_form=form, discrepancy_relative=disc, model_relative_error=mre,
+                     model_relative_error_source=mre_src, min_days=min_days, n_design=n_design,
+                     n_refine=n_refine, design_seed=dseed, n_walkers=n_walkers, n_steps=n_steps, burn=burn,
+                     thin=thin, sampler_seed=sseed, sha256=sha256)
+
+
+def check_against_data(cfg: FitConfig, coatings) -> None:
+    """Every bottom coating of the data has an adhesion (free or fixed); a coating the config names
+    but the data lacks is refused too (a typo would otherwise fit nothing)."""
+    named = {p.coating for p in cfg.free if p.coating} | {
+        m.group(1) for k in cfg.fixed if (m := _COATING_KEY.match(k))}
+    for c in sorted(set(coatings)):
+        if c not in named:
+            raise CellwetError(f"{cfg.source}: adhesion_pN[{c}] missing; the data has a {c} bottom: give its "
+                               "adhesion in [free] or [fixed]")
+    for c in sorted(named - set(coatings)):
+        where = "free" if any(p.coating == c for p in cfg.free) else "fixed"
+        raise CellwetError(f"{cfg.source}: {where}.adhesion_pN[{c}]: no {c} bottom in the data (its coatings: "
+                           f"{', '.join(sorted(set(coatings)))})")
