@@ -256,9 +256,9 @@ def _cmd_train_segmenter(args) -> int:
 
     pixel_size_um = trainable.pixel_size_of(args.images, args.pixel_size_um)
     t0 = time.perf_counter()
-    with trainable.training_options(samples=args.samples, jobs=args.jobs):
-        res = train_segmenter(args.images, args.masks, pixel_size_um=pixel_size_um, out=args.out,
-                              force=args.force, seed=args.seed, smooth_px=args.smooth_px)
+    res = train_segmenter(args.images, args.masks, pixel_size_um=pixel_size_um, out=args.out,
+                          force=args.force, seed=args.seed, smooth_px=args.smooth_px, samples=args.samples,
+                          jobs=args.jobs)
     meta = json.loads((Path(args.out) / trainable.MODEL_JSON).read_text(encoding="utf-8"))
     print(f"trained on {res['n_images']} frame(s), {res['n_objects']} cells at {pixel_size_um:g} um/px "
           f"({'--pixel-size-um' if args.pixel_size_um is not None else 'from the file metadata'}): "
@@ -385,8 +385,8 @@ def _cmd_theory(args) -> int:
 
 # the bench options that only some suites read: naming one for another suite is refused, not ignored
 _BENCH_OPTION_SUITES = {"presets": ("placement", "rows"), "window_s": ("sim",), "large": ("analysis",),
-                        "jobs": ("placement", "rows", "map", "train"),
-                        "quick": ("sim", "placement", "analysis", "profile", "speed", "map", "train")}
+                        "jobs": ("placement", "rows", "map", "train", "fit"),
+                        "quick": ("sim", "placement", "analysis", "profile", "speed", "map", "train", "fit")}
 
 
 def _preset_list(text: str | None) -> tuple[str, ...] | None:
@@ -452,11 +452,20 @@ def _cmd_bench(args) -> int:
                             jobs=2 if args.jobs is None else args.jobs)
         print("\n".join(res["targets"]))
         return 0
+    if args.suite == "fit":
+        from cellwet.bench.fit import run_fit_bench
+
+        res = run_fit_bench(args.out, quick=args.quick, jobs=2 if args.jobs is None else args.jobs,
+                            force=args.force)
+        print(res["table"])
+        print("\n".join(res["targets"]))
+        return 0
     if args.suite == "continuation":
         from cellwet.bench.simulator import run_continuation_study
 
         res = run_continuation_study(args.out, force=args.force)
         print(res["table"])
+        print("\n".join(res.get("targets", [])))
         return 0
     presets = _preset_list(args.presets)
     jobs = 2 if args.jobs is None else args.jobs
@@ -727,7 +736,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("analyze", help="analyse a whole experiment from its manifest",
                         epilog=_ANALYZE_EPILOG)
     sp.add_argument("manifest", help="the manifest CSV: one row per image file (path, kind, day, "
-                    "chamber_height_um, bottom_coating, ...; docs/outputs.md, 'The manifest')")
+                    "chamber_height_um, bottom_coating, ...; optional columns include masks, segmenter, and z "
+                    "or z_project, a tracked row's plane of a T x Z stack as track's --z / --z-project; "
+                    "docs/outputs.md, 'The manifest')")
     sp.add_argument("--config", metavar="FILE.toml", help="the analysis settings per kind (modality, "
                     "segmenter, cell diameter, linking, filters, lag): the keys below (default: the paper's "
                     "protocol)")
@@ -774,8 +785,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
     sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
-                                         "profile", "speed", "map", "train"),
+                                         "profile", "speed", "map", "train", "fit"),
                     default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
+                    "fit: the demo-sized cellwet fit cold and warm against its 5 min / 30 s targets; "
                     "speed: the speed targets with their verdicts, the paper preset timed beside; "
                     "map: Fig. 4a's 8 x 8 map on --jobs processes against its 15 min target; "
                     "placement: steady values as the substrate face moves between grid rows; "
@@ -784,7 +796,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "continuation: sweep points started from a neighbour's steady state; "
                     "analysis: segmentation and linking throughput; train: train-segmenter on two 41-frame "
                     "synthetic DIC stacks against a 2 min target, its held-out F1 beside the classical one")
-    sp.add_argument("--jobs", type=_positive_int, help="placement, rows, map: processes; train: "
+    sp.add_argument("--jobs", type=_positive_int, help="placement, rows, map, fit: processes; train: "
                     "train-segmenter --jobs (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")

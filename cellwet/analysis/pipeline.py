@@ -111,29 +111,39 @@ def checked_frame(stack, t: int, z: int = 0) -> np.ndarray:
     return a
 
 
-def check_z_options(stack, *, z: int | None = None, z_project: str | None = None) -> None:
+def check_z_options(stack, *, z: int | None = None, z_project: str | None = None,
+                    via: str | None = None) -> None:
     """Refuse a z choice that does not fit the stack, naming the file and its z size: a T x Z x Y x X
     stack needs ``z`` (a slice, from 0) or ``z_project`` (max or mean of the slices); a stack of one
-    plane per time point takes neither (an option that would do nothing is refused)."""
+    plane per time point takes neither (an option that would do nothing is refused). ``via``: where
+    the choice came from, named in the refusals: None for the command line's ``--z`` and
+    ``--z-project``, or a manifest row (``"manifest M, row R"``) for its columns ``z`` and
+    ``z_project`` (``cellwet analyze``)."""
+    zo, po = ("--z", "--z-project") if via is None else ("z =", "z_project =")
+    pre = "" if via is None else f"{via}: "
     if z is not None and (isinstance(z, bool) or not isinstance(z, (int, np.integer)) or z < 0):
-        raise CellwetError(f"--z: expected an integer >= 0, got {z!r}")
+        raise CellwetError(f"{pre}{zo.rstrip(' =')}: expected an integer >= 0, got {z!r}")
     if z_project is not None and z_project not in Z_PROJECTIONS:
-        raise CellwetError(f"--z-project {z_project!r}: expected one of {', '.join(Z_PROJECTIONS)}")
+        raise CellwetError(f"{pre}{po} {z_project!r}: expected one of {', '.join(Z_PROJECTIONS)}")
     if z is not None and z_project is not None:
-        raise CellwetError(f"--z {z} and --z-project {z_project}: give one of them (a slice or a projection)")
+        raise CellwetError(f"{pre}{zo} {z} and {po} {z_project}: give one of them (a slice or a projection)")
     n = stack.n_slices
     plain = "; the file names no axes: read as T x Z" if PLAIN_4D_NOTE in stack.notes else ""
     if n > 1 and z is None and z_project is None:
-        raise CellwetError(f"{stack.path}: holds {n} z slices per time point (axes {stack.axes}{plain}); "
-                           f"choose one with --z 0..{n - 1} or a projection with --z-project max|mean")
+        how = (f"choose one with --z 0..{n - 1} or a projection with --z-project max|mean" if via is None else
+               f"choose one in the manifest's column z (0..{n - 1}) or a projection in its column z_project "
+               "(max or mean)")
+        raise CellwetError(f"{pre}{stack.path}: holds {n} z slices per time point (axes {stack.axes}{plain}); "
+                           f"{how}")
     if n == 1 and (z is not None or z_project is not None):
-        opt = f"--z {z}" if z is not None else f"--z-project {z_project}"
-        raise CellwetError(f"{stack.path}: {opt}: the file holds one plane per time point (axes "
-                           f"{stack.axes}); --z and --z-project choose among the z slices of a T x Z x Y x X "
-                           "stack")
+        opt = f"{zo} {z}" if z is not None else f"{po} {z_project}"
+        what = ("--z and --z-project choose" if via is None else
+                "the manifest's columns z and z_project (leave them empty for this row) choose")
+        raise CellwetError(f"{pre}{stack.path}: {opt}: the file holds one plane per time point (axes "
+                           f"{stack.axes}); {what} among the z slices of a T x Z x Y x X stack")
     if z is not None and z >= n:
-        raise CellwetError(f"{stack.path}: --z {z}: the file holds {n} z slices per time point (0..{n - 1}, "
-                           f"axes {stack.axes}{plain})")
+        raise CellwetError(f"{pre}{stack.path}: {zo} {z}: the file holds {n} z slices per time point "
+                           f"(0..{n - 1}, axes {stack.axes}{plain})")
 
 
 def z_frame(stack, t: int, *, z: int | None = None, z_project: str | None = None) -> np.ndarray:
@@ -227,20 +237,24 @@ def track_file(path: str | Path, *, settings: TrackSettings, pixel_size_um: floa
                frame_interval_s: float | None = None, channel: int | None = None,
                series: int | None = None, masks: str | Path | None = None,
                labels_out: list | None = None, z: int | None = None,
-               z_project: str | None = None) -> tuple[pd.DataFrame, dict]:
+               z_project: str | None = None, z_via: str | None = None) -> tuple[pd.DataFrame, dict]:
     """Segment every frame of a stack (or take the objects of ``masks``, a label image of the
     stack's shape: see :func:`open_masks`) and link the cells. Returns (tracks, info); the tracks'
     ``label`` is each detection's id in its frame of the label image. The label frames used are
     appended to ``labels_out`` when given. A T x Z x Y x X stack (an ImageJ hyperstack, an
     OME-TIFF, a plain 4D array read as T x Z) is segmented on z slice ``z`` or on the
-    ``z_project`` of its slices (:func:`check_z_options`)."""
+    ``z_project`` of its slices (:func:`check_z_options`; ``z_via``, its ``via``: where they came
+    from, named in the refusals)."""
     with open_stack(path, pixel_size_um=pixel_size_um, frame_interval_s=frame_interval_s,
                     require_time=True, channel=channel, series=series, sequence_axis="TZ") as stack:
         if masks is None:
-            check_z_options(stack, z=z, z_project=z_project)
+            check_z_options(stack, z=z, z_project=z_project, via=z_via)
         elif z is not None or z_project is not None:
-            raise CellwetError(f"{'--z' if z is not None else '--z-project'}: an option of the segmentation, "
-                               "which --masks replaces")
+            if z_via is None:
+                raise CellwetError(f"{'--z' if z is not None else '--z-project'}: an option of the segmentation, "
+                                   "which --masks replaces")
+            raise CellwetError(f"{z_via}: {'z' if z is not None else 'z_project'} given with masks: it chooses "
+                               "the plane to segment, and the masks replace the segmentation")
         if stack.n_frames < 2:
             raise CellwetError(f"{path}: a time-lapse needs at least 2 frames, found "
                                f"{stack.n_frames} (axes {stack.axes}, shape {stack.shape})")
@@ -302,6 +316,9 @@ def filter_and_measure(tracks: pd.DataFrame, *, settings: TrackSettings, frame_i
 
 
 TRACK_COLUMNS = ["frame", "x", "y", "particle", "t_s", "x_um", "y_um", "label", "area_px", "source_label"]
+# the OME Description of the labels.tif of track and of segment: what their ids are
+TRACK_LABELS_DESCRIPTION = "label = particle + 1 of tracks.csv; 0 = background"
+SEGMENT_LABELS_DESCRIPTION = "per-frame object ids; not linked"
 
 
 def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: float | None = None,
@@ -339,7 +356,8 @@ def track_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um: f
         for t, f in enumerate(frames):  # one id per track: particle + 1 (new arrays; frames is ours)
             frames[t] = tracking.relabel_by_track(f, tracks, frame=t)
         write_ome_tiff(outp / "labels.tif", label_stack(frames), axes="TYX",
-                       pixel_size_um=info["pixel_size_um"], frame_interval_s=info["frame_interval_s"])
+                       pixel_size_um=info["pixel_size_um"], frame_interval_s=info["frame_interval_s"],
+                       description=TRACK_LABELS_DESCRIPTION)
         del frames
         write_trackmate_xml(outp / "tracks.xml", tracks, pixel_size_um=info["pixel_size_um"],
                             frame_interval_s=info["frame_interval_s"],
@@ -424,7 +442,8 @@ class _Plane:
 
 
 def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str, force: bool = False,
-                    seed: int = 0, smooth_px: float | None = None) -> dict:
+                    seed: int = 0, smooth_px: float | None = None, samples: int | None = None,
+                    jobs: int = 1) -> dict:
     """``cellwet train-segmenter``: fit :func:`cellwet.analysis.trainable.train` on images and
     their instance masks (paired in order; a stack pairs frame by frame) and write the model folder
     (model.joblib, model.json with the features, pixel size, training files and sha256, versions).
@@ -434,10 +453,23 @@ def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str
     image's metadata; NaN or infinite pixels; a mask that is lossy (JPEG), not of integers, with
     negative ids, the image itself, or of another shape; masks without objects, with a median cell
     under 3 px or larger than the frame, or (at this pixel size) outside 1-1000 um; masks without
-    background, interior or boundary pixels; a seed that is not an integer >= 0."""
+    background, interior or boundary pixels; a seed that is not an integer >= 0; a ``samples``
+    under 3 or ``jobs`` under 1.
+
+    ``samples`` (``--samples``): the total number of training pixels, split evenly across the three
+    classes and the frames (:func:`cellwet.analysis.trainable.sample_plan`; default
+    :data:`cellwet.analysis.trainable.DEFAULT_SAMPLES`); ``jobs`` (``--jobs``): threads for the
+    features and the forest (the model does not depend on it). Returns ``n_images``, ``n_objects``
+    and ``n_pixels`` (the pixels sampled)."""
     check_positive_option(pixel_size_um, "--pixel-size-um")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise CellwetError(f"--seed: expected an integer >= 0, got {seed!r}")
+    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, (int, np.integer))
+                                or samples < len(trainable.CLASSES)):
+        raise CellwetError(f"--samples: expected an integer >= {len(trainable.CLASSES)} (one pixel per class "
+                           f"at least), got {samples!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+        raise CellwetError(f"--jobs: expected an integer >= 1, got {jobs!r}")
     if smooth_px is not None and (isinstance(smooth_px, bool) or not isinstance(smooth_px, (int, float))
                                   or not math.isfinite(smooth_px) or smooth_px < 0):
         raise CellwetError(f"--smooth-px: expected a finite number >= 0, got {smooth_px!r}")
@@ -474,7 +506,7 @@ def train_segmenter(images: list, masks: list, *, pixel_size_um: float, out: str
                            "pixel size (in um)")
     with OutDir(out, force=force, command="train-segmenter") as outp:
         forest, meta = trainable.train(imgs, labs, pixel_size_um=pixel_size_um, rng=np.random.default_rng(seed),
-                                       sources=sources,
+                                       sources=sources, samples=samples, jobs=int(jobs),
                                        **({} if smooth_px is None else dict(smooth_px=smooth_px)))
         meta.update(seed=int(seed), training=[dict(image=str(Path(i).resolve()), image_sha256=sha256_file(i),
                                                    masks=str(Path(m).resolve()), masks_sha256=sha256_file(m))
@@ -513,7 +545,7 @@ def segment_stack(stack: str, *, out: str, modality: str = "dic", pixel_size_um:
         det = pd.concat([tracking.detect(f, t) for t, f in enumerate(frames)], ignore_index=True)
         det = det.assign(x_um=det["x"] * px, y_um=det["y"] * px, area_um2=det["area_px"] * px ** 2)
         write_ome_tiff(outp / "labels.tif", label_stack(frames), axes="TYX", pixel_size_um=px,
-                       frame_interval_s=info["frame_interval_s"])
+                       frame_interval_s=info["frame_interval_s"], description=SEGMENT_LABELS_DESCRIPTION)
         write_csv(outp / "objects.csv", det[OBJECT_COLUMNS])
         write_json(outp / "run.json", provenance(command="segment", input=info, n_objects=len(det),
                                                  settings=dict(modality=modality,
@@ -661,7 +693,11 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
     Refused with the row named: an empty ``path``, ``kind``, ``day`` or ``bottom_coating``; a
     chamber height that is not a finite positive number; a chamber length, pixel size or frame
     interval given but not finite and positive; an image file listed twice (by path, or two copies
-    of the same data), which would count its cells twice."""
+    of the same data), which would count its cells twice; on the optional columns, a ``channel`` or
+    ``series`` that is not an integer >= 0, a ``masks`` file or ``segmenter`` folder not found, a
+    ``z`` that is not an integer >= 0 or a ``z_project`` other than max or mean (the plane of a
+    T x Z x Y x X stack, as ``track --z`` / ``--z-project``), both on one row, either with
+    ``masks``, or any of these four on a row that is not tracked."""
     path = Path(path)
     m = read_table(path, what="manifest", required=MANIFEST_COLUMNS)
     if m.empty:
@@ -752,6 +788,37 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
     _tracked_column(m, "masks", path, masks_file,
                     only=f"expected masks only on {kinds} rows (the stacks that are tracked)")
     _tracked_column(m, "segmenter", path, segmenter_folder, only=f"expected it only on {kinds} rows")
+
+    # optional, on tracked rows only: the plane of a T x Z x Y x X stack (track's --z, --z-project)
+    def z_slice(v: str, i: int) -> int:
+        try:
+            f = float(v)
+            ok = f.is_integer() and f >= 0
+        except ValueError:
+            ok = False
+        if not ok:
+            raise CellwetError(f"manifest {path}, row {i + 2}: z = {v!r}; expected an integer >= 0 (the z slice "
+                               "to segment, from 0) or empty")
+        return int(f)
+
+    def z_projection(v: str, i: int) -> str:
+        if v.lower() not in Z_PROJECTIONS:
+            raise CellwetError(f"manifest {path}, row {i + 2}: z_project = {v!r}; expected "
+                               f"{' or '.join(Z_PROJECTIONS)} (the projection of the z slices to segment) or empty")
+        return v.lower()
+
+    _tracked_column(m, "z", path, z_slice, only=f"expected it only on {kinds} rows (the stacks that are "
+                    "segmented)")
+    _tracked_column(m, "z_project", path, z_projection, only=f"expected it only on {kinds} rows (the stacks "
+                    "that are segmented)")
+    for i, (z, zp, mk) in enumerate(zip(m["z"], m["z_project"], m["masks"])):
+        if z is not None and zp is not None:
+            raise CellwetError(f"manifest {path}, row {i + 2}: z = {z} and z_project = {zp}: give one of them "
+                               "(a slice or a projection)")
+        if mk is not None and (z is not None or zp is not None):
+            raise CellwetError(f"manifest {path}, row {i + 2}: {'z' if z is not None else 'z_project'} given "
+                               "with masks: it chooses the plane to segment, and the masks replace the "
+                               "segmentation")
     if "chamber_x0_um" not in m:
         m["chamber_x0_um"] = 0.0
     x0 = pd.to_numeric(m["chamber_x0_um"], errors="coerce")

@@ -36,8 +36,6 @@ training files and their sha256, library versions).
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import functools
 import json
 import logging
@@ -62,21 +60,6 @@ DEFAULT_SAMPLES = 100_000
 # trees grown between two updates of the progress bar
 TREE_CHUNK = 10
 _log = logging.getLogger(__name__)
-# options of train() set around a caller that does not pass them (the command line's --samples, --jobs)
-_OPTIONS: contextvars.ContextVar = contextvars.ContextVar("cellwet_training_options", default={})
-
-
-@contextlib.contextmanager
-def training_options(**options):
-    """Within the block, :func:`train` takes these keyword defaults (``samples``, ``jobs``) where
-    its caller passes none: how ``train-segmenter --samples/--jobs`` reach it through
-    :func:`cellwet.analysis.pipeline.train_segmenter`."""
-    token = _OPTIONS.set(dict(options))
-    try:
-        yield
-    finally:
-        _OPTIONS.reset(token)
-
 
 def sample_plan(n_frames: int, samples: int, n_classes: int = 3) -> np.ndarray:
     """How many pixels of each class (columns) each frame (rows) gives to a total budget of
@@ -251,8 +234,8 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     left at values that add nothing. ``samples``: the total pixel budget (default
     :data:`DEFAULT_SAMPLES`, split by :func:`sample_plan`); ``samples_per_class`` instead caps each
     class of each frame (the sampling before the budget: its cost grows with the frames); ``jobs``
-    threads (default 1) for the features and the forest; both default to
-    :func:`training_options`'s. ``sources`` (one name per mask, e.g. its file) are named in
+    threads (default 1) for the features and the forest (``train-segmenter --samples/--jobs``, through
+    :func:`cellwet.analysis.pipeline.train_segmenter`). ``sources`` (one name per mask, e.g. its file) are named in
     the refusals: masks with negative ids, without objects, or without one of the three classes
     (a forest that never saw a class cannot segment). Returns
     ``(forest, meta)``; ``meta`` is what model.json records besides files and versions."""
@@ -291,9 +274,7 @@ def train(images: list, masks: list, *, pixel_size_um: float, rng: np.random.Gen
     bpx = max(1, int(round((boundary_um or max(work, d_um * boundary_cells)) / work)))
     copies = max(1, int(augment))
     meta0 = dict(pixel_size_um=float(pixel_size_um), work_pixel_size_um=work)
-    opts = _OPTIONS.get()
-    samples = samples if samples is not None else opts.get("samples")
-    jobs = int(jobs if jobs is not None else opts.get("jobs", 1))
+    jobs = int(jobs if jobs is not None else 1)
     if samples_per_class is not None:  # a cap per class and frame (the cost grows with the frames)
         plan = np.full((len(images), len(CLASSES)), int(samples_per_class), np.int64)
         budget = None

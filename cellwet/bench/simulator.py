@@ -251,36 +251,78 @@ def run_sim_bench(out: str | Path, *, quick: bool = False, window_s: float | Non
     return {"table": table, "targets": lines + ref_unc, "frame": df}
 
 
+# the issue's three figure points (scene, overrides shared by both, key, from, to): Fig. 2's
+# A = 20 -> 30 pN (to its trend runs' time limit), Fig. 3's h = 6 -> 8 um, Fig. 3d's bottom 30 -> 40 pN
+CONTINUATION_CASES = (
+    ("single_substrate", (("max_time_s", 1200.0),), "adhesion_pN", 20.0, 30.0),
+    ("chamber", (), "chamber_height_um", 6.0, 8.0),
+    ("chamber", (("chamber_height_um", 6.0),), "adhesion_pN", 30.0, 40.0),
+)
+
+
+def continuation_verdict(cold: dict, warm: dict, *, steady_tol: float) -> tuple[bool, str]:
+    """Whether a continued run gave the cold run's answer: both steady with the same kind
+    (fixed or periodic) and speeds within ``steady_tol |v_cold|`` (the preset's steady rule's
+    relative tolerance on speed); with a one-line reason."""
+    vc, vw = cold.get("speed_um_per_s"), warm.get("speed_um_per_s")
+    if cold.get("error") or warm.get("error") or vc is None or vw is None:
+        return False, f"a run failed ({cold.get('error') or warm.get('error') or 'no speed'})"
+    kinds = (cold.get("steady_kind"), warm.get("steady_kind"))
+    dv = abs(vw - vc)
+    ok = bool(cold.get("steady") and warm.get("steady") and kinds[0] == kinds[1]
+              and dv <= steady_tol * abs(vc))
+    return ok, (f"speed {vw:.6g} against cold {vc:.6g} um/s ({100 * (vw - vc) / abs(vc):+.3f}%, tol "
+                f"{100 * steady_tol:g}%), steady {kinds[1]} against {kinds[0]}")
+
+
 @releases_out_dirs
 def run_continuation_study(out: str | Path, *, preset: str = "standard", force: bool = False,
-                           neighbours=((30.0, 20.0), (20.0, 30.0), (20.0, 10.0))) -> dict:
-    """Continuation: is starting a sweep point from its neighbour's steady state faster at equal
-    accuracy? For each (A_from, A_to): A_to from the initial cap, and from A_from's steady state;
-    the steady values and the simulated and wall time each took to reach steady state."""
+                           cases=CONTINUATION_CASES) -> dict:
+    """Continuation: does starting a sweep point from its neighbour's steady state give the cold
+    run's answer, and in less time? For each case ``(scene, shared overrides, key, from, to)``:
+    ``to`` from the initial shape, and from ``from``'s final state carried onto ``to``'s grid and
+    box (:func:`cellwet.sim.continuation.start_state`); the steady values, the model and wall time
+    each took, and :func:`continuation_verdict`."""
+    from cellwet.sim.continuation import start_state
+
     outp = prepare_out_dir(out, force=force)
-    finals, rows = {}, []
+    finals: dict = {}
+    rows, lines = [], []
 
-    def one(a, start=None):
-        sc = build_scene("single_substrate", preset_name=preset, sets={"adhesion_pN": a})
+    def one(scene, sets, start=None):
+        sc = build_scene(scene, preset_name=preset, sets=dict(sets))
         _, state, rec, s = run_scene(sc, start)
-        return state, s
+        return sc, state, s
 
-    for a_from, a_to in neighbours:
-        for a in (a_from, a_to):
-            if a not in finals:
-                finals[a] = one(a)
-        st, cold = finals[a_to]
-        _, warm = one(a_to, finals[a_from][0])
-        for how, s in (("from the initial cap", cold), (f"from A = {a_from:g} steady state", warm)):
-            rows.append({"adhesion_pN": a_to, "start": how, "speed_um_per_s": s["speed_um_per_s"],
-                         "effective_height_um": s["effective_height_um"], "steady": s["steady"],
-                         "sim_time_to_steady_s": s["sim_time_s"], "wall_s": s["wall_s"]})
+    for scene, shared, key, v_from, v_to in cases:
+        got = {}
+        for v in (v_from, v_to):
+            sets = tuple(sorted(dict(shared, **{key: v}).items()))
+            if (scene, sets) not in finals:
+                finals[(scene, sets)] = one(scene, sets)
+            got[v] = finals[(scene, sets)]
+        src_sc, src_state, _ = got[v_from]
+        dst_sc, _, cold = got[v_to]
+        start = start_state(src_state.phi, src_scene=src_sc, dst_scene=dst_sc, sweep_step=src_state.sweep_step,
+                            ux=src_state.ux, uy=src_state.uy)
+        _, _, warm = one(scene, tuple(sorted(dict(shared, **{key: v_to}).items())), start)
+        ok, why = continuation_verdict(cold, warm, steady_tol=dst_sc.numerics.steady_tol)
+        lines.append(f"{scene} {key} {v_from:g} -> {v_to:g}: {'same answer' if ok else 'NOT the same'}: {why}; "
+                     f"model time {warm['sim_time_s']:.1f} s against {cold['sim_time_s']:.1f} s cold, wall "
+                     f"{warm['wall_s']:.1f} s against {cold['wall_s']:.1f} s")
+        for how, s in (("cold", cold), (f"from {key} = {v_from:g}", warm)):
+            rows.append({"scene": scene, "key": key, "value": v_to, "start": how,
+                         "speed_um_per_s": s["speed_um_per_s"], "effective_height_um": s["effective_height_um"],
+                         "steady": s["steady"], "steady_kind": s.get("steady_kind"),
+                         "sim_time_to_steady_s": s["sim_time_s"], "wall_s": s["wall_s"], "same_answer": ok})
     df = pd.DataFrame(rows)
     write_csv(outp / "continuation.csv", df)
-    table = df.to_string(index=False, float_format=lambda v: f"{v:.4g}")
-    atomic_write_text(outp / "continuation.md", f"# Continuation ({preset})\n\n```\n{table}\n```\n")
-    write_json(outp / "run.json", provenance(command="bench --suite continuation", preset=preset))
-    return {"table": table, "frame": df}
+    table = df.to_string(index=False, float_format=lambda v: f"{v:.6g}")
+    atomic_write_text(outp / "continuation.md", f"# Continuation ({preset})\n\n```\n{table}\n```\n\n"
+                      + "\n".join(f"- {s}" for s in lines) + "\n")
+    write_json(outp / "run.json", provenance(command="bench --suite continuation", preset=preset,
+                                             cases=[list(c) for c in cases]))
+    return {"table": table, "frame": df, "targets": lines}
 
 
 def _run_placement(job: tuple[str, str, float, float]) -> dict:

@@ -4,7 +4,7 @@ A configuration names the preset, the observables that enter the likelihood, the
 (each with bounds and a prior), the fixed ones, and the settings of the likelihood, the design and
 the sampler::
 
-    preset = "draft"
+    preset = "standard"
     observables = ["vx_um_per_s", "contact_ratio_bottom_over_top"]
 
     [free]
@@ -62,15 +62,22 @@ DESIGN_KEYS = {"n_points", "refine_points", "seed"}
 SAMPLER_KEYS = {"n_walkers", "n_steps", "burn", "thin", "seed"}
 FREE_KEYS = {"min", "max", "prior", "mean", "sd"}
 
-# The model's own numerical error in speed, relative, per preset. Sources: `standard` 3%: the
-# largest speed gap between `standard` and `accurate` over the steady chamber points of
-# docs/validation.md ("Chambers": -0.4 to +2.8%); `accurate` 1%: against the refined-rows run at
-# h = 4 um (-0.81%, same section); `draft` 5%: its steady error against the reference on one
-# substrate is +3.0% (docs/performance.md) and its bench target is 5%; no chamber row measures it.
-# The same fraction is used for the contact ratio (no preset comparison measures contact lengths:
-# an assumption, stated in fit.json). `paper` is not measured at steady state: give
+# The model's own numerical error in speed, relative, per preset (docs/fit.md, "Likelihood"). Sources:
+# `standard` 3%: docs/validation.md, "The default reading: standard against accurate" (every Fig. 2
+# and 3 point under eta_a = 250 pN, band_rule = sum: gaps -1.2 to +2.6%, the largest |gap| 2.6% at
+# h = 10 um). `accurate` 1%: its gap to the refined-rows run at h = 4 um (-0.81%, docs/validation.md
+# "Refined rows at h = 4 um"), measured under the reading `printed` (1000 pN): no finer run exists at
+# the default reading. The same fraction is used for the contact ratio (no preset comparison measures
+# contact lengths: an assumption, stated in fit.json). `draft` has none: at the default reading its
+# chamber speeds are -7% to +149% off `standard` at the demo's six points (docs/fit.md, "Draft in a
+# chamber"), too far for a fit; `paper` is not measured at steady state. Both need
 # likelihood.model_relative_error.
-MODEL_RELATIVE_ERROR = {"accurate": 0.01, "standard": 0.03, "draft": 0.05}
+MODEL_RELATIVE_ERROR = {"accurate": 0.01, "standard": 0.03}
+UNMEASURED_WHY = {
+    "draft": "at the default reading its chamber speeds are -7% to +149% off standard at the demo's six points "
+             "(docs/fit.md, \"Draft in a chamber\"): fit at standard, or give the error you accept",
+    "paper": "it has no measured steady-state error",
+}
 
 _COATING_KEY = re.compile(r"^adhesion_pN\[([^\[\]]+)\]$")
 
@@ -289,8 +296,9 @@ def parse_fit_config(doc: dict, *, source: str = "FIT.toml", sha256: str = "") -
         mre_src = (f"preset {preset}: cellwet.fit.config.MODEL_RELATIVE_ERROR (docs/validation.md, "
                    "docs/performance.md; see docs/fit.md)")
     else:
-        raise CellwetError(f"{src}: likelihood.model_relative_error missing: preset {preset!r} has no measured "
-                           f"steady-state error (measured: {', '.join(sorted(MODEL_RELATIVE_ERROR))})")
+        why = UNMEASURED_WHY.get(preset, "it has no measured steady-state error")
+        raise CellwetError(f"{src}: likelihood.model_relative_error missing: preset {preset!r} has no model error "
+                           f"the fit can use ({why}; measured: {', '.join(sorted(MODEL_RELATIVE_ERROR))})")
     min_days = _number(src, "likelihood.min_days", lk.get("min_days", 2), integer=True, lo=2)
 
     d = len(free)

@@ -49,6 +49,7 @@ def coverage_study(cfg: FitConfig, forward, truth: dict, conditions, *, n_replic
     hi = np.array([p.max for p in cfg.free])
     design = run_design(cfg, conditions, latin_hypercube(lo, hi, cfg.n_design, rng), forward)
     hits = np.zeros((n_replicates, len(cfg.free)), bool)
+    widths = np.zeros((n_replicates, len(cfg.free)))
     surrogates = None
     for k in range(n_replicates):
         cells = draw_cells(forward, truth, conditions, rng, **draw)
@@ -59,8 +60,43 @@ def coverage_study(cfg: FitConfig, forward, truth: dict, conditions, *, n_replic
         q = np.quantile(samples, [0.025, 0.975], axis=0)
         tv = np.array([truth[n] for n in cfg.names])
         hits[k] = (q[0] < tv) & (tv < q[1])
+        widths[k] = q[1] - q[0]
     return dict(n_replicates=n_replicates, coverage_per_parameter=dict(zip(cfg.names, hits.mean(axis=0).tolist())),
-                coverage=float(hits.mean()), wall_s=time.perf_counter() - t0)
+                coverage=float(hits.mean()), mean_interval_width=dict(zip(cfg.names, widths.mean(axis=0).tolist())),
+                wall_s=time.perf_counter() - t0)
+
+
+def surrogate_coverage_study(cfg: FitConfig, design: pd.DataFrame, truth: dict, conditions, *,
+                             n_replicates: int = 24, seed: int = 0, **draw) -> dict:
+    """The coverage study on replicate experiments drawn from real chamber runs.
+
+    Parameters
+    ----------
+    cfg
+        The fit's configuration (its design size and sampler; set ``model_relative_error`` to 0:
+        the data are drawn from the emulator itself, so the model has no error of its own here).
+    design
+        A fit's ``design`` table of real runs (e.g. ``FitResult.design`` of a fit on `standard`
+        chamber runs, or a cached design): a GP emulator of them per chamber height
+        (:func:`cellwet.fit.forward.surrogate_forward`, on the bottom adhesion) is the forward model
+        the replicates are drawn from, so they carry the real model's non-linear response.
+    truth
+        The parameters the replicates are drawn at (``adhesion_pN[COATING]``, ``adhesion_top_pN``).
+    conditions
+        (height, coating) pairs.
+    n_replicates, seed, draw
+        As :func:`coverage_study` (one design and its surrogates serve every replicate).
+
+    Returns
+    -------
+    dict
+        :func:`coverage_study`'s result, with the emulator's description under ``forward``.
+    """
+    from cellwet.fit.forward import design_runs, surrogate_forward
+
+    em = surrogate_forward(design_runs(design), rng=np.random.default_rng(seed))
+    out = coverage_study(cfg, em, truth, conditions, n_replicates=n_replicates, seed=seed, **draw)
+    return {**out, "forward": em.describe()}
 
 
 def main() -> None:  # pragma: no cover - a script

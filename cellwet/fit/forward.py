@@ -74,3 +74,68 @@ def analytic_forward(*, speed_scale_um2_per_s: float = 1.0, adhesion_scale_pN: f
                                     adhesion_scale_pN=adhesion_scale_pN, top_scale_pN=top_scale_pN,
                                     ratio_exponent=ratio_exponent)
     return forward
+
+
+def surrogate_forward(runs, *, inputs=("adhesion_pN",), rng) -> ForwardModel:
+    r"""A forward model that is a Gaussian-process emulator of real chamber runs, per chamber height.
+
+    Parameters
+    ----------
+    runs
+        A DataFrame of runs: ``chamber_height_um``, the ``inputs`` columns, ``speed_um_per_s``,
+        ``contact_ratio_bottom_over_top`` and ``status`` (only ``used`` rows train). A fit's
+        ``design`` table has the coating's adhesion as ``adhesion_pN[COATING]``: pass it through
+        :func:`design_runs` first.
+    inputs
+        The chamber settings the emulator depends on (the others are those of the runs).
+    rng
+        The random generator of the GP fits' restarts.
+
+    Returns
+    -------
+    ForwardModel
+        ``points -> results`` with ``speed_um_per_s``, ``contact_length_bottom_um`` =
+        10 ratio and ``contact_length_top_um`` = 10, every result steady. The point's height must be
+        one of the runs'. It draws the coverage study's replicate experiments from the shape of the
+        real model (its non-linear adhesion response) at no simulation cost.
+    """
+    import numpy as np
+
+    from cellwet.fit.surrogate import fit_surrogate
+
+    used = runs[runs["status"] == "used"]
+    models = {}
+    for h, g in used.groupby("chamber_height_um"):
+        x = g[list(inputs)].to_numpy(float)
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        models[float(h)] = {o: fit_surrogate(x[np.isfinite(g[o].to_numpy(float))],
+                                             g[o].to_numpy(float)[np.isfinite(g[o].to_numpy(float))],
+                                             lo, hi, inputs, rng=rng)
+                            for o in ("speed_um_per_s", "contact_ratio_bottom_over_top")}
+
+    def forward(points: list[dict]) -> list[dict]:
+        out = []
+        for p in points:
+            m = models[float(p["chamber_height_um"])]
+            x = np.array([[p[k] for k in inputs]], float)
+            v = float(m["speed_um_per_s"].predict(x)[0])
+            ratio = max(float(m["contact_ratio_bottom_over_top"].predict(x)[0]), 0.0)
+            out.append(dict(speed_um_per_s=v, contact_length_bottom_um=10.0 * ratio, contact_length_top_um=10.0,
+                            steady=True, error="", stop_reason="surrogate of chamber runs"))
+        return out
+
+    forward.describe = lambda: dict(kind="GP emulator of chamber runs", inputs=list(inputs),  # type: ignore
+                                    heights_um=sorted(models), n_runs=int(len(used)))
+    forward.models = models  # type: ignore
+    return forward
+
+
+def design_runs(design):
+    """A fit's ``design`` table with each run's bottom adhesion as ``adhesion_pN`` (from its
+    coating's ``adhesion_pN[COATING]`` column), for :func:`surrogate_forward`."""
+    import numpy as np
+
+    d = design.copy()
+    d["adhesion_pN"] = [r[f"adhesion_pN[{r['bottom_coating']}]"] if f"adhesion_pN[{r['bottom_coating']}]" in d
+                        else np.nan for _, r in d.iterrows()]
+    return d

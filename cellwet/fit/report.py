@@ -126,7 +126,9 @@ def fit_markdown(res) -> str:
         lines.append("- data left out: " + "; ".join(
             f"h {e['chamber_height_um']:g} {e['bottom_coating']} {e['observable']} ({e['reason']})"
             for e in info["excluded_data"]))
-    lines += ["- not done: Morris screening, validation on the synthetic experiment (docs/fit.md)", ""]
+    lines += ["- validation (docs/fit.md, \"Validation on known truths\"): the bundled synthetic experiment and a "
+              "second one are recovered inside their 95% intervals; the surrogate's own predictive variance is not "
+              "used (only its LOO error)", ""]
     return "\n".join(lines)
 
 

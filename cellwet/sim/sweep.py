@@ -107,10 +107,35 @@ def coarse_flow_field(model, state, speed_um_per_s: float, *, max_points: int = 
             "uy_um_per_s": r(state.uy), "substrate": r(model.geometry_of(state).chi)}
 
 
-def _execute(s: RunSpec) -> dict:
+def _execute(s: RunSpec, start: tuple | None = None, *, keep_state: bool = False):
+    """One run of a sweep: its summary (with the fields' summaries a figure draws), or with
+    ``keep_state`` ``(summary, (phi, ux, uy, sweep_step) or None)`` for the runs continued from it.
+
+    ``start`` continues the run (:mod:`cellwet.sim.continuation`): ``(parent spec, phi, ux, uy,
+    sweep_step, parent key)`` of a finished neighbour; the summary's ``started_from`` is that key,
+    or "cold". A continued run that fails is run again from the initial shape (said so in
+    ``continuation_note``)."""
     t0 = time.perf_counter()
+    final = None
+    started_from, note = "cold", ""
     try:
-        model, state, record, summary = run_scene(s.resolved())
+        scene = s.resolved()
+        begin = None
+        if start is not None:
+            from cellwet.sim.continuation import start_state
+
+            parent, phi, ux, uy, sweep_step, parent_key = start
+            begin = start_state(phi, src_scene=parent.resolved(), dst_scene=scene, sweep_step=sweep_step,
+                                ux=ux, uy=uy)
+            started_from = parent_key
+        try:
+            model, state, record, summary = run_scene(scene, begin)
+        except SimulationError as exc:
+            if begin is None:
+                raise
+            note = f"from {started_from} it stopped ({str(exc)[:120]}); run again from the initial shape"
+            started_from = "cold"
+            model, state, record, summary = run_scene(scene)
         chi_cells = model.geometry_of(state).chi_cells
         # Fig. S6's profile with the caption's lab-frame u_x, and in the cell's frame
         summary["vertical_flow_profile_um_per_s"] = obs.vertical_flow_profile(
@@ -123,10 +148,16 @@ def _execute(s: RunSpec) -> dict:
         summary.update(front_stress_prediction(state.phi, model.grid, model.params, model.geometry_of(state),
                                                summary["effective_height_um"]))
         summary["error"] = ""
+        if keep_state:
+            final = (state.phi, state.ux, state.uy, state.sweep_step)
     except SimulationError as exc:
         summary = {"error": str(exc), "steady": False}
     summary["wall_s"] = time.perf_counter() - t0
-    return summary
+    if start is not None or keep_state:
+        summary["started_from"] = started_from
+        if note:
+            summary["continuation_note"] = note
+    return (summary, final) if keep_state else summary
 
 
 def _dask_client(scheduler, *, timeout_s: float = 10.0):
@@ -305,16 +336,75 @@ def require_scheduler_support() -> None:
                            "package (pip install 'cellwet[dask]')") from None
 
 
+def _state_file(cache_dir: Path, key: str) -> Path:
+    """Where a continued sweep keeps a run's final state (beside its cache entry, whose format
+    and checksum it leaves alone)."""
+    return cache_dir / "states" / f"{key}.npz"
+
+
+def _save_state(cache_dir: Path, key: str, final: tuple) -> None:
+    import io
+
+    from cellwet.outputs import atomic_write_bytes
+
+    phi, ux, uy, sweep_step = final
+    buf = io.BytesIO()
+    np.savez_compressed(buf, phi=phi, ux=ux, uy=uy, sweep_step=np.int64(sweep_step))
+    f = _state_file(cache_dir, key)
+    f.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(f, buf.getvalue())
+
+
+def _load_state(cache_dir: Path, key: str) -> tuple | None:
+    f = _state_file(cache_dir, key)
+    try:
+        with np.load(f) as z:
+            return z["phi"], z["ux"], z["uy"], int(z["sweep_step"])
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _spec_runs(specs: list[RunSpec]) -> list[tuple[str, str, dict]]:
+    return [(s.scene, s.preset, dict(s.sets)) for s in specs]
+
+
+class _Inline:
+    """An executor that runs each submission at once in this process (one job)."""
+
+    def submit(self, fn, *args, **kw):
+        from concurrent.futures import Future
+
+        f: Future = Future()
+        f.set_result(fn(*args, **kw))
+        return f
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
 def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress: bool = True,
-              stream=None, scheduler=None) -> list[dict]:
+              stream=None, scheduler=None, continuation: bool = False) -> list[dict]:
     """Run (or fetch from the cache) every spec; results in the order of ``specs``.
 
     Runs go to a local process pool of ``jobs`` workers, or, with ``scheduler`` (an address such
     as ``tcp://host:8786``), to a Dask distributed cluster; either way each result is cached here
-    as it arrives."""
+    as it arrives.
+
+    With ``continuation`` (off by default) each run starts from the final state of its nearest
+    finished neighbour (:func:`cellwet.sim.continuation.continuation_plan`: the same scene and
+    overrides but one numeric parameter) where that neighbour is steady, and records
+    ``started_from`` (the neighbour's cache key, or "cold"); a run waits for its neighbour, so a
+    sweep along one parameter runs as one chain. Its cache key is the cold run's: the steady state
+    is the same (docs/continuation.md). The final states are kept beside the cache
+    (``states/KEY.npz``) for later sweeps to continue from; local processes only."""
     stream = stream or sys.stderr
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
+    if continuation and scheduler is not None:
+        raise CellwetError("sweep: continuation runs on local processes only; drop --scheduler or continuation")
     keys = [s.key() for s in specs]
     results: dict[str, dict] = {}
     todo = []
@@ -331,8 +421,8 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
     # from their measured walls); results still come back in the order of specs
     todo.sort(key=lambda t: -t[0].cost_bound())
     if progress:
-        print(f"sweep: {n_total} runs, {n_done} cached, {len(todo)} to run on {jobs} process(es)",
-              file=stream, flush=True)
+        print(f"sweep: {n_total} runs, {n_done} cached, {len(todo)} to run on {jobs} process(es)"
+              f"{', continued from neighbours' if continuation else ''}", file=stream, flush=True)
 
     def store(k, r):
         nonlocal n_done
@@ -344,7 +434,9 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
             print(f"[{bar:<30}] {n_done}/{n_total} runs ({r.get('wall_s', 0):.0f} s"
                   f"{', ' + r['error'][:60] if r.get('error') else ''})", file=stream, flush=True)
 
-    if scheduler is not None and todo:
+    if continuation and todo:
+        _run_continued(specs, keys, todo, results, store, cache_dir, jobs=jobs)
+    elif scheduler is not None and todo:
         client, own = _dask_client(scheduler)  # the friendly check before any other import
         from distributed import as_completed as dask_completed
 
@@ -369,3 +461,56 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
         r.update(dict(s.labels))
         out.append(r)
     return out
+
+
+def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: int) -> None:
+    """The runs of ``todo`` with continuation: each waits for its parent in the plan (over every
+    spec, the cached ones too) and starts from its final state when the parent is steady and its
+    state is kept; otherwise cold."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from cellwet.sim.continuation import continuation_plan
+
+    unique: dict[str, RunSpec] = {}
+    for s, k in zip(specs, keys):
+        unique.setdefault(k, s)
+    ukeys = list(unique)
+    plan = continuation_plan(_spec_runs([unique[k] for k in ukeys]))
+    parent_of = {ukeys[i]: (None if j is None else ukeys[j]) for i, j in plan}
+    todo_keys = {k for _, k in todo}
+    children: dict[str, list[str]] = {}
+    for k in todo_keys:
+        pk = parent_of[k]
+        if pk in todo_keys:
+            children.setdefault(pk, []).append(k)
+    finals: dict[str, tuple] = {}
+
+    def start_of(k):
+        pk = parent_of[k]
+        if pk is None or not results.get(pk, {}).get("steady") or results[pk].get("error"):
+            return None
+        final = finals.get(pk) or _load_state(cache_dir, pk)
+        return None if final is None else (unique[pk], *final, pk)
+
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 and len(todo) > 1 else _Inline()
+    with pool as ex:
+        futs = {}
+
+        def launch(k):
+            futs[ex.submit(_execute, unique[k], start_of(k), keep_state=True)] = k
+
+        # roots first, costliest first (todo is in that order)
+        for _, k in todo:
+            if parent_of[k] not in todo_keys:
+                launch(k)
+        while futs:
+            done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
+            for fut in done:
+                k = futs.pop(fut)
+                summary, final = fut.result()
+                if final is not None:
+                    finals[k] = final
+                    _save_state(cache_dir, k, final)
+                store(k, summary)
+                for child in children.get(k, ()):
+                    launch(child)

@@ -64,7 +64,8 @@ def _analyze_dic_row_unnamed(row: dict, settings: TrackSettings):
     tracks, info = track_file(row["path"], settings=settings, pixel_size_um=_opt(row["pixel_size_um"]),
                               frame_interval_s=_opt(row["frame_interval_s"]),
                               channel=row.get("channel"), series=row.get("series"),
-                              masks=row.get("masks"))
+                              masks=row.get("masks"), z=row.get("z"), z_project=row.get("z_project"),
+                              z_via=row.get("manifest_row"))
     seg, cells = filter_and_measure(tracks, settings=settings, frame_interval_s=info["frame_interval_s"],
                                     chamber_x0_um=_opt(row.get("chamber_x0_um")) or 0.0,
                                     chamber_length_um=_opt(row["chamber_length_um"]))
@@ -169,7 +170,9 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
             raise CellwetError(f"manifest {manifest}, row {i + 2}: chamber_length_um = "
                                f"{r['chamber_length_um']:g} is not longer than twice the "
                                f"{margin:g} um end margin the analysis excludes")
-    dic_rows = tracked.to_dict("records")
+    # each row with where it is in the manifest, named in the refusals of its z choice
+    dic_rows = [dict(r, manifest_row=f"manifest {manifest}, row {i + 2}") for i, r in
+                zip(tracked.index, tracked.to_dict("records"))]
     row_settings = [_row_settings(r, by_kind) for r in dic_rows]
     for seg in {(s.segmenter, s.cellpose_model) for s in row_settings if s.segmenter == CELLPOSE}:
         checked_segmenter(*seg)  # the package and the weights, before any stack is read

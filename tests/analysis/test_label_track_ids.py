@@ -98,6 +98,38 @@ def test_masks_keep_one_id_per_track_and_their_own_as_source_label(tmp_path):
     assert labels.dtype == np.uint16 and labels.shape == lab.shape
 
 
+def ome_description(path) -> str | None:
+    import ome_types
+
+    with tifffile.TiffFile(path) as tf:
+        return ome_types.from_xml(tf.ome_metadata).images[0].description
+
+
+def test_labels_tif_says_what_its_ids_are(tmp_path):
+    """track's and segment's labels.tif carry the OME Description of their ids; the writer's
+    ``description`` reads back as written (escaped in the XML), none without it."""
+    from cellwet.analysis.pipeline import SEGMENT_LABELS_DESCRIPTION, TRACK_LABELS_DESCRIPTION
+
+    stack, masks, lab = raster_masks(tmp_path)
+    assert run("track", stack, "--masks", masks, "--out", tmp_path / "tr") == 0
+    assert ome_description(tmp_path / "tr" / "labels.tif") == TRACK_LABELS_DESCRIPTION
+    assert TRACK_LABELS_DESCRIPTION == "label = particle + 1 of tracks.csv; 0 = background"
+    assert run("segment", stack, "--out", tmp_path / "seg") == 0
+    assert ome_description(tmp_path / "seg" / "labels.tif") == SEGMENT_LABELS_DESCRIPTION
+    assert SEGMENT_LABELS_DESCRIPTION == "per-frame object ids; not linked"
+    text = 'ids < 65536 & "per track"'
+    write_ome_tiff(tmp_path / "d.ome.tif", lab, axes="TYX", pixel_size_um=PX, description=text)
+    assert ome_description(tmp_path / "d.ome.tif") == text
+    np.testing.assert_array_equal(tifffile.imread(tmp_path / "d.ome.tif"), lab)
+    write_ome_tiff(tmp_path / "n.ome.tif", lab, axes="TYX", pixel_size_um=PX)
+    assert ome_description(tmp_path / "n.ome.tif") is None
+    # the labels still open as a stack with their physical metadata
+    from cellwet.analysis.io import open_stack
+
+    with open_stack(tmp_path / "tr" / "labels.tif") as st:
+        assert (st.axes, st.pixel_size_um, st.frame_interval_s) == ("TYX", PX, DT)
+
+
 def test_relabel_leaves_its_input_alone_and_drops_unlisted_ids():
     lab = np.array([[0, 5, 5], [9, 0, 70000]], dtype=np.uint32)
     lab.flags.writeable = False  # a read-only frame (a memory map) is read, never written

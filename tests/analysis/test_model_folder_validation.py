@@ -307,3 +307,82 @@ def test_z_options_are_in_the_help_with_their_defaults(capsys):
             main([cmd, "--help"])
         out = " ".join(capsys.readouterr().out.split())
         assert "--z INDEX" in out and "--z-project {max,mean}" in out and "(default: none" in out
+
+
+# ------------------------------------------------------------------ the manifest's z and z_project
+MANIFEST_HEAD = "path,kind,day,chamber_height_um,bottom_coating,chamber_length_um,pixel_size_um,frame_interval_s"
+
+
+@pytest.fixture(scope="module")
+def zmovie(tmp_path_factory):
+    """An 8-frame ImageJ T x Z x Y x X hyperstack (long enough for kept segments), its plain 4D copy
+    and its z slice 1 alone as a T x Y x X stack."""
+    d = tmp_path_factory.mktemp("mz")
+    data = disc_hyperstack(n_t=8)
+    tifffile.imwrite(d / "hyper.tif", data, imagej=True, resolution=(1.0, 1.0),
+                     metadata={"axes": "TZYX", "unit": "um", "finterval": 10.0})
+    tifffile.imwrite(d / "plain.tif", data, photometric="minisblack")
+    tifffile.imwrite(d / "frames.tif", data[:, 1], photometric="minisblack")
+    return d
+
+
+def _manifest(d, rows, extra=("z", "z_project")) -> str:
+    man = d / "manifest.csv"
+    man.write_text("\n".join([MANIFEST_HEAD + "," + ",".join(extra)]
+                             + [f"{p},{k},1,5,PDMS,360,1,10,{','.join(map(str, rest))}" for p, k, *rest in rows])
+                   + "\n")
+    return man
+
+
+def test_manifest_z_columns_choose_the_plane_as_track_does(zmovie, tmp_path):
+    d = tmp_path
+    for f in ("hyper.tif", "plain.tif"):
+        shutil.copy(zmovie / f, d / f)
+    man = _manifest(d, [("hyper.tif", "fluorescence", 1, ""), ("plain.tif", "fluorescence", "", "MAX")])
+    assert run("analyze", man, "--out", d / "an") == 0
+    inputs = json.loads((d / "an" / "run.json").read_text())["inputs"]
+    assert [(i["z"], i["z_project"], i["z_slices"], i["plane"]) for i in inputs] == [
+        (1, None, 3, "z slice 1 of 3"), (None, "max", 3, "max projection of 3 z slices")]
+    # the same objects as track --z 1 / --z-project max of the same file
+    for i, opts in ((0, ["--z", 1]), (1, ["--z-project", "max"])):
+        out = d / f"track{i}"
+        assert run("track", inputs[i]["path"], "--modality", "fluorescence", "--pixel-size-um", 1,
+                   "--frame-interval-s", 10, *opts, "--out", out) == 0
+        assert json.loads((out / "run.json").read_text())["input"]["n_detections"] == inputs[i]["n_detections"]
+    tracks = json.loads((d / "track0" / "run.json").read_text())["input"]
+    assert tracks["plane"] == "z slice 1 of 3"
+
+
+@pytest.mark.parametrize("rows, expected", [
+    ([("hyper.tif", "fluorescence", "a", "")], "row 2: z = 'a'; expected an integer >= 0"),
+    ([("hyper.tif", "fluorescence", 1.5, "")], "row 2: z = '1.5'; expected an integer >= 0"),
+    ([("hyper.tif", "fluorescence", -1, "")], "row 2: z = '-1'; expected an integer >= 0"),
+    ([("hyper.tif", "fluorescence", "", "median")], "row 2: z_project = 'median'; expected max or mean"),
+    ([("hyper.tif", "fluorescence", 1, "max")], "row 2: z = 1 and z_project = max: give one of them"),
+    ([("frames.tif", "fluorescence", "", ""), ("hyper.tif", "zstack", 0, "")],
+     "row 3: z given for a zstack row; expected it only on dic/phase/fluorescence rows"),
+    ([("hyper.tif", "fluorescence", "", "")], "row 2: {d}/hyper.tif: holds 3 z slices per time point (axes TZYX); "
+     "choose one in the manifest's column z (0..2) or a projection in its column z_project (max or mean)"),
+    ([("plain.tif", "fluorescence", "", "")], "row 2: {d}/plain.tif: holds 3 z slices per time point (axes TZYX; "
+     "the file names no axes: read as T x Z); choose one in the manifest's column z"),
+    ([("hyper.tif", "fluorescence", 3, "")], "row 2: {d}/hyper.tif: z = 3: the file holds 3 z slices per time "
+     "point (0..2, axes TZYX)"),
+    ([("frames.tif", "fluorescence", 0, "")], "row 2: {d}/frames.tif: z = 0: the file holds one plane per time "
+     "point (axes TYX); the manifest's columns z and z_project (leave them empty for this row) choose"),
+])
+def test_manifest_z_choices_that_do_not_fit_name_the_manifest_row_and_column(zmovie, tmp_path, capsys, rows,
+                                                                              expected):
+    man = _manifest(zmovie, rows)
+    assert run("analyze", man, "--out", tmp_path / "an") == 2
+    err = one_line(capsys)
+    assert f"manifest {man}, " + expected.format(d=zmovie) in err, err
+    assert not (tmp_path / "an").exists()
+
+
+def test_manifest_z_with_masks_is_refused(zmovie, tmp_path, capsys):
+    tifffile.imwrite(tmp_path / "masks.tif", np.zeros((8, 64, 72), np.uint16))
+    man = _manifest(zmovie, [("hyper.tif", "fluorescence", "", "mean", tmp_path / "masks.tif")],
+                    extra=("z", "z_project", "masks"))
+    assert run("analyze", man, "--out", tmp_path / "an") == 2
+    assert (f"manifest {man}, row 2: z_project given with masks: it chooses the plane to segment, and the "
+            "masks replace the segmentation") in one_line(capsys)

@@ -101,7 +101,23 @@ def test_segment_and_track_take_the_model(model_dir, tmp_path, capsys):
     assert run("track", stack, "--segmenter", model_dir, "--cell-diameter-um", 14, "--out", tmp_path / "tr") == 0
     tr = pd.read_csv(tmp_path / "tr" / "tracks.csv")
     assert tr.groupby("frame").size().eq(18).all()
-    np.testing.assert_array_equal(tifffile.imread(tmp_path / "tr" / "labels.tif"), written)
+    # track's labels.tif holds the same objects as segment's under their track's id (particle + 1),
+    # segment's under per-frame ids: per frame the same partition of the pixels, the ids mapped one
+    # to one (background to background)
+    tracked = tifffile.imread(tmp_path / "tr" / "labels.tif")
+    assert tracked.shape == written.shape
+    for t in range(len(written)):
+        pairs = np.unique(np.stack([written[t].ravel(), tracked[t].ravel()]), axis=1)
+        assert len(set(pairs[0])) == len(set(pairs[1])) == pairs.shape[1]  # a bijection of the ids
+        assert [0, 0] in pairs.T.tolist()
+        rows = tr[tr.frame == t]
+        assert set(pairs[1]) - {0} == set(rows.label)
+        # tracks.csv's source_label is the id segment gave the object in this frame
+        assert dict(zip(rows.label, rows.source_label)) == {int(b): int(a) for a, b in pairs.T if b}
+    # one id per track, particle + 1, the same in every frame
+    np.testing.assert_array_equal(tr.label, tr.particle + 1)
+    assert tr.groupby("particle").label.nunique().eq(1).all()
+    assert tr.particle.nunique() == 18  # the cells shift by 1 px a frame: each is one track throughout
 
 
 def test_another_pixel_size_is_rescaled_a_far_one_refused(model_dir, tmp_path, capsys):
@@ -283,9 +299,40 @@ def test_sample_budget_is_split_across_frames_and_classes_and_jobs_change_nothin
     assert m1["n_training_pixels"] <= 3000 and m1["samples"] == 3000 and m1["n_training_frames"] == 6
     p = trainable.probabilities(f1, m1, imgs[0], pixel_size_um=1.0)
     np.testing.assert_array_equal(p, trainable.probabilities(f2, m2, imgs[0], pixel_size_um=1.0))
-    with trainable.training_options(samples=900):
-        assert trainable.train(imgs[:2], labs[:2], rng=np.random.default_rng(0), pixel_size_um=1.0,
-                               n_estimators=5)[1]["n_training_pixels"] <= 900
+    assert trainable.train(imgs[:2], labs[:2], rng=np.random.default_rng(0), pixel_size_um=1.0, samples=900,
+                           n_estimators=5)[1]["n_training_pixels"] <= 900
+
+
+def test_train_segmenter_takes_the_budget_and_jobs_as_parameters(tmp_path):
+    """``pipeline.train_segmenter(samples=, jobs=)``, what ``--samples`` and ``--jobs`` pass: the
+    budget reaches model.json, jobs change nothing, and values the command line refuses are refused
+    in one line."""
+    from cellwet import CellwetError
+    from cellwet.analysis.pipeline import train_segmenter
+
+    img, lab = scene(np.random.default_rng(3))
+    tifffile.imwrite(tmp_path / "i.tif", img.astype(np.float32))
+    tifffile.imwrite(tmp_path / "m.tif", lab)
+    common = dict(pixel_size_um=1.0, seed=1)
+    res = train_segmenter([tmp_path / "i.tif"], [tmp_path / "m.tif"], out=tmp_path / "a", samples=900, jobs=2,
+                          **common)
+    assert res["n_pixels"] <= 900
+    meta = json.loads((tmp_path / "a" / "model.json").read_text())
+    assert meta["samples"] == 900 and meta["n_training_pixels"] == res["n_pixels"]
+    train_segmenter([tmp_path / "i.tif"], [tmp_path / "m.tif"], out=tmp_path / "b", samples=900, **common)
+    p = [trainable.probabilities(*trainable.load_model(tmp_path / d), img, pixel_size_um=1.0) for d in "ab"]
+    np.testing.assert_array_equal(p[0], p[1])
+    default = train_segmenter([tmp_path / "i.tif"], [tmp_path / "m.tif"], out=tmp_path / "c", **common)
+    assert json.loads((tmp_path / "c" / "model.json").read_text())["samples"] == trainable.DEFAULT_SAMPLES
+    assert default["n_pixels"] > 900
+    for kw, msg in ((dict(samples=2), "--samples: expected an integer >= 3"),
+                    (dict(samples=1.5e4), "--samples: expected an integer >= 3"),
+                    (dict(jobs=0), "--jobs: expected an integer >= 1"),
+                    (dict(jobs=True), "--jobs: expected an integer >= 1")):
+        with pytest.raises(CellwetError, match=msg):
+            train_segmenter([tmp_path / "i.tif"], [tmp_path / "m.tif"], out=tmp_path / "x", **common, **kw)
+    assert not (tmp_path / "x").exists()
+    assert not hasattr(trainable, "training_options")
 
 
 def test_pixel_size_from_the_file_and_the_budget_in_help_and_output(tmp_path, capsys):

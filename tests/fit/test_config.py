@@ -7,7 +7,7 @@ from cellwet import CellwetError
 from cellwet.fit import fit, parse_fit_config, read_fit_config
 from cellwet.fit.forward import analytic_forward
 
-GOOD = """preset = "draft"
+GOOD = """preset = "standard"
 observables = ["vx_um_per_s"]
 [free]
 "adhesion_pN[PDMS]" = {min = 10.0, max = 50.0}
@@ -29,7 +29,7 @@ def test_a_good_config_is_read(tmp_path):
     assert cfg.names == ("adhesion_pN[PDMS]", "adhesion_pN[PEG]", "adhesion_top_pN")
     assert cfg.free[0].coating == "PDMS" and cfg.free[2].prior == "normal"
     assert cfg.fixed == {"max_time_s": 300.0}
-    assert cfg.model_relative_error == 0.05 and "MODEL_RELATIVE_ERROR" in cfg.model_relative_error_source
+    assert cfg.model_relative_error == 0.03 and "MODEL_RELATIVE_ERROR" in cfg.model_relative_error_source
     assert len(cfg.sha256) == 64
 
 
@@ -47,7 +47,10 @@ def test_a_good_config_is_read(tmp_path):
     (GOOD.replace('observables = ["vx_um_per_s"]\n', ""), "observables missing"),
     (GOOD.replace('["vx_um_per_s"]', '["effective_height_um"]'), "H_eff is not measured"),
     (GOOD.replace('["vx_um_per_s"]', '["vz"]'), "unknown observable 'vz'"),
-    (GOOD.replace('preset = "draft"', 'preset = "fast"'), "preset = 'fast'"),
+    (GOOD.replace('preset = "standard"', 'preset = "fast"'), "preset = 'fast'"),
+    # draft's chamber speeds are -7% to +149% off standard's at this reading: no default model error
+    (GOOD.replace('preset = "standard"', 'preset = "draft"'), "likelihood.model_relative_error missing: preset "
+                                                             "'draft'"),
     (GOOD.replace("max_time_s = 300.0", "chamber_height_um = 5.0"), "fixed.chamber_height_um"),
     (GOOD.replace("adhesion_top_pN = {min = 10.0, max = 50.0, prior = \"normal\", mean = 30.0, sd = 10.0}\n", ""),
      "adhesion_top_pN missing"),
@@ -78,3 +81,11 @@ def test_the_data_must_have_every_observable_and_coating(analysis_dir, fit_doc):
     doc["fixed"] = {"adhesion_pN[glass]": 20.0}
     with pytest.raises(CellwetError, match=r"fixed.adhesion_pN\[glass\]: no glass bottom in the data"):
         fit(analysis_dir, parse_fit_config(doc), forward=analytic_forward())
+
+
+def test_the_bench_configs_are_valid():
+    from cellwet.bench.fit import bench_config
+
+    full, quick = parse_fit_config(bench_config()), parse_fit_config(bench_config(quick=True))
+    assert full.preset == "standard" and full.model_relative_error == 0.03 and full.n_design == 8
+    assert quick.preset == "draft" and quick.model_relative_error == 0.5 and quick.n_design == 4

@@ -15,6 +15,7 @@ def test_a_small_fit_on_draft_chamber_runs(tmp_path, make_cells):
         "preset": "draft", "observables": ["vx_um_per_s"],
         "free": {"adhesion_pN[PDMS]": {"min": 20.0, "max": 40.0}},
         "fixed": {"adhesion_top_pN": 30.0, "max_time_s": 200.0},
+        "likelihood": {"model_relative_error": 0.1},  # draft has no measured chamber error (docs/fit.md)
         "design": {"n_points": 4, "seed": 0}, "sampler": {"n_walkers": 8, "n_steps": 600, "burn": 200}})
     # the data: cells drawn about one draft run's speed at h = 6 um, PDMS 30 pN
     run = SweepForward("draft", tmp_path / "cache", progress=False)(
@@ -44,5 +45,5 @@ def _write(tmp_path):
     p = tmp_path / "FIT.toml"
     p.write_text('preset = "draft"\nobservables = ["vx_um_per_s"]\n[free]\n"adhesion_pN[PDMS]" = '
                  '{min = 20.0, max = 40.0}\n[fixed]\nadhesion_top_pN = 30.0\nmax_time_s = 200.0\n'
-                 '[design]\nn_points = 4\nseed = 0\n[sampler]\nn_walkers = 8\nn_steps = 600\nburn = 200\n')
+                 '[likelihood]\nmodel_relative_error = 0.1\n[design]\nn_points = 4\nseed = 0\n[sampler]\nn_walkers = 8\nn_steps = 600\nburn = 200\n')
     return p

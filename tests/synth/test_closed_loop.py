@@ -65,7 +65,8 @@ def test_closed_loop_what_holds(bundled, analysed):
 
 
 @pytest.mark.xfail(strict=True, reason="the floors of the fast model's bundle (before 2026-12-24): the filters "
-                   "on the true tracks within 5% of the model in every condition (measured -6.1% at 5 um PDMS, +8.3% at 5 um PEG) "
+                   "on the true tracks within 5% of the model in every condition (measured -6.1% at 5 um PDMS, "
+                   "+8.3% at 5 um PEG) "
                    "and the image analysis within 5% of the kept segments (measured -7.1% / -8.4% at 5 / 7 um PEG)")
 def test_closed_loop_speed_floors_of_the_fast_model(bundled, analysed):
     loop = closed_loop(bundled, analysed).set_index(["chamber_height_um", "bottom_coating"])

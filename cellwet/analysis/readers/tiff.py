@@ -491,7 +491,8 @@ def _choose_channel(path: Path, reader: TiffPlanes, mapped, chan_pos, n_ch: int,
 
 
 def write_ome_tiff(path: str | Path, data: np.ndarray, *, axes: str, pixel_size_um: float,
-                   frame_interval_s: float | None = None, z_step_um: float | None = None) -> None:
+                   frame_interval_s: float | None = None, z_step_um: float | None = None,
+                   description: str | None = None) -> None:
     """Write an OME-TIFF with physical metadata (atomically; the same data give the same bytes).
 
     Parameters
@@ -505,6 +506,10 @@ def write_ome_tiff(path: str | Path, data: np.ndarray, *, axes: str, pixel_size_
     pixel_size_um, frame_interval_s, z_step_um : float
         The physical metadata (``PhysicalSizeX/Y`` in um, ``TimeIncrement`` in s,
         ``PhysicalSizeZ`` in um).
+    description : str, optional
+        What the image holds, in words: the OME ``Image``'s ``Description`` element (read back by
+        ``ome_types.from_xml(TiffFile(path).ome_metadata).images[0].description``; Fiji shows it
+        in Bio-Formats' metadata). None writes none.
     """
     import hashlib
     import io
@@ -518,6 +523,8 @@ def write_ome_tiff(path: str | Path, data: np.ndarray, *, axes: str, pixel_size_
         meta.update(TimeIncrement=frame_interval_s, TimeIncrementUnit="s")
     if z_step_um is not None:
         meta.update(PhysicalSizeZ=z_step_um, PhysicalSizeZUnit="µm")
+    if description is not None:
+        meta["Description"] = str(description)
     # a UUID derived from the content and no timestamp: the same data give the same bytes
     digest = hashlib.sha256(np.ascontiguousarray(data).tobytes() + repr(sorted(meta.items())).encode())
     meta["UUID"] = f"urn:uuid:{uuid.UUID(bytes=digest.digest()[:16])}"

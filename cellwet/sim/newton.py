@@ -1,0 +1,281 @@
+"""A direct steady solver: travelling waves (relative equilibria) by Newton-Krylov on the step map.
+
+A travelling wave of speed v is a state x (phi and the velocity) that the time-stepper S_T carries
+over a time T into itself shifted by v T. With the shift R (a translation in x that puts the
+centre of mass of S_T(x) back where x had it; the phase condition) the wave is a zero of
+
+    F(x) = G(x) - x,    G(x) = R[S_T(x)],    v = (X_lab(S_T(x)) - X_lab(x)) / T,
+
+where X_lab is the lab position of the centre of mass (the grid's travel, ``State.frame_offset_um``,
+plus the centre of mass on the grid). The pieces are kept apart:
+
+- the map (:func:`model_period_map`): G and v by the scene's own time-stepper (N = T/dt steps of
+  :meth:`cellwet.sim.model.CellModel.step` in its co-moving frame; T whole face-sweep periods,
+  after which the sweep's geometry is back where it started, so G's fixed point is the swept
+  run's periodic orbit). The Stokes iteration runs exactly ``stokes_max_iter`` sweeps per step
+  (tolerance 0) so that G is a smooth function of x; a fixed point of the step, u_{k+1} = u_k,
+  solves the Stokes equation exactly whatever the iteration's stopping rule;
+- the operator (:func:`jacobian_operator`): J v = (G(x + h v) - G(x)) / h, a
+  ``scipy.sparse.linalg.LinearOperator`` (no matrix is formed), shared with
+  :mod:`cellwet.sim.stability`;
+- the solver (:func:`solve_fixed_point`): inexact Newton, ``(I - J) dx = F(x)`` by GMRES to a
+  forcing tolerance, with a backtracking line search; no preconditioner (the slow modes of the
+  step map are few, so ``I - J`` is the identity but for a few eigenvalues and GMRES needs few
+  iterations).
+
+The stopping rule is the steady rule's (``Numerics.steady_tol`` on the speed): the speed of the
+map changed by less than ``speed_tol |v| + speed_floor`` from one Newton iterate to the next and
+``||F||_inf`` is below ``residual_tol``. Where Newton does not converge,
+:func:`solve_travelling_wave` falls back to time-stepping from its best iterate and says so.
+Not done: branches (pseudo-arclength continuation in a parameter) and a preconditioner.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+from scipy.sparse.linalg import LinearOperator, gmres
+
+from cellwet import CellwetError
+from cellwet.sim import observables as obs
+
+# x -> (G(x), v): the realigned map over T and the speed it measured
+PeriodMap = Callable[[np.ndarray], tuple[np.ndarray, float]]
+
+
+@dataclass
+class FixedPointResult:
+    """What :func:`solve_fixed_point` found: the state ``x`` (the best iterate), its speed, and
+    the history (``residual_norms``: ``||F||_inf`` per Newton iterate, ``speeds`` likewise)."""
+
+    x: np.ndarray
+    speed: float
+    converged: bool
+    message: str
+    newton_iterations: int = 0
+    map_evaluations: int = 0
+    residual_norms: list[float] = field(default_factory=list)
+    speeds: list[float] = field(default_factory=list)
+
+
+class _Counted:
+    """A period map that counts its evaluations."""
+
+    def __init__(self, advance: PeriodMap):
+        self.advance = advance
+        self.calls = 0
+
+    def __call__(self, x):
+        self.calls += 1
+        return self.advance(x)
+
+
+def jacobian_operator(advance: PeriodMap, x: np.ndarray, gx: np.ndarray, *,
+                      fd_rel_step: float = 1e-6) -> LinearOperator:
+    """J v = (G(x + h v) - G(x)) / h, the Jacobian of the period map at ``x`` (``gx`` = G(x)) by
+    a one-sided finite difference with ``h = fd_rel_step max(1, ||x||) / ||v||`` (2-norms)."""
+    xn = max(1.0, float(np.linalg.norm(x)))
+
+    def matvec(v):
+        v = np.asarray(v, dtype=float).ravel()
+        vn = float(np.linalg.norm(v))
+        if vn == 0.0:
+            return np.zeros_like(v)
+        h = fd_rel_step * xn / vn
+        return (advance(x + h * v)[0] - gx) / h
+
+    return LinearOperator((x.size, x.size), matvec=matvec, dtype=float)
+
+
+def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, speed_floor: float = 0.0,
+                      residual_tol: float = 1e-4, max_newton: int = 8, gmres_restart: int = 30,
+                      gmres_max_restarts: int = 1, forcing: float = 1e-2, fd_rel_step: float = 1e-6
+                      ) -> FixedPointResult:
+    """A zero of F(x) = G(x) - x by inexact Newton-Krylov (module docstring).
+
+    Each Newton step solves ``(I - J) dx = G(x) - x`` (J: :func:`jacobian_operator`) by GMRES to
+    the relative residual ``forcing``, then takes the longest of ``1, 1/2, 1/4, 1/8`` of ``dx`` that
+    lowers ``||F||_2`` (the merit function whose descent direction the Newton step is). It stops
+    converged when ``||F||_inf <= residual_tol`` and the speed
+    changed by at most ``speed_tol |v| + speed_floor`` since the previous iterate; it gives up
+    after ``max_newton`` steps, or when no step lowers the residual."""
+    g = _Counted(advance)
+    x = np.array(x0, dtype=float).ravel()
+    gx, v = g(x)
+    f = gx - x
+    res = [float(np.abs(f).max())]
+    merit = float(np.linalg.norm(f))
+    speeds = [v]
+    best = (res[0], x, v)
+    message = f"not converged after {max_newton} Newton steps"
+    converged = False
+    k = 0
+    for k in range(1, max_newton + 1):
+        jac = jacobian_operator(g, x, gx, fd_rel_step=fd_rel_step)
+        a = LinearOperator(jac.shape, matvec=lambda w, jac=jac: np.asarray(w).ravel() - jac.matvec(w), dtype=float)
+        dx, _info = gmres(a, f, rtol=forcing, atol=0.0, restart=gmres_restart, maxiter=gmres_max_restarts)
+        step_ok = False
+        for lam in (1.0, 0.5, 0.25, 0.125):
+            xt = x + lam * dx
+            gt, vt = g(xt)
+            ft = gt - xt
+            mt = float(np.linalg.norm(ft))
+            if np.isfinite(mt) and mt < merit:
+                step_ok = True
+                break
+        if not step_ok:
+            message = f"no Newton step lowered the residual (||F||_2 = {merit:.3g}) at step {k}"
+            break
+        dv = abs(vt - v)
+        rt = float(np.abs(ft).max())
+        x, gx, f, v, merit = xt, gt, ft, vt, mt
+        res.append(rt)
+        speeds.append(v)
+        if rt < best[0]:
+            best = (rt, x, v)
+        if rt <= residual_tol and dv <= speed_tol * abs(v) + speed_floor:
+            converged = True
+            message = (f"converged after {k} Newton steps: ||F||_inf {rt:.2e} (tol {residual_tol:g}), the "
+                       f"speed changed {dv:.2e} (tol {speed_tol:g} |v| + {speed_floor:g})")
+            break
+    r, xb, vb = best
+    return FixedPointResult(xb, vb, converged, message, k, g.calls, res, speeds)
+
+
+# the model's map --------------------------------------------------------------------------------
+def shift_x(a: np.ndarray, shift_um: float, *, lx_um: float) -> np.ndarray:
+    """``a(x - s)`` on a periodic box of length ``lx_um``: each row moved by ``s = shift_um`` in +x
+    by the exact spectral translation ``a_hat exp(-i k s)`` (a whole number of cells is a roll)."""
+    n = a.shape[-1]
+    k = 2 * np.pi * np.fft.rfftfreq(n, d=lx_um / n)
+    phase = np.exp(-1j * k * shift_um)
+    if n % 2 == 0:
+        phase[-1] = np.cos(k[-1] * shift_um)  # the Nyquist mode stays real
+    return np.fft.irfft(np.fft.rfft(a, axis=-1) * phase, n=n, axis=-1)
+
+
+@dataclass(frozen=True)
+class ModelMap:
+    """The scene's period map on the packed vector ``z = [phi, u_x / u_scale, u_y / u_scale]``
+    (``u_scale`` in um/s makes the velocity's entries of the same order as phi's)."""
+
+    model: object
+    steps: int
+    u_scale_um_per_s: float
+    speed_guess_um_per_s: float
+
+    @property
+    def period_s(self) -> float:
+        return self.steps * self.model.numerics.dt_s
+
+    def pack(self, phi, ux, uy) -> np.ndarray:
+        s = self.u_scale_um_per_s
+        return np.concatenate([np.ravel(phi), np.ravel(ux) / s, np.ravel(uy) / s])
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        shape = self.model.grid.shape
+        n = shape[0] * shape[1]
+        s = self.u_scale_um_per_s
+        return (z[:n].reshape(shape), z[n:2 * n].reshape(shape) * s, z[2 * n:].reshape(shape) * s)
+
+    def state(self, z: np.ndarray):
+        """The model state of ``z``: clock, frame and sweep at 0, the frame moving at the speed guess."""
+        from cellwet.sim.model import State
+
+        phi, ux, uy = self.unpack(z)
+        xc = obs.centre_of_mass_x(phi, self.model.grid)
+        return State(phi.copy(), ux.copy(), uy.copy(), 0.0, 0, 0.0,
+                     xc - self.speed_guess_um_per_s * self.model.numerics.dt_s, 0)
+
+    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, float]:
+        m = self.model
+        g = m.grid
+        st = self.state(z)
+        xc0 = obs.centre_of_mass_x(st.phi, g)
+        for _ in range(self.steps):
+            st, _info = m.step(st)
+        if not np.isfinite(st.phi).all():
+            return np.full_like(z, np.nan), float("nan")
+        xc1 = obs.centre_of_mass_x(st.phi, g)
+        v = (xc1 + st.frame_offset_um - xc0) / self.period_s
+        back = xc0 - xc1
+        fields = [shift_x(a, back, lx_um=g.lx_um) for a in (st.phi, st.ux, st.uy)]
+        return self.pack(*fields), float(v)
+
+
+def newton_numerics(numerics, *, stokes_iterations: int = 3):
+    """The scene's numerics with the Stokes iteration at a fixed count per step (tolerance 0:
+    every step runs ``stokes_iterations`` sweeps, at most the scene's ``stokes_max_iter``), so
+    that the period map is smooth in x (a stopping rule makes it jump where the count changes)."""
+    return replace(numerics, stokes_tol=1e-300, stokes_max_iter=min(int(stokes_iterations), numerics.stokes_max_iter))
+
+
+def model_period_map(params, numerics, *, periods: int = 1, speed_guess_um_per_s: float = 0.0,
+                     u_scale_um_per_s: float = 0.05, period_s: float | None = None,
+                     stokes_iterations: int = 3) -> ModelMap:
+    """The period map of a scene (:class:`ModelMap`) over ``periods`` face-sweep periods (or, without
+    a sweep, ``period_s``, default 10 s, in whole steps), on :func:`newton_numerics`."""
+    from cellwet.sim.model import CellModel
+
+    if params.oscillation_period_s:
+        raise CellwetError("newton: an oscillating protrusion has no travelling wave; use time-stepping")
+    if numerics.frame != "comoving":
+        raise CellwetError(f"newton: numerics frame = {numerics.frame!r}; the travelling-wave solve "
+                           "needs frame = comoving")
+    model = CellModel(params, newton_numerics(numerics, stokes_iterations=stokes_iterations))
+    steps = (model.sweep_steps * int(periods) if model.sweep_steps
+             else max(1, int(round((period_s or 10.0) / numerics.dt_s))))
+    return ModelMap(model, steps, float(u_scale_um_per_s), float(speed_guess_um_per_s))
+
+
+def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, periods: int = 1,
+                          residual_tol: float = 2e-4, max_newton: int = 6, gmres_restart: int = 20,
+                          fallback: bool = True) -> dict:
+    """The scene's travelling wave by Newton-Krylov, from the state after ``approach_s`` of plain
+    time-stepping (from ``start``, a :class:`cellwet.sim.model.State`, or the initial shape), with
+    the steady rule's tolerance on the speed (:func:`solve_fixed_point`). Where Newton does not
+    converge and ``fallback`` is set, the scene is time-stepped to its steady rule from Newton's
+    best iterate. Returns ``speed_um_per_s``, ``method`` ("newton" or "time-stepping ..."),
+    ``converged``, ``message``, ``wall_s``, the counts, ``state`` (the model State) and the
+    time-stepped ``summary`` where it fell back."""
+    from cellwet.sim.model import CellModel, State
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.run import run
+
+    t0 = time.perf_counter()
+    n = scene.numerics
+    approach = replace(n, max_time_s=max(approach_s, n.dt_s))
+    plain = CellModel(scene.params, approach)
+    begin = start.copy() if start is not None else plain.initial_state()
+    begin.t_s, begin.step = 0.0, 0
+    from cellwet.sim.run import default_observers
+
+    observers = [o for o in default_observers(plain) if type(o).__name__ != "SteadyState"]
+    state, rec = run(plain, begin, observers)
+    v_guess = float(rec.samples[-1].speed_um_per_s) if len(rec.samples) > 1 else 0.0
+    u_scale = max(float(np.abs(state.ux).max()), float(np.abs(state.uy).max()), 1e-3)
+    # the map starts at sweep step 0: carry the approach to the end of its sweep period
+    while plain.sweep_steps and state.sweep_step:
+        state, _ = plain.step(state)
+    gmap = model_period_map(scene.params, n, periods=periods, speed_guess_um_per_s=v_guess,
+                            u_scale_um_per_s=u_scale)
+    t_newton = time.perf_counter()
+    res = solve_fixed_point(gmap, gmap.pack(state.phi, state.ux, state.uy), speed_tol=n.steady_tol,
+                            speed_floor=0.0, residual_tol=residual_tol, max_newton=max_newton,
+                            gmres_restart=gmres_restart)
+    out = {"speed_um_per_s": res.speed, "converged": res.converged, "message": res.message,
+           "newton_iterations": res.newton_iterations, "map_evaluations": res.map_evaluations,
+           "period_s": gmap.period_s, "residual_norms": res.residual_norms, "speeds": res.speeds,
+           "approach_s": state.t_s, "approach_wall_s": t_newton - t0,
+           "newton_wall_s": time.perf_counter() - t_newton, "method": "newton"}
+    phi, ux, uy = gmap.unpack(res.x)
+    out["state"] = State(phi, ux, uy)
+    if not res.converged and fallback:
+        model, st, record, summary = run_scene(scene, State(phi, ux, uy))
+        out.update(method=f"time-stepping (newton: {res.message})", speed_um_per_s=summary["speed_um_per_s"],
+                   summary=summary, state=st)
+    out["wall_s"] = time.perf_counter() - t0
+    return out

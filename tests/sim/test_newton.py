@@ -1,0 +1,108 @@
+"""The travelling-wave solver (cellwet.sim.newton) on cases with a known answer: the bistable
+Nagumo front u_t = D u_xx + u (1 - u)(u - a), whose speed is c = sqrt(2 D) (1/2 - a), with a
+simple stepper of its own; the static cap (v = 0) of the static_wetting scene."""
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_banded
+
+from cellwet.sim.newton import shift_x, solve_fixed_point
+
+
+def nagumo_stepper(*, n: int, length: float, diffusion: float, a: float, dt: float):
+    """Semi-implicit Euler on [0, L] with no-flux ends: (1 - dt D d_xx) u' = u + dt u (1 - u)(u - a)."""
+    dx = length / (n - 1)
+    r = dt * diffusion / dx ** 2
+    ab = np.zeros((3, n))
+    ab[0, 1:] = -r
+    ab[1, :] = 1 + 2 * r
+    ab[2, :-1] = -r
+    ab[0, 1] = ab[2, -2] = -2 * r  # the mirror ghost points of the no-flux ends
+
+    def step(u):
+        return solve_banded((1, 1), ab, u + dt * u * (1 - u) * (u - a))
+
+    return np.linspace(0.0, length, n), step
+
+
+def front_position(x, u):
+    """Where u first falls through 1/2 (linear between grid points)."""
+    i = int(np.argmax(u < 0.5))
+    return float(x[i - 1] + (u[i - 1] - 0.5) / (u[i - 1] - u[i]) * (x[i] - x[i - 1]))
+
+
+def nagumo_map(x, step, steps, dt):
+    """G(u) = S_T(u) moved back so that its front is where u's is; v = the front's travel / T."""
+    def advance(u):
+        p0 = front_position(x, u)
+        w = u
+        for _ in range(steps):
+            w = step(w)
+        p1 = front_position(x, w)
+        return np.interp(x + (p1 - p0), x, w), (p1 - p0) / (steps * dt)
+    return advance
+
+
+def test_newton_finds_the_nagumo_front_and_its_closed_form_speed():
+    D, a, dt = 1.0, 0.25, 0.02
+    x, step = nagumo_stepper(n=401, length=80.0, diffusion=D, a=a, dt=dt)
+    advance = nagumo_map(x, step, steps=50, dt=dt)
+    u0 = 0.5 * (1 - np.tanh((x - 30.0) / 4.0))  # a front twice too wide
+    res = solve_fixed_point(advance, u0, speed_tol=1e-6, residual_tol=1e-7, max_newton=10)
+    assert res.converged, res.message
+    c = np.sqrt(2 * D) * (0.5 - a)
+    assert res.speed == pytest.approx(c, rel=1e-2)
+    # the same as time-stepping the same scheme to its travelling state
+    u = u0.copy()
+    for _ in range(int(60.0 / dt)):
+        u = step(u)
+    p0 = front_position(x, u)
+    for _ in range(int(20.0 / dt)):
+        u = step(u)
+    v_steps = (front_position(x, u) - p0) / 20.0
+    assert res.speed == pytest.approx(v_steps, rel=2e-3)
+    # the profile is the exact one's, 1 / (1 + exp((x - x0) / sqrt(2 D)))
+    x0 = front_position(x, res.x)
+    exact = 1 / (1 + np.exp((x - x0) / np.sqrt(2 * D)))
+    assert np.abs(res.x - exact).max() < 2e-2
+    assert res.map_evaluations < 150
+
+
+def test_a_map_without_a_fixed_point_is_reported_not_converged():
+    res = solve_fixed_point(lambda u: (u + 1.0, 0.0), np.zeros(4), speed_tol=1e-3, max_newton=3)
+    assert not res.converged and res.message
+
+
+def test_shift_x_is_the_spectral_translation():
+    lx, n = 10.0, 64
+    x = np.arange(n) * lx / n
+    f = np.exp(np.sin(2 * np.pi * x / lx))[None, :]
+    np.testing.assert_allclose(shift_x(f, 0.37, lx_um=lx), np.exp(np.sin(2 * np.pi * (x - 0.37) / lx))[None, :],
+                               atol=1e-12)
+    np.testing.assert_allclose(shift_x(f, 3 * lx / n, lx_um=lx), np.roll(f, 3, axis=1), atol=1e-12)
+
+
+def test_the_model_map_packs_steps_and_realigns():
+    from cellwet import CellwetError
+    from cellwet.sim.newton import model_period_map
+    from cellwet.sim.scene import build_scene
+
+    sc = build_scene("static_wetting", preset_name="draft", sets={"face_sweep_period_s": 0.0})
+    g = model_period_map(sc.params, sc.numerics, period_s=0.4, u_scale_um_per_s=0.1)
+    assert g.steps == 10 and g.period_s == pytest.approx(0.4)
+    assert g.model.numerics.stokes_max_iter == 3 and g.model.numerics.stokes_tol < 1e-100
+    s0 = g.model.initial_state()
+    z = g.pack(s0.phi, s0.ux + 0.01, s0.uy)
+    phi, ux, uy = g.unpack(z)
+    assert np.array_equal(phi, s0.phi) and np.allclose(ux, 0.01)
+    gz, v = g(z)
+    assert gz.shape == z.shape and np.isfinite(gz).all()
+    assert np.isfinite(v) and abs(v) < 1e-2  # the initial cap relaxes, it does not crawl
+    from cellwet.sim.observables import centre_of_mass_x
+
+    # the phase condition: G's phi has its centre of mass where z's had it
+    assert centre_of_mass_x(g.unpack(gz)[0], g.model.grid) == pytest.approx(
+        centre_of_mass_x(phi, g.model.grid), abs=1e-6)
+    lab = build_scene("static_wetting", preset_name="paper")
+    with pytest.raises(CellwetError, match="comoving"):
+        model_period_map(lab.params, lab.numerics)
