@@ -382,7 +382,9 @@ def tidy_staging(p: Path, *, lock: Path, keep: tuple[str, ...] = ()) -> list[Pat
     caller holds ``p``'s claim ``lock``), one log line each: a replacement cut short between its
     two renames is undone (``p`` is restored from ``.NAME.cellwet-old-*``), the rest is removed.
     Those holding a file named in ``keep`` (a checkpoint to resume from) are kept and returned,
-    newest last; folders of live processes, or of another host, are left alone."""
+    newest last, when they record their owner (one that does not, an earlier release's, is left
+    alone: what it holds is never taken for this run's); folders of live processes, or of another
+    host, are left alone."""
     exclusive = lock in _HELD_LOCKS and lock not in _UNLOCKED
     kept = []
     for d in _staging_beside(p):
@@ -399,6 +401,11 @@ def tidy_staging(p: Path, *, lock: Path, keep: tuple[str, ...] = ()) -> list[Pat
             log.warning("restored %s from %s, where a replacement by %s (no longer running) had left "
                         "the previous results", p, d.name, _describe(owner))
         elif ".cellwet-tmp-" in d.name and any((d / k).is_file() for k in keep):
+            if owner is None:  # whose run it was is unknown: never continued, never deleted by a resume
+                log.warning("left %s alone: a staging folder that records no owner (an earlier release's, "
+                            "or one whose run died before recording itself); what it holds is not "
+                            "continued", d)
+                continue
             kept.append(d)
             continue
         else:
@@ -572,11 +579,14 @@ class OutDir:
     ``resume`` continues what ``path`` or such a folder holds: the newest of the files named in
     ``adopt`` (a checkpoint) found there is carried into the new staging folder
     (:attr:`adopted` maps each name to where it was found), the dead folders go when the outputs
-    are committed, and a folder holding only cellwet's files is replaced as a whole then."""
+    are committed, and a folder holding only cellwet's files is replaced as a whole then.
+    ``adopt_check(name, path)`` (optional) says whether a found file may be continued: None when
+    it may, else a one-line reason; the newest that may is adopted, and when none may the newest's
+    reason is raised (:class:`~cellwet.CellwetError`)."""
 
     def __init__(self, path: str | os.PathLike, *, force: bool = False, command: str = "",
                  keep_on: tuple[type[BaseException], ...] = (), keep_if=None, resume: bool = False,
-                 adopt: tuple[str, ...] = ()):
+                 adopt: tuple[str, ...] = (), adopt_check=None):
         _require_path(path)
         self.path = Path(path)
         self.force = force
@@ -585,6 +595,7 @@ class OutDir:
         self.keep_if = keep_if
         self.resume = resume
         self.adopt = tuple(adopt) if resume else ()
+        self.adopt_check = adopt_check
         self.adopted: dict[str, Path] = {}
         self.tmp: Path | None = None
         self.partial_path: Path = self.path
@@ -614,16 +625,28 @@ class OutDir:
         return self.tmp
 
     def _adopt(self, p: Path, stale: list[Path]) -> None:
-        """Carry the newest of each ``adopt`` file (in ``p`` or a dead staging folder) into the new
-        staging folder, as a hard link (a copy where links fail): the original stays where it
-        is until the outputs are committed, so a refusal or a crash loses nothing."""
+        """Carry the newest of each ``adopt`` file (in ``p`` or a dead staging folder) that
+        ``adopt_check`` accepts into the new staging folder, as a hard link (a copy where links
+        fail): the original stays where it is until the outputs are committed, so a refusal or a
+        crash loses nothing. When none is accepted, the newest one's reason is raised."""
         for name in self.adopt:
             found = [d / name for d in stale if (d / name).is_file()]
             if (p / name).is_file():
                 found.append(p / name)
             if not found:
                 continue
-            src = max(found, key=lambda f: f.stat().st_mtime)
+            found.sort(key=lambda f: f.stat().st_mtime, reverse=True)
+            src, refusals = None, []
+            for f in found:
+                why = None if self.adopt_check is None else self.adopt_check(name, f)
+                if why is None:
+                    src = f
+                    break
+                refusals.append(why)
+            if src is None:
+                raise CellwetError(refusals[0])
+            for why in refusals:
+                log.warning("not continued (a newer one than %s): %s", src, why)
             try:
                 os.link(src, self.tmp / name)
             except OSError:

@@ -69,12 +69,12 @@ FREE_KEYS = {"min", "max", "prior", "mean", "sd"}
 # "Refined rows at h = 4 um"), measured under the reading `printed` (1000 pN): no finer run exists at
 # the default reading. The same fraction is used for the contact ratio (no preset comparison measures
 # contact lengths: an assumption, stated in fit.json). `draft` has none: at the default reading its
-# chamber speeds are -7% to +149% off `standard` at the demo's six points (docs/fit.md, "Draft in a
+# chamber speeds are -7.5% to +149% off `standard` at the demo's six points (docs/fit.md, "Draft in a
 # chamber"), too far for a fit; `paper` is not measured at steady state. Both need
 # likelihood.model_relative_error.
 MODEL_RELATIVE_ERROR = {"accurate": 0.01, "standard": 0.03}
 UNMEASURED_WHY = {
-    "draft": "at the default reading its chamber speeds are -7% to +149% off standard at the demo's six points "
+    "draft": "at the default reading its chamber speeds are -7.5% to +149% off standard at the demo's six points "
              "(docs/fit.md, \"Draft in a chamber\"): fit at standard, or give the error you accept",
     "paper": "it has no measured steady-state error",
 }

@@ -1,4 +1,5 @@
-"""The coverage study: how often the fit's 95% intervals hold the truth, on the analytic model.
+"""The coverage study: how often the fit's 95% intervals hold the truth, on the analytic model or on
+a GP emulator of real chamber runs (:func:`surrogate_coverage_study`).
 
 One design and its surrogates (they do not depend on the data) serve ``n_replicates`` synthetic
 data sets drawn from the forward model at the truth with day-level noise (each condition's day

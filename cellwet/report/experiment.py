@@ -7,6 +7,7 @@ speed vs gradient steepness (Fig. S11), and a quality-control overlay of the fil
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -250,6 +251,24 @@ def _g(v) -> str:
     return f"{v:.2g}"
 
 
+def _p(v) -> str:
+    """A p-value in words: 2 significant figures, 3 within 10% of ``ALPHA``, and as many more as
+    it takes for the printed value to be on the same side of ``ALPHA`` as the value (0.0496 is
+    "0.0496", never "0.05" in a sentence saying "below 0.05")."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if not math.isfinite(v):
+        return f"{v}"
+    digits = 3 if abs(v - ALPHA) < 0.1 * ALPHA else 2
+    s = f"{v:.{digits}g}"
+    while digits < 17 and ((float(s) < ALPHA) != (v < ALPHA) or (float(s) == ALPHA) != (v == ALPHA)):
+        digits += 1
+        s = f"{v:.{digits}g}"
+    return s
+
+
 def _day_range(df: pd.DataFrame) -> str:
     lo = int(min(df.n_days_a.min(), df.n_days_b.min()))
     hi = int(max(df.n_days_a.max(), df.n_days_b.max()))
@@ -272,14 +291,14 @@ def _speed_sentences(sp: pd.DataFrame) -> list[str]:
                 f"(`p_t_day_means_holm`). ")
         if len(sig):
             items = [f"{_pair(r)} (difference of day means {_g(60 * r.diff_day_means_um_per_s)} um/min, "
-                     f"{r.n_days_a} vs {r.n_days_b} days: p = {_g(r.p_t_day_means)}, Holm "
-                     f"{_g(r.p_t_day_means_holm)})" for r in sig.itertuples()]
+                     f"{r.n_days_a} vs {r.n_days_b} days: p = {_p(r.p_t_day_means)}, Holm "
+                     f"{_p(r.p_t_day_means_holm)})" for r in sig.itertuples()]
             out.append(head + f"{len(sig)} of {len(d)} below {ALPHA:g} after Holm: " + "; ".join(items) + ".\n")
         else:
             r = d.loc[d.p_t_day_means_holm.idxmin()]
             out.append(head + f"None is below {ALPHA:g} after Holm; the smallest: {_pair(r)} (difference "
                        f"of day means {_g(60 * r.diff_day_means_um_per_s)} um/min, {r.n_days_a} vs "
-                       f"{r.n_days_b} days: p = {_g(r.p_t_day_means)}, Holm {_g(r.p_t_day_means_holm)}).\n")
+                       f"{r.n_days_b} days: p = {_p(r.p_t_day_means)}, Holm {_p(r.p_t_day_means_holm)}).\n")
     c = sp[np.isfinite(sp.p_t_welch_cells)]
     if len(c):
         out.append(f"Cell level (the paper's tests, Student and Welch t-tests on cells): the Welch test "
@@ -296,12 +315,13 @@ def _speed_sentences(sp: pd.DataFrame) -> list[str]:
                 "are not a headline")
         both = m[np.isfinite(m.p_t_day_means)]
         if len(both):
-            tiny = np.finfo(float).tiny  # a p-value of 0 (underflow) has no logarithm
-            r = both.loc[(np.log(both.p_t_day_means.clip(lower=tiny))
-                          - np.log(both.p_mixed_model_day.clip(lower=tiny))).idxmax()]
-            text += (f"; it is below the day-means t-test's p in "
-                     f"{int((both.p_mixed_model_day < both.p_t_day_means).sum())} of {len(both)} (most: "
-                     f"{_pair(r)}, {_g(r.p_mixed_model_day)} against {_g(r.p_t_day_means)})")
+            below = both[both.p_mixed_model_day < both.p_t_day_means]
+            text += f"; it is below the day-means t-test's p in {len(below)} of {len(both)}"
+            if len(below):  # "most" names a comparison where it is below, the furthest (in log p)
+                tiny = np.finfo(float).tiny  # a p-value of 0 (underflow) has no logarithm
+                r = below.loc[(np.log(below.p_t_day_means.clip(lower=tiny))
+                               - np.log(below.p_mixed_model_day.clip(lower=tiny))).idxmax()]
+                text += f" (most: {_pair(r)}, {_p(r.p_mixed_model_day)} against {_p(r.p_t_day_means)})"
         out.append(text + ".\n")
     elif len(c):
         out.append("Mixed model: no p-value (fewer than 2 days, or the fits failed; see "
@@ -336,18 +356,18 @@ def _ratio_sentences(rr: pd.DataFrame) -> list[str]:
         sig = d[d.p_ranksum_ratio_day_medians_holm < ALPHA]
         if len(sig):
             items = [f"{_pair(r)} (medians {_g(r.median_ratio_a)} vs {_g(r.median_ratio_b)}, "
-                     f"{r.n_days_a} vs {r.n_days_b} days: p = {_g(r.p_ranksum_ratio_day_medians)}, Holm "
-                     f"{_g(r.p_ranksum_ratio_day_medians_holm)})" for r in sig.itertuples()]
+                     f"{r.n_days_a} vs {r.n_days_b} days: p = {_p(r.p_ranksum_ratio_day_medians)}, Holm "
+                     f"{_p(r.p_ranksum_ratio_day_medians_holm)})" for r in sig.itertuples()]
             head += f"{len(sig)} of {len(d)} below {ALPHA:g} after Holm: " + "; ".join(items) + "."
         else:
             head += (f"None is below {ALPHA:g} after Holm (smallest p = "
-                     f"{_g(d.p_ranksum_ratio_day_medians.min())}, Holm "
-                     f"{_g(d.p_ranksum_ratio_day_medians_holm.min())}).")
+                     f"{_p(d.p_ranksum_ratio_day_medians.min())}, Holm "
+                     f"{_p(d.p_ranksum_ratio_day_medians_holm.min())}).")
         floor = d.min_p_exact_day_medians
         if np.isfinite(floor).all() and (floor >= ALPHA).all():
             n = sorted({(int(r.n_days_a), int(r.n_days_b)) for r in d.itertuples()})
             head += (f" With {', '.join(f'{a} vs {b}' for a, b in n)} days the smallest p this test can "
-                     f"give is {_g(floor.min())} (complete separation of the day medians), so no "
+                     f"give is {_p(floor.min())} (complete separation of the day medians), so no "
                      f"comparison can reach {ALPHA:g}: more days are needed for a day-level result.")
         out.append(head + "\n")
     c = rr[np.isfinite(rr.p_ranksum_ratio_cells)]

@@ -398,7 +398,9 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
     overrides but one numeric parameter) where that neighbour is steady, and records
     ``started_from`` (the neighbour's cache key, or "cold"); a run waits for its neighbour, so a
     sweep along one parameter runs as one chain. Its cache key is the cold run's: the steady state
-    is the same (docs/continuation.md). The final states are kept beside the cache
+    is the same (docs/continuation.md); so a continued run that stops at its time limit short of a
+    steady state (a start-dependent result) is run again cold, and that is what is cached (its
+    ``continuation_note`` says so). The final states are kept beside the cache
     (``states/KEY.npz``) for later sweeps to continue from; local processes only."""
     stream = stream or sys.stderr
     cache_dir = Path(cache_dir)
@@ -484,6 +486,7 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
         if pk in todo_keys:
             children.setdefault(pk, []).append(k)
     finals: dict[str, tuple] = {}
+    redone: dict[str, str] = {}  # key -> why its continued run was run again cold
 
     def start_of(k):
         pk = parent_of[k]
@@ -508,6 +511,17 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
             for fut in done:
                 k = futs.pop(fut)
                 summary, final = fut.result()
+                if summary.get("started_from", "cold") != "cold" and not summary.get("steady") \
+                        and not summary.get("error"):
+                    # stopped at its time limit short of a steady state: its result depends on where
+                    # it started, and the cache key is the cold run's, so the cold run is what is kept
+                    redone[k] = (f"from {summary['started_from']} it reached no steady state by its time "
+                                 "limit; run again from the initial shape")
+                    futs[ex.submit(_execute, unique[k], None, keep_state=True)] = k
+                    continue
+                if k in redone:
+                    summary["continuation_note"] = "; ".join(
+                        n for n in (redone.pop(k), summary.get("continuation_note")) if n)
                 if final is not None:
                     finals[k] = final
                     _save_state(cache_dir, k, final)

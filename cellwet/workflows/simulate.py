@@ -42,7 +42,10 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     too), with a checkpoint every ``checkpoint_every_s`` of model time. ``resume`` continues from
     the newest checkpoint: ``out/checkpoint.npz`` (an interrupted run's) or the one in the
     staging folder of a run that was killed (``.OUT.cellwet-tmp-*``, its owner process dead),
-    with a line saying from where and when (or that there is none: it starts at t = 0). A
+    with a line saying from where and when (or that there is none: it starts at t = 0). Only a
+    checkpoint that records this run's settings is continued: the newest such one; when there is
+    none, the newest checkpoint's reason is the refusal (other settings, corrupt, or no settings
+    recorded: an earlier release's). A staging folder that records no owner is never continued. A
     finished ``out`` is never rerun by ``resume``: with the same settings its summary is
     returned (:class:`StoredSummary`) with a line saying so; with other settings it is refused
     (``--force`` reruns). With ``force`` over previous results, a run that stops (its diagnosis)
@@ -55,7 +58,8 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
                            f"{checkpoint_every_s!r}")
     # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from)
     od = OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
-                keep_if=lambda tmp: (tmp / CHECKPOINT).exists(), resume=resume, adopt=(CHECKPOINT,))
+                keep_if=lambda tmp: (tmp / CHECKPOINT).exists(), resume=resume, adopt=(CHECKPOINT,),
+                adopt_check=lambda _name, f: _checkpoint_refusal(f, scene))
     if resume:
         lock = claim(out)  # held over the check and the run: the finished folder cannot change meanwhile
         try:
@@ -165,9 +169,28 @@ def _simulate_into(scene: Scene, out: Path, *, od: OutDir, progress: bool,
     return summary
 
 
+def _checkpoint_refusal(ckpt: Path, scene: Scene) -> str | None:
+    """Why checkpoint ``ckpt`` cannot be continued as a run of ``scene`` (one line naming it), or
+    None when it can."""
+    try:
+        _read_checked(ckpt, ckpt, scene)
+    except CellwetError as exc:
+        return str(exc)
+    return None
+
+
 def _load_checked(ckpt: Path, shown: Path, model: CellModel, scene: Scene):
     """The state and record of checkpoint ``ckpt`` (found at ``shown``), refused in one line
-    naming it when it is damaged or of another grid or other settings."""
+    naming it when it is damaged, records no settings, or is of another grid or other settings."""
+    state, record = _read_checked(ckpt, shown, scene)
+    if state.phi.shape != model.grid.shape:
+        raise CellwetError(f"checkpoint {shown}: grid {state.phi.shape} does not "
+                           f"match the scene's {model.grid.shape}")
+    return state, record
+
+
+def _read_checked(ckpt: Path, shown: Path, scene: Scene):
+    """:func:`_load_checked` but for the grid."""
     try:
         with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
             bad = z.testzip()
@@ -179,18 +202,18 @@ def _load_checked(ckpt: Path, shown: Path, model: CellModel, scene: Scene):
         raise CellwetError(f"checkpoint {shown}: corrupt or unreadable "
                            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
                            "delete it to start again, or run without --resume") from None
-    if state.phi.shape != model.grid.shape:
-        raise CellwetError(f"checkpoint {shown}: grid {state.phi.shape} does not "
-                           f"match the scene's {model.grid.shape}")
-    if written_by is not None:
-        # a longer or shorter time limit continues the same run; anything else is another run
-        diff = _differences(_settings(written_by.get("params"), written_by.get("numerics")),
-                            _settings(scene.params.to_dict(), scene.numerics.to_dict()),
-                            ignore=("max_time_s",))
-        if diff:
-            raise CellwetError(f"checkpoint {shown}: written by a run of other settings "
-                               f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); resume it with "
-                               "the same --preset and --set, or run without --resume")
+    if written_by is None:
+        # an earlier release's: nothing says whose run it is, so it is never taken for this one
+        raise CellwetError(f"checkpoint {shown}: records no settings (an earlier release wrote it), so "
+                           "it cannot be checked to be this run's; --force without --resume starts fresh")
+    # a longer or shorter time limit continues the same run; anything else is another run
+    diff = _differences(_settings(written_by.get("params"), written_by.get("numerics")),
+                        _settings(scene.params.to_dict(), scene.numerics.to_dict()),
+                        ignore=("max_time_s",))
+    if diff:
+        raise CellwetError(f"checkpoint {shown}: written by a run of other settings "
+                           f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); resume it with "
+                           "the same --preset and --set, or run without --resume")
     return state, record
 
 

@@ -45,5 +45,6 @@ def _write(tmp_path):
     p = tmp_path / "FIT.toml"
     p.write_text('preset = "draft"\nobservables = ["vx_um_per_s"]\n[free]\n"adhesion_pN[PDMS]" = '
                  '{min = 20.0, max = 40.0}\n[fixed]\nadhesion_top_pN = 30.0\nmax_time_s = 200.0\n'
-                 '[likelihood]\nmodel_relative_error = 0.1\n[design]\nn_points = 4\nseed = 0\n[sampler]\nn_walkers = 8\nn_steps = 600\nburn = 200\n')
+                 '[likelihood]\nmodel_relative_error = 0.1\n[design]\nn_points = 4\nseed = 0\n'
+                 '[sampler]\nn_walkers = 8\nn_steps = 600\nburn = 200\n')
     return p

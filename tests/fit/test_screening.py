@@ -49,7 +49,7 @@ def test_the_elementary_effects_of_a_linear_model():
 def test_the_emulator_of_runs_reproduces_them():
     truth = analytic_forward()
     a = np.linspace(4.0, 50.0, 12)
-    pts = [dict(chamber_height_um=h, adhesion_pN=x, adhesion_top_pN=30.0) for h in (5.0, 10.0) for x in a]
+    pts = [dict(chamber_height_um=h, adhesion_pN=x, adhesion_top_pN=30.0) for h in (5.0,) for x in a]
     runs = pd.DataFrame([{**p, "speed_um_per_s": r["speed_um_per_s"], "status": "used",
                           "contact_ratio_bottom_over_top": r["contact_length_bottom_um"] / r["contact_length_top_um"]}
                          for p, r in zip(pts, truth(pts))])

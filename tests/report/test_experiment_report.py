@@ -173,3 +173,43 @@ def test_no_sentence_claims_a_number_that_is_absent():
     assert "Cell level (the paper's tests" in text  # those numbers are there
     empty = "\n".join(comparison_sections(cstats.compare_conditions(pd.DataFrame(columns=cstats.CONDITION_KEYS))))
     assert "p =" not in empty and "p <" not in empty
+
+
+def _speed_rows(p_day, p_holm, p_mixed):
+    """stats.csv rows of speed comparisons with the given day-level and mixed-model p-values (one
+    row per value), the other columns as compare_conditions writes them."""
+    base = _comparisons()
+    row = base[base.quantity == "vx_um_per_s"].iloc[[0]]
+    rows = [row.assign(p_t_day_means=a, p_t_day_means_holm=b, p_mixed_model_day=m,
+                       condition_b=f"{row.condition_b.iloc[0]} #{i}")
+            for i, (a, b, m) in enumerate(zip(p_day, p_holm, p_mixed))]
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_a_p_value_below_alpha_never_prints_as_alpha():
+    # p = 0.0496 after Holm is below 0.05: not "0.05" in the sentence that says so
+    text = "\n".join(comparison_sections(_speed_rows([0.0496], [0.0496], [0.2])))
+    assert "1 of 1 below 0.05 after Holm" in text and "p = 0.0496, Holm 0.0496" in text
+    assert "p = 0.05," not in text and "Holm 0.05)" not in text
+    # 0.0503 is not below: "None is below 0.05 ... smallest: ... p = 0.0503", never "0.05"
+    text = "\n".join(comparison_sections(_speed_rows([0.0503], [0.0503], [0.2])))
+    assert "None is below 0.05 after Holm" in text and "p = 0.0503, Holm 0.0503" in text
+    # the area-ratio day level's "smallest p" too
+    c = _comparisons()
+    rr = c[c.quantity == "area_ratio_bottom_over_top"].assign(p_ranksum_ratio_day_medians=0.0503,
+                                                              p_ranksum_ratio_day_medians_holm=0.0496)
+    text = "\n".join(comparison_sections(rr))
+    assert "3 of 3 below 0.05 after Holm" in text and "p = 0.0503, Holm 0.0496" in text
+    far = "\n".join(comparison_sections(_speed_rows([0.0123], [0.0123], [0.2])))
+    assert "p = 0.012, Holm 0.012" in far  # two figures away from alpha
+
+
+def test_the_mixed_model_sentence_names_a_most_only_where_it_is_below():
+    # the mixed model's p is below the day-means test's in 0 of 2: no "most" pair is named
+    text = "\n".join(comparison_sections(_speed_rows([0.01, 0.2], [0.02, 0.2], [0.03, 0.5])))
+    assert "it is below the day-means t-test's p in 0 of 2." in text and "most:" not in text
+    # in 1 of 2: the one where it is below, not the other
+    sp = _speed_rows([0.01, 0.2], [0.02, 0.2], [0.03, 0.1])
+    text = "\n".join(comparison_sections(sp))
+    assert "it is below the day-means t-test's p in 1 of 2 (most: " in text
+    assert "#1 um, 0.1 against 0.2)" in text and "0.03 against" not in text

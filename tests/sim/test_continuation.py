@@ -116,3 +116,36 @@ def test_continued_sweep_records_its_start_keeps_the_key_and_resumes(tmp_path):
     assert got[1]["started_from"] == "cold" and "started_from" not in got[0]
     with pytest.raises(CellwetError, match="continuation"):
         run_sweep(specs, tmp_path / "x", progress=False, continuation=True, scheduler="tcp://127.0.0.1:1")
+
+
+def test_a_continued_run_that_stops_short_of_a_steady_state_is_not_cached_under_the_cold_key(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    import cellwet.sim.sweep as sweep
+
+    real = sweep._execute
+
+    def short_when_continued(s, start=None, *, keep_state=False):
+        # a continued run that stops at its time limit (1.5 s, under the 2 s steady window) before
+        # it settles: its result depends on where it started
+        if start is not None:
+            s = replace(s, sets=tuple(sorted({**dict(s.sets), "max_time_s": 1.5}.items())))
+        return real(s, start, keep_state=keep_state)
+
+    monkeypatch.setattr(sweep, "_execute", short_when_continued)
+    specs = [spec("static_wetting", "draft", {"a": a}, adhesion_pN=a, **QUICK) for a in (15.0, 20.0)]
+    keys = [s.key() for s in specs]
+    r = run_sweep(specs, tmp_path, progress=False, continuation=True)
+    assert r[0]["started_from"] == "cold" and r[0]["steady"]
+    # the continued 20 pN run was not steady: run again cold, and that is what the cold key holds
+    assert r[1]["started_from"] == "cold" and r[1]["steady"] and not r[1]["error"]
+    assert f"from {keys[0]} it reached no steady state by its time limit" in r[1]["continuation_note"]
+    cached = json.loads((tmp_path / f"{keys[1]}.json").read_text())
+    assert cached["started_from"] == "cold" and cached["steady"]
+    # a sweep without continuation is served the cold run's result
+    monkeypatch.undo()
+    cold = run_sweep(specs[1:], tmp_path / "cold", progress=False)[0]
+    again = run_sweep(specs[1:], tmp_path, progress=False)[0]
+    assert again["wall_s"] == r[1]["wall_s"]  # from the cache
+    for k in ("speed_um_per_s", "effective_height_um", "sim_time_s"):
+        assert again[k] == pytest.approx(cold[k], rel=1e-9, abs=1e-12), k

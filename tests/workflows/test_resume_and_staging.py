@@ -166,6 +166,80 @@ def test_resume_without_a_checkpoint_says_so_and_a_foreign_one_is_refused(tmp_pa
     assert sorted(p.name for p in other.iterdir()) == ["checkpoint.npz"]  # kept as it was
 
 
+def _checkpoint(path: Path, *, settings: bool = True, **sets) -> Path:
+    """A checkpoint of a 1 s draft ``single_substrate`` run with ``sets``; without ``settings``
+    as an earlier release wrote it (the same fields, no ``settings`` in its meta)."""
+    from cellwet.sim.model import CellModel
+    from cellwet.sim.run import checkpoint_settings, default_observers, load_checkpoint, run, save_checkpoint
+    from cellwet.sim.scene import build_scene
+
+    sc = build_scene("single_substrate", preset_name="draft", sets={"max_time_s": 1.0, **sets})
+    model = CellModel(sc.params, sc.numerics)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run(model, observers=default_observers(model, checkpoint=path, checkpoint_every_s=0.5))
+    if not settings:
+        save_checkpoint(path, *load_checkpoint(path))
+        assert checkpoint_settings(path) is None
+    return path
+
+
+def test_a_checkpoint_without_settings_is_refused_naming_it(tmp_path, capsys):
+    # OUT/checkpoint.npz of a 20 pN run written before checkpoints recorded their settings
+    out = tmp_path / "o"
+    ck = _checkpoint(out / "checkpoint.npz", settings=False, adhesion_pN=20.0)
+    before = ck.read_bytes()
+    argv = ["simulate", *DRAFT, "--set", "adhesion_pN=15", "--set", "max_time_s=2", "--out", str(out)]
+    assert main([*argv, "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"checkpoint {ck}: records no settings" in err[0], err
+    assert "--force without --resume starts fresh" in err[0]
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz"] and ck.read_bytes() == before
+    assert main([*argv, "--force"]) == 0
+    assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] is None
+
+
+def test_a_staging_folder_without_an_owner_file_is_never_continued(tmp_path, capsys):
+    # an old-style checkpoint of a 20 pN run in a staging folder that records no owner (an earlier
+    # release's): never taken for this run's, nor deleted by the resume
+    out2 = tmp_path / "p"
+    unowned = fake_staging(tmp_path, "p", None, files=())
+    ck2 = _checkpoint(unowned / "checkpoint.npz", settings=False, adhesion_pN=20.0)
+    argv2 = ["simulate", *DRAFT, "--set", "adhesion_pN=15", "--set", "max_time_s=2", "--out", str(out2)]
+    assert main([*argv2, "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert f"left {unowned} alone: a staging folder that records no owner" in err
+    assert f"--resume: no checkpoint in {out2}" in err and "resuming from" not in err
+    s = json.loads((out2 / "summary.json").read_text())
+    assert s["resumed_from_t_s"] is None and s["params"]["adhesion_pN"] == 15.0
+    assert ck2.is_file()
+
+
+def test_resume_takes_the_newest_checkpoint_of_its_settings_not_a_newer_one_of_others(tmp_path, capsys):
+    out = tmp_path / "run"
+    mine = _checkpoint(out / "checkpoint.npz", adhesion_pN=20.0)
+    stale = fake_staging(tmp_path, "run", {**owner_record(), "pid": dead_pid()}, files=())
+    other = _checkpoint(stale / "checkpoint.npz", adhesion_pN=30.0)
+    t = mine.stat().st_mtime
+    os.utime(other, (t + 60, t + 60))  # the other settings' checkpoint is the newer
+    argv = ["simulate", *DRAFT, "--set", "max_time_s=2", "--out", str(out)]
+    assert main([*argv, "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert f"resuming from {mine} at t = " in err, err
+    assert f"not continued (a newer one than {mine}): checkpoint {other}: written by a run of other" in err
+    assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] > 0.5
+    # none of the run's settings: the newest mismatch is named
+    out2 = tmp_path / "run2"
+    old = _checkpoint(out2 / "checkpoint.npz", settings=False)
+    stale2 = fake_staging(tmp_path, "run2", {**owner_record(), "pid": dead_pid()}, files=())
+    other2 = _checkpoint(stale2 / "checkpoint.npz", adhesion_pN=30.0)
+    os.utime(other2, (old.stat().st_mtime + 60,) * 2)
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=2", "--out", str(out2), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"checkpoint {other2}: written by a run of other settings" in err[0], err
+    assert "adhesion_pN 30.0 there, 20.0 here" in err[0]
+    assert old.is_file() and other2.is_file()
+
+
 # ------------------------------------------------------------------------------------ staging
 def test_stale_staging_of_dead_processes_is_cleaned_with_a_line_live_ones_are_kept(tmp_path, capsys):
     man = experiment(tmp_path, n=1)
