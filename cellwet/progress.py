@@ -57,3 +57,43 @@ def progress(iterable: Iterable, *, total: int | None = None, desc: str | None =
     from tqdm import tqdm
 
     return tqdm(iterable, total=total, desc=desc, file=sys.stderr, leave=False, dynamic_ncols=True)
+
+
+class Counter:
+    """Progress of ``total`` items that finish one by one, out of order (a sweep's runs).
+
+    On a terminal (and not in quiet mode) a tqdm bar on ``stream``; elsewhere (a log file, a pipe)
+    no bar: one plain line at most every ``log_every_s`` seconds and at the last item, so a long
+    sweep's log shows where it is without a bar per run. ``update(note)`` counts one item; ``note``
+    (e.g. the run's wall time or error) goes into the bar's postfix or the line.
+    """
+
+    def __init__(self, total: int, *, done: int = 0, desc: str = "", stream=None, log_every_s: float = 30.0):
+        import time
+
+        self.total, self.done, self.desc = int(total), int(done), desc
+        self.stream = stream if stream is not None else sys.stderr
+        self.log_every_s = float(log_every_s)
+        self._clock = time.monotonic
+        self._last = self._clock()
+        self._bar = None
+        if _STATE["bars"] and getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=self.total, initial=self.done, desc=desc or None, file=self.stream,
+                             leave=False, dynamic_ncols=True)
+
+    def update(self, note: str = "") -> None:
+        self.done += 1
+        if self._bar is not None:
+            self._bar.update(1)
+            if note:
+                self._bar.set_postfix_str(note, refresh=False)
+            if self.done >= self.total:
+                self._bar.close()
+            return
+        now = self._clock()
+        if self.done >= self.total or now - self._last >= self.log_every_s or note.startswith("error"):
+            self._last = now
+            print(f"{self.desc}: {self.done}/{self.total}" + (f" ({note})" if note else ""), file=self.stream,
+                  flush=True)

@@ -23,6 +23,7 @@ import scipy
 
 from cellwet import CellwetError, __version__
 from cellwet.outputs import write_json
+from cellwet.progress import Counter
 from cellwet.sim import observables as obs
 from cellwet.sim.front_stress import front_stress_prediction
 from cellwet.sim.results import run_scene
@@ -426,15 +427,14 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
         print(f"sweep: {n_total} runs, {n_done} cached, {len(todo)} to run on {jobs} process(es)"
               f"{', continued from neighbours' if continuation else ''}", file=stream, flush=True)
 
+    # a tqdm bar on a terminal; in a log, a plain line every 30 s and for each stopped run
+    counter = Counter(n_total, done=n_done, desc="sweep: runs done", stream=stream) if progress and todo else None
+
     def store(k, r):
-        nonlocal n_done
         write_json(cache_dir / f"{k}.json", cache_entry(k, r))
         results[k] = r
-        n_done += 1
-        if progress:
-            bar = "#" * int(30 * n_done / n_total)
-            print(f"[{bar:<30}] {n_done}/{n_total} runs ({r.get('wall_s', 0):.0f} s"
-                  f"{', ' + r['error'][:60] if r.get('error') else ''})", file=stream, flush=True)
+        if counter is not None:
+            counter.update(f"error: {r['error'][:60]}" if r.get("error") else f"last {r.get('wall_s', 0):.0f} s")
 
     if continuation and todo:
         _run_continued(specs, keys, todo, results, store, cache_dir, jobs=jobs)
