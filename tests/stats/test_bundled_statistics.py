@@ -20,7 +20,9 @@ def check_bundled_statistics(analysed) -> None:
     rr = s[s.quantity == RATIO].reset_index(drop=True)
     r = cells.dropna(subset=[RATIO])
     conds = sorted(r.groupby(["chamber_height_um", "bottom_coating"]).groups)
-    assert len(conds) == 5 and len(rr) == 10  # h = 7 um PDMS has no ratio
+    # every condition of the unit reading's bundle has a bottom and a top contact (the reading
+    # `printed`'s had none at h = 7 um PDMS: 5 conditions, 10 pairs)
+    assert len(conds) == 6 and len(rr) == 15
     for (a, b), row in zip(combinations(conds, 2), rr.itertuples()):
         ga = r[(r.chamber_height_um == a[0]) & (r.bottom_coating == a[1])][[RATIO, "day"]]
         gb = r[(r.chamber_height_um == b[0]) & (r.bottom_coating == b[1])][[RATIO, "day"]]
@@ -33,14 +35,15 @@ def check_bundled_statistics(analysed) -> None:
         assert row.p_ranksum_ratio_day_medians == pytest.approx(
             sps.mannwhitneyu(ma, mb, alternative="two-sided", method="exact").pvalue, rel=1e-9)
     pdms_peg_5 = rr.iloc[0]
-    assert pdms_peg_5.median_ratio_a > 1.5 * pdms_peg_5.median_ratio_b
+    # PDMS touches both faces (model ratio 1.00), PEG lifts off the weak bottom (0.73)
+    assert pdms_peg_5.median_ratio_a > 1.2 * pdms_peg_5.median_ratio_b
     assert pdms_peg_5.p_ranksum_ratio_cells < 1e-4 and pdms_peg_5.p_ranksum_ratio_day_medians == pytest.approx(0.1)
     sp = s[s.quantity == "vx_um_per_s"]
     assert len(sp) == 15 and sp.p_t_day_means.notna().all() and sp.p_mixed_model_day.notna().all()
     text = (analysed / "report.md").read_text()
     assert "exact Wilcoxon rank-sum (Mann-Whitney U) test on the day medians" in text
     assert "With 3 vs 3 days the smallest p this test can give is 0.1" in text
-    assert "10 comparison(s)" in text and "anticonservative" in text
+    assert f"{len(rr)} comparison(s)" in text and "anticonservative" in text
 
 
 @pytest.mark.e2e
