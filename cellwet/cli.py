@@ -558,6 +558,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help="--dic-method reconstruct: the microscope's shear direction, degrees from "
                         "the image's +x axis towards +y (the row index); default 45")
 
+    def modality_and_pixel_args(sp):
+        sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic",
+                        help="how the frames are segmented: dic (thickness reconstruction), phase (local texture) "
+                        "or fluorescence (the paper's threshold)")
+        sp.add_argument("--pixel-size-um", type=_positive, default=None,
+                        help="pixel size in um (default: the file's metadata; refused when both are absent, or "
+                        "given and the metadata disagree)")
+
     def out_arg(sp, required=True):
         sp.add_argument("--out", required=required, help="output folder (refused if not empty)")
         sp.add_argument("--force", action="store_true", help="overwrite a non-empty output folder")
@@ -646,12 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("track", help="segment and track cells in a time-lapse stack")
     sp.add_argument("stack", help="TIFF/OME-TIFF stack or a folder of per-frame TIFFs")
-    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic",
-                    help="how the frames are segmented: dic (thickness reconstruction), phase (local texture) "
-                    "or fluorescence (the paper's threshold)")
-    sp.add_argument("--pixel-size-um", type=_positive, default=None,
-                    help="pixel size in um (default: the file's metadata; refused when both are absent, or "
-                    "given and the metadata disagree)")
+    modality_and_pixel_args(sp)
     sp.add_argument("--frame-interval-s", type=_positive, default=None,
                     help="time between frames in s (default: the file's metadata; as --pixel-size-um)")
     sp.add_argument("--channel", type=_index, default=None,
@@ -678,12 +681,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("segment", help="segment the cells of an image or stack (labels.tif)")
     sp.add_argument("stack", help="TIFF/OME-TIFF image or stack, or a folder of per-frame TIFFs")
-    sp.add_argument("--modality", choices=("dic", "phase", "fluorescence"), default="dic",
-                    help="how the frames are segmented: dic (thickness reconstruction), phase (local texture) "
-                    "or fluorescence (the paper's threshold)")
-    sp.add_argument("--pixel-size-um", type=_positive, default=None,
-                    help="pixel size in um (default: the file's metadata; refused when both are absent, or "
-                    "given and the metadata disagree)")
+    modality_and_pixel_args(sp)
     sp.add_argument("--channel", type=_index, default=None, help="channel to read, from 0 (default: the only one)")
     sp.add_argument("--series", type=_index, default=None,
                     help="series of a multi-series file, from 0 (default: the only one)")

@@ -12,8 +12,9 @@ process, one at a time):
 
 * per step: the default (compiled) ``standard`` step within 3x its FFT floor;
 * steady state: the one-substrate ``standard`` run (A = 20 pN) from the initial cap to the
-  steady-state rule, within 1% of the refined-rows reference speed (0.1833 um/s,
-  docs/performance.md) at >= 400x less wall time than ``paper`` needs for 175 s of model time
+  steady-state rule, within 1% of the reference speed (under the default reading, `accurate`'s
+  0.02997 um/s, docs/validation.md; the refined-rows 0.1833 um/s of docs/performance.md was the
+  reading ``printed``'s) at >= 400x less wall time than ``paper`` needs for 216 s of model time
   (``paper`` is timed over a short window and scaled, its wall time per simulated second being
   constant after the first steps);
 * the Fig. 2 sweep: its four ``standard`` runs (A = 10-40 pN, each to its steady state) through
@@ -49,8 +50,11 @@ from cellwet.sim.scene import build_scene
 
 SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
           "chamber": ("chamber", {"chamber_height_um": 6.0})}
-REFERENCE_SPEED_UM_PER_S = 0.1833  # refined rows, docs/performance.md
-MODEL_TIME_S = 175.0  # the model time of one steady run from the cap (issue 20)
+# under the default reading (eta_a = 250 pN, bands summed): `accurate`'s steady speed at A = 20 pN
+# (docs/validation.md, "The default reading: standard against accurate"); under the reading `printed`
+# the refined-rows reference was 0.1833 um/s and the run from the cap took 175 s
+REFERENCE_SPEED_UM_PER_S = 0.02997
+MODEL_TIME_S = 216.0  # the model time of one steady `standard` run from the cap (cellwet simulate single_substrate)
 TARGET_SPEEDUP = 400.0
 TARGET_FLOOR_RATIO = 3.0
 TARGET_SPEED_ERROR = 0.01

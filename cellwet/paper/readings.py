@@ -103,8 +103,11 @@ def claims_matrix(claims_by_reading: dict[str, list[dict]]) -> tuple[pd.DataFram
     split, a blow-up), :func:`cellwet.paper.reproduce.reproduce` reports one ``<figure>-runs``
     claim instead of the figure's own; here each of the figure's claims then reads ``fails``, with
     that claim's evidence (which runs stopped and why): the reading does not support it."""
-    own = [c for claims in claims_by_reading.values() for c in claims if not c["id"].endswith("-runs")]
-    ids = pd.DataFrame([{"figure": c["figure"], "id": c["id"], "claim": c["claim"]} for c in own],
+    every = [c for claims in claims_by_reading.values() for c in claims]
+    evaluated = {c["figure"] for c in every if not c["id"].endswith("-runs")}
+    # a figure evaluated under no reading keeps its "<figure>-runs" row, so it does not vanish
+    rows_of = [c for c in every if not c["id"].endswith("-runs") or c["figure"] not in evaluated]
+    ids = pd.DataFrame([{"figure": c["figure"], "id": c["id"], "claim": c["claim"]} for c in rows_of],
                        columns=MATRIX_ID_COLUMNS).drop_duplicates("id").reset_index(drop=True)
     rows = []
     for name, claims in claims_by_reading.items():
@@ -187,7 +190,9 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     readings = read_readings(matrix)
     if scheduler is not None:
         require_scheduler_support()
-    specs = {r: figure_specs(names, preset, readings[r]["sets"]) for r in readings}
+    src = builtin_readings_path() if str(matrix) == BUILTIN else Path(matrix)
+    specs = {r: figure_specs(names, preset, readings[r]["sets"], where=f"--matrix {src}: reading {r!r}: sets")
+             for r in readings}
     outp = prepare_out_dir(out, force=force, resume=resume)
     flat = run_sweep([s for r in readings for n in names for s in specs[r][n]], outp / "cache", jobs=jobs,
                      scheduler=scheduler)
@@ -205,7 +210,6 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     write_csv(outp / "claims_by_reading.csv", long)
     atomic_write_text(outp / "claims_matrix.md", matrix_markdown(wide, long, readings, preset=preset))
     plot_matrix(wide, outp / "claims_matrix.png")
-    src = builtin_readings_path() if str(matrix) == BUILTIN else Path(matrix)
     write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
                                              matrix_file=str(src), readings=readings,
                                              scheduler=None if scheduler is None else str(scheduler)))

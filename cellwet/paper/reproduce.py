@@ -150,11 +150,14 @@ def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) 
     plt.close(f)
 
 
-def figure_specs(names: list[str], preset: str, sets: dict | None = None) -> dict[str, list[RunSpec]]:
-    """Each figure's runs, with ``sets`` (a reading's overrides, ``--set``) applied to every run.
+def figure_specs(names: list[str], preset: str, sets: dict | None = None, *,
+                 where: str = "--set") -> dict[str, list[RunSpec]]:
+    """Each figure's runs, with ``sets`` (a reading's overrides, ``--set``) applied to every run,
+    each run's scene built (so that a bad value is refused before any folder is made).
 
     A key that a figure's own runs set (the quantity it sweeps, or one it fixes such as Fig. 3c,d's
-    height) is refused: overriding it would void the figure."""
+    height) is refused: overriding it would void the figure. ``where`` names the overrides' source
+    in messages (``--set``, or a matrix file's reading)."""
     sets = dict(sets or {})
     out = {}
     for n in names:
@@ -162,10 +165,15 @@ def figure_specs(names: list[str], preset: str, sets: dict | None = None) -> dic
         if sets:
             clash = sorted({k for s in specs for k, _ in s.sets} & set(sets))
             if clash:
-                raise CellwetError(f"--set {clash[0]}: figure {n} sets {clash[0]} in its own runs (it sweeps or "
+                raise CellwetError(f"{where} {clash[0]}: figure {n} sets {clash[0]} in its own runs (it sweeps or "
                                    f"fixes it); a reading may set only keys the figure leaves at their defaults")
             specs = [RunSpec(s.scene, tuple(sorted({**sets, **dict(s.sets)}.items())), s.preset, s.labels)
                      for s in specs]
+            for s in specs:
+                try:
+                    s.resolved()
+                except CellwetError as exc:
+                    raise CellwetError(f"{where}: figure {n}: {exc}") from None
         out[n] = specs
     return out
 

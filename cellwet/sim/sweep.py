@@ -81,13 +81,14 @@ def unused_keys(params) -> tuple[str, ...]:
     """Keys that cannot change a scene's result, left out of its cache key so that readings
     differing only there share the run: with one substrate the band rule (every rule gives the one
     band, :func:`cellwet.sim.geometry.combine_bands`) and the chamber's starting shape; without an
-    active stress every protrusion key."""
+    active stress every protrusion key but the oscillation period (which sets the steady rule's
+    averaging window, so it can change when a run stops)."""
     out: tuple[str, ...] = ()
     if params.chamber_height_um is None:
         out += ("band_rule", "chamber_start")
     if not params.active:
-        out += ("protrusion_coefficient", "band_rule", "band_fraction", "oscillation_period_s",
-                "oscillation_form")
+        # oscillation_period_s stays: it sets the steady rule's averaging period of any scene
+        out += ("protrusion_coefficient", "band_rule", "band_fraction", "oscillation_form")
     return out
 
 

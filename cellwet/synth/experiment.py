@@ -79,9 +79,10 @@ class SynthConfig:
     @staticmethod
     def small() -> "SynthConfig":
         """The bundled experiment: one chamber length, 3 heights x 2 coatings x 3 days, 15 cells
-        per 360 um chamber, 41 frames 7.5 s apart (5 min). The model's cells crawl at 7-21 um/min,
-        so the movie is short and the chamber long enough that a cell stays in the window for
-        most of it (docs/synthetic-experiment.md, "The small bundle's design")."""
+        per 360 um chamber, 41 frames 7.5 s apart (5 min). Designed for the cells of the reading
+        `printed` (7-21 um/min), so the movie is short and the chamber long enough that a cell stays in
+        the window for most of it; the default reading's cells (1.4-4.7 um/min) stay in it throughout
+        (docs/synthetic-experiment.md, "The small bundle's design")."""
         return SynthConfig(lengths_um=(360.0,), days=3, cells_per_chamber=15, n_frames=41,
                            frame_interval_s=7.5, confocal_cells=5)
 

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from cellwet import CellwetError
-from cellwet.bench.speed import _install, _model, _Recorder, run_speed_bench, verdicts
+from cellwet.bench.speed import REFERENCE_SPEED_UM_PER_S, _install, _model, _Recorder, run_speed_bench, verdicts
 
 
 @pytest.mark.parametrize("scene,kernel,per_step,per_iteration", [
@@ -40,17 +40,18 @@ def _profile(ratio):
 def test_verdicts_need_accuracy_and_speed_and_a_steady_run():
     base = [_row("paper", 20.0, 2.0, float("nan")), _row("paper-plain", 20.0, 2.0, float("nan")),
             _row("standard-window", 2.0, 20.0, 0.18), _row("standard-plain-window", 3.0, 20.0, 0.18)]
-    # paper: 10 s per simulated s -> 1750 s for 175 s; 400x needs <= 4.375 s
-    fast = pd.DataFrame(base + [_row("standard-steady", 4.0, 100.0, 0.1835)])
+    # paper: 10 s per simulated s -> 2160 s for the 216 s of a steady run; 400x needs <= 5.4 s
+    ref = REFERENCE_SPEED_UM_PER_S
+    fast = pd.DataFrame(base + [_row("standard-steady", 4.0, 100.0, ref * 1.002)])
     lines = verdicts(fast, _profile(2.5))
     assert lines[0].endswith(": met") and "2.50x" in lines[0]
     assert [ln for ln in lines if "standard-steady" in ln][0].endswith(": met")
-    slow = pd.DataFrame(base + [_row("standard-steady", 5.0, 100.0, 0.1835)])
+    slow = pd.DataFrame(base + [_row("standard-steady", 6.0, 100.0, ref * 1.002)])
     assert [ln for ln in verdicts(slow, _profile(3.5)) if "standard-steady" in ln][0].endswith("NOT met")
     assert verdicts(slow, _profile(3.5))[0].endswith("NOT met")
-    off = pd.DataFrame(base + [_row("standard-steady", 1.0, 100.0, 0.1833 * 1.02)])
+    off = pd.DataFrame(base + [_row("standard-steady", 1.0, 100.0, ref * 1.02)])
     assert [ln for ln in verdicts(off, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
-    unsteady = pd.DataFrame(base + [_row("standard-steady", 1.0, 100.0, 0.1833, steady=False)])
+    unsteady = pd.DataFrame(base + [_row("standard-steady", 1.0, 100.0, ref, steady=False)])
     assert [ln for ln in verdicts(unsteady, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
 
 

@@ -130,3 +130,26 @@ def test_cli_refuses_set_with_matrix(tmp_path, capsys):
     rc = main(["reproduce", "fig2", "--matrix", "builtin", "--set", "band_rule=max", "--out", str(tmp_path / "o")])
     assert rc == 2
     assert "--set with --matrix" in capsys.readouterr().err
+
+
+def test_a_bad_set_value_is_refused_before_the_out_folder_is_made(tmp_path):
+    with pytest.raises(CellwetError, match=r"--set: figure fig2: parameter protrusion_coefficient"):
+        R.reproduce(["fig2"], out=tmp_path / "r", preset="draft", sets={"protrusion_coefficient": -5.0})
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_matrix_reading_that_sets_a_swept_key_is_named(tmp_path):
+    (tmp_path / "m.toml").write_text('[mine]\nsets = { adhesion_pN = 25.0 }\n')
+    with pytest.raises(CellwetError, match=r"reading 'mine': sets adhesion_pN: figure fig2 sets adhesion_pN"):
+        RD.reproduce_matrix(["fig2"], matrix=tmp_path / "m.toml", out=tmp_path / "out", preset="draft")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_figure_stopped_under_every_reading_keeps_its_row():
+    stopped = {"id": "s7-runs", "figure": "s7", "claim": "all runs of the figure finished", "holds": False,
+               "evidence": "4 of 4 runs stopped: ..."}
+    ok = {"id": "s3-A10", "figure": "s3", "claim": "Young", "holds": True, "evidence": "angle 119 deg"}
+    wide, long = RD.claims_matrix({"a": [stopped, ok], "b": [dict(stopped), dict(ok)]})
+    assert wide["id"].tolist() == ["s7-runs", "s3-A10"]
+    assert wide.set_index("id").loc["s7-runs", "a"] == "fails"
+    assert long[long.id == "s7-runs"].evidence.str.startswith("4 of 4 runs stopped").all()

@@ -17,7 +17,8 @@ def test_demo_report_names_each_unsteady_condition_and_the_coating_trend():
 
 
 def test_demo_report_states_the_contacts_it_reads_from_the_table():
-    # the demo's six conditions under the unit reading: PDMS touches both faces, PEG lifts off the bottom
+    # the demo's six conditions under the unit reading (the 10 um PEG ratio set to 0 here, to test "none";
+    # the committed table has 0.22): PDMS touches both faces, PEG lifts off the bottom
     pred = pd.DataFrame({"chamber_height_um": [5.0, 7.0, 10.0] * 2,
                          "bottom_coating": ["PDMS"] * 3 + ["PEG"] * 3,
                          "speed_um_per_s": [0.0599, 0.0347, 0.0228, 0.0776, 0.0492, 0.0296],

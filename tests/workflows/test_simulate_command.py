@@ -45,9 +45,10 @@ def test_stopped_simulation_is_one_line_and_leaves_its_state(tmp_path, capsys):
     assert (out / "timeseries.csv").read_text().startswith("t_s,")
 
 
-def test_cli_bad_parameter_is_one_line(capsys):
+def test_cli_bad_parameter_is_one_line(capsys, tmp_path):
     from cellwet.cli import main
 
-    rc = main(["simulate", "single_substrate", "--set", "viscosity_pN_s_per_um=-3", "--out", "/tmp/x"])
+    rc = main(["simulate", "single_substrate", "--set", "viscosity_pN_s_per_um=-3", "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "viscosity_pN_s_per_um" in err[0]
+    assert not (tmp_path / "x").exists()
