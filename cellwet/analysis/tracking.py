@@ -180,12 +180,19 @@ def add_physical(tracks: pd.DataFrame, *, pixel_size_um: float, frame_interval_s
 
 
 def flag_encounters(tracks: pd.DataFrame, *, encounter_distance_um: float,
-                    merge_area_factor: float = 1.6) -> pd.DataFrame:
+                    merge_area_factor: float = 1.6, min_area_factor: float | None = None,
+                    area_jump_factor: float | None = None) -> pd.DataFrame:
     """Mark detections involved in an encounter (column ``encounter``).
 
     An encounter is a detection closer than ``encounter_distance_um`` to another in the same
     frame, or one whose area exceeds ``merge_area_factor`` times its track's median area (two
-    cells segmented as one).
+    cells segmented as one). Optional, off by default: an area below ``min_area_factor`` times the
+    median, or changed by more than ``area_jump_factor`` (either way) from the track's previous
+    detection. On the bundled experiment of the default model (slow cells, 7.5 s frames) the
+    options 1.3 / 1/1.3 / 1.3 catch the merges that moved two conditions' V_x by 7-8%; on the real
+    T98G phase-contrast movie (10 min frames, cells changing shape between frames) they cut the
+    kept segments from 25 to 15, so they are not the default
+    (docs/investigations/2026-12-24-slow-peg-speed-error.md).
     """
     out = tracks.copy()
     enc = np.zeros(len(out), dtype=bool)
@@ -197,9 +204,21 @@ def flag_encounters(tracks: pd.DataFrame, *, encounter_distance_um: float,
         d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
         np.fill_diagonal(d, np.inf)
         enc[idx] |= d.min(axis=1) < encounter_distance_um
-    if "area_px" in out:
-        med = out.groupby("particle")["area_px"].transform("median")
-        enc |= (out["area_px"] > merge_area_factor * med).to_numpy()
+    if "area_px" in out and len(out):
+        a = out["area_px"].to_numpy(dtype=float)
+        rel = a / out.groupby("particle")["area_px"].transform("median").to_numpy(dtype=float)
+        enc |= rel > merge_area_factor
+        if min_area_factor is not None:
+            enc |= rel < min_area_factor
+        if area_jump_factor is not None:
+            pid = out["particle"].to_numpy()
+            order = np.lexsort((out["frame"].to_numpy(), pid))  # positions by track, then frame
+            same = np.r_[False, pid[order][1:] == pid[order][:-1]]
+            ratio = np.ones(len(a))
+            ratio[1:] = a[order][1:] / a[order][:-1]
+            jumped = np.zeros(len(a), dtype=bool)
+            jumped[order] = same & ((ratio > area_jump_factor) | (ratio < 1.0 / area_jump_factor))
+            enc |= jumped
     out["encounter"] = enc
     return out
 

@@ -255,3 +255,20 @@ def test_border_labels_are_clear_border_s():
     for _ in range(5):
         lab = ndi.label(ndi.gaussian_filter(rng.random((50, 70)), 2.5) > 0.52)[0]
         assert contact.border_labels(lab) == {int(v) for v in np.unique(lab[clear_border(lab) != lab])}
+
+
+def test_the_optional_area_checks_flag_a_merge_below_the_median_limit():
+    """A track of one cell (area 245 px) merged with a neighbour for two frames (382 px, 1.56x: under
+    the default 1.6x limit, the case of docs/investigations/2026-12-24-slow-peg-speed-error.md)."""
+    import pandas as pd
+
+    from cellwet.analysis.tracking import flag_encounters
+
+    area = [245, 246, 244, 382, 383, 245, 247, 246]
+    t = pd.DataFrame({"particle": 0, "frame": range(8), "x_um": [10.0 * i for i in range(8)], "y_um": 0.0,
+                      "area_px": area})
+    assert not flag_encounters(t, encounter_distance_um=12.0)["encounter"].any()
+    flagged = flag_encounters(t, encounter_distance_um=12.0, merge_area_factor=1.3, min_area_factor=1 / 1.3,
+                              area_jump_factor=1.3)["encounter"].to_numpy()
+    assert flagged.tolist() == [False, False, False, True, True, True, False, False]
+    assert t["area_px"].tolist() == area  # the caller's frame is not modified
