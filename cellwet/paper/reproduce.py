@@ -129,17 +129,23 @@ def plot_figure(fig: Figure, df: pd.DataFrame, results: list[dict], path: Path) 
                     a0.legend(frameon=False)
         # shapes to scale, stacked
         ax = f.add_subplot(gs[:, 2])
-        off = 0.0
+        shapes = []
         for r in results:
             pts = np.asarray(r.get("outline_um") or [])
-            if len(pts) == 0:
-                continue
-            pts = pts - [pts[:, 0].mean(), pts[:, 1].min()]
+            if len(pts):
+                lab = ", ".join(_run_label(k, r[k]) for k in sorted(_label_keys(fig))
+                                if k in r and k != "panel" and not (isinstance(r[k], float) and np.isnan(r[k])))
+                shapes.append((pts - [pts[:, 0].mean(), pts[:, 1].min()], lab))
+        # the labels in one column right of every outline, inside the axes (none crosses a shape)
+        x_lab = max((p[:, 0].max() for p, _ in shapes), default=0.0) + 2.0
+        off = 0.0
+        for pts, lab in shapes:
             ax.plot(pts[:, 0], pts[:, 1] + off, lw=0.8)
-            lab = ", ".join(_run_label(k, r[k]) for k in sorted(_label_keys(fig))
-                            if k in r and k != "panel" and not (isinstance(r[k], float) and np.isnan(r[k])))
-            ax.text(pts[:, 0].max() + 1, off + 0.5, lab, fontsize=7, va="bottom")
+            ax.text(x_lab, off + 0.5 * pts[:, 1].max(), lab, fontsize=7, va="center")
             off += pts[:, 1].max() + 2
+        if shapes:
+            ax.set_xlim(min(p[:, 0].min() for p, _ in shapes) - 1.0,
+                        x_lab + 1.2 * max(len(lab) for _, lab in shapes) + 1.0)
         ax.set_aspect("equal")
         ax.set_xlabel(f"x ({UM})")
         ax.set_ylabel(f"y ({UM}), stacked")
