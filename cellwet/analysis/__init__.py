@@ -8,8 +8,9 @@ nothing written unless ``out=`` names a folder; :mod:`cellwet.analysis.api` docu
 - ``segment(stack, ...)`` (``cellwet segment``): objects.csv and the labels of an image or stack.
 - ``contact(top, bottom, ...)`` (``cellwet contact``): contact.csv, cells.csv and outlines.csv of a
   confocal pair.
-- ``analyze(manifest, ...)`` (``cellwet analyze``): cells.csv, conditions.csv, days.csv, stats.csv and
-  tracks.csv of an experiment from its manifest.
+
+A whole experiment from its manifest (``cellwet analyze``: statistics and the report, which sit above
+this layer) is :func:`cellwet.workflows.analyze.analyze`.
 
 >>> from cellwet.analysis import track
 >>> tracks, cells = track("movie.ome.tif", pixel_size_um=0.65, frame_interval_s=15.0)  # doctest: +SKIP
@@ -31,7 +32,7 @@ import types
 from cellwet.analysis import contact as _contact_module
 from cellwet.analysis import segment as _segment_module
 
-_LAZY = ("track", "analyze", "TrackResult", "SegmentResult", "ContactResult", "AnalyzeResult", "api")
+_LAZY = ("track", "TrackResult", "SegmentResult", "ContactResult", "api")
 
 
 def _api():
@@ -63,5 +64,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["track", "segment", "contact", "analyze", "TrackResult", "SegmentResult", "ContactResult",
-           "AnalyzeResult"]
+__all__ = ["track", "segment", "contact", "TrackResult", "SegmentResult", "ContactResult"]

@@ -7,8 +7,6 @@ writes there, and returns the tables it wrote).
 
 from __future__ import annotations
 
-import importlib
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -21,8 +19,7 @@ from cellwet.analysis.contact import DEFAULT_FOOTPRINT_EDGE
 from cellwet.analysis.io import open_stack
 from cellwet.analysis.segment import DEFAULT_DIC_METHOD, DEFAULT_SHEAR_ANGLE_DEG
 
-__all__ = ["track", "segment", "contact", "analyze", "TrackResult", "SegmentResult", "ContactResult",
-           "AnalyzeResult"]
+__all__ = ["track", "segment", "contact", "TrackResult", "SegmentResult", "ContactResult"]
 
 
 class TrackResult(NamedTuple):
@@ -48,18 +45,7 @@ class ContactResult(NamedTuple):
     outlines: pd.DataFrame
 
 
-class AnalyzeResult(NamedTuple):
-    """What :func:`analyze` returns: cells.csv, conditions.csv, days.csv, stats.csv and the filtered
-    tracks.csv of ``cellwet analyze``."""
-
-    cells: pd.DataFrame
-    conditions: pd.DataFrame
-    days: pd.DataFrame
-    stats: pd.DataFrame
-    tracks: pd.DataFrame
-
-
-def _read(path: Path) -> pd.DataFrame:
+def read_csv_or_empty(path: Path) -> pd.DataFrame:
     """A CSV a command wrote; an empty table (written as a bare newline) as an empty frame."""
     try:
         return pd.read_csv(path)
@@ -121,7 +107,7 @@ def track(stack, *, modality: str = "dic", pixel_size_um: float | None = None,
               shear_angle_deg=shear_angle_deg, z=z, z_project=z_project)
     if out is not None:
         pipeline.track_stack(str(stack), out=str(out), force=force, **kw)
-        return TrackResult(_read(Path(out) / "tracks.csv"), _read(Path(out) / "cells.csv"))
+        return TrackResult(read_csv_or_empty(Path(out) / "tracks.csv"), read_csv_or_empty(Path(out) / "cells.csv"))
     if masks is not None and segmenter != pipeline.CLASSICAL:
         raise CellwetError(f"--segmenter {segmenter}: the segmentation is replaced by --masks; "
                                     "give one of them")
@@ -179,7 +165,7 @@ def segment(stack, *, modality: str = "dic", pixel_size_um: float | None = None,
                                segmenter=segmenter, cellpose_model=cellpose_model, dic_method=dic_method,
                                shear_angle_deg=shear_angle_deg, z=z, z_project=z_project)
         labels = tifffile.imread(Path(out) / "labels.tif")
-        return SegmentResult(_read(Path(out) / "objects.csv"), labels.reshape((-1,) + labels.shape[-2:]))
+        return SegmentResult(read_csv_or_empty(Path(out) / "objects.csv"), labels.reshape((-1,) + labels.shape[-2:]))
     seg, cp = pipeline.checked_segmenter(segmenter, None if cellpose_model is None else str(cellpose_model))
     settings = pipeline.TrackSettings(modality=modality, cell_diameter_um=cell_diameter_um, segmenter=seg,
                                       cellpose_model=cp, dic_method=dic_method, shear_angle_deg=shear_angle_deg)
@@ -231,61 +217,9 @@ def contact(top, bottom, *, pixel_size_um: float | None = None, channel: int | N
         pipeline.contact_pair(str(top), str(bottom), out=str(out), pixel_size_um=pixel_size_um, force=force,
                               channel=channel, footprint_edge=footprint_edge)
         o = Path(out)
-        return ContactResult(_read(o / "contact.csv"), _read(o / "cells.csv"), _read(o / "outlines.csv"))
+        return ContactResult(*(read_csv_or_empty(o / f"{name}.csv") for name in ("contact", "cells", "outlines")))
     pipeline.contact_mod.check_footprint_edge(footprint_edge, name="footprint_edge")
     lines: list = []
     pairs = pipeline.contact_table(top, bottom, pixel_size_um=pixel_size_um, outlines_out=lines, channel=channel,
                                    footprint_edge=footprint_edge)
     return ContactResult(pairs, pipeline.average_over_time_points(pairs), pd.concat(lines, ignore_index=True))
-
-
-def analyze(manifest, *, config=None, linker: str | None = None, jobs: int = 1, scheduler=None, out=None,
-            force: bool = False) -> AnalyzeResult:
-    """Analyse a whole experiment from its manifest: ``cellwet analyze`` as a call.
-
-    Parameters
-    ----------
-    manifest : str or Path
-        The manifest CSV (one row per image file; docs/outputs.md, "The manifest").
-    config : str or Path, optional
-        An analysis configuration (TOML: per kind the modality, segmenter, cell diameter, linking,
-        filters and lag; docs/analysis.md, "Configuring an experiment").
-    linker : {"trackpy", "laptrack"}, optional
-        Replace every kind's linker.
-    jobs : int
-        Local processes for the per-file work (default 1).
-    scheduler : str or distributed.Client, optional
-        A Dask scheduler (``tcp://HOST:PORT``) to run the per-file work on instead.
-    out : str or Path, optional
-        A folder to write everything ``cellwet analyze`` writes (the tables, run.json, report.md and
-        its figures). Without it the command runs in a temporary folder that is removed before the
-        call returns, so nothing is left behind.
-
-    Returns
-    -------
-    AnalyzeResult
-        ``cells`` (cells.csv: one row per cell, V_x or contact ratios, with its day and condition),
-        ``conditions`` (conditions.csv: one row per height x coating x chamber length), ``days``
-        (days.csv), ``stats`` (stats.csv: one row per pair of conditions and quantity) and
-        ``tracks`` (tracks.csv: the filtered track segments).
-
-    Examples
-    --------
-    >>> from cellwet.analysis import analyze
-    >>> res = analyze("synthetic_data/manifest.csv", jobs=2)  # doctest: +SKIP
-    >>> res.conditions[["chamber_height_um", "bottom_coating", "mean_vx_um_per_s"]]  # doctest: +SKIP
-    """
-    # The one call of the analysis package that runs a workflow (statistics and the report sit above
-    # the analysis layer): imported when called, so that cellwet.analysis itself imports nothing above it.
-    workflow = importlib.import_module("cellwet.workflows.analyze")
-
-    def run(folder: Path) -> AnalyzeResult:
-        workflow.analyze_manifest(str(manifest), out=str(folder), force=force, jobs=jobs,
-                                  config=None if config is None else str(config), linker=linker,
-                                  scheduler=scheduler)
-        return AnalyzeResult(*(_read(folder / f"{name}.csv") for name in AnalyzeResult._fields))
-
-    if out is not None:
-        return run(Path(out))
-    with tempfile.TemporaryDirectory(prefix="cellwet-analyze-") as tmp:
-        return run(Path(tmp) / "out")

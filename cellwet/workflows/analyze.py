@@ -7,13 +7,16 @@ from __future__ import annotations
 import logging
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
+import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError, stats
 from cellwet.analysis import contact as contact_mod
+from cellwet.analysis.api import read_csv_or_empty
 from cellwet.analysis.io import open_stack
 from cellwet.analysis.config import default_settings, read_config
 from cellwet.analysis.pipeline import (CELLPOSE, CLASSICAL, TRACKED_KINDS, TrackSettings,
@@ -256,3 +259,62 @@ def _analyze(m: pd.DataFrame, manifest, outp: Path, final: Path, *, jobs: int, b
                           zprofiles=pd.concat(zrows, ignore_index=True) if zrows else None)
     return dict(n_cells=int(cells["vx_um_per_s"].notna().sum() + cells["area_ratio_bottom_over_top"].notna().sum()),
                 n_conditions=len(conditions), report=str(final / Path(report).name))
+
+
+class AnalyzeResult(NamedTuple):
+    """What :func:`analyze` returns: cells.csv, conditions.csv, days.csv, stats.csv and the filtered
+    tracks.csv of ``cellwet analyze``."""
+
+    cells: pd.DataFrame
+    conditions: pd.DataFrame
+    days: pd.DataFrame
+    stats: pd.DataFrame
+    tracks: pd.DataFrame
+
+
+def analyze(manifest, *, config=None, linker: str | None = None, jobs: int = 1, scheduler=None, out=None,
+            force: bool = False) -> AnalyzeResult:
+    """Analyse a whole experiment from its manifest: ``cellwet analyze`` as a call.
+
+    Parameters
+    ----------
+    manifest : str or Path
+        The manifest CSV (one row per image file; docs/outputs.md, "The manifest").
+    config : str or Path, optional
+        An analysis configuration (TOML: per kind the modality, segmenter, cell diameter, linking,
+        filters and lag; docs/analysis.md, "Configuring an experiment").
+    linker : {"trackpy", "laptrack"}, optional
+        Replace every kind's linker.
+    jobs : int
+        Local processes for the per-file work (default 1).
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler (``tcp://HOST:PORT``) to run the per-file work on instead.
+    out : str or Path, optional
+        A folder to write everything ``cellwet analyze`` writes (the tables, run.json, report.md and
+        its figures). Without it the command runs in a temporary folder that is removed before the
+        call returns, so nothing is left behind.
+
+    Returns
+    -------
+    AnalyzeResult
+        ``cells`` (cells.csv: one row per cell, V_x or contact ratios, with its day and condition),
+        ``conditions`` (conditions.csv: one row per height x coating x chamber length), ``days``
+        (days.csv), ``stats`` (stats.csv: one row per pair of conditions and quantity) and
+        ``tracks`` (tracks.csv: the filtered track segments).
+
+    Examples
+    --------
+    >>> from cellwet.workflows.analyze import analyze
+    >>> res = analyze("synthetic_data/manifest.csv", jobs=2)  # doctest: +SKIP
+    >>> res.conditions[["chamber_height_um", "bottom_coating", "mean_vx_um_per_s"]]  # doctest: +SKIP
+    """
+    def run(folder: Path) -> AnalyzeResult:
+        analyze_manifest(str(manifest), out=str(folder), force=force, jobs=jobs,
+                                  config=None if config is None else str(config), linker=linker,
+                                  scheduler=scheduler)
+        return AnalyzeResult(*(read_csv_or_empty(folder / f"{name}.csv") for name in AnalyzeResult._fields))
+
+    if out is not None:
+        return run(Path(out))
+    with tempfile.TemporaryDirectory(prefix="cellwet-analyze-") as tmp:
+        return run(Path(tmp) / "out")

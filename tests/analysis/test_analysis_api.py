@@ -1,4 +1,5 @@
-"""The analysis as Python calls (``cellwet.analysis.track``, ``segment``, ``contact``, ``analyze``):
+"""The analysis as Python calls (``cellwet.analysis.track``, ``segment``, ``contact``;
+``cellwet.workflows.analyze.analyze``):
 each returns the tables its command writes, with the same columns (and, for ``track``, ``segment``
 and ``contact``, the same values as the command's files), writes nothing without ``out=``, and
 leaves the modules ``cellwet.analysis.segment`` / ``contact`` usable as before. Tiny constructed
@@ -12,7 +13,8 @@ import pytest
 import tifffile
 
 import cellwet.analysis as analysis
-from cellwet.analysis import analyze, contact, segment, track
+from cellwet.analysis import contact, segment, track
+from cellwet.workflows.analyze import analyze
 from cellwet.analysis.io import write_ome_tiff
 from cellwet.cli import main
 
@@ -92,7 +94,8 @@ def test_the_calls_are_keyword_only(tmp_path):
         first_keyword = 2 if fn is contact else 1
         assert all(p.kind is p.KEYWORD_ONLY for p in params[first_keyword:]), fn
         assert "out" in inspect.signature(fn).parameters
-        assert "Examples" in (analysis.api.__dict__[fn.__name__.rsplit(".", 1)[-1]].__doc__ or "")
+        name = fn.__name__.rsplit(".", 1)[-1]
+        assert "Examples" in (analysis.api.__dict__.get(name, fn).__doc__ or "")
 
 
 def test_segment_returns_objects_csv_and_the_labels(tmp_path):
