@@ -16,6 +16,7 @@ import pandas as pd
 from scipy import stats as sstats
 
 from cellwet import CellwetError
+from cellwet.analysis.provenance import sha256_file
 from cellwet.fit.config import FitConfig, check_against_data, read_fit_config
 from cellwet.fit.design import latin_hypercube, refinement_box
 from cellwet.fit.likelihood import condition_data, log_likelihood_terms, read_cells, total_sd
@@ -366,12 +367,6 @@ def fit(analysis_dir: str | Path, config, *, forward=None, cache_dir: str | Path
         forward = SweepForward(cfg.preset, cache_dir, jobs=jobs, scheduler=scheduler, progress=progress)
     res = fit_data(cfg, data, forward, excluded=excluded)
     res.info["inputs"] = dict(analysis_dir=str(Path(analysis_dir).resolve()),
-                              cells_csv_sha256=_sha256(Path(analysis_dir) / "cells.csv"),
+                              cells_csv_sha256=sha256_file(Path(analysis_dir) / "cells.csv"),
                               config=cfg.source, config_sha256=cfg.sha256)
     return res
-
-
-def _sha256(p: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(p.read_bytes()).hexdigest()

@@ -130,16 +130,6 @@ def claims_matrix(claims_by_reading: dict[str, list[dict]]) -> tuple[pd.DataFram
     return wide, long
 
 
-def claims_from_folder(folder: str | Path) -> dict[str, list[dict]]:
-    """The claims of each reading of a finished matrix folder (``FOLDER/readings/NAME/claims.json``,
-    in the order of the folder's run.json), to redraw the matrix without rerunning."""
-    import json
-
-    folder = Path(folder)
-    order = list(json.loads((folder / "run.json").read_text())["readings"])
-    return {n: json.loads((folder / "readings" / n / "claims.json").read_text()) for n in order}
-
-
 def matrix_markdown(wide: pd.DataFrame, long: pd.DataFrame, readings: dict[str, dict], *, preset: str) -> str:
     names = list(readings)
     lines = [f"# Paper claims under each reading, preset `{preset}`", ""]

@@ -90,10 +90,9 @@ def plot_area_ratio(cells: pd.DataFrame, path: Path) -> None:
     each day's median as a larger marker, the median of the day medians as a bar, n cells and days
     under each condition; a condition of the experiment without contact areas is named on the plot."""
     r = cells[cells["area_ratio_bottom_over_top"].notna()]
-    every = (cells.dropna(subset=["bottom_coating", "chamber_height_um"])
-             .groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist())
-    have = set(r.groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist())
-    conds = sorted(set(every) | have, key=lambda ch: (str(ch[0]), float(ch[1])))
+    # every condition of the experiment (groupby drops unknown keys), those without ratios included
+    every = cells.groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist()
+    conds = sorted(every, key=lambda ch: (str(ch[0]), float(ch[1])))
     days = sorted(r["day"].astype(str).unique()) if "day" in r else []
     colors = _day_colours(days)
     rng = np.random.default_rng(0)  # jitter only

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.sparse.linalg import ArpackNoConvergence, eigs
 
 from cellwet import CellwetError
-from cellwet.sim.newton import PeriodMap, jacobian_operator
+from cellwet.sim.newton import PeriodMap, _Counted, jacobian_operator
 
 
 @dataclass
@@ -52,12 +52,7 @@ def leading_eigenvalues(advance: PeriodMap, x_star: np.ndarray, *, period_s: flo
     n = x.size
     if not 0 < count < n - 1:
         raise CellwetError(f"stability: count = {count}, expected 0 < count < {n - 1} (the state's size less 1)")
-    calls = [0]
-
-    def counted(z):
-        calls[0] += 1
-        return advance(z)
-
+    counted = _Counted(advance)
     gx, _v = counted(x)
     op = jacobian_operator(counted, x, gx, fd_rel_step=fd_rel_step)
     ncv = min(n - 1, krylov_dim or max(2 * count + 1, 20))
@@ -69,4 +64,4 @@ def leading_eigenvalues(advance: PeriodMap, x_star: np.ndarray, *, period_s: flo
                            "eigenvalues); raise max_iter or krylov_dim, or ask for fewer") from None
     order = np.argsort(-np.abs(mu))
     mu, vec = mu[order], vec[:, order]
-    return Spectrum(mu, growth_rates(mu, period_s=period_s), vec, float(period_s), calls[0])
+    return Spectrum(mu, growth_rates(mu, period_s=period_s), vec, float(period_s), counted.calls)

@@ -179,7 +179,7 @@ def _read_timeseries(t_path: Path, top: bool) -> pd.DataFrame:
     ts = read_table(t_path, what="--from-run", required=cols)
     for c in cols:
         v = pd.to_numeric(ts[c], errors="coerce")
-        if not np.all(np.isfinite(v[1:] if c == "speed_um_per_s" else v)):
+        if not np.all(np.isfinite(v)):
             raise CellwetError(f"--from-run {t_path}: column {c} holds empty or non-numeric values")
         ts[c] = v.astype(float)
     if len(ts) < 2 or not np.all(np.diff(ts.t_s.to_numpy()) > 0):
