@@ -24,15 +24,14 @@ while ``contact.contact_areas`` and ``segment.segment`` (the one-frame functions
 
 import importlib
 import inspect
+import sys
 import types
 
-# the two one-frame modules are light (numpy, pandas, scipy.ndimage); the calls' module
-# (cellwet.analysis.api: the pipeline, trackpy, scikit-image) is imported only when a call is used,
-# since every command imports cellwet.analysis.provenance
-from cellwet.analysis import contact as _contact_module
-from cellwet.analysis import segment as _segment_module
-
+# nothing is imported here: every command imports cellwet.analysis.provenance, and the one-frame
+# modules (numpy, pandas, scipy.ndimage) and the calls' module (cellwet.analysis.api: the pipeline,
+# trackpy, scikit-image) are imported only when used
 _LAZY = ("track", "TrackResult", "SegmentResult", "ContactResult", "api")
+_CALLABLE = ("segment", "contact")
 
 
 def _api():
@@ -50,15 +49,15 @@ class _CallableModule(types.ModuleType):
         return inspect.signature(getattr(_api(), self.__name__.rsplit(".", 1)[1]))
 
 
-for _module in (_segment_module, _contact_module):
-    _module.__class__ = _CallableModule
-del _module
-
-segment = _segment_module
-contact = _contact_module
+def make_callable(module_name: str) -> None:
+    """Called at the end of :mod:`cellwet.analysis.segment` and :mod:`cellwet.analysis.contact`:
+    however the module is first imported, it is then the call of its name as well."""
+    sys.modules[module_name].__class__ = _CallableModule
 
 
 def __getattr__(name: str):
+    if name in _CALLABLE:
+        return importlib.import_module(f"cellwet.analysis.{name}")
     if name in _LAZY:
         return _api() if name == "api" else getattr(_api(), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -21,6 +21,7 @@ import pandas as pd
 from scipy import ndimage as ndi
 
 from cellwet import CellwetError
+from cellwet.analysis import make_callable
 
 
 def subtract_background(image: np.ndarray, *, quantile: float = 0.5) -> np.ndarray:
@@ -567,3 +568,6 @@ def z_profile(stack_zyx: np.ndarray, mask: np.ndarray | None = None) -> pd.DataF
     top = sig.max()
     return pd.DataFrame({"z_index": np.arange(len(a)), "mean_intensity": means,
                          "normalised": sig / top if top > 0 else sig})
+
+
+make_callable(__name__)  # the module is also the call of its name (cellwet.analysis.api)

@@ -29,6 +29,7 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from cellwet import CellwetError
+from cellwet.analysis import make_callable
 from cellwet.analysis.contact import fluorescence_mask, noise_level
 
 MODALITIES = ("dic", "phase", "fluorescence")
@@ -458,3 +459,6 @@ def match_instances(pred: np.ndarray, truth: np.ndarray, *, iou_threshold: float
     f1 = 2 * prec * rec / (prec + rec) if prec + rec else 0.0
     return dict(precision=prec, recall=rec, f1=f1, mean_iou=float(best.mean()), n_pred=npred,
                 n_true=ntrue)
+
+
+make_callable(__name__)  # the module is also the call of its name (cellwet.analysis.api)
