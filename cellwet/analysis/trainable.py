@@ -605,8 +605,12 @@ def load_model(folder: str | Path) -> tuple:
     """(forest, meta) of a model folder, both checked (:func:`read_model_json`,
     :func:`check_forest`), cached per folder and the time stamps and sizes of its two files."""
     folder = Path(folder).resolve()
-    read_model_json(folder)
-    stamp = tuple((s.st_mtime_ns, s.st_size) for s in ((folder / n).stat() for n in (MODEL_FILE, MODEL_JSON)))
+    try:
+        stamp = tuple((s.st_mtime_ns, s.st_size) for s in ((folder / n).stat() for n in (MODEL_FILE, MODEL_JSON)))
+    except OSError:
+        read_model_json(folder)  # the one-line refusal of a folder that is not a model folder
+        raise
+    # checked once per version of the files (on a cache miss, in _load), not for every frame
     return _load(str(folder), stamp)
 
 
