@@ -57,6 +57,19 @@ def _day_colours(days) -> dict:
     return {d: plt.cm.tab10(i % 10) for i, d in enumerate(days)}
 
 
+def _conditions_width_in(n_conditions: int) -> float:
+    """A per-condition figure's width: 0.75 in per condition, one to two columns."""
+    return min(TWO_COLUMN_IN, max(ONE_COLUMN_IN, 0.75 * n_conditions + 1))
+
+
+def _day_legend(ax, days, colors: dict, marker: str) -> None:
+    """One legend entry per day, in the day's colour and the day markers' shape, right of the axes."""
+    handles = [plt.Line2D([], [], ls="", marker=marker, markersize=5, markerfacecolor=colors[d],
+                          markeredgecolor="k", label=f"day {d}") for d in days]
+    if handles:
+        ax.legend(handles=handles, frameon=False, loc="center left", bbox_to_anchor=(1.0, 0.5))
+
+
 def superplot_figure(cells: pd.DataFrame):
     """The SuperPlot (V_x in µm/min): cells as dots and day means as large dots, coloured by day,
     with a legend naming each day's colour."""
@@ -64,7 +77,7 @@ def superplot_figure(cells: pd.DataFrame):
     conds = v.groupby(["bottom_coating", "chamber_height_um"]).size().index.tolist()
     days = sorted(v["day"].astype(str).unique())
     colors = _day_colours(days)
-    fig, ax = plt.subplots(figsize=(min(TWO_COLUMN_IN, max(ONE_COLUMN_IN, 0.75 * len(conds) + 1)), 2.8))
+    fig, ax = plt.subplots(figsize=(_conditions_width_in(len(conds)), 2.8))
     rng = np.random.default_rng(0)  # jitter only
     counts = {}
     for i, (coat, h) in enumerate(conds):
@@ -77,10 +90,7 @@ def superplot_figure(cells: pd.DataFrame):
     ax.set_xticks(range(len(conds)), _condition_ticks(conds, counts))
     ax.set_ylabel(f"{VX} ({UM_PER_MIN})")
     ax.set_title("cells (small dots), day means (large dots); n cells, days", loc="left")
-    handles = [plt.Line2D([], [], ls="", marker="o", markersize=5, markerfacecolor=colors[d],
-                          markeredgecolor="k", label=f"day {d}") for d in days]
-    if handles:
-        ax.legend(handles=handles, frameon=False, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    _day_legend(ax, days, colors, "o")
     fig.tight_layout()
     return fig
 
@@ -98,7 +108,7 @@ def plot_area_ratio(cells: pd.DataFrame, path: Path) -> None:
     rng = np.random.default_rng(0)  # jitter only
     counts = {}
     with paper_style():
-        fig, ax = plt.subplots(figsize=(min(TWO_COLUMN_IN, max(ONE_COLUMN_IN, 0.75 * len(conds) + 1)), 2.8))
+        fig, ax = plt.subplots(figsize=(_conditions_width_in(len(conds)), 2.8))
         for i, (coat, h) in enumerate(conds):
             g = r[(r.bottom_coating == coat) & (r.chamber_height_um == h)]
             if g.empty:
@@ -120,10 +130,7 @@ def plot_area_ratio(cells: pd.DataFrame, path: Path) -> None:
         ax.set_xlim(-0.6, len(conds) - 0.4)
         ax.set_ylabel("contact area ratio, bottom / top")
         ax.set_title("cells (dots), day medians (diamonds), median of days (bar)", loc="left")
-        handles = [plt.Line2D([], [], ls="", marker="D", markersize=5, markerfacecolor=colors[d],
-                              markeredgecolor="k", label=f"day {d}") for d in days]
-        if handles:
-            ax.legend(handles=handles, frameon=False, loc="center left", bbox_to_anchor=(1.0, 0.5))
+        _day_legend(ax, days, colors, "D")
         fig.tight_layout()
         save_figure(fig, path, dpi=300)
     plt.close(fig)
