@@ -188,19 +188,24 @@ def t98g_track_agreement(real: Path) -> dict:
 
 
 def synthetic_dic_quality(experiment: Path, *, every: int = 8, dic_method: str = DEFAULT_DIC_METHOD,
-                          shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG) -> dict:
-    """Mean F1 / mean IoU of ``segment(modality="dic")`` (``dic_method``, ``shear_angle_deg``)
-    against ``truth/masks`` over every ``every``-th frame of every DIC stack."""
+                          shear_angle_deg: float = DEFAULT_SHEAR_ANGLE_DEG, pattern: str = "*_dic.ome.tif",
+                          predict=None) -> dict:
+    """Mean F1 / mean IoU (per object at IoU 0.5, :func:`cellwet.analysis.segment.match_instances`)
+    against ``truth/masks`` over every ``every``-th frame of every DIC stack matching ``pattern``:
+    of ``predict(frame, pixel_size_um) -> labels`` (e.g. a trained segmenter), by default
+    ``segment(modality="dic")`` with ``dic_method`` and ``shear_angle_deg``."""
     import tifffile
 
+    if predict is None:
+        def predict(frame, px):
+            return segment(frame, modality="dic", pixel_size_um=px, cell_diameter_um=10.0, dic_method=dic_method,
+                           shear_angle_deg=shear_angle_deg)
     f1, iou = [], []
-    for f in sorted((experiment / "images").glob("*_dic.ome.tif")):
+    for f in sorted((experiment / "images").glob(pattern)):
         st = open_stack(f, require_time=True)
         truth = tifffile.imread(experiment / "truth" / "masks" / f.name.replace("_dic.", "_dic_labels."))
         for t in range(0, st.n_frames, every):
-            r = match_instances(segment(st.frame(t), modality="dic", pixel_size_um=st.pixel_size_um,
-                                        cell_diameter_um=10.0, dic_method=dic_method,
-                                        shear_angle_deg=shear_angle_deg), truth[t])
+            r = match_instances(predict(st.frame(t), st.pixel_size_um), truth[t])
             f1.append(r["f1"])
             iou.append(r["mean_iou"])
     return dict(frames=len(f1), f1=float(np.mean(f1)), mean_iou=float(np.mean(iou)))

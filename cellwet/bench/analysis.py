@@ -190,29 +190,19 @@ def _first_frames(src: Path, dst: Path, n: int) -> None:
 
 
 def held_out_f1(experiment: Path, model_dir: Path | None, *, day: int = HELD_OUT_DAY, every: int = 8) -> dict:
-    """Per-object F1 at IoU 0.5 and mean IoU (:func:`cellwet.analysis.segment.match_instances`,
-    as :func:`cellwet.analysis.quality.synthetic_dic_quality` scores them) over every ``every``-th
-    frame of each DIC stack of ``day`` against its true masks: the trained model at ``model_dir``,
-    or the classical DIC segmenter (default method) when it is None."""
-    import tifffile
-
+    """Per-object F1 at IoU 0.5 and mean IoU (:func:`cellwet.analysis.quality.synthetic_dic_quality`)
+    over every ``every``-th frame of each DIC stack of ``day`` against its true masks: the trained
+    model at ``model_dir``, or the classical DIC segmenter (default method) when it is None."""
     from cellwet.analysis import trainable
-    from cellwet.analysis.segment import match_instances
+    from cellwet.analysis.quality import synthetic_dic_quality
 
-    model = None if model_dir is None else trainable.load_model(model_dir)
-    f1, iou, frames = [], [], 0
-    for img in sorted((experiment / "images").glob(f"day{day}_*_dic.ome.tif")):
-        st = open_stack(img)
-        truth = tifffile.imread(experiment / "truth" / "masks" / img.name.replace("_dic.", "_dic_labels."))
-        for t in range(0, st.n_frames, every):
-            a, px = st.frame(t), st.pixel_size_um
-            pred = (segment(a, modality="dic", pixel_size_um=px, cell_diameter_um=10.0) if model is None
-                    else trainable.predict_labels(model, a, pixel_size_um=px))
-            r = match_instances(pred, truth[t])
-            f1.append(r["f1"])
-            iou.append(r["mean_iou"])
-            frames += 1
-    return dict(frames=frames, f1=float(np.mean(f1)), mean_iou=float(np.mean(iou)))
+    predict = None
+    if model_dir is not None:
+        model = trainable.load_model(model_dir)
+
+        def predict(frame, px):
+            return trainable.predict_labels(model, frame, pixel_size_um=px)
+    return synthetic_dic_quality(experiment, every=every, pattern=f"day{day}_*_dic.ome.tif", predict=predict)
 
 
 def train_run(images: list, masks: list, out: Path, *, jobs: int, samples: int | None = None) -> dict:
