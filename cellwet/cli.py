@@ -135,6 +135,28 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_branches(args) -> int:
+    from cellwet.paper.branches import write_branches
+    from cellwet.paper.readings import builtin_readings_path, read_readings
+
+    if args.h_min_um >= args.h_max_um:
+        raise CellwetError(f"--h-min-um {args.h_min_um:g} / --h-max-um {args.h_max_um:g}: expected h-min < h-max")
+    shipped = read_readings(builtin_readings_path())
+    names = args.reading or ["unit", "printed"]
+    unknown = [n for n in names if n not in shipped]
+    if unknown:
+        raise CellwetError(f"--reading {unknown[0]}: not a shipped reading ({', '.join(shipped)})")
+    readings = {n: shipped[n]["sets"] for n in names}
+    df = write_branches(readings, out=args.out, preset=args.preset, h_range_um=(args.h_min_um, args.h_max_um),
+                        ds=args.ds, jobs=args.jobs, force=args.force, verbosity=min(args.log_verbose, 2))
+    for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
+        stable = g[g.stable]
+        print(f"{reading} {branch}: {len(g)} points, h {g.h_um.min():.2f}-{g.h_um.max():.2f} um, stable at "
+              f"{len(stable)}" + (f" (h {stable.h_um.min():.2f}-{stable.h_um.max():.2f} um)" if len(stable) else ""))
+    print(f"wrote {args.out}/branches.csv, branches.md, branches.png")
+    return 0
+
+
 # validate's options: the ranges of cellwet.paper.validation (not imported: the CLI starts light;
 # a test keeps them equal)
 _eps_um = _number(float, lambda v: 0.5 <= v <= 4.0, "an interface width from 0.5 to 4 um")
@@ -604,6 +626,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--force", action="store_true", help="replace what cellwet wrote in a non-empty --out")
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_reproduce)
+
+    sp = sub.add_parser("branches", help="the 30/30 pN chamber's symmetric and lopsided steady states against h, "
+                        "with their stability (pseudo-arclength continuation)")
+    sp.add_argument("--reading", action="append", metavar="NAME",
+                    help="a shipped reading (cellwet/paper/readings.toml; repeatable; default: unit and printed)")
+    sp.add_argument("--preset", default="standard", help="numerics preset: " + ", ".join(PRESET_NAMES))
+    sp.add_argument("--h-min-um", type=_positive, default=4.0, help="lowest chamber height in um (default 4)")
+    sp.add_argument("--h-max-um", type=_positive, default=10.0, help="highest chamber height in um (default 10)")
+    sp.add_argument("--ds", type=_positive, default=0.4,
+                    help="arclength step (RMS change of phi plus the change of h in um; default 0.4)")
+    sp.add_argument("--jobs", type=_positive_int, default=1, help="readings in parallel (processes)")
+    out_arg(sp)
+    verbosity_args(sp)
+    sp.set_defaults(func=_cmd_branches)
 
     sp = sub.add_parser("validate", help="the simulator's validation study (Young's law, Fig. 2, convergence)")
     sp.add_argument("--study", action="append", choices=("young", "fig2", "convergence"),

@@ -236,14 +236,19 @@ class CellModel:
         return StokesOperator(self.grid, self.params.viscosity_pN_s_per_um * np.clip(phi, 0.0, None),
                               self.drag if drag is None else drag)
 
-    def solve_velocity(self, state: State, d=None):
-        """The Stokes solve for the current phi (warm-started from the state's velocity)."""
+    def solve_velocity(self, state: State, d=None, *, tol: float | None = None, max_iter: int | None = None,
+                       method: str | None = None):
+        """The Stokes solve for the current phi (warm-started from the state's velocity), to the
+        numerics' tolerance and iteration limit and by its method, or to ``tol`` / ``max_iter`` /
+        by ``method`` ("richardson" or "cg") where given."""
         d = d if d is not None else phi_derivatives(self.grid, state.phi)
         x_c = observables.centre_of_mass_x(state.phi, self.grid)
         geo, drag = self._phase(state)
         fx, fy, area = self.forces(state.phi, d, state.t_s, x_c, geo)
-        res = self._solve(self.operator(state.phi, drag), fx, fy, state.ux, state.uy, self.precond,
-                          tol=self.numerics.stokes_tol, max_iter=self.numerics.stokes_max_iter)
+        solve = self._solve if method is None else (solve_cg if method == "cg" else solve_richardson)
+        res = solve(self.operator(state.phi, drag), fx, fy, state.ux, state.uy, self.precond,
+                          tol=self.numerics.stokes_tol if tol is None else tol,
+                          max_iter=self.numerics.stokes_max_iter if max_iter is None else max_iter)
         return res, d, area, x_c
 
     def step(self, state: State) -> tuple[State, StepInfo]:

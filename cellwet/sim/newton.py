@@ -160,26 +160,61 @@ def shift_x(a: np.ndarray, shift_um: float, *, lx_um: float) -> np.ndarray:
 @dataclass(frozen=True)
 class ModelMap:
     """The scene's period map on the packed vector ``z = [phi, u_x / u_scale, u_y / u_scale]``
-    (``u_scale`` in um/s makes the velocity's entries of the same order as phi's)."""
+    (``u_scale`` in um/s makes the velocity's entries of the same order as phi's), or, with
+    ``phi_only``, on ``z = phi`` alone, the velocity solved from phi (from rest, to the relative
+    tolerance ``velocity_tol``) at the start of each map.
+
+    ``phase_ref_um``: where the phase condition puts the centre of mass of G(z) (None: where z
+    had it). A fixed reference removes the translation family (G(z shifted) = G(z), so the neutral
+    multiplier mu = 1 of the translation becomes 0 and each travelling wave is one isolated fixed
+    point); with None the map commutes with translations and keeps mu = 1.
+    ``phi_only`` removes the velocity's own slow modes: in the Stokes warm start the velocity where
+    phi = 0 relaxes over thousands of seconds (multipliers 0.998 per 5 s in a 6 um chamber at
+    ``standard``) although it moves nothing, and Arnoldi would spend its iterations on them."""
 
     model: object
     steps: int
     u_scale_um_per_s: float
     speed_guess_um_per_s: float
+    phase_ref_um: float | None = None
+    phi_only: bool = False
+    velocity_sweeps: int = 100
+    velocity_start: tuple | None = None
 
     @property
     def period_s(self) -> float:
         return self.steps * self.model.numerics.dt_s
 
-    def pack(self, phi, ux, uy) -> np.ndarray:
+    def pack(self, phi, ux=None, uy=None) -> np.ndarray:
+        if self.phi_only:
+            return np.array(phi, dtype=float).ravel()
         s = self.u_scale_um_per_s
         return np.concatenate([np.ravel(phi), np.ravel(ux) / s, np.ravel(uy) / s])
 
     def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """phi and the velocity of ``z`` (with ``phi_only`` the velocity solved from phi)."""
         shape = self.model.grid.shape
         n = shape[0] * shape[1]
+        if self.phi_only:
+            phi = np.asarray(z[:n], dtype=float).reshape(shape)
+            return (phi, *self.velocity(phi))
         s = self.u_scale_um_per_s
         return (z[:n].reshape(shape), z[n:2 * n].reshape(shape) * s, z[2 * n:].reshape(shape) * s)
+
+    def velocity(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Stokes velocity of phi: ``velocity_sweeps`` sweeps of the scene's iteration from
+        ``velocity_start`` (a fixed pair of fields; rest where None), a fixed count from a fixed start,
+        so that the map stays a smooth function of phi. Started from the velocity of a nearby state
+        (the end of its own map), a few hundred sweeps reach what a thousand from rest do."""
+        from cellwet.sim.model import State
+
+        if self.velocity_start is None:
+            ux0 = np.zeros_like(phi)
+            uy0 = np.zeros_like(phi)
+        else:
+            ux0, uy0 = (np.array(a, dtype=float).reshape(phi.shape) for a in self.velocity_start)
+        res, *_ = self.model.solve_velocity(State(phi, ux0, uy0), tol=1e-300, max_iter=self.velocity_sweeps)
+        return res.ux, res.uy
 
     def state(self, z: np.ndarray):
         """The model state of ``z``: clock, frame and sweep at 0, the frame moving at the speed guess."""
@@ -191,19 +226,30 @@ class ModelMap:
                      xc - self.speed_guess_um_per_s * self.model.numerics.dt_s, 0)
 
     def __call__(self, z: np.ndarray) -> tuple[np.ndarray, float]:
+        out, v, _fields = self.advance(z)
+        return out, v
+
+    def advance(self, z: np.ndarray) -> tuple[np.ndarray, float, tuple | None]:
+        """G(z), the speed, and the realigned end state's (phi, u_x, u_y) (None where it failed)."""
         m = self.model
         g = m.grid
+        if not np.isfinite(z).all():
+            return np.full_like(z, np.nan), float("nan"), None
         st = self.state(z)
         xc0 = obs.centre_of_mass_x(st.phi, g)
-        for _ in range(self.steps):
-            st, _info = m.step(st)
+        try:
+            with np.errstate(all="ignore"):
+                for _ in range(self.steps):
+                    st, _info = m.step(st)
+        except (ValueError, OverflowError, FloatingPointError):  # a state the step cannot advance
+            return np.full_like(z, np.nan), float("nan"), None
         if not np.isfinite(st.phi).all():
-            return np.full_like(z, np.nan), float("nan")
+            return np.full_like(z, np.nan), float("nan"), None
         xc1 = obs.centre_of_mass_x(st.phi, g)
         v = (xc1 + st.frame_offset_um - xc0) / self.period_s
-        back = xc0 - xc1
-        fields = [shift_x(a, back, lx_um=g.lx_um) for a in (st.phi, st.ux, st.uy)]
-        return self.pack(*fields), float(v)
+        back = (xc0 if self.phase_ref_um is None else self.phase_ref_um) - xc1
+        fields = tuple(shift_x(a, back, lx_um=g.lx_um) for a in (st.phi, st.ux, st.uy))
+        return self.pack(*fields), float(v), fields
 
 
 def newton_numerics(numerics, *, stokes_iterations: int = 3):

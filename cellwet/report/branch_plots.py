@@ -1,0 +1,62 @@
+"""Plots of the chamber's branches (``cellwet branches``): speed, H_eff and the contact ratio against
+the chamber height, solid where the state is stable and dashed where it is not; the unstable modes."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from cellwet.outputs import save_figure
+
+_QUANTITIES = (("speed_um_per_s", "speed ({UM_PER_MIN})", 60.0), ("effective_height_um", "$H_\\mathrm{{eff}}$ ({UM})", 1.0),
+               ("contact_ratio_bottom_over_top", "bottom / top contact", 1.0))
+
+
+def _runs(stable: np.ndarray):
+    """Index ranges of equal stability, each sharing its end point with the next (a continuous line)."""
+    start = 0
+    for i in range(1, len(stable) + 1):
+        if i == len(stable) or stable[i] != stable[start]:
+            yield slice(start, min(i + 1, len(stable))), bool(stable[start])
+            start = i
+
+
+def plot_branches(df, path) -> None:
+    from cellwet.report.style import TWO_COLUMN_IN, UM, UM_PER_MIN, paper_style
+
+    with paper_style():
+        fig, axes = plt.subplots(1, 3, figsize=(TWO_COLUMN_IN, 2.6))
+        for i, ((reading, branch), g) in enumerate(df.groupby(["reading", "branch"], sort=False)):
+            g = g.sort_values("h_um")
+            colour = plt.cm.tab10(sorted(df.reading.unique()).index(reading))
+            marker = "o" if branch == "symmetric" else "s"
+            for ax, (col, label, scale) in zip(axes, _QUANTITIES):
+                y = g[col].to_numpy(dtype=float) * scale
+                h = g.h_um.to_numpy(dtype=float)
+                for sl, stable in _runs(g.stable.to_numpy(dtype=bool)):
+                    ax.plot(h[sl], y[sl], "-" if stable else "--", color=colour, lw=1.2)
+                ax.plot(h, y, marker, color=colour, ms=2.5, mfc="white" if branch == "lopsided" else colour,
+                        label=f"{reading}, {branch}")
+                ax.set_xlabel(f"chamber height $h$ ({UM})")
+                ax.set_ylabel(label.format(UM=UM, UM_PER_MIN=UM_PER_MIN))
+        axes[0].legend(fontsize=7, title="solid stable, dashed unstable", title_fontsize=7)
+        fig.tight_layout()
+        save_figure(fig, path, dpi=300)
+        plt.close(fig)
+
+
+def plot_modes(modes: dict, path) -> None:
+    """Each mode (phi's perturbation on the grid, rows bottom to top) as an image, odd about the mid-plane."""
+    from cellwet.report.style import TWO_COLUMN_IN, paper_style
+
+    with paper_style():
+        fig, axes = plt.subplots(len(modes), 1, figsize=(TWO_COLUMN_IN, 1.8 * len(modes)), squeeze=False)
+        for ax, (name, m) in zip(axes[:, 0], modes.items()):
+            lim = float(np.abs(m).max()) or 1.0
+            ax.imshow(m, origin="lower", cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto")
+            ax.set_title(f"leading odd mode: {name.replace('_', ', ')}", fontsize=8)
+            ax.set_xlabel("column (co-moving frame)")
+            ax.set_ylabel("row")
+        fig.tight_layout()
+        save_figure(fig, path, dpi=200)
+        plt.close(fig)
