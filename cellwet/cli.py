@@ -135,19 +135,23 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+_chamber_h = _number(float, lambda v: 2.0 <= v <= 20.0, "a chamber height from 2 to 20 um")
+
+
 def _cmd_branches(args) -> int:
     from cellwet.paper.branches import write_branches
     from cellwet.paper.readings import builtin_readings_path, read_readings
 
-    if args.h_min_um >= args.h_max_um:
-        raise CellwetError(f"--h-min-um {args.h_min_um:g} / --h-max-um {args.h_max_um:g}: expected h-min < h-max")
+    heights = sorted(set(args.h_um or [4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]))
+    if len(heights) < 2:
+        raise CellwetError(f"--h-um {heights[0]:g}: give at least two distinct heights")
     shipped = read_readings(builtin_readings_path())
     names = args.reading or ["unit", "printed"]
     unknown = [n for n in names if n not in shipped]
     if unknown:
         raise CellwetError(f"--reading {unknown[0]}: not a shipped reading ({', '.join(shipped)})")
     readings = {n: shipped[n]["sets"] for n in names}
-    df = write_branches(readings, out=args.out, preset=args.preset, h_range_um=(args.h_min_um, args.h_max_um),
+    df = write_branches(readings, out=args.out, preset=args.preset, h_values_um=heights, arclength=args.arclength,
                         ds=args.ds, jobs=args.jobs, force=args.force, verbosity=min(args.log_verbose, 2))
     for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
         stable = g[g.stable]
@@ -632,10 +636,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--reading", action="append", metavar="NAME",
                     help="a shipped reading (cellwet/paper/readings.toml; repeatable; default: unit and printed)")
     sp.add_argument("--preset", default="standard", help="numerics preset: " + ", ".join(PRESET_NAMES))
-    sp.add_argument("--h-min-um", type=_positive, default=4.0, help="lowest chamber height in um (default 4)")
-    sp.add_argument("--h-max-um", type=_positive, default=10.0, help="highest chamber height in um (default 10)")
+    sp.add_argument("--h-um", type=_chamber_h, action="append", metavar="H",
+                    help="a chamber height in um, 2 to 20 (repeatable; default 4, 5, ..., 10)")
+    sp.add_argument("--arclength", action="store_true",
+                    help="follow the symmetric branch by pseudo-arclength continuation from the lowest height "
+                    "instead of solving at each height")
     sp.add_argument("--ds", type=_positive, default=0.4,
-                    help="arclength step (RMS change of phi plus the change of h in um; default 0.4)")
+                    help="with --arclength: the step (RMS change of phi plus the change of h in um; default 0.4)")
     sp.add_argument("--jobs", type=_positive_int, default=1, help="readings in parallel (processes)")
     out_arg(sp)
     verbosity_args(sp)

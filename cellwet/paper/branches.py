@@ -4,14 +4,17 @@ with its stability (docs/continuation.md, "Branches").
 
 For each reading (a table of ``cellwet/paper/readings.toml`` or one given as KEY=VALUE sets):
 
-1. the symmetric branch by pseudo-arclength continuation in h over ``h_range_um``
-   (:func:`cellwet.sim.branches.follow_branch` on the mirror-projected maps), from Newton solves
-   at the lowest height and a quarter micron above it (after a short time-stepped approach);
+1. the symmetric branch at the heights ``h_values_um`` by natural continuation (each height from
+   the previous one's state: a short time-stepped approach, then Newton on the mirror-projected
+   map), or, with ``arclength``, by pseudo-arclength continuation in h from the lowest height
+   (:func:`cellwet.sim.branches.follow_branch`; at ``standard`` it stops within a micron: the
+   discrete branch snakes, docs/continuation.md);
 2. at every point the leading multipliers of the full map (:func:`cellwet.sim.branches.stability`):
    the leading growth rate, the leading odd (symmetry-breaking) rate, stable or not;
-3. where the symmetric branch has an unstable odd mode: the symmetric state at the largest odd
-   rate plus that mode, time-stepped until it is lopsided, solved by Newton without the projection
-   and continued both ways in h until it meets the symmetric branch or leaves the range.
+3. at each height where the symmetric state has an unstable odd mode (largest rate first): the
+   symmetric state plus that mode, time-stepped until it is lopsided, solved by Newton without the
+   projection and continued to the other heights both ways until it is symmetric again (it met
+   the symmetric branch) or Newton fails.
 
 Outputs: ``branches.csv`` (one row per point), ``branches.md``, ``branches.png`` (speed, H_eff and
 the contact ratio against h; solid stable, dashed unstable), ``modes.png`` (the leading unstable
@@ -35,104 +38,144 @@ from cellwet.outputs import OutDir, markdown_table, provenance, write_csv, write
 log = logging.getLogger(__name__)
 
 COLUMNS = ["reading", "branch", "h_um", "speed_um_per_s", "effective_height_um", "contact_bottom_um",
-           "contact_top_um", "contact_ratio_bottom_over_top", "odd_fraction", "growth_rate_per_s",
-           "leading_mode_odd", "odd_growth_rate_per_s", "stable", "residual", "newton_iterations",
-           "map_evaluations", "stability_map_evaluations", "wall_s"]
+           "contact_top_um", "contact_ratio_bottom_over_top", "odd_fraction", "pieces", "growth_rate_per_s",
+           "leading_mode_odd", "odd_growth_rate_per_s", "stable", "leading_multiplier", "power_multiplier",
+           "verified", "residual", "newton_iterations", "map_evaluations", "stability_map_evaluations", "wall_s"]
 
 
 def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
-    from cellwet.sim.branches import stability
+    from cellwet.sim.branches import power_check, stability
 
     o = family.observe(point.x, point.lam)
     family.settle_velocity(point.x, point.lam)  # the map of this point (its own velocity start)
     st = stability(family, point.x, point.lam, count=count)
+    mu0 = complex(st.mu[0])
+    real = abs(mu0.imag) < 1e-6 * max(abs(mu0), 1e-300)
+    power = power_check(family, point.x, point.lam, st.modes[0]) if real else math.nan
     odd = st.odd_fraction > 0.5
     odd_rates = st.growth_rate_per_s[odd]
     ratio = o["contact_bottom_um"] / o["contact_top_um"] if o["contact_top_um"] > 0 else math.inf
     row = {"reading": reading, "branch": branch, "h_um": point.lam, "speed_um_per_s": point.speed,
            "effective_height_um": o["effective_height_um"], "contact_bottom_um": o["contact_bottom_um"],
            "contact_top_um": o["contact_top_um"], "contact_ratio_bottom_over_top": ratio,
-           "odd_fraction": o["odd_fraction"], "growth_rate_per_s": float(st.growth_rate_per_s[0]),
+           "odd_fraction": o["odd_fraction"], "pieces": int(o["pieces"]),
+           "growth_rate_per_s": float(st.growth_rate_per_s[0]),
            "leading_mode_odd": bool(odd[0]),
            "odd_growth_rate_per_s": float(odd_rates[0]) if odd_rates.size else math.nan,
-           "stable": st.stable, "residual": point.residual, "newton_iterations": point.newton_iterations,
+           "stable": st.stable, "leading_multiplier": abs(mu0), "power_multiplier": power,
+           "verified": bool(real and abs(power / mu0.real - 1) < 0.05), "residual": point.residual,
+           "newton_iterations": point.newton_iterations,
            "map_evaluations": point.map_evaluations, "stability_map_evaluations": st.map_evaluations,
            "wall_s": time.perf_counter() - wall0}
     log.info("branches %s %s: h = %.3f um, v = %.5f um/s, H_eff = %.3f um, contacts %.2f / %.2f um, "
-             "rate %+.4f /s (%s)", reading, branch, point.lam, point.speed, o["effective_height_um"],
-             o["contact_bottom_um"], o["contact_top_um"], row["growth_rate_per_s"],
-             "stable" if st.stable else "unstable")
+             "rate %+.4f /s (%s; multiplier %.4f, on the map %.4f)", reading, branch, point.lam, point.speed,
+             o["effective_height_um"], o["contact_bottom_um"], o["contact_top_um"], row["growth_rate_per_s"],
+             "stable" if st.stable else "unstable", abs(mu0), power)
     return row, st
 
 
-def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_range_um=(4.0, 10.0),
-                     ds: float = 0.4, steps: int = 40, count: int = 4, approach_s: float = 60.0,
-                     period_s: float = 5.0) -> tuple[list[dict], dict[str, np.ndarray], list[str]]:
-    """Both branches of one reading (module docstring). Returns the rows, the modes (by name) and
-    notes (how each branch ended)."""
+def _scan(family, h_values, *, start: np.ndarray | None, approach_s: float, notes: list[str], what: str,
+          keep=None, start_h_um: float | None = None):
+    """Natural continuation over ``h_values`` in order: each point from the previous one's state
+    (20 s of time-stepping at the new height, then Newton), or from the scene's bridge where there is
+    none; a height where Newton fails is noted and the next starts afresh. ``keep(point)`` False
+    ends the scan (a lopsided state that became symmetric)."""
+    from cellwet.sim.branches import approach, solve_at
+
+    out, x, x_h = [], start, start_h_um
+    for h in h_values:
+        try:
+            x0 = approach(family, h, time_s=approach_s if x is None else 20.0, start=x, start_h_um=x_h)
+            p = solve_at(family, x0, h)
+        except CellwetError as exc:
+            notes.append(f"{what}: no steady state at h = {h:.3f} um ({exc})")
+            x = None
+            if keep is not None:
+                break
+            continue
+        if keep is not None and not keep(p):
+            notes.append(f"{what}: symmetric again at h = {h:.3f} um (merged with the symmetric branch)")
+            break
+        out.append(p)
+        x, x_h = p.x, h
+    return out
+
+
+def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_values_um=(4, 5, 6, 7, 8, 9, 10),
+                     arclength: bool = False, ds: float = 0.4, steps: int = 40, count: int = 4,
+                     approach_s: float = 60.0, period_s: float = 5.0
+                     ) -> tuple[list[dict], dict[str, np.ndarray], list[str]]:
+    """Both branches of one reading (module docstring) at the heights ``h_values_um`` (natural
+    continuation; with ``arclength`` the symmetric branch is followed by pseudo-arclength
+    continuation from the lowest height instead, and its points are the rows). Returns the rows,
+    the modes (by name) and notes (how each branch ended)."""
     from cellwet.sim.branches import ChamberFamily, approach, follow_branch, solve_at
 
-    h_lo, h_hi = map(float, h_range_um)
-    if not 0 < h_lo < h_hi:
-        raise CellwetError(f"branches: h range {h_lo:g}-{h_hi:g} um; expected 0 < h_min < h_max")
+    hs = sorted(float(h) for h in h_values_um)
+    if len(hs) < 2 or hs[0] <= 0 or len(set(hs)) < len(hs):
+        raise CellwetError(f"branches: heights {hs}; expected at least two distinct heights above 0 um")
     t0 = time.perf_counter()
-    bounds = (h_lo - 1e-9, h_hi + 1e-9)
-    sym = ChamberFamily(dict(sets), preset=preset, h_max_um=h_hi, period_s=period_s, symmetric=True)
+    sym = ChamberFamily(dict(sets), preset=preset, h_max_um=hs[-1], period_s=period_s, symmetric=True)
+    full = sym.with_symmetry(False)
     rows: list[dict] = []
     modes: dict[str, np.ndarray] = {}
     notes: list[str] = []
-    p0 = solve_at(sym, approach(sym, h_lo, time_s=approach_s), h_lo)
-    # the second point: p0's state carried to h + 1/4 by a short time-stepped approach, then Newton
-    p1 = solve_at(sym, approach(sym, h_lo + 0.25, time_s=20.0, start=p0.x), h_lo + 0.25)
-    def found(q, what="symmetric"):
-        log.info("branches %s %s: a point at h = %.3f um, v = %.5f um/s (%d Newton steps, %d maps, %.0f s)",
-                 reading, what, q.lam, q.speed, q.newton_iterations, q.map_evaluations, time.perf_counter() - t0)
-
-    points = follow_branch(sym, p0, p1, h_bounds=bounds, ds=ds, steps=steps, on_point=found)
-    notes.append(f"{reading} symmetric branch: {len(points.points)} points, {points.stopped}")
+    if arclength:
+        p0 = solve_at(sym, approach(sym, hs[0], time_s=approach_s), hs[0])
+        p1 = solve_at(sym, approach(sym, hs[0] + 0.25, time_s=20.0, start=p0.x), hs[0] + 0.25)
+        b = follow_branch(sym, p0, p1, h_bounds=(hs[0] - 1e-9, hs[-1] + 1e-9), ds=ds, steps=steps)
+        notes.append(f"{reading} symmetric branch (pseudo-arclength): {len(b.points)} points, {b.stopped}")
+        points = [p for p in b.points if hs[0] - 1e-9 <= p.lam <= hs[-1] + 1e-9]
+    else:
+        points = _scan(sym, hs, start=None, approach_s=approach_s, notes=notes, what=f"{reading} symmetric")
     states = []
-    for p in points.points:
-        if not bounds[0] <= p.lam <= bounds[1]:
-            continue
+    for p in points:
         row, st = _row(sym, p, reading, "symmetric", count=count, wall0=t0)
         rows.append(row)
         states.append((p, st))
     unstable = [(p, st) for p, st in states if np.isfinite(_odd_rate(st)) and _odd_rate(st) > 0]
     if not unstable:
-        notes.append(f"{reading}: no unstable odd mode on the symmetric branch in {h_lo:g}-{h_hi:g} um; "
+        notes.append(f"{reading}: no unstable odd mode on the symmetric branch at the heights computed; "
                      "no lopsided branch sought")
         return rows, modes, notes
-    p, st = max(unstable, key=lambda ps: _odd_rate(ps[1]))
-    k = int(np.flatnonzero(st.odd_fraction > 0.5)[0])  # the leading odd mode
-    mode = st.modes[k]
-    modes[f"{reading}_symmetric_h{p.lam:.2f}"] = mode
-    full = sym.with_symmetry(False)
-    rate = _odd_rate(st)
-    seed = p.x.reshape(sym.ny, -1) + 0.02 * mode / max(float(np.abs(mode).max()), 1e-12)
-    grow_s = float(min(900.0, max(150.0, 8.0 / rate)))
-    x_lop = approach(full, p.lam, time_s=grow_s, start=seed)
-    odd_now = full.observe(x_lop, p.lam)["odd_fraction"]
-    if odd_now < 1e-2:
-        notes.append(f"{reading}: seeded at h = {p.lam:.3f} um (odd rate {rate:+.4f} /s, mode {k}), the state "
-                     f"was still symmetric after {grow_s:.0f} s (odd fraction {odd_now:.2e}); no lopsided branch")
-        return rows, modes, notes
-    q0 = solve_at(full, x_lop, p.lam)
-    found = []
-    for dh in (0.2, -0.2):
-        if not bounds[0] <= p.lam + dh <= bounds[1]:
+    done: set[float] = set()
+    for p, st in sorted(unstable, key=lambda ps: -_odd_rate(ps[1])):
+        if round(p.lam, 6) in done:
             continue
-        try:
-            q1 = solve_at(full, approach(full, p.lam + dh, time_s=20.0, start=q0.x), p.lam + dh)
-        except CellwetError as exc:
-            notes.append(f"{reading} lopsided branch: no second point at h = {p.lam + dh:.3f} ({exc})")
+        k = int(np.flatnonzero(st.odd_fraction > 0.5)[0])  # the leading odd mode
+        mode = st.modes[k]
+        rate = _odd_rate(st)
+        modes[f"{reading}_symmetric_h{p.lam:.2f}"] = mode
+        seed = p.x.reshape(sym.ny, -1) + 0.02 * mode / max(float(np.abs(mode).max()), 1e-12)
+        grow_s = float(min(900.0, max(150.0, 8.0 / rate)))
+        x_lop = approach(full, p.lam, time_s=grow_s, start=seed)
+        odd_now = full.observe(x_lop, p.lam)["odd_fraction"]
+        if odd_now < 1e-2:
+            notes.append(f"{reading}: seeded at h = {p.lam:.3f} um (odd rate {rate:+.4f} /s), still symmetric "
+                         f"after {grow_s:.0f} s (odd fraction {odd_now:.2e}); no lopsided state there")
+            done.add(round(p.lam, 6))
             continue
-        b = follow_branch(full, q0, q1, h_bounds=bounds, ds=ds, steps=steps,
-                          on_point=lambda q: found(q, "lopsided"))
-        notes.append(f"{reading} lopsided branch from h = {p.lam:.3f} um towards {'+' if dh > 0 else '-'}h: "
-                     f"{len(b.points)} points, {b.stopped}")
-        found.extend(b.points if not found else b.points[1:])
-    for q in sorted(found, key=lambda q: q.lam):
-        if bounds[0] <= q.lam <= bounds[1]:
+        notes.append(f"{reading}: lopsided state seeded at h = {p.lam:.3f} um (odd rate {rate:+.4f} /s, "
+                     f"{grow_s:.0f} s of time-stepping, odd fraction {odd_now:.3f})")
+
+        def lopsided(q):
+            return full.observe(q.x, q.lam)["odd_fraction"] > 2e-3
+
+        up = [h for h in hs if h > p.lam + 1e-9]
+        down = [h for h in reversed(hs) if h < p.lam - 1e-9]
+        here = _scan(full, [p.lam], start=x_lop, approach_s=20.0, notes=notes, what=f"{reading} lopsided",
+                     keep=lopsided, start_h_um=p.lam)
+        if not here:
+            done.add(round(p.lam, 6))
+            continue
+        found = list(here)
+        for side in (up, down):
+            found += _scan(full, [h for h in side if round(h, 6) not in done], start=here[0].x, approach_s=20.0,
+                           notes=notes, what=f"{reading} lopsided", keep=lopsided, start_h_um=p.lam)
+        for q in sorted(found, key=lambda q: q.lam):
+            if round(q.lam, 6) in done:
+                continue
+            done.add(round(q.lam, 6))
             row, _st = _row(full, q, reading, "lopsided", count=count, wall0=t0)
             rows.append(row)
     return rows, modes, notes
@@ -152,8 +195,8 @@ def _one(args):
 
 
 def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = "standard",
-                   h_range_um=(4.0, 10.0), ds: float = 0.4, jobs: int = 1, force: bool = False,
-                   verbosity: int = 0) -> pd.DataFrame:
+                   h_values_um=(4, 5, 6, 7, 8, 9, 10), arclength: bool = False, ds: float = 0.4, jobs: int = 1,
+                   force: bool = False, verbosity: int = 0) -> pd.DataFrame:
     """``cellwet branches``: :func:`reading_branches` for each reading (``jobs`` processes, one
     reading each), written to ``out`` (module docstring); returns the table."""
     from cellwet.report.branch_plots import plot_branches, plot_modes
@@ -164,8 +207,8 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
         raise CellwetError(f"branches --jobs {jobs}: expected at least 1")
     t0 = time.perf_counter()
     with OutDir(out, force=force, command="branches") as outp:
-        tasks = [dict(reading=name, sets=sets, preset=preset, h_range_um=tuple(h_range_um), ds=ds,
-                      verbosity=verbosity) for name, sets in readings.items()]
+        tasks = [dict(reading=name, sets=sets, preset=preset, h_values_um=tuple(h_values_um), arclength=arclength,
+                      ds=ds, verbosity=verbosity) for name, sets in readings.items()]
         if jobs == 1 or len(tasks) == 1:
             results = [_one(dict(t)) for t in tasks]
         else:
@@ -184,11 +227,12 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
                 "speed (um/s)": "{speed_um_per_s:.5f}", "H_eff (um)": "{effective_height_um:.3f}",
                 "bottom/top contact": "{contact_ratio_bottom_over_top:.3f}",
                 "leading rate (1/s)": "{growth_rate_per_s:+.4f}", "odd rate (1/s)": "{odd_growth_rate_per_s:+.4f}",
-                "stable": "{stable}"}
+                "stable": "{stable}", "checked on the map": "{verified}"}
         text = ("# Chamber branches, 30/30 pN\n\n" + "\n".join(f"- {n}" for n in notes) + "\n\n"
                 + markdown_table(df, cols) + "\n")
         atomic_write_text(outp / "branches.md", text)
         write_json(outp / "run.json", provenance(command="branches", readings=readings, preset=preset,
-                                                  h_range_um=list(h_range_um), ds=ds, jobs=jobs, notes=notes,
+                                                  h_values_um=list(h_values_um), arclength=arclength, ds=ds,
+                                                  jobs=jobs, notes=notes,
                                                   wall_s=time.perf_counter() - t0))
     return df

@@ -8,7 +8,8 @@ import numpy as np
 
 from cellwet.outputs import save_figure
 
-_QUANTITIES = (("speed_um_per_s", "speed ({UM_PER_MIN})", 60.0), ("effective_height_um", "$H_\\mathrm{{eff}}$ ({UM})", 1.0),
+_QUANTITIES = (("speed_um_per_s", "speed ({UM_PER_MIN})", 60.0),
+               ("effective_height_um", "$H_\\mathrm{{eff}}$ ({UM})", 1.0),
                ("contact_ratio_bottom_over_top", "bottom / top contact", 1.0))
 
 

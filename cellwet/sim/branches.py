@@ -95,6 +95,9 @@ class ChamberFamily:
         if not self.warm_velocity:
             return
         z = self.project(x) if self.symmetric else np.asarray(x, dtype=float)
+        # from rest: the start is then a function of x and h alone (a start carried from another
+        # state keeps that state's slow far-field flow, which gave spurious growth rates of +0.27 /s)
+        self._start.pop("u", None)
         for _ in range(int(maps)):
             _gx, _v, fields = replace(self.map_at(h_um), velocity_start=self._start.get("u")).advance(z)
             if fields is None:
@@ -151,11 +154,14 @@ class ChamberFamily:
 
 
 def approach(family: ChamberFamily, h_um: float, *, time_s: float, start: np.ndarray | None = None,
-             dt_s: float | None = None) -> np.ndarray:
+             start_h_um: float | None = None, dt_s: float | None = None) -> np.ndarray:
     """phi after ``time_s`` of plain time-stepping at h (the scene's numerics on the family's box, at
     ``dt_s`` where given), from ``start`` (phi, with the velocity of the family's map) or the scene's
-    symmetric bridge; the steady stop off. (A start from another height's state is stepped at half
-    the scene's dt: its first Stokes solves carry a transient flow that can exceed the CFL limit.)"""
+    symmetric bridge; the steady stop off. A start from the height ``start_h_um`` is carried onto h by
+    :func:`cellwet.sim.continuation.map_phi` (y affine between the faces, which the stretched box
+    already is, and x rescaled by h_src / h_dst so that the area is kept). (A given start is stepped
+    at half the scene's dt: its first Stokes solves carry a transient flow that can exceed the CFL
+    limit.)"""
     from cellwet.sim.model import CellModel, State
     from cellwet.sim.run import default_observers, run
 
@@ -166,6 +172,12 @@ def approach(family: ChamberFamily, h_um: float, *, time_s: float, start: np.nda
     if start is not None:
         # the family's map state: phi, its velocity (the map's Stokes start), the frame co-moving
         phi = np.asarray(start, dtype=float).reshape(model.grid.shape).copy()
+        if start_h_um is not None and abs(start_h_um - h_um) > 1e-12:
+            from cellwet.sim.continuation import map_phi
+
+            src = family.scene(start_h_um)
+            phi = map_phi(phi, src_params=src.params, src_numerics=src.numerics, dst_params=sc.params,
+                          dst_numerics=sc.numerics)
         st = State(phi, np.zeros_like(phi), np.zeros_like(phi))
     observers = [o for o in default_observers(model) if type(o).__name__ != "SteadyState"]
     st, _rec = run(model, st, observers)
@@ -221,14 +233,31 @@ class Stability:
 def stability(family: ChamberFamily, x: np.ndarray, h_um: float, *, count: int = 4, tol: float = 1e-3) -> Stability:
     """Arnoldi on the full (unprojected) map at ``x``: the ``count`` leading multipliers (module
     docstring), on the map as it stands (settle its velocity start at ``x`` first:
-    :meth:`ChamberFamily.settle_velocity`). A symmetric state's modes are odd or even (odd fraction 1 or 0); its symmetry-breaking
-    instability is a leading odd mode with a positive rate."""
+    :meth:`ChamberFamily.settle_velocity`). A symmetric state's modes are odd or even (odd fraction
+    1 or 0); its symmetry-breaking instability is a leading odd mode with a positive rate."""
     full = family.with_symmetry(False)
     spec = leading_eigenvalues(lambda z: full(z, h_um), np.asarray(x, dtype=float), period_s=family.period_s,
                                count=count, tol=tol)
     modes = np.stack([np.real(spec.vectors[:, k]).reshape(family.ny, -1) for k in range(len(spec.mu))])
     odd = np.array([odd_fraction(m) for m in modes])
     return Stability(spec.growth_rate_per_s, spec.mu, odd, modes, spec.map_evaluations)
+
+
+def power_check(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndarray, *, amplitude: float = 1e-4,
+                maps: int = 2) -> float:
+    """The multiplier of ``mode`` measured on the nonlinear map itself: ``x + a mode`` mapped
+    ``maps`` times, the growth of its projection on the mode per map (last map). An Arnoldi
+    multiplier that this does not reproduce is not to be trusted (a real mode only)."""
+    full = family.with_symmetry(False)
+    m = np.asarray(mode, dtype=float).ravel()
+    m = m / float(np.abs(m).max())
+    g0 = full(np.asarray(x, dtype=float), h_um)[0]
+    z, prev, ratio = np.asarray(x, dtype=float) + amplitude * m, amplitude, float("nan")
+    for _ in range(int(maps)):
+        z = full(z, h_um)[0]
+        amp = float((z - g0) @ m / (m @ m))
+        ratio, prev = amp / prev, amp
+    return ratio
 
 
 def follow_branch(family: ChamberFamily, first: BranchPoint, second: BranchPoint, *, h_bounds: tuple[float, float],

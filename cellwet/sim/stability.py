@@ -10,7 +10,11 @@ over T; a mode grows or decays at the rate
 so the state is linearly stable when every sigma < 0. The eigenvalues of largest modulus are found by
 Arnoldi (``scipy.sparse.linalg.eigs``, ARPACK) on the Jacobian-vector products of
 :func:`cellwet.sim.newton.jacobian_operator` (finite differences of the map; no matrix is formed).
-The phase condition removes the neutral translation mode (mu = 1 along phi_x becomes mu = 0).
+A phase condition with a fixed reference (``ModelMap.phase_ref_um``) removes the neutral
+translation mode (mu = 1 along phi_x becomes mu = 0); one that puts the centre of mass back where the
+input had it (``phase_ref_um = None``) keeps it at mu = 1 (measured: 1.00000001 in a 6 um chamber).
+The velocity of a carried-velocity map (``phi_only = False``) adds its own slow modes (mu = 0.998 per
+5 s where phi = 0, the Stokes warm start's): leave it out of the state (``phi_only``) for Arnoldi.
 """
 
 from __future__ import annotations

@@ -72,11 +72,14 @@ def main():
         end = np.flatnonzero((t > 2.0) & (amp < 1e-2 * a2))
         sel = (t >= 2.0) & (t <= (t[end[0]] if end.size else t[-1]))
     slope = float(np.polyfit(t[sel], np.log(amp[sel]), 1)[0]) if sel.sum() > 5 else float("nan")
-    out = {"numerics": a.numerics, "eta_a_pN": a.eta, "band_rule": a.rule, "h_um": a.h, "preset": a.preset, "grid": list(model.grid.shape),
+    out = {"numerics": a.numerics, "eta_a_pN": a.eta, "band_rule": a.rule, "h_um": a.h, "preset": a.preset,
+           "grid": list(model.grid.shape),
            "box_um": model.grid.ly_um, "symmetric_speed_um_per_s": p.speed, "arnoldi_odd_rate_per_s": arnoldi,
-           "arnoldi_rates_per_s": [float(r) for r in st.growth_rate_per_s], "odd_fractions": st.odd_fraction.tolist(),
+           "arnoldi_rates_per_s": [float(r) for r in st.growth_rate_per_s],
+           "odd_fractions": st.odd_fraction.tolist(),
            "arnoldi_map_evaluations": st.map_evaluations, "arnoldi_wall_s": t_arnoldi,
-           "measured_odd_rate_per_s": slope, "fit_window_s": [float(t[sel][0]), float(t[sel][-1])] if sel.any() else None,
+           "measured_odd_rate_per_s": slope,
+           "fit_window_s": [float(t[sel][0]), float(t[sel][-1])] if sel.any() else None,
            "relative_difference": (arnoldi - slope) / abs(slope) if slope else None}
     print(json.dumps(out))
 
