@@ -142,6 +142,10 @@ def _cmd_branches(args) -> int:
     from cellwet.paper.branches import write_branches
     from cellwet.paper.readings import builtin_readings_path, read_readings
 
+    if args.preset not in PRESET_NAMES:
+        raise CellwetError(f"--preset {args.preset}: not a preset ({', '.join(PRESET_NAMES)})")
+    if args.preset == "paper":
+        raise CellwetError("--preset paper: its lab frame has no travelling-wave map; use standard or accurate")
     heights = sorted(set(args.h_um or [4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]))
     if len(heights) < 2:
         raise CellwetError(f"--h-um {heights[0]:g}: give at least two distinct heights")
@@ -150,7 +154,15 @@ def _cmd_branches(args) -> int:
     unknown = [n for n in names if n not in shipped]
     if unknown:
         raise CellwetError(f"--reading {unknown[0]}: not a shipped reading ({', '.join(shipped)})")
-    readings = {n: shipped[n]["sets"] for n in names}
+    from cellwet.sim.scene import parse_sets
+
+    extra = parse_sets(args.set)
+    fixed = {"chamber_height_um", "chamber_start", "domain_y_um", "ny", "substrate_thickness_um", "grid", "domain_um",
+             "face_sweep_period_s", "face_refinement", "repulsion_refinement"} & set(extra)
+    if fixed:
+        raise CellwetError(f"--set {sorted(fixed)[0]}: branches sets the chamber height, its box and its rows "
+                           "itself (unswept, mirror-symmetric)")
+    readings = {n: {**shipped[n]["sets"], **extra} for n in names}
     df = write_branches(readings, out=args.out, preset=args.preset, h_values_um=heights, arclength=args.arclength,
                         ds=args.ds, jobs=args.jobs, force=args.force, verbosity=min(args.log_verbose, 2))
     for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
@@ -643,6 +655,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "instead of solving at each height")
     sp.add_argument("--ds", type=_positive, default=0.4,
                     help="with --arclength: the step (RMS change of phi plus the change of h in um; default 0.4)")
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a physical or numerical key of every reading (repeatable; e.g. nx=256, "
+                    "adhesion_top_pN=20)")
     sp.add_argument("--jobs", type=_positive_int, default=1, help="readings in parallel (processes)")
     out_arg(sp)
     verbosity_args(sp)

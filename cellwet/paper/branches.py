@@ -48,10 +48,16 @@ def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
 
     o = family.observe(point.x, point.lam)
     family.settle_velocity(point.x, point.lam)  # the map of this point (its own velocity start)
-    st = stability(family, point.x, point.lam, count=count)
-    mu0 = complex(st.mu[0])
-    real = abs(mu0.imag) < 1e-6 * max(abs(mu0), 1e-300)
-    power = power_check(family, point.x, point.lam, st.modes[0]) if real else math.nan
+    for attempt, (fd, seed) in enumerate(((1e-6, 0), (1e-5, 1))):
+        st = stability(family, point.x, point.lam, count=count, fd_rel_step=fd, seed=seed)
+        mu0 = complex(st.mu[0])
+        real = abs(mu0.imag) < 1e-6 * max(abs(mu0), 1e-300)
+        power = power_check(family, point.x, point.lam, st.modes[0]) if real else math.nan
+        if not real or abs(power / mu0.real - 1) < 0.05:
+            break
+        if attempt == 0:  # once more, with a larger difference step and another start vector
+            log.info("branches %s %s: h = %.3f um, Arnoldi's multiplier %.4f not seen on the map (%.4f); "
+                     "again with another difference step", reading, branch, point.lam, abs(mu0), power)
     odd = st.odd_fraction > 0.5
     odd_rates = st.growth_rate_per_s[odd]
     ratio = o["contact_bottom_um"] / o["contact_top_um"] if o["contact_top_um"] > 0 else math.inf
@@ -63,7 +69,8 @@ def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
            "leading_mode_odd": bool(odd[0]),
            "odd_growth_rate_per_s": float(odd_rates[0]) if odd_rates.size else math.nan,
            "stable": st.stable, "leading_multiplier": abs(mu0), "power_multiplier": power,
-           "verified": bool(real and abs(power / mu0.real - 1) < 0.05), "residual": point.residual,
+           # None: a complex leading pair, which two maps of one mode cannot check
+           "verified": bool(abs(power / mu0.real - 1) < 0.05) if real else None, "residual": point.residual,
            "newton_iterations": point.newton_iterations,
            "map_evaluations": point.map_evaluations, "stability_map_evaluations": st.map_evaluations,
            "wall_s": time.perf_counter() - wall0}

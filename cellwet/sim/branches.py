@@ -230,14 +230,15 @@ class Stability:
         return bool(self.growth_rate_per_s[0] < 0)
 
 
-def stability(family: ChamberFamily, x: np.ndarray, h_um: float, *, count: int = 4, tol: float = 1e-3) -> Stability:
+def stability(family: ChamberFamily, x: np.ndarray, h_um: float, *, count: int = 4, tol: float = 1e-3,
+              fd_rel_step: float = 1e-6, seed: int = 0) -> Stability:
     """Arnoldi on the full (unprojected) map at ``x``: the ``count`` leading multipliers (module
     docstring), on the map as it stands (settle its velocity start at ``x`` first:
     :meth:`ChamberFamily.settle_velocity`). A symmetric state's modes are odd or even (odd fraction
     1 or 0); its symmetry-breaking instability is a leading odd mode with a positive rate."""
     full = family.with_symmetry(False)
     spec = leading_eigenvalues(lambda z: full(z, h_um), np.asarray(x, dtype=float), period_s=family.period_s,
-                               count=count, tol=tol)
+                               count=count, tol=tol, fd_rel_step=fd_rel_step, seed=seed)
     modes = np.stack([np.real(spec.vectors[:, k]).reshape(family.ny, -1) for k in range(len(spec.mu))])
     odd = np.array([odd_fraction(m) for m in modes])
     return Stability(spec.growth_rate_per_s, spec.mu, odd, modes, spec.map_evaluations)
