@@ -166,9 +166,11 @@ def _cmd_branches(args) -> int:
     df = write_branches(readings, out=args.out, preset=args.preset, h_values_um=heights, arclength=args.arclength,
                         ds=args.ds, jobs=args.jobs, force=args.force, verbosity=min(args.log_verbose, 2))
     for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
-        stable = g[g.stable]
-        print(f"{reading} {branch}: {len(g)} points, h {g.h_um.min():.2f}-{g.h_um.max():.2f} um, stable at "
-              f"{len(stable)}" + (f" (h {stable.h_um.min():.2f}-{stable.h_um.max():.2f} um)" if len(stable) else ""))
+        unchecked = g[g.verified == False]  # noqa: E712  (None: a complex pair)
+        verdicts = ", ".join(f"{h:g} {'stable' if st else 'unstable'}" for h, st in zip(g.h_um, g.stable))
+        print(f"{reading} {branch}: {len(g)} states (h um: {verdicts})"
+              + (f"; not confirmed on the map at h = {', '.join(f'{h:g}' for h in unchecked.h_um)}"
+                 if len(unchecked) else ""))
     print(f"wrote {args.out}/branches.csv, branches.md, branches.png")
     return 0
 

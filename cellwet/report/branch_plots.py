@@ -38,9 +38,13 @@ def plot_branches(df, path) -> None:
                     ax.plot(h[sl], y[sl], "-" if stable else "--", color=colour, lw=1.2)
                 ax.plot(h, y, marker, color=colour, ms=2.5, mfc="white" if branch == "lopsided" else colour,
                         label=f"{reading}, {branch}")
+                bad = (g.verified == False).to_numpy()  # noqa: E712  (None: a complex pair, not checked)
+                if bad.any():
+                    ax.plot(h[bad], y[bad], "x", color="black", ms=5, label=None)
                 ax.set_xlabel(f"chamber height $h$ ({UM})")
                 ax.set_ylabel(label.format(UM=UM, UM_PER_MIN=UM_PER_MIN))
-        axes[0].legend(fontsize=7, title="solid stable, dashed unstable", title_fontsize=7)
+        axes[0].legend(fontsize=7, title="solid stable, dashed unstable;\nx: verdict not seen on the map",
+                       title_fontsize=7)
         fig.tight_layout()
         save_figure(fig, path, dpi=300)
         plt.close(fig)

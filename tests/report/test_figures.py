@@ -193,3 +193,27 @@ def test_paper_figures(tmp_path, figures):
     inked(tmp_path / "theory.png", min_fraction=0.01)
     check_text(figures[-1], need_um=False)
     assert "H_\\mathrm{eff}" in figures[-1].axes[0].get_xlabel()
+
+
+def test_branch_figures_mark_stability_and_unconfirmed_verdicts(tmp_path, figures):
+    from cellwet.paper.branches import COLUMNS
+    from cellwet.report.branch_plots import plot_branches, plot_modes
+
+    rows = []
+    for branch, hs in (("symmetric", (4.0, 5.0, 6.0, 7.0)), ("lopsided", (5.0, 6.0))):
+        for h in hs:
+            rows.append({c: np.nan for c in COLUMNS} | dict(
+                reading="unit", branch=branch, h_um=h, speed_um_per_s=0.1 / h, effective_height_um=0.9 * h,
+                contact_ratio_bottom_over_top=1.0 if branch == "symmetric" else 0.8,
+                stable=branch == "lopsided" or h in (4.0, 7.0), verified=None if h == 5.0 else h != 6.0))
+    df = pd.DataFrame(rows, columns=COLUMNS)
+    plot_branches(df, tmp_path / "b.png")
+    inked(tmp_path / "b.png", min_colours=10, min_fraction=0.01)
+    fig = figures[-1]
+    check_text(fig)
+    ax = fig.axes[0]
+    styles = {ln.get_linestyle() for ln in ax.get_lines()}
+    assert {"-", "--"} <= styles  # stable and unstable segments both drawn
+    assert any(ln.get_marker() == "x" for ln in ax.get_lines())  # h = 6 not confirmed on the map
+    plot_modes({"unit_symmetric_h8.00": np.outer(np.linspace(-1, 1, 16), np.ones(32))}, tmp_path / "m.png")
+    inked(tmp_path / "m.png", min_colours=10, min_fraction=0.01)

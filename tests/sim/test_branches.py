@@ -49,7 +49,6 @@ def test_the_unprojected_map_keeps_a_symmetric_chamber_symmetric():
     assert odd_fraction(gx.reshape(phi.shape)) < 1e-10
 
 
-@pytest.mark.slow
 def test_the_newton_state_is_a_steady_state_of_the_scenes_own_time_stepper():
     # the residual Newton drives to zero is the time-stepper's: from the solution, 20 s of the
     # scene's plain steps (its own Stokes rule, not the map's) leave the speed and shape unchanged
