@@ -122,7 +122,9 @@ def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_va
     if len(hs) < 2 or hs[0] <= 0 or len(set(hs)) < len(hs):
         raise CellwetError(f"branches: heights {hs}; expected at least two distinct heights above 0 um")
     t0 = time.perf_counter()
-    sym = ChamberFamily(dict(sets), preset=preset, h_max_um=hs[-1], period_s=period_s, symmetric=True)
+    # the rows: the preset's spacing at h = 10 um (or the tallest height asked for, if taller), so that
+    # a state at a given height does not depend on which other heights are asked for
+    sym = ChamberFamily(dict(sets), preset=preset, h_max_um=max(10.0, hs[-1]), period_s=period_s, symmetric=True)
     full = sym.with_symmetry(False)
     rows: list[dict] = []
     modes: dict[str, np.ndarray] = {}

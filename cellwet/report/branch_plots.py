@@ -10,7 +10,7 @@ from cellwet.outputs import save_figure
 
 _QUANTITIES = (("speed_um_per_s", "speed ({UM_PER_MIN})", 60.0),
                ("effective_height_um", "$H_\\mathrm{{eff}}$ ({UM})", 1.0),
-               ("contact_ratio_bottom_over_top", "bottom / top contact", 1.0))
+               ("contact_ratio_shorter_over_longer", "shorter / longer contact", 1.0))
 
 
 def _runs(stable: np.ndarray):
@@ -27,6 +27,8 @@ def plot_branches(df, path) -> None:
 
     with paper_style():
         fig, axes = plt.subplots(1, 3, figsize=(TWO_COLUMN_IN, 2.6))
+        df = df.assign(contact_ratio_shorter_over_longer=np.minimum(df.contact_ratio_bottom_over_top,
+                                                                    1.0 / df.contact_ratio_bottom_over_top))
         for i, ((reading, branch), g) in enumerate(df.groupby(["reading", "branch"], sort=False)):
             g = g.sort_values("h_um")
             colour = plt.cm.tab10(sorted(df.reading.unique()).index(reading))
@@ -43,9 +45,10 @@ def plot_branches(df, path) -> None:
                     ax.plot(h[bad], y[bad], "x", color="black", ms=5, label=None)
                 ax.set_xlabel(f"chamber height $h$ ({UM})")
                 ax.set_ylabel(label.format(UM=UM, UM_PER_MIN=UM_PER_MIN))
-        axes[0].legend(fontsize=7, title="solid stable, dashed unstable;\nx: verdict not seen on the map",
-                       title_fontsize=7)
-        fig.tight_layout()
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper center", ncol=4, fontsize=7, frameon=False,
+                   title="solid: stable, dashed: unstable, x: the verdict not seen on the map", title_fontsize=7)
+        fig.tight_layout(rect=(0, 0, 1, 0.84))
         save_figure(fig, path, dpi=300)
         plt.close(fig)
 
