@@ -67,3 +67,20 @@ def test_the_newton_state_is_a_steady_state_of_the_scenes_own_time_stepper():
     assert v == pytest.approx(p.speed, rel=model.numerics.steady_tol)
     assert obs.effective_height(st.phi, model.grid, model.geometry.chi_cells) == pytest.approx(
         fam.observe(p.x, h)["effective_height_um"], rel=model.numerics.steady_shape_tol)
+
+
+def test_arnoldi_and_the_map_agree_on_the_6um_chambers_leading_multiplier():
+    # the default reading's symmetric 6 um state on the stretched box is stable (docs/continuation.md:
+    # multiplier 0.7539 by Arnoldi, 0.7540 on the map); the leading mode is odd under the mirror
+    from cellwet.sim.branches import power_check, stability
+
+    fam = ChamberFamily(UNIT, preset="standard", h_max_um=10.0, symmetric=True)
+    h = 6.0
+    p = solve_at(fam, approach(fam, h, time_s=60.0), h)
+    fam.settle_velocity(p.x, h)
+    st = stability(fam, p.x, h, count=3)
+    assert st.stable and st.growth_rate_per_s[0] == pytest.approx(-0.0565, abs=0.01)
+    assert st.odd_fraction[0] > 0.99
+    mu = complex(st.mu[0])
+    assert abs(mu.imag) < 1e-9
+    assert power_check(fam, p.x, h, st.modes[0]) == pytest.approx(mu.real, rel=0.02)
