@@ -12,14 +12,16 @@ settles on a lopsided state (one contact longer). Time-stepping finds only the s
   the faces stay at the same place between rows at every h (a face's placement between rows moves
   the speed by up to +/-5% at ``standard``; on a fixed box it would put a wobble of period 2 dy in
   every curve) and the mirror y -> L_y - y maps the grid onto itself. The faces are not swept
-  (a sweep has no mirror): the branches carry one placement's error, measured against the swept
-  runs of Fig. 3 in docs/continuation.md;
+  (a sweep has no mirror): the branches carry one placement's error, and their rows are finer
+  than the figures' below h = 10 um (docs/continuation.md compares a 6 um state in both boxes);
 - **the symmetric branch**: G composed with the projection on mirror-symmetric phi,
   ``P phi = (phi + M phi) / 2``, so Newton finds the symmetric state whether or not it is stable;
 - **stability** (:func:`stability`): the leading multipliers of the full (unprojected) map by
-  Arnoldi (:mod:`cellwet.sim.stability`), each mode classed odd or even under the mirror;
+  Arnoldi (:mod:`cellwet.sim.stability`), each mode classed odd or even under the mirror, and
+  :func:`power_check`, the leading multiplier measured on the nonlinear map itself;
 - **branches** (:func:`follow_branch`): pseudo-arclength continuation in h
-  (:mod:`cellwet.sim.arclength`).
+  (:mod:`cellwet.sim.arclength`); ``cellwet branches`` scans heights by default
+  (:mod:`cellwet.paper.branches`).
 """
 
 from __future__ import annotations

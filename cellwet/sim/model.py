@@ -247,8 +247,8 @@ class CellModel:
         fx, fy, area = self.forces(state.phi, d, state.t_s, x_c, geo)
         solve = self._solve if method is None else (solve_cg if method == "cg" else solve_richardson)
         res = solve(self.operator(state.phi, drag), fx, fy, state.ux, state.uy, self.precond,
-                          tol=self.numerics.stokes_tol if tol is None else tol,
-                          max_iter=self.numerics.stokes_max_iter if max_iter is None else max_iter)
+                    tol=self.numerics.stokes_tol if tol is None else tol,
+                    max_iter=self.numerics.stokes_max_iter if max_iter is None else max_iter)
         return res, d, area, x_c
 
     def step(self, state: State) -> tuple[State, StepInfo]:

@@ -161,8 +161,8 @@ def shift_x(a: np.ndarray, shift_um: float, *, lx_um: float) -> np.ndarray:
 class ModelMap:
     """The scene's period map on the packed vector ``z = [phi, u_x / u_scale, u_y / u_scale]``
     (``u_scale`` in um/s makes the velocity's entries of the same order as phi's), or, with
-    ``phi_only``, on ``z = phi`` alone, the velocity solved from phi (from rest, to the relative
-    tolerance ``velocity_tol``) at the start of each map.
+    ``phi_only``, on ``z = phi`` alone, the velocity made from phi at the start of each map
+    (:meth:`velocity`: ``velocity_sweeps`` Stokes sweeps from ``velocity_start``).
 
     ``phase_ref_um``: where the phase condition puts the centre of mass of G(z) (None: where z
     had it). A fixed reference removes the translation family (G(z shifted) = G(z), so the neutral
@@ -204,8 +204,8 @@ class ModelMap:
     def velocity(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The Stokes velocity of phi: ``velocity_sweeps`` sweeps of the scene's iteration from
         ``velocity_start`` (a fixed pair of fields; rest where None), a fixed count from a fixed start,
-        so that the map stays a smooth function of phi. Started from the velocity of a nearby state
-        (the end of its own map), a few hundred sweeps reach what a thousand from rest do."""
+        so that the map stays a smooth function of phi. Started from the velocity a state's own map
+        ended with, 100 sweeps gave the 6 um chamber's speed of 1000 sweeps from rest to 0.2%."""
         from cellwet.sim.model import State
 
         if self.velocity_start is None:
