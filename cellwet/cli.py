@@ -171,6 +171,10 @@ def _cmd_branches(args) -> int:
         print(f"{reading} {branch}: {len(g)} states (h um: {verdicts})"
               + (f"; not confirmed on the map at h = {', '.join(f'{h:g}' for h in unchecked.h_um)}"
                  if len(unchecked) else ""))
+    if df.empty:
+        _say(f"cellwet branches: no steady state found at any height (why: {args.out}/branches.md); "
+             "try --preset standard or other heights")
+        return 1
     print(f"wrote {args.out}/branches.csv, branches.md, branches.png")
     return 0
 

@@ -16,9 +16,10 @@ For each reading (a table of ``cellwet/paper/readings.toml`` or one given as KEY
    projection and continued to the other heights both ways until it is symmetric again (it met
    the symmetric branch) or Newton fails.
 
-Outputs: ``branches.csv`` (one row per point), ``branches.md``, ``branches.png`` (speed, H_eff and
-the contact ratio against h; solid stable, dashed unstable), ``modes.png`` (the leading unstable
-mode of each symmetric branch), ``modes.npz``, ``run.json``.
+Outputs: ``branches.csv`` (one row per state), ``branches.md``, ``branches.png`` (speed, H_eff and
+the shorter / longer contact against h; solid stable, dashed unstable, x where the map did not
+confirm the verdict; where any state was found), ``modes.png`` and ``modes.npz`` (the leading
+unstable odd mode at each seeded height; where there is one), ``run.json``.
 """
 
 from __future__ import annotations
@@ -59,7 +60,6 @@ def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
             log.info("branches %s %s: h = %.3f um, Arnoldi's multiplier %.4f not seen on the map (%.4f); "
                      "again with another difference step", reading, branch, point.lam, abs(mu0), power)
     odd = st.odd_fraction > 0.5
-    odd_rates = st.growth_rate_per_s[odd]
     ratio = o["contact_bottom_um"] / o["contact_top_um"] if o["contact_top_um"] > 0 else math.inf
     row = {"reading": reading, "branch": branch, "h_um": point.lam, "speed_um_per_s": point.speed,
            "effective_height_um": o["effective_height_um"], "contact_bottom_um": o["contact_bottom_um"],
@@ -67,7 +67,7 @@ def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
            "odd_fraction": o["odd_fraction"], "pieces": int(o["pieces"]),
            "growth_rate_per_s": float(st.growth_rate_per_s[0]),
            "leading_mode_odd": bool(odd[0]),
-           "odd_growth_rate_per_s": float(odd_rates[0]) if odd_rates.size else math.nan,
+           "odd_growth_rate_per_s": _odd_rate(st),
            "stable": st.stable, "leading_multiplier": abs(mu0), "power_multiplier": power,
            # None: a complex leading pair, which two maps of one mode cannot check
            "verified": bool(abs(power / mu0.real - 1) < 0.05) if real else None, "residual": point.residual,
@@ -143,6 +143,9 @@ def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_va
         rows.append(row)
         states.append((p, st))
     unstable = [(p, st) for p, st in states if np.isfinite(_odd_rate(st)) and _odd_rate(st) > 0]
+    if not states:
+        notes.append(f"{reading}: Newton found no symmetric state at any height asked for; no lopsided branch sought")
+        return rows, modes, notes
     if not unstable:
         notes.append(f"{reading}: no unstable odd mode on the symmetric branch at the heights computed; "
                      "no lopsided branch sought")
@@ -228,17 +231,23 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
         notes = [n for res in results for n in res[2]]
         df = pd.DataFrame(rows, columns=COLUMNS)
         write_csv(outp / "branches.csv", df)
-        np.savez_compressed(outp / "modes.npz", **modes)
-        plot_branches(df, outp / "branches.png")
+        if len(df):
+            plot_branches(df, outp / "branches.png")
         if modes:
+            np.savez_compressed(outp / "modes.npz", **modes)
             plot_modes(modes, outp / "modes.png")
         cols = {"reading": "{reading}", "branch": "{branch}", "h (um)": "{h_um:.3f}",
                 "speed (um/s)": "{speed_um_per_s:.5f}", "H_eff (um)": "{effective_height_um:.3f}",
                 "bottom/top contact": "{contact_ratio_bottom_over_top:.3f}",
-                "leading rate (1/s)": "{growth_rate_per_s:+.4f}", "odd rate (1/s)": "{odd_growth_rate_per_s:+.4f}",
-                "stable": "{stable}", "checked on the map": "{verified}"}
+                "leading rate (1/s)": "{growth_rate_per_s:+.4f}", "odd rate (1/s)": "{odd_rate}",
+                "stable": "{stable}", "checked on the map": "{check}"}
+        shown = df.assign(
+            odd_rate=[f"{r:+.4f}" if np.isfinite(r) else "no odd mode found" for r in df.odd_growth_rate_per_s],
+            check=["not checked (complex pair)" if v is None or v != v else ("confirmed" if v else
+                   f"not confirmed (Arnoldi {m:.3f}, the map {p:.3f})")
+                   for v, m, p in zip(df.verified, df.leading_multiplier, df.power_multiplier)])
         text = ("# Chamber branches, 30/30 pN\n\n" + "\n".join(f"- {n}" for n in notes) + "\n\n"
-                + markdown_table(df, cols) + "\n")
+                + markdown_table(shown, cols) + "\n")
         atomic_write_text(outp / "branches.md", text)
         write_json(outp / "run.json", provenance(command="branches", readings=readings, preset=preset,
                                                   h_values_um=list(h_values_um), arclength=arclength, ds=ds,

@@ -55,16 +55,17 @@ def plot_branches(df, path) -> None:
 
 def plot_modes(modes: dict, path) -> None:
     """Each mode (phi's perturbation on the grid, rows bottom to top) as an image, odd about the mid-plane."""
-    from cellwet.report.style import TWO_COLUMN_IN, paper_style
+    from cellwet.report.style import TWO_COLUMN_IN, UM, paper_style
 
     with paper_style():
         fig, axes = plt.subplots(len(modes), 1, figsize=(TWO_COLUMN_IN, 1.8 * len(modes)), squeeze=False)
         for ax, (name, m) in zip(axes[:, 0], modes.items()):
             lim = float(np.abs(m).max()) or 1.0
             ax.imshow(m, origin="lower", cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto")
-            ax.set_title(f"leading odd mode: {name.replace('_', ', ')}", fontsize=8)
-            ax.set_xlabel("column (co-moving frame)")
-            ax.set_ylabel("row")
+            head, _, h = name.rpartition("_h")
+            ax.set_title(f"leading odd mode: {head.replace('_', ', ')}, h = {h} {UM}", fontsize=8)
+            ax.set_xlabel("grid column (co-moving frame)")
+            ax.set_ylabel("grid row")
         fig.tight_layout()
         save_figure(fig, path, dpi=200)
         plt.close(fig)

@@ -32,3 +32,17 @@ def test_the_table_names_its_units_and_its_checks():
     for col in ("h_um", "speed_um_per_s", "effective_height_um", "contact_bottom_um", "growth_rate_per_s",
                 "odd_growth_rate_per_s", "stable", "verified", "power_multiplier", "pieces"):
         assert col in COLUMNS
+
+
+def test_a_run_that_finds_no_state_says_so_and_exits_1(monkeypatch, capsys, tmp_path):
+    import cellwet.paper.branches as pb
+    from cellwet.cli import main
+
+    monkeypatch.setattr(pb, "reading_branches", lambda name, sets, **kw: ([], {}, [f"{name}: Newton found nothing"]))
+    assert main(["branches", "--reading", "unit", "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert "no steady state found at any height" in err
+    out = tmp_path / "o"
+    assert (out / "branches.csv").exists() and (out / "run.json").exists()
+    assert not (out / "branches.png").exists() and not (out / "modes.npz").exists()
+    assert "Newton found nothing" in (out / "branches.md").read_text()
