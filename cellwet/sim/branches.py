@@ -64,7 +64,6 @@ class ChamberFamily:
     ny: int | None = None
     period_s: float = 5.0
     velocity_sweeps: int = 100
-    warm_velocity: bool = True
     speed_guess_um_per_s: float = 0.04
     symmetric: bool = False
     _maps: dict = field(default_factory=dict, repr=False)
@@ -90,12 +89,10 @@ class ChamberFamily:
     def settle_velocity(self, x: np.ndarray, h_um: float, *, maps: int = 3) -> None:
         """Start every later map's Stokes iteration from the velocity at the end of the map of ``x``
         at h (:meth:`cellwet.sim.newton.ModelMap.velocity`), repeated ``maps`` times (each map's end
-        the next one's start), so that the start forgets where it came from (one map from another
-        height's velocity leaves the rates 0.02-0.03 /s off at h = 4 um; docs/continuation.md);
+        the next one's start), after the start is reset to rest, so that it depends on x and h alone
+        and not on the state the family saw before;
         called at each converged point, so the map is fixed (and smooth) during a Newton solve or an
         eigenvalue solve."""
-        if not self.warm_velocity:
-            return
         z = self.project(x) if self.symmetric else np.asarray(x, dtype=float)
         # from rest: the start is then a function of x and h alone (a start carried from another
         # state keeps that state's slow far-field flow, which gave spurious growth rates of +0.27 /s)

@@ -169,8 +169,8 @@ class ModelMap:
     multiplier mu = 1 of the translation becomes 0 and each travelling wave is one isolated fixed
     point); with None the map commutes with translations and keeps mu = 1.
     ``phi_only`` removes the velocity's own slow modes: in the Stokes warm start the velocity where
-    phi = 0 relaxes over thousands of seconds (multipliers 0.998 per 5 s in a 6 um chamber at
-    ``standard``) although it moves nothing, and Arnoldi would spend its iterations on them."""
+    phi = 0 relaxes over thousands of seconds (multipliers just below 1) although it moves nothing,
+    and Arnoldi would spend its iterations on them."""
 
     model: object
     steps: int
@@ -204,8 +204,7 @@ class ModelMap:
     def velocity(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The Stokes velocity of phi: ``velocity_sweeps`` sweeps of the scene's iteration from
         ``velocity_start`` (a fixed pair of fields; rest where None), a fixed count from a fixed start,
-        so that the map stays a smooth function of phi. Started from the velocity a state's own map
-        ended with, 100 sweeps gave the 6 um chamber's speed of 1000 sweeps from rest to 0.2%."""
+        so that the map stays a smooth function of phi."""
         from cellwet.sim.model import State
 
         if self.velocity_start is None:

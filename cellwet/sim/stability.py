@@ -12,9 +12,9 @@ Arnoldi (``scipy.sparse.linalg.eigs``, ARPACK) on the Jacobian-vector products o
 :func:`cellwet.sim.newton.jacobian_operator` (finite differences of the map; no matrix is formed).
 A phase condition with a fixed reference (``ModelMap.phase_ref_um``) removes the neutral
 translation mode (mu = 1 along phi_x becomes mu = 0); one that puts the centre of mass back where the
-input had it (``phase_ref_um = None``) keeps it at mu = 1 (measured: 1.00000001 in a 6 um chamber).
-The velocity of a carried-velocity map (``phi_only = False``) adds its own slow modes (mu = 0.998 per
-5 s where phi = 0, the Stokes warm start's): leave it out of the state (``phi_only``) for Arnoldi.
+input had it (``phase_ref_um = None``) keeps it at mu = 1.
+The velocity of a carried-velocity map (``phi_only = False``) adds its own slow modes (multipliers just below 1,
+where phi = 0: the Stokes warm start's): leave it out of the state (``phi_only``) for Arnoldi.
 """
 
 from __future__ import annotations

@@ -166,28 +166,29 @@ def _imagej_metadata(tf, source: str) -> dict:
     return out
 
 
+def _calibration(x, y, unit, source: str, what: str, label: str) -> dict:
+    """pixel_size_um (and _y_um) from a calibration in ``unit`` (``what`` names it in a refusal)."""
+    x, y = positive(x), positive(y)
+    f = unit_um(unit, source, what) if x is not None else None
+    if f is None:
+        return {}
+    out = {"pixel_size_um": x * f, "pixel_size_source": label}
+    if y is not None:
+        out["pixel_size_y_um"] = y * f
+    return out
+
+
 def _metamorph_metadata(tf, source: str) -> dict:
-    out: dict = {}
     if tf.is_stk:
         md = tf.stk_metadata or {}
-        x, y = positive(md.get("XCalibration")), positive(md.get("YCalibration"))
-        unit = md.get("CalibrationUnits", "um")
-        f = unit_um(unit, source, "MetaMorph calibration") if x is not None else None
-        if f is not None:
-            out["pixel_size_um"], out["pixel_size_source"] = x * f, "MetaMorph STK calibration"
-            if y is not None:
-                out["pixel_size_y_um"] = y * f
-    elif tf.is_metaseries:
+        return _calibration(md.get("XCalibration"), md.get("YCalibration"), md.get("CalibrationUnits", "um"),
+                            source, "MetaMorph calibration", "MetaMorph STK calibration")
+    if tf.is_metaseries:
         md = (tf.metaseries_metadata or {}).get("PlaneInfo", {})
-        x = positive(md.get("spatial-calibration-x"))
-        y = positive(md.get("spatial-calibration-y"))
-        unit = md.get("spatial-calibration-units", "um")
-        f = unit_um(unit, source, "MetaSeries calibration") if x is not None else None
-        if f is not None:
-            out["pixel_size_um"], out["pixel_size_source"] = x * f, "MetaSeries spatial-calibration-x"
-            if y is not None:
-                out["pixel_size_y_um"] = y * f
-    return out
+        return _calibration(md.get("spatial-calibration-x"), md.get("spatial-calibration-y"),
+                            md.get("spatial-calibration-units", "um"), source, "MetaSeries calibration",
+                            "MetaSeries spatial-calibration-x")
+    return {}
 
 
 def _lsm_metadata(tf) -> dict:
