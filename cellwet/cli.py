@@ -164,7 +164,8 @@ def _cmd_branches(args) -> int:
                            "itself (unswept, mirror-symmetric)")
     readings = {n: {**shipped[n]["sets"], **extra} for n in names}
     df = write_branches(readings, out=args.out, preset=args.preset, h_values_um=heights, arclength=args.arclength,
-                        ds=args.ds, jobs=args.jobs, force=args.force, verbosity=min(args.log_verbose, 2))
+                        ds=args.ds, jobs=args.jobs, locate_tol_um=args.locate_tol_um, force=args.force,
+                        verbosity=min(args.log_verbose, 2))
     for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
         unchecked = g[g.verified == False]  # noqa: E712  (None: a complex pair)
         verdicts = ", ".join(f"{h:g} {'stable' if st else 'unstable'}" for h, st in zip(g.h_um, g.stable))
@@ -175,7 +176,13 @@ def _cmd_branches(args) -> int:
         _say(f"cellwet branches: no steady state found at any height (why: {args.out}/branches.md); "
              "try --preset standard or other heights")
         return 1
-    print(f"wrote {args.out}/branches.csv, branches.md, branches.png")
+    import pandas as pd
+
+    bif = pd.read_csv(Path(args.out) / "bifurcations.csv")
+    for b in bif.itertuples():
+        print(f"{b.reading}: {b.kind} ({b.mode} mode) at h = {b.h_um:.3f} um, within [{b.h_low_um:.3f}, "
+              f"{b.h_high_um:.3f}] um{'' if b.located else ' (not located: ' + str(b.message) + ')'}")
+    print(f"wrote {args.out}/branches.csv, bifurcations.csv, branches.md, branches.png")
     return 0
 
 
@@ -429,8 +436,9 @@ def _cmd_theory(args) -> int:
 
 # the bench options that only some suites read: naming one for another suite is refused, not ignored
 _BENCH_OPTION_SUITES = {"presets": ("placement", "rows"), "window_s": ("sim",), "large": ("analysis",),
-                        "jobs": ("placement", "rows", "map", "train", "fit"),
-                        "quick": ("sim", "placement", "analysis", "profile", "speed", "map", "train", "fit")}
+                        "jobs": ("placement", "rows", "map", "matrix", "train", "fit"),
+                        "quick": ("sim", "placement", "analysis", "profile", "speed", "map", "matrix", "train",
+                                  "fit")}
 
 
 def _preset_list(text: str | None) -> tuple[str, ...] | None:
@@ -494,6 +502,23 @@ def _cmd_bench(args) -> int:
         specs = fig4a_map_specs("draft", 3) if args.quick else fig4a_map_specs("standard", 8)
         res = run_map_bench(args.out, specs, quick=args.quick, force=args.force,
                             jobs=2 if args.jobs is None else args.jobs)
+        print("\n".join(res["targets"]))
+        return 0
+    if args.suite == "matrix":
+        from cellwet.bench.speed import MATRIX_READINGS, run_matrix_bench
+        from cellwet.paper.readings import builtin_readings_path, read_readings, reproduce_matrix, write_readings
+
+        shipped = read_readings(builtin_readings_path())
+        chosen = {n: shipped[n] for n in MATRIX_READINGS}
+
+        def run_matrix(out_dir, jobs):  # --quick: Fig. S3's two static caps at draft, that the suite runs
+            path = write_readings(chosen, out_dir.parent / "readings.toml")
+            res = reproduce_matrix(["s3"] if args.quick else ["all"], matrix=path, out=out_dir,
+                                   preset="draft" if args.quick else "standard", jobs=jobs)
+            return res["matrix"], res["runs"]
+
+        res = run_matrix_bench(args.out, run_matrix, quick=args.quick, force=args.force,
+                               jobs=2 if args.jobs is None else args.jobs)
         print("\n".join(res["targets"]))
         return 0
     if args.suite == "fit":
@@ -664,6 +689,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a physical or numerical key of every reading (repeatable; e.g. nx=256, "
                     "adhesion_top_pN=20)")
+    sp.add_argument("--locate-tol-um", type=float, default=0.05, metavar="TOL",
+                    help="locate each change of the symmetric state's stability between two heights to TOL um "
+                    "(regula falsi on the crossing mode's growth rate; 0: the brackets only; default 0.05)")
     sp.add_argument("--jobs", type=_positive_int, default=1, help="readings in parallel (processes)")
     out_arg(sp)
     verbosity_args(sp)
@@ -847,11 +875,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
     sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
-                                         "profile", "speed", "map", "train", "fit"),
+                                         "profile", "speed", "map", "matrix", "train", "fit"),
                     default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
                     "fit: the demo-sized cellwet fit cold and warm against its 5 min / 30 s targets; "
                     "speed: the speed targets with their verdicts, the paper preset timed beside; "
                     "map: Fig. 4a's 8 x 8 map on --jobs processes against its 15 min target; "
+                    "matrix: every figure under the five readings of the readings issue on --jobs processes "
+                    "against its 20 min target; "
                     "placement: steady values as the substrate face moves between grid rows; "
                     "rows: steady values against a reference on rows refined at the faces; "
                     "extremes: stability at extreme parameters; "

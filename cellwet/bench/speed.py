@@ -26,6 +26,13 @@ process, one at a time):
   nearby run (A = 15 pN) and from a cap of the steady contact length, 22.5 um
   (:func:`cellwet.sim.accelerate.cap_start`) (these two not in ``--quick``).
 
+``map``: Fig. 4a's 8 x 8 map within 15 minutes on 2 processes (fresh cache).
+
+``matrix``: the readings matrix of issue 28's five readings (``unit``, ``printed``, ``printed-sum``,
+``unit-max``, ``unit-symmetric``: :data:`MATRIX_READINGS`), every figure at ``standard``, as
+``cellwet reproduce all --matrix FILE --jobs 2`` runs it with a fresh cache, within 20 minutes on 2
+processes (issue 32), with the claims that hold under each reading.
+
 ``--quick`` shortens every run (a check that the suite runs, not a measurement of the targets).
 """
 
@@ -60,6 +67,9 @@ TARGET_FLOOR_RATIO = 3.0
 TARGET_SPEED_ERROR = 0.01
 TARGET_FIG2_SWEEP_S = 120.0
 TARGET_MAP_SWEEP_S = 900.0  # Fig. 4a's map, 8 x 8 runs at standard, on 2 processes
+TARGET_MATRIX_S = 1200.0  # the five readings' matrix, every figure at standard, on 2 processes
+# issue 28's readings: each of its two ambiguities both ways, and the chambers' two starts
+MATRIX_READINGS = ("unit", "printed", "printed-sum", "unit-max", "unit-symmetric")
 PROFILED_KERNELS = ("compiled", "fused", "plain")
 
 
@@ -519,3 +529,36 @@ def run_map_bench(out: str | Path, specs: list, *, quick: bool = False, force: b
     atomic_write_text(outp / "map.md", f"# cellwet bench --suite map{' --quick' if quick else ''}\n\n- {line}\n")
     write_json(outp / "run.json", provenance(command="bench --suite map", quick=quick, sweep=sweep))
     return {"table": "", "targets": [line], "sweep": sweep}
+
+
+def matrix_verdict(wall_s: float, *, readings: dict[str, int], claims: int, runs: int, jobs: int,
+                   quick: bool) -> str:
+    """The readings-matrix target: every figure under :data:`MATRIX_READINGS` within
+    :data:`TARGET_MATRIX_S` of wall time (``quick``: a check that it runs, no verdict)."""
+    held = ", ".join(f"{name} {n} of {claims}" for name, n in readings.items())
+    head = (f"readings matrix ({len(readings)} readings, {runs} runs, {jobs} processes, fresh cache): "
+            f"{wall_s:.0f} s wall ({wall_s / 60:.1f} min); claims that hold: {held}")
+    if quick:
+        return head + " (--quick: measures nothing)"
+    return head + f" (target {TARGET_MATRIX_S:g} s): " + ("met" if wall_s <= TARGET_MATRIX_S else "NOT met")
+
+
+def run_matrix_bench(out: str | Path, run_matrix, *, quick: bool = False, force: bool = False, jobs: int = 2,
+                     stream=None) -> dict:
+    """``cellwet bench --suite matrix``: ``run_matrix(out_dir, jobs)`` (the CLI's closure over
+    ``cellwet.paper.readings.reproduce_matrix`` with :data:`MATRIX_READINGS`, since the benchmarks
+    sit beside the paper, not above it; it returns the matrix's wide DataFrame and the run count)
+    timed into ``out/matrix/``, and its verdict in ``out/matrix.md``."""
+    stream = stream or sys.stderr
+    outp = prepare_out_dir(out, force=force)
+    print(f"matrix: {len(MATRIX_READINGS)} readings on {jobs} processes ...", file=stream, flush=True)
+    t0 = time.perf_counter()
+    wide, runs = run_matrix(outp / "matrix", jobs)
+    wall = time.perf_counter() - t0
+    held = {r: int((wide[r] == "holds").sum()) for r in wide.columns if r not in ("figure", "id", "claim")}
+    line = matrix_verdict(wall, readings=held, claims=len(wide), runs=runs, jobs=jobs, quick=quick)
+    atomic_write_text(outp / "matrix.md",
+                      f"# cellwet bench --suite matrix{' --quick' if quick else ''}\n\n- {line}\n")
+    write_json(outp / "run.json", provenance(command="bench --suite matrix", quick=quick, jobs=jobs, wall_s=wall,
+                                             runs=runs, claims_held=held))
+    return {"table": "", "targets": [line], "wall_s": wall}

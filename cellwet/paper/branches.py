@@ -16,7 +16,11 @@ For each reading (a table of ``cellwet/paper/readings.toml`` or one given as KEY
    projection and continued to the other heights both ways until it is symmetric again (it met
    the symmetric branch) or Newton fails.
 
-Outputs: ``branches.csv`` (one row per state), ``branches.md``, ``branches.png`` (speed, H_eff and
+4. between two computed heights where a symmetric verdict changes (both confirmed on the map): the
+   bifurcation, located to ``locate_tol_um`` on the class's growth rate (:func:`locate_bifurcations`).
+
+Outputs: ``branches.csv`` (one row per state), ``bifurcations.csv`` (one row per crossing),
+``branches.md``, ``branches.png`` (speed, H_eff and
 the shorter / longer contact against h; solid stable, dashed unstable, x where the map did not
 confirm the verdict; where any state was found), ``modes.png`` and ``modes.npz`` (the leading
 unstable odd mode at each seeded height; where there is one), ``run.json``.
@@ -110,12 +114,15 @@ def _scan(family, h_values, *, start: np.ndarray | None, approach_s: float, note
 
 def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_values_um=(4, 5, 6, 7, 8, 9, 10),
                      arclength: bool = False, ds: float = 0.4, steps: int = 40, count: int = 4,
-                     approach_s: float = 60.0, period_s: float = 5.0
-                     ) -> tuple[list[dict], dict[str, np.ndarray], list[str]]:
+                     approach_s: float = 60.0, period_s: float = 5.0, locate_tol_um: float = 0.05
+                     ) -> tuple[list[dict], dict[str, np.ndarray], list[str], list[dict]]:
     """Both branches of one reading (module docstring) at the heights ``h_values_um`` (natural
     continuation; with ``arclength`` the symmetric branch is followed by pseudo-arclength
-    continuation from the lowest height instead, and its points are the rows). Returns the rows,
-    the modes (by name) and notes (how each branch ended)."""
+    continuation from the lowest height instead, and its points are the rows), and where the
+    symmetric branch changes stability (:func:`locate_bifurcations`, to ``locate_tol_um``; with
+    ``arclength`` also its folds, :func:`cellwet.sim.bifurcation.fold_on_branch`). Returns the rows,
+    the modes (by name), notes (how each branch ended) and the bifurcations."""
+    from cellwet.sim.bifurcation import fold_on_branch
     from cellwet.sim.branches import ChamberFamily, approach, follow_branch, solve_at
 
     hs = sorted(float(h) for h in h_values_um)
@@ -145,11 +152,26 @@ def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_va
     unstable = [(p, st) for p, st in states if np.isfinite(_odd_rate(st)) and _odd_rate(st) > 0]
     if not states:
         notes.append(f"{reading}: Newton found no symmetric state at any height asked for; no lopsided branch sought")
-        return rows, modes, notes
+        return rows, modes, notes, []
+    bifurcations = locate_bifurcations(sym, list(rows), states, reading, lam_tol_um=locate_tol_um, count=count,
+                                       notes=notes)
+    if arclength and len(points) >= 3:
+        # arclength along the branch (the continuation's own weighted norm) as the monotonic coordinate
+        seg = [math.sqrt(float(np.mean((b.x - a.x) ** 2)) + (b.lam - a.lam) ** 2) for a, b in zip(points, points[1:])]
+        fold = fold_on_branch([p.lam for p in points], np.concatenate([[0.0], np.cumsum(seg)]))
+        if fold is not None:
+            lam_f, _s_f, k = fold
+            bifurcations.append({"reading": reading, "kind": "fold", "mode": "even", "h_um": lam_f,
+                                 "h_low_um": min(points[k - 1].lam, points[k + 1].lam), "h_high_um": lam_f,
+                                 "rate_low_per_s": math.nan, "rate_high_per_s": math.nan,
+                                 "multiplier_real": math.nan, "multiplier_imag": math.nan,
+                                 "cycle_period_s": math.nan, "located": True, "evaluations": 0,
+                                 "message": "the parabola through the three points around the turn in h"})
+            notes.append(f"{reading}: the symmetric branch turns (a fold) at h = {lam_f:.3f} um")
     if not unstable:
         notes.append(f"{reading}: no unstable odd mode on the symmetric branch at the heights computed; "
                      "no lopsided branch sought")
-        return rows, modes, notes
+        return rows, modes, notes, bifurcations
     done: set[float] = set()
     for p, st in sorted(unstable, key=lambda ps: -_odd_rate(ps[1])):
         if round(p.lam, 6) in done:
@@ -190,12 +212,97 @@ def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_va
             done.add(round(q.lam, 6))
             row, _st = _row(full, q, reading, "lopsided", count=count, wall0=t0)
             rows.append(row)
-    return rows, modes, notes
+    return rows, modes, notes, bifurcations
 
 
 def _odd_rate(st) -> float:
-    odd = st.odd_fraction > 0.5
-    return float(st.growth_rate_per_s[odd][0]) if odd.any() else math.nan
+    return _class_rate(st, odd=True)
+
+
+def _class_rate(st, *, odd: bool) -> float:
+    """The leading growth rate among the odd (``odd``) or the even modes of a symmetric state's
+    spectrum (NaN where Arnoldi found none of that class)."""
+    sel = (st.odd_fraction > 0.5) == odd
+    return float(st.growth_rate_per_s[sel][0]) if sel.any() else math.nan
+
+
+def _class_multiplier(st, *, odd: bool) -> complex:
+    sel = (st.odd_fraction > 0.5) == odd
+    return complex(st.mu[sel][0]) if sel.any() else complex(math.nan)
+
+
+BIFURCATION_COLUMNS = ["reading", "kind", "mode", "h_um", "h_low_um", "h_high_um", "rate_low_per_s",
+                       "rate_high_per_s", "multiplier_real", "multiplier_imag", "cycle_period_s", "located",
+                       "evaluations", "message"]
+
+
+def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *, lam_tol_um: float,
+                        count: int = 4, notes: list[str]) -> list[dict]:
+    """Where the symmetric branch changes stability between two computed heights: for the odd modes
+    (a symmetry-breaking pitchfork) and for the even ones (a fold or a Hopf point, by the crossing
+    multiplier: :func:`cellwet.sim.bifurcation.crossing_kind`), a bracket of heights whose verdicts
+    were both confirmed on the map, narrowed to ``lam_tol_um`` by
+    :func:`cellwet.sim.bifurcation.locate_crossing` on the class's leading growth rate (each
+    evaluation: the symmetric state at that height from the nearest one found, its spectrum, the
+    verdict checked on the map; one not confirmed ends the search with the bracket it has).
+    ``lam_tol_um = 0``: the brackets only. Returns one row per crossing (:data:`BIFURCATION_COLUMNS`)."""
+    from cellwet.sim.bifurcation import crossing_kind, locate_crossing, stability_changes
+    from cellwet.sim.branches import approach, power_check, solve_at, stability
+
+    known = [(p.lam, p.x) for p, _st in states]
+    out = []
+    for odd in (True, False):
+        what = "odd" if odd else "even"
+        h = [r["h_um"] for r in rows]
+        sig = [_class_rate(st, odd=odd) if r["verified"] is not False else math.nan
+               for r, (_p, st) in zip(rows, states)]
+        for a, b in stability_changes(h, sig):
+            unstable_side = states[a][1] if sig[a] > 0 else states[b][1]
+            mu_unstable = _class_multiplier(unstable_side, odd=odd)
+            evaluations = 0
+
+            def sigma(h_um: float) -> float:
+                nonlocal evaluations, mu_unstable
+                evaluations += 1
+                h0, x0 = min(known, key=lambda hx: abs(hx[0] - h_um))
+                p = solve_at(family, approach(family, h_um, time_s=20.0, start=x0, start_h_um=h0), h_um)
+                known.append((p.lam, p.x))
+                family.settle_velocity(p.x, h_um)
+                st = stability(family, p.x, h_um, count=count)
+                sel = np.flatnonzero((st.odd_fraction > 0.5) == odd)
+                if not len(sel):
+                    raise CellwetError(f"no {what} mode among the {count} leading multipliers")
+                k = int(sel[0])
+                mu = complex(st.mu[k])
+                if abs(mu.imag) < 1e-6 * abs(mu):
+                    seen = power_check(family, p.x, h_um, st.modes[k])
+                    if not abs(seen / mu.real - 1) < 0.05:
+                        raise CellwetError(f"the {what} multiplier {abs(mu):.4f} not confirmed on the map "
+                                           f"({seen:.4f})")
+                rate = float(st.growth_rate_per_s[k])
+                if rate > 0:
+                    mu_unstable = mu
+                log.info("branches %s: %s rate at h = %.4f um: %+.5f /s", reading, what, h_um, rate)
+                return rate
+
+            if lam_tol_um > 0:
+                c = locate_crossing(sigma, h[a], h[b], sigma_a=sig[a], sigma_b=sig[b], lam_tol=lam_tol_um)
+                lo, hi, slo, shi, est, located, msg = (c.lam_low, c.lam_high, c.sigma_low, c.sigma_high, c.lam,
+                                                      c.converged, c.message)
+            else:
+                lo, hi = sorted((h[a], h[b]))
+                slo, shi = (sig[a], sig[b]) if h[a] < h[b] else (sig[b], sig[a])
+                est, located, msg = lo - slo * (hi - lo) / (shi - slo), False, "bracket only (no location asked)"
+            kind = crossing_kind(mu_unstable, odd=odd)
+            arg = abs(math.atan2(mu_unstable.imag, mu_unstable.real))  # the cycle's phase per map
+            out.append({"reading": reading, "kind": kind, "mode": what, "h_um": est, "h_low_um": lo,
+                        "h_high_um": hi, "rate_low_per_s": slo, "rate_high_per_s": shi,
+                        "multiplier_real": mu_unstable.real, "multiplier_imag": mu_unstable.imag,
+                        "cycle_period_s": 2 * math.pi * family.period_s / arg if kind == "hopf" and arg > 0
+                        else math.nan, "located": located, "evaluations": evaluations, "message": msg})
+            notes.append(f"{reading}: {kind} ({what} mode) at h = {est:.3f} um, within [{lo:.3f}, {hi:.3f}] um "
+                         f"({evaluations} states more; {msg})")
+    return out
 
 
 def _one(args):
@@ -208,7 +315,7 @@ def _one(args):
 
 def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = "standard",
                    h_values_um=(4, 5, 6, 7, 8, 9, 10), arclength: bool = False, ds: float = 0.4, jobs: int = 1,
-                   force: bool = False, verbosity: int = 0) -> pd.DataFrame:
+                   locate_tol_um: float = 0.05, force: bool = False, verbosity: int = 0) -> pd.DataFrame:
     """``cellwet branches``: :func:`reading_branches` for each reading (``jobs`` processes, one
     reading each), written to ``out`` (module docstring); returns the table."""
     from cellwet.report.branch_plots import plot_branches, plot_modes
@@ -217,10 +324,13 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
         raise CellwetError("branches: no reading given")
     if jobs < 1:
         raise CellwetError(f"branches --jobs {jobs}: expected at least 1")
+    if not (locate_tol_um >= 0 and math.isfinite(locate_tol_um)):
+        raise CellwetError(f"branches --locate-tol-um {locate_tol_um}: expected a finite number >= 0 "
+                           "(0: the brackets only)")
     t0 = time.perf_counter()
     with OutDir(out, force=force, command="branches") as outp:
         tasks = [dict(reading=name, sets=sets, preset=preset, h_values_um=tuple(h_values_um), arclength=arclength,
-                      ds=ds, verbosity=verbosity) for name, sets in readings.items()]
+                      ds=ds, locate_tol_um=locate_tol_um, verbosity=verbosity) for name, sets in readings.items()]
         if jobs == 1 or len(tasks) == 1:
             results = [_one(dict(t)) for t in tasks]
         else:
@@ -229,10 +339,12 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
         rows = [r for res in results for r in res[0]]
         modes = {k: v for res in results for k, v in res[1].items()}
         notes = [n for res in results for n in res[2]]
+        bif = pd.DataFrame([b for res in results for b in res[3]], columns=BIFURCATION_COLUMNS)
         df = pd.DataFrame(rows, columns=COLUMNS)
         write_csv(outp / "branches.csv", df)
+        write_csv(outp / "bifurcations.csv", bif)
         if len(df):
-            plot_branches(df, outp / "branches.png")
+            plot_branches(df, outp / "branches.png", bifurcations=bif)
         if modes:
             np.savez_compressed(outp / "modes.npz", **modes)
             plot_modes(modes, outp / "modes.png")
@@ -248,9 +360,15 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
                    for v, m, p in zip(df.verified, df.leading_multiplier, df.power_multiplier)])
         text = ("# Chamber branches, 30/30 pN\n\n" + "\n".join(f"- {n}" for n in notes) + "\n\n"
                 + markdown_table(shown, cols) + "\n")
+        if len(bif):
+            bcols = {"reading": "{reading}", "kind": "{kind}", "mode": "{mode}", "h (um)": "{h_um:.3f}",
+                     "bracket (um)": "[{h_low_um:.3f}, {h_high_um:.3f}]", "located": "{located}",
+                     "states computed": "{evaluations}", "how it ended": "{message}"}
+            text += ("\n## Where the symmetric branch changes stability\n\n" + markdown_table(bif, bcols) + "\n")
         atomic_write_text(outp / "branches.md", text)
         write_json(outp / "run.json", provenance(command="branches", readings=readings, preset=preset,
                                                   h_values_um=list(h_values_um), arclength=arclength, ds=ds,
+                                                  locate_tol_um=locate_tol_um,
                                                   jobs=jobs, notes=notes,
                                                   wall_s=time.perf_counter() - t0))
     return df

@@ -19,6 +19,8 @@ and ``claims_matrix.png``.
 
 from __future__ import annotations
 
+import json
+import math
 import re
 import tomllib
 from importlib import resources
@@ -93,6 +95,29 @@ def read_readings(path: str | Path) -> dict[str, dict[str, Any]]:
                 raise CellwetError(f"{where}: {exc}") from None
         out[name] = {"description": desc, "sets": dict(sets)}
     return out
+
+
+def write_readings(readings: dict[str, dict[str, Any]], path: str | Path) -> Path:
+    """Write readings (as :func:`read_readings` returns them) as a readings file that reads back
+    to the same readings, atomically; returns the path."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            if not math.isfinite(v):
+                raise CellwetError(f"write_readings: {v!r} has no TOML form here; expected a finite number")
+            return repr(v)
+        return json.dumps(str(v))  # a TOML basic string: JSON's escapes are TOML's
+
+    lines = ["# readings written by cellwet (docs/paper-figures.md, \"Readings\")"]
+    for name, r in readings.items():
+        if not _NAME.match(name):
+            raise CellwetError(f"write_readings: reading {name!r}: letters, digits, '_', '-' or '.' only")
+        sets = ", ".join(f"{k} = {value(v)}" for k, v in r.get("sets", {}).items())
+        lines += ["", f"[{name}]", f"description = {json.dumps(str(r.get('description', '')))}",
+                  f"sets = {{ {sets} }}"]
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+    return Path(path)
 
 
 def claims_matrix(claims_by_reading: dict[str, list[dict]]) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -203,4 +228,4 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
                                              matrix_file=str(src), readings=readings,
                                              scheduler=None if scheduler is None else str(scheduler)))
-    return {"readings": readings, "matrix": wide, "claims": claims}
+    return {"readings": readings, "matrix": wide, "claims": claims, "runs": len(flat)}

@@ -22,7 +22,9 @@ def _runs(stable: np.ndarray):
             start = i
 
 
-def plot_branches(df, path) -> None:
+def plot_branches(df, path, *, bifurcations=None) -> None:
+    """The branches (``branches.csv``'s rows) against h; each located bifurcation (``bifurcations.csv``'s
+    rows) as a vertical dotted line in its reading's colour, its bracket shaded."""
     from cellwet.report.style import TWO_COLUMN_IN, UM, UM_PER_MIN, paper_style
 
     with paper_style():
@@ -45,6 +47,16 @@ def plot_branches(df, path) -> None:
                     ax.plot(h[bad], y[bad], "x", color="black", ms=5, label=None)
                 ax.set_xlabel(f"chamber height $h$ ({UM})")
                 ax.set_ylabel(label.format(UM=UM, UM_PER_MIN=UM_PER_MIN))
+        readings = sorted(df.reading.unique())
+        for b in ([] if bifurcations is None else bifurcations.itertuples()):
+            if b.reading not in readings:
+                continue
+            colour = plt.cm.tab10(readings.index(b.reading))
+            for ax in axes:
+                ax.axvspan(b.h_low_um, b.h_high_um, color=colour, alpha=0.12, lw=0)
+                ax.axvline(b.h_um, color=colour, ls=":", lw=0.9)
+            axes[0].annotate(b.kind, (b.h_um, 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=7,
+                             va="top", ha="right", color=colour)
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="upper center", ncol=4, fontsize=7, frameon=False,
                    title="solid: stable, dashed: unstable, x: the verdict not seen on the map", title_fontsize=7)

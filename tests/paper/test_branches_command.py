@@ -1,5 +1,10 @@
-"""`cellwet branches`: every bad input one line and exit 2, before any run; the table's columns."""
+"""`cellwet branches`: every bad input one line and exit 2, before any run; the table's columns; where
+the symmetric branch changes stability, located on a family whose growth rates are known."""
 
+import math
+from types import SimpleNamespace
+
+import numpy as np
 import pytest
 
 from cellwet.paper.branches import COLUMNS
@@ -15,6 +20,8 @@ from cellwet.paper.branches import COLUMNS
     (["--set", "ny=40"], "--set ny: branches sets the chamber height"),
     (["--set", "face_sweep_period_s=10"], "--set face_sweep_period_s"),
     (["--set", "bogus=1"], "--set bogus: unknown key"),
+    (["--locate-tol-um", "-1"], "--locate-tol-um -1.0: expected a finite number >= 0"),
+    (["--locate-tol-um", "nan"], "--locate-tol-um nan"),
 ])
 def test_bad_branches_options_are_one_line_and_exit_2(argv, text, capsys, tmp_path):
     from cellwet.cli import main
@@ -38,7 +45,8 @@ def test_a_run_that_finds_no_state_says_so_and_exits_1(monkeypatch, capsys, tmp_
     import cellwet.paper.branches as pb
     from cellwet.cli import main
 
-    monkeypatch.setattr(pb, "reading_branches", lambda name, sets, **kw: ([], {}, [f"{name}: Newton found nothing"]))
+    monkeypatch.setattr(pb, "reading_branches",
+                        lambda name, sets, **kw: ([], {}, [f"{name}: Newton found nothing"], []))
     assert main(["branches", "--reading", "unit", "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err
     assert "no steady state found at any height" in err
@@ -46,3 +54,50 @@ def test_a_run_that_finds_no_state_says_so_and_exits_1(monkeypatch, capsys, tmp_
     assert (out / "branches.csv").exists() and (out / "run.json").exists()
     assert not (out / "branches.png").exists() and not (out / "modes.npz").exists()
     assert "Newton found nothing" in (out / "branches.md").read_text()
+
+
+class _FakeFamily:
+    """A symmetric branch whose odd rate is 0.2 (h - 4.63) /s (a pitchfork at 4.63 um) and whose even
+    rate is -0.05 /s everywhere: what locate_bifurcations sees of a ChamberFamily."""
+    period_s = 5.0
+
+    def settle_velocity(self, x, h_um):
+        pass
+
+
+def _fake_stability(h_um):
+    rates = np.array([0.2 * (h_um - 4.63), -0.05])
+    return SimpleNamespace(growth_rate_per_s=rates, mu=np.exp(rates * 5.0), odd_fraction=np.array([1.0, 0.0]),
+                           modes=np.ones((2, 4, 4)))
+
+
+def test_the_pitchfork_is_located_between_two_confirmed_heights(monkeypatch):
+    import cellwet.paper.branches as pb
+    import cellwet.sim.branches as sb
+
+    monkeypatch.setattr(sb, "approach", lambda fam, h, **kw: np.full(16, h))
+    monkeypatch.setattr(sb, "solve_at", lambda fam, x0, h: SimpleNamespace(lam=h, x=np.full(16, h)))
+    monkeypatch.setattr(sb, "stability", lambda fam, x, h, count=4: _fake_stability(h))
+    monkeypatch.setattr(sb, "power_check", lambda fam, x, h, mode: math.exp(0.2 * (h - 4.63) * 5.0))
+    hs = [4.0, 5.0, 6.0, 7.0]
+    states = [(SimpleNamespace(lam=h, x=np.full(16, h)), _fake_stability(h)) for h in hs]
+    rows = [{"h_um": h, "verified": True} for h in hs]
+    notes = []
+    bif = pb.locate_bifurcations(_FakeFamily(), rows, states, "unit", lam_tol_um=1e-3, notes=notes)
+    assert len(bif) == 1
+    b = bif[0]
+    assert b["kind"] == "pitchfork" and b["mode"] == "odd" and b["located"]
+    assert b["h_um"] == pytest.approx(4.63, abs=1e-3) and b["h_low_um"] <= 4.63 <= b["h_high_um"]
+    assert 1 <= b["evaluations"] <= 3  # a linear rate: the secant lands on it at once
+    assert set(b) == set(pb.BIFURCATION_COLUMNS)
+    assert "pitchfork (odd mode) at h = 4.630 um" in notes[0]
+    # a verdict the map did not confirm is no end of a bracket: 5 um unconfirmed -> bracket 4..6 um
+    rows[1]["verified"] = False
+    bif = pb.locate_bifurcations(_FakeFamily(), rows, states, "unit", lam_tol_um=0, notes=[])
+    assert (bif[0]["h_low_um"], bif[0]["h_high_um"], bif[0]["located"]) == (4.0, 6.0, False)
+    # an evaluation whose verdict the map does not confirm ends the search with its bracket
+    monkeypatch.setattr(sb, "power_check", lambda fam, x, h, mode: 5.0)
+    rows[1]["verified"] = True
+    bif = pb.locate_bifurcations(_FakeFamily(), rows, states, "unit", lam_tol_um=1e-3, notes=[])
+    assert not bif[0]["located"] and "not confirmed on the map" in bif[0]["message"]
+    assert (bif[0]["h_low_um"], bif[0]["h_high_um"]) == (4.0, 5.0)

@@ -153,3 +153,37 @@ def test_a_figure_stopped_under_every_reading_keeps_its_row():
     assert wide["id"].tolist() == ["s7-runs", "s3-A10"]
     assert wide.set_index("id").loc["s7-runs", "a"] == "fails"
     assert long[long.id == "s7-runs"].evidence.str.startswith("4 of 4 runs stopped").all()
+
+
+def test_written_readings_read_back_the_same(tmp_path):
+    shipped = RD.read_readings("builtin")
+    extra = {"odd": {"description": 'quotes " and \\ and µ', "sets": {"protrusion_coefficient": 400.0,
+                                                                      "band_rule": "sum", "nx": 96}}}
+    path = RD.write_readings({**shipped, **extra}, tmp_path / "r.toml")
+    assert RD.read_readings(path) == {**shipped, **extra}
+    with pytest.raises(CellwetError, match="finite number"):
+        RD.write_readings({"a": {"sets": {"protrusion_coefficient": float("nan")}}}, tmp_path / "x.toml")
+
+
+def test_the_matrix_bench_times_the_five_readings_and_gives_a_verdict(tmp_path, monkeypatch, capsys):
+    from cellwet.bench.speed import MATRIX_READINGS
+
+    calls = []
+    monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
+    assert main(["bench", "--suite", "matrix", "--quick", "--jobs", "1", "--out", str(tmp_path / "b")]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("readings matrix (5 readings, 10 runs, 1 processes, fresh cache)")
+    assert "unit 2 of 2" in line and "measures nothing" in line
+    assert list(RD.read_readings(tmp_path / "b" / "readings.toml")) == list(MATRIX_READINGS)
+    assert len(calls) == 1 and {s.preset for s in calls[0]} == {"draft"}
+    wide = pd.read_csv(tmp_path / "b" / "matrix" / "claims_matrix.csv")
+    assert list(wide.columns)[3:] == list(MATRIX_READINGS)
+    assert "readings matrix" in (tmp_path / "b" / "matrix.md").read_text()
+
+
+def test_the_matrix_verdict_is_against_twenty_minutes():
+    from cellwet.bench.speed import matrix_verdict
+
+    held = {"unit": 22, "printed": 16}
+    assert matrix_verdict(611.0, readings=held, claims=26, runs=217, jobs=2, quick=False).endswith("met")
+    assert matrix_verdict(1201.0, readings=held, claims=26, runs=217, jobs=2, quick=False).endswith("NOT met")

@@ -207,7 +207,8 @@ def test_branch_figures_mark_stability_and_unconfirmed_verdicts(tmp_path, figure
                 contact_ratio_bottom_over_top=1.0 if branch == "symmetric" else 0.8,
                 stable=branch == "lopsided" or h in (4.0, 7.0), verified=None if h == 5.0 else h != 6.0))
     df = pd.DataFrame(rows, columns=COLUMNS)
-    plot_branches(df, tmp_path / "b.png")
+    bif = pd.DataFrame([{"reading": "unit", "kind": "pitchfork", "h_um": 4.6, "h_low_um": 4.5, "h_high_um": 4.7}])
+    plot_branches(df, tmp_path / "b.png", bifurcations=bif)
     inked(tmp_path / "b.png", min_colours=10, min_fraction=0.01)
     fig = figures[-1]
     check_text(fig)
@@ -215,5 +216,7 @@ def test_branch_figures_mark_stability_and_unconfirmed_verdicts(tmp_path, figure
     styles = {ln.get_linestyle() for ln in ax.get_lines()}
     assert {"-", "--"} <= styles  # stable and unstable segments both drawn
     assert any(ln.get_marker() == "x" for ln in ax.get_lines())  # h = 6 not confirmed on the map
+    assert any(ln.get_linestyle() == ":" and np.allclose(ln.get_xdata(), 4.6) for ln in ax.get_lines())
+    assert "pitchfork" in [t.get_text() for t in ax.texts]
     plot_modes({"unit_symmetric_h8.00": np.outer(np.linspace(-1, 1, 16), np.ones(32))}, tmp_path / "m.png")
     inked(tmp_path / "m.png", min_colours=10, min_fraction=0.01)

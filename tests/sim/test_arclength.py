@@ -10,6 +10,7 @@ from scipy.optimize import fsolve
 
 from cellwet import CellwetError
 from cellwet.sim.arclength import BranchPoint, continue_branch, correct
+from cellwet.sim.bifurcation import fold_on_branch
 from cellwet.sim.newton import solve_fixed_point
 from cellwet.sim.stability import leading_eigenvalues
 
@@ -55,12 +56,12 @@ def test_the_branch_turns_at_the_bratu_fold(branch):
     assert 0 < k < len(lam) - 1  # lam rises, turns, falls: the fold was passed, not jumped
     assert np.all(np.diff(umax) > 0)  # u(1/2) grows monotonically along the arclength
     # the fold by a parabola through the three points around the largest lam, in u(1/2)
-    c = np.polyfit(umax[k - 1:k + 2], lam[k - 1:k + 2], 2)
-    lam_fold = c[2] - c[1] ** 2 / (4 * c[0])
+    lam_fold, u_fold, k_fold = fold_on_branch(lam, umax)
+    assert k_fold == k
     exact, u_at_fold = discrete_fold()
     assert abs(lam_fold - exact) < 2e-3
     assert abs(exact - 3.513830719) < 1e-3  # the scheme's fold is the continuum one to its h^2
-    assert abs(-c[1] / (2 * c[0]) - u_at_fold) < 0.05
+    assert abs(u_fold - u_at_fold) < 0.05
     assert abs(u_at_fold - 1.1868) < 2e-3
 
 
