@@ -45,25 +45,57 @@ log = logging.getLogger(__name__)
 COLUMNS = ["reading", "branch", "h_um", "speed_um_per_s", "effective_height_um", "contact_bottom_um",
            "contact_top_um", "contact_ratio_bottom_over_top", "odd_fraction", "pieces", "growth_rate_per_s",
            "leading_mode_odd", "odd_growth_rate_per_s", "stable", "leading_multiplier", "power_multiplier",
-           "verified", "residual", "newton_iterations", "map_evaluations", "stability_map_evaluations", "wall_s"]
+           "verified", "odd_multiplier_on_map", "odd_power_spread", "residual", "newton_iterations",
+           "map_evaluations", "stability_map_evaluations", "wall_s"]
+
+
+def _seen_on_map(family, x, h_um: float, st, k: int) -> tuple[float, bool | None]:
+    """Arnoldi's multiplier k checked on the nonlinear map: a real one by :func:`power_check` (two maps
+    of its mode), a complex pair by :func:`pair_check` (the plane of its vector's real and imaginary
+    parts mapped, within 10% residual). Returns the modulus the map shows and whether it is within 5%
+    of Arnoldi's (None where the pair spans no plane)."""
+    from cellwet.sim.branches import pair_check, power_check
+
+    mu = complex(st.mu[k])
+    if abs(mu.imag) < 1e-6 * max(abs(mu), 1e-300):
+        seen = power_check(family, x, h_um, st.modes[k])
+        return seen, bool(abs(seen / mu.real - 1) < 0.05)
+    try:
+        pair, residual = pair_check(family, x, h_um, st.vectors[:, k])
+    except CellwetError:
+        return math.nan, None
+    return abs(pair), bool(abs(abs(pair) / abs(mu) - 1) < 0.05 and residual < 0.1)
+
+
+def _odd_seed(family, x: np.ndarray) -> np.ndarray:
+    """An odd field on the grid of ``x`` (where Arnoldi found no odd mode to start from): a ramp in y,
+    mirrored to minus itself."""
+    ramp = np.outer(np.linspace(-1.0, 1.0, family.ny), np.ones(np.size(x) // family.ny))
+    return ramp - ramp[(family.ny - np.arange(family.ny)) % family.ny]
 
 
 def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
-    from cellwet.sim.branches import power_check, stability
+    from cellwet.sim.branches import odd_power_iteration, stability
 
     o = family.observe(point.x, point.lam)
     family.settle_velocity(point.x, point.lam)  # the map of this point (its own velocity start)
     for attempt, (fd, seed) in enumerate(((1e-6, 0), (1e-5, 1))):
         st = stability(family, point.x, point.lam, count=count, fd_rel_step=fd, seed=seed)
         mu0 = complex(st.mu[0])
-        real = abs(mu0.imag) < 1e-6 * max(abs(mu0), 1e-300)
-        power = power_check(family, point.x, point.lam, st.modes[0]) if real else math.nan
-        if not real or abs(power / mu0.real - 1) < 0.05:
+        power, confirmed = _seen_on_map(family, point.x, point.lam, st, 0)
+        if confirmed:
             break
         if attempt == 0:  # once more, with a larger difference step and another start vector
             log.info("branches %s %s: h = %.3f um, Arnoldi's multiplier %.4f not seen on the map (%.4f); "
                      "again with another difference step", reading, branch, point.lam, abs(mu0), power)
     odd = st.odd_fraction > 0.5
+    mu_odd, spread = math.nan, math.nan
+    if branch == "symmetric":  # the odd subspace measured on the map itself, whatever Arnoldi found
+        start = st.modes[int(np.flatnonzero(odd)[0])] if odd.any() else _odd_seed(family, point.x)
+        try:
+            mu_odd, spread = odd_power_iteration(family, point.x, point.lam, start)
+        except CellwetError as exc:
+            log.info("branches %s: h = %.3f um: no odd power iteration (%s)", reading, point.lam, exc)
     ratio = o["contact_bottom_um"] / o["contact_top_um"] if o["contact_top_um"] > 0 else math.inf
     row = {"reading": reading, "branch": branch, "h_um": point.lam, "speed_um_per_s": point.speed,
            "effective_height_um": o["effective_height_um"], "contact_bottom_um": o["contact_bottom_um"],
@@ -73,8 +105,9 @@ def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
            "leading_mode_odd": bool(odd[0]),
            "odd_growth_rate_per_s": _odd_rate(st),
            "stable": st.stable, "leading_multiplier": abs(mu0), "power_multiplier": power,
-           # None: a complex leading pair, which two maps of one mode cannot check
-           "verified": bool(abs(power / mu0.real - 1) < 0.05) if real else None, "residual": point.residual,
+           # None: the check could not be made (a complex pair whose vector spans no plane)
+           "verified": confirmed,
+           "odd_multiplier_on_map": mu_odd, "odd_power_spread": spread, "residual": point.residual,
            "newton_iterations": point.newton_iterations,
            "map_evaluations": point.map_evaluations, "stability_map_evaluations": st.map_evaluations,
            "wall_s": time.perf_counter() - wall0}
@@ -166,7 +199,8 @@ def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_va
                                  "rate_low_per_s": math.nan, "rate_high_per_s": math.nan,
                                  "multiplier_real": math.nan, "multiplier_imag": math.nan,
                                  "cycle_period_s": math.nan, "located": True, "evaluations": 0,
-                                 "message": "the parabola through the three points around the turn in h"})
+                                 "message": "the parabola through the three points around the turn in h",
+                                 "evidence": "; ".join(f"{q.lam:.4f} um" for q in points[k - 1:k + 2])})
             notes.append(f"{reading}: the symmetric branch turns (a fold) at h = {lam_f:.3f} um")
     if not unstable:
         notes.append(f"{reading}: no unstable odd mode on the symmetric branch at the heights computed; "
@@ -226,6 +260,20 @@ def _class_rate(st, *, odd: bool) -> float:
     return float(st.growth_rate_per_s[sel][0]) if sel.any() else math.nan
 
 
+#: power iteration on the odd part has settled where its multiplier moved by less than this over three maps
+POWER_SPREAD_TOL = 0.02
+
+
+def _row_rate(row: dict, st, *, odd: bool, period_s: float) -> float:
+    """A symmetric row's rate for the class (odd or even): for the odd modes the map's own power iteration
+    where it settled, else Arnoldi's where the row's verdict was not refuted on the map; NaN otherwise."""
+    if odd:
+        mu, spread = row.get("odd_multiplier_on_map", math.nan), row.get("odd_power_spread", math.nan)
+        if np.isfinite(mu) and mu > 0 and spread <= POWER_SPREAD_TOL:
+            return math.log(mu) / period_s
+    return _class_rate(st, odd=odd) if row["verified"] is not False else math.nan
+
+
 def _class_multiplier(st, *, odd: bool) -> complex:
     sel = (st.odd_fraction > 0.5) == odd
     return complex(st.mu[sel][0]) if sel.any() else complex(math.nan)
@@ -233,7 +281,7 @@ def _class_multiplier(st, *, odd: bool) -> complex:
 
 BIFURCATION_COLUMNS = ["reading", "kind", "mode", "h_um", "h_low_um", "h_high_um", "rate_low_per_s",
                        "rate_high_per_s", "multiplier_real", "multiplier_imag", "cycle_period_s", "located",
-                       "evaluations", "message"]
+                       "evaluations", "message", "evidence"]
 
 
 def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *, lam_tol_um: float,
@@ -247,25 +295,38 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
     verdict checked on the map; one not confirmed ends the search with the bracket it has).
     ``lam_tol_um = 0``: the brackets only. Returns one row per crossing (:data:`BIFURCATION_COLUMNS`)."""
     from cellwet.sim.bifurcation import crossing_kind, locate_crossing, stability_changes
-    from cellwet.sim.branches import approach, power_check, solve_at, stability
+    from cellwet.sim.branches import approach, odd_power_iteration, solve_at, stability
 
     known = [(p.lam, p.x) for p, _st in states]
     out = []
     for odd in (True, False):
         what = "odd" if odd else "even"
         h = [r["h_um"] for r in rows]
-        sig = [_class_rate(st, odd=odd) if r["verified"] is not False else math.nan
-               for r, (_p, st) in zip(rows, states)]
+        sig = [_row_rate(r, st, odd=odd, period_s=family.period_s) for r, (_p, st) in zip(rows, states)]
         for a, b in stability_changes(h, sig):
             unstable_side = states[a][1] if sig[a] > 0 else states[b][1]
             mu_unstable = _class_multiplier(unstable_side, odd=odd)
             evaluations = 0
+            evidence: list[str] = []
 
             def sigma(h_um: float) -> float:
                 nonlocal evaluations, mu_unstable
                 evaluations += 1
-                h0, x0 = min(known, key=lambda hx: abs(hx[0] - h_um))
-                p = solve_at(family, approach(family, h_um, time_s=20.0, start=x0, start_h_um=h0), h_um)
+                # from the nearest state found below h and, where Newton fails from there, above it
+                below = [hx for hx in known if hx[0] < h_um]
+                above = [hx for hx in known if hx[0] > h_um]
+                starts = [max(below, key=lambda hx: hx[0])] if below else []
+                starts += [min(above, key=lambda hx: hx[0])] if above else []
+                starts.sort(key=lambda hx: abs(hx[0] - h_um))
+                p, failed = None, []
+                for h0, x0 in starts:
+                    try:
+                        p = solve_at(family, approach(family, h_um, time_s=20.0, start=x0, start_h_um=h0), h_um)
+                        break
+                    except CellwetError as exc:
+                        failed.append(f"from {h0:.3f} um: {exc}")
+                if p is None:
+                    raise CellwetError("; ".join(failed) or "no state to start from")
                 known.append((p.lam, p.x))
                 family.settle_velocity(p.x, h_um)
                 st = stability(family, p.x, h_um, count=count)
@@ -274,15 +335,27 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
                     raise CellwetError(f"no {what} mode among the {count} leading multipliers")
                 k = int(sel[0])
                 mu = complex(st.mu[k])
-                if abs(mu.imag) < 1e-6 * abs(mu):
-                    seen = power_check(family, p.x, h_um, st.modes[k])
-                    if not abs(seen / mu.real - 1) < 0.05:
-                        raise CellwetError(f"the {what} multiplier {abs(mu):.4f} not confirmed on the map "
-                                           f"({seen:.4f})")
                 rate = float(st.growth_rate_per_s[k])
+                real = abs(mu.imag) < 1e-6 * abs(mu)
+                if odd:  # the odd subspace on the map itself first (it stays odd); Arnoldi where that does not settle
+                    mu_p, spread = odd_power_iteration(family, p.x, h_um, st.modes[k])
+                    if spread <= POWER_SPREAD_TOL:
+                        return _note_rate(complex(mu_p), math.log(mu_p) / family.period_s, h_um,
+                                          "power iteration on the map")
+                seen, confirmed = _seen_on_map(family, p.x, h_um, st, k)
+                if not confirmed:
+                    raise CellwetError(f"the {what} multiplier {abs(mu):.4f}{'' if real else ' (a complex pair)'} "
+                                       f"not confirmed on the map ({seen:.4f})"
+                                       + (f", and power iteration on the odd part did not settle ({mu_p:.4f}, "
+                                          f"spread {spread:.3f})" if odd else ""))
+                return _note_rate(mu, rate, h_um, "Arnoldi, confirmed on the map")
+
+            def _note_rate(mu: complex, rate: float, h_um: float, how: str) -> float:
+                nonlocal mu_unstable
                 if rate > 0:
                     mu_unstable = mu
-                log.info("branches %s: %s rate at h = %.4f um: %+.5f /s", reading, what, h_um, rate)
+                evidence.append(f"{h_um:.4f} um: {rate:+.5f} /s, mu = {mu.real:.4f}{mu.imag:+.4f}i ({how})")
+                log.info("branches %s: %s rate at h = %.4f um: %+.5f /s (%s)", reading, what, h_um, rate, how)
                 return rate
 
             if lam_tol_um > 0:
@@ -299,7 +372,8 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
                         "h_high_um": hi, "rate_low_per_s": slo, "rate_high_per_s": shi,
                         "multiplier_real": mu_unstable.real, "multiplier_imag": mu_unstable.imag,
                         "cycle_period_s": 2 * math.pi * family.period_s / arg if kind == "hopf" and arg > 0
-                        else math.nan, "located": located, "evaluations": evaluations, "message": msg})
+                        else math.nan, "located": located, "evaluations": evaluations, "message": msg,
+                        "evidence": "; ".join(evidence)})
             notes.append(f"{reading}: {kind} ({what} mode) at h = {est:.3f} um, within [{lo:.3f}, {hi:.3f}] um "
                          f"({evaluations} states more; {msg})")
     return out
@@ -352,10 +426,12 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
                 "speed (um/s)": "{speed_um_per_s:.5f}", "H_eff (um)": "{effective_height_um:.3f}",
                 "bottom/top contact": "{contact_ratio_bottom_over_top:.3f}",
                 "leading rate (1/s)": "{growth_rate_per_s:+.4f}", "odd rate (1/s)": "{odd_rate}",
-                "stable": "{stable}", "checked on the map": "{check}"}
+                "stable": "{stable}", "checked on the map": "{check}", "odd multiplier on the map": "{odd_map}"}
         shown = df.assign(
+            odd_map=[f"{m:.4f}" + ("" if sp <= POWER_SPREAD_TOL else f" (not settled, spread {sp:.2f})")
+                     if np.isfinite(m) else "" for m, sp in zip(df.odd_multiplier_on_map, df.odd_power_spread)],
             odd_rate=[f"{r:+.4f}" if np.isfinite(r) else "no odd mode found" for r in df.odd_growth_rate_per_s],
-            check=["not checked (complex pair)" if v is None or v != v else ("confirmed" if v else
+            check=["not checked (a pair spanning no plane)" if v is None or v != v else ("confirmed" if v else
                    f"not confirmed (Arnoldi {m:.3f}, the map {p:.3f})")
                    for v, m, p in zip(df.verified, df.leading_multiplier, df.power_multiplier)])
         text = ("# Chamber branches, 30/30 pN\n\n" + "\n".join(f"- {n}" for n in notes) + "\n\n"

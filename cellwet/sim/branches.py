@@ -219,6 +219,7 @@ class Stability:
     odd_fraction: np.ndarray
     modes: np.ndarray
     map_evaluations: int
+    vectors: np.ndarray | None = None  # Arnoldi's eigenvectors, complex, one column per multiplier
 
     @property
     def mode(self) -> np.ndarray:
@@ -240,7 +241,32 @@ def stability(family: ChamberFamily, x: np.ndarray, h_um: float, *, count: int =
                                count=count, tol=tol, fd_rel_step=fd_rel_step, seed=seed)
     modes = np.stack([np.real(spec.vectors[:, k]).reshape(family.ny, -1) for k in range(len(spec.mu))])
     odd = np.array([odd_fraction(m) for m in modes])
-    return Stability(spec.growth_rate_per_s, spec.mu, odd, modes, spec.map_evaluations)
+    return Stability(spec.growth_rate_per_s, spec.mu, odd, modes, spec.map_evaluations, spec.vectors)
+
+
+def pair_check(family: ChamberFamily, x: np.ndarray, h_um: float, vector: np.ndarray, *,
+               amplitude: float = 1e-4) -> tuple[complex, float]:
+    """A complex pair of multipliers measured on the nonlinear map itself: for Arnoldi's eigenvector
+    ``v = v_r + i v_i`` (J v = mu v), the plane of v_r and v_i is invariant, ``J [v_r v_i] = [v_r v_i] B``
+    with B's eigenvalues mu and its conjugate. The map gives ``J v_r`` and ``J v_i`` by one-sided
+    differences (``x + a v_r``, ``x + a v_i``, with ``a`` the amplitude of the larger part's largest
+    entry); B is their least-squares fit on the plane. Returns B's eigenvalue of positive imaginary
+    part and the fit's relative residual (near 0 where the plane is invariant on the map; an Arnoldi
+    pair the map does not reproduce is not to be trusted)."""
+    full = family.with_symmetry(False)
+    v = np.asarray(vector).ravel()
+    plane = np.stack([np.real(v), np.imag(v)], axis=1)
+    scale = float(np.abs(plane).max())
+    if scale == 0.0 or np.linalg.matrix_rank(plane) < 2:
+        raise CellwetError("pair_check: the vector's real and imaginary parts span no plane (a real mode)")
+    plane = plane / scale
+    x = np.asarray(x, dtype=float).ravel()
+    g0 = full(x, h_um)[0]
+    images = np.stack([(full(x + amplitude * plane[:, j], h_um)[0] - g0) / amplitude for j in range(2)], axis=1)
+    b, *_ = np.linalg.lstsq(plane, images, rcond=None)
+    residual = float(np.linalg.norm(images - plane @ b) / max(np.linalg.norm(images), 1e-300))
+    mu = np.linalg.eigvals(b)
+    return complex(mu[np.argmax(mu.imag)]), residual
 
 
 def power_check(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndarray, *, amplitude: float = 1e-4,
@@ -258,6 +284,41 @@ def power_check(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndar
         amp = float((z - g0) @ m / (m @ m))
         ratio, prev = amp / prev, amp
     return ratio
+
+
+def odd_power_iteration(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndarray, *,
+                        amplitude: float = 1e-4, maps: int = 20) -> tuple[float, float]:
+    """The leading odd multiplier of a mirror-symmetric state ``x`` by power iteration on the map
+    itself. The map commutes with the mirror M, so the odd part of a perturbation stays odd: from
+    ``m_0`` (``mode``'s odd part), each map takes ``d_k = odd(G(x + a m_k) - G(x)) / a``,
+    ``mu_k = ||d_k|| / ||m_k||`` and ``m_{k+1} = d_k / ||d_k||`` (``odd(p) = (p - M p) / 2``; the
+    amplitude ``a`` is reset every map, so the iteration stays where the map is linear). Returns the
+    last ``mu_k`` and its spread over the last three maps (``max |mu_k / mu_last - 1|``): a
+    real leading odd multiplier has converged where the spread is small; a complex pair does not."""
+    full = family.with_symmetry(False)
+    x = np.asarray(x, dtype=float).ravel()
+    shape = (family.ny, -1)
+
+    def odd(p):
+        p = p.reshape(shape)
+        return (0.5 * (p - mirror(p))).ravel()
+
+    m = odd(np.asarray(mode, dtype=float).ravel())
+    norm = float(np.linalg.norm(m))
+    if norm == 0.0:
+        raise CellwetError("odd_power_iteration: the start has no odd part")
+    m = m / norm
+    g0 = full(x, h_um)[0]
+    mus = []
+    for _ in range(int(maps)):
+        d = odd(full(x + amplitude * m, h_um)[0] - g0) / amplitude
+        mu = float(np.linalg.norm(d))
+        if not np.isfinite(mu) or mu == 0.0:
+            raise CellwetError(f"odd_power_iteration: the map gave {mu} at h = {h_um:g} um")
+        mus.append(mu)
+        m = d / mu
+    last = mus[-1]
+    return last, float(max(abs(u / last - 1.0) for u in mus[-3:]))
 
 
 def follow_branch(family: ChamberFamily, first: BranchPoint, second: BranchPoint, *, h_bounds: tuple[float, float],

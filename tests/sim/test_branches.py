@@ -8,7 +8,8 @@ import pytest
 
 from cellwet import CellwetError
 from cellwet.sim import observables as obs
-from cellwet.sim.branches import ChamberFamily, approach, mirror, odd_fraction, solve_at
+from cellwet.sim.branches import (ChamberFamily, approach, mirror, odd_fraction, odd_power_iteration, pair_check,
+                                  solve_at)
 from cellwet.sim.model import CellModel, State
 from cellwet.sim.run import default_observers, run
 
@@ -84,3 +85,67 @@ def test_arnoldi_and_the_map_agree_on_the_6um_chambers_leading_multiplier():
     mu = complex(st.mu[0])
     assert abs(mu.imag) < 1e-9
     assert power_check(fam, p.x, h, st.modes[0]) == pytest.approx(mu.real, rel=0.02)
+
+
+class _LinearMirrorFamily:
+    """A linear map that commutes with the mirror: even perturbations grow by 1.5 per map, the odd
+    direction o1 by 1.3, every other odd one by 0.7; the fixed point is a symmetric field."""
+    ny, nx = 16, 8
+
+    def __init__(self):
+        rng = np.random.default_rng(3)
+        even = rng.standard_normal((self.ny, self.nx))
+        self.x_star = (even + mirror(even)).ravel()
+        o = rng.standard_normal((self.ny, self.nx))
+        o1 = (o - mirror(o)).ravel()
+        self.o1 = o1 / np.linalg.norm(o1)
+
+    def with_symmetry(self, symmetric):
+        return self
+
+    def __call__(self, x, h_um):
+        dx = (np.asarray(x) - self.x_star).reshape(self.ny, self.nx)
+        ev, od = 0.5 * (dx + mirror(dx)), (0.5 * (dx - mirror(dx))).ravel()
+        along = (od @ self.o1) * self.o1
+        return self.x_star + 1.5 * ev.ravel() + 1.3 * along + 0.7 * (od - along), 0.0
+
+
+def test_power_iteration_on_the_odd_part_finds_the_leading_odd_multiplier_not_the_even_one():
+    fam = _LinearMirrorFamily()
+    start = np.random.default_rng(4).standard_normal((fam.ny, fam.nx))  # even and odd parts alike
+    mu, spread = odd_power_iteration(fam, fam.x_star, 6.0, start)
+    assert mu == pytest.approx(1.3, rel=1e-4) and spread < 1e-4
+    with pytest.raises(CellwetError, match="no odd part"):
+        odd_power_iteration(fam, fam.x_star, 6.0, fam.x_star.reshape(fam.ny, fam.nx))
+
+
+class _RotatingFamily:
+    """A linear map with a complex pair r e^(+-i theta) on a plane and 0.5 elsewhere."""
+    ny, nx = 6, 4
+
+    def __init__(self, r=1.08, theta=0.9):
+        n = self.ny * self.nx
+        q, _ = np.linalg.qr(np.random.default_rng(5).standard_normal((n, n)))
+        block = np.diag(np.full(n, 0.5))
+        block[:2, :2] = r * np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+        self.a = q @ block @ q.T
+        self.x_star = np.random.default_rng(6).standard_normal(n)
+
+    def with_symmetry(self, symmetric):
+        return self
+
+    def __call__(self, x, h_um):
+        return self.x_star + self.a @ (np.asarray(x) - self.x_star), 0.0
+
+
+def test_a_complex_pair_is_measured_on_the_map_from_its_eigenvector():
+    fam = _RotatingFamily()
+    w, v = np.linalg.eig(fam.a)
+    k = int(np.argmax(np.abs(w)))
+    mu, residual = pair_check(fam, fam.x_star, 6.0, v[:, k])
+    assert mu == pytest.approx(1.08 * np.exp(0.9j), abs=1e-8) and residual < 1e-8
+    # a vector that is not the pair's eigenvector: the plane is not invariant, and the residual says so
+    wrong = v[:, k] + 0.3 * np.random.default_rng(7).standard_normal(v.shape[0])
+    assert pair_check(fam, fam.x_star, 6.0, wrong)[1] > 0.05
+    with pytest.raises(CellwetError, match="real mode"):
+        pair_check(fam, fam.x_star, 6.0, np.real(v[:, k]))
