@@ -515,7 +515,7 @@ def _cmd_bench(args) -> int:
             path = write_readings(chosen, out_dir.parent / "readings.toml")
             res = reproduce_matrix(["s3"] if args.quick else ["all"], matrix=path, out=out_dir,
                                    preset="draft" if args.quick else "standard", jobs=jobs)
-            return res["matrix"], res["runs"]
+            return res["matrix"], res["distinct_runs"]
 
         res = run_matrix_bench(args.out, run_matrix, quick=args.quick, force=args.force,
                                jobs=2 if args.jobs is None else args.jobs)

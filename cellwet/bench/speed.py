@@ -536,7 +536,7 @@ def matrix_verdict(wall_s: float, *, readings: dict[str, int], claims: int, runs
     """The readings-matrix target: every figure under :data:`MATRIX_READINGS` within
     :data:`TARGET_MATRIX_S` of wall time (``quick``: a check that it runs, no verdict)."""
     held = ", ".join(f"{name} {n} of {claims}" for name, n in readings.items())
-    head = (f"readings matrix ({len(readings)} readings, {runs} runs, {jobs} processes, fresh cache): "
+    head = (f"readings matrix ({len(readings)} readings, {runs} distinct runs, {jobs} processes, fresh cache): "
             f"{wall_s:.0f} s wall ({wall_s / 60:.1f} min); claims that hold: {held}")
     if quick:
         return head + " (--quick: measures nothing)"
@@ -547,7 +547,8 @@ def run_matrix_bench(out: str | Path, run_matrix, *, quick: bool = False, force:
                      stream=None) -> dict:
     """``cellwet bench --suite matrix``: ``run_matrix(out_dir, jobs)`` (the CLI's closure over
     ``cellwet.paper.readings.reproduce_matrix`` with :data:`MATRIX_READINGS`, since the benchmarks
-    sit beside the paper, not above it; it returns the matrix's wide DataFrame and the run count)
+    sit beside the paper, not above it; it returns the matrix's wide DataFrame and the number of
+    distinct runs)
     timed into ``out/matrix/``, and its verdict in ``out/matrix.md``."""
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)

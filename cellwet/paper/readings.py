@@ -209,8 +209,8 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     specs = {r: figure_specs(names, preset, readings[r]["sets"], where=f"--matrix {src}: reading {r!r}: sets")
              for r in readings}
     outp = prepare_out_dir(out, force=force, resume=resume)
-    flat = run_sweep([s for r in readings for n in names for s in specs[r][n]], outp / "cache", jobs=jobs,
-                     scheduler=scheduler)
+    every = [s for r in readings for n in names for s in specs[r][n]]
+    flat = run_sweep(every, outp / "cache", jobs=jobs, scheduler=scheduler)
     claims: dict[str, list[dict]] = {}
     at = 0
     for r in readings:
@@ -228,4 +228,5 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
                                              matrix_file=str(src), readings=readings,
                                              scheduler=None if scheduler is None else str(scheduler)))
-    return {"readings": readings, "matrix": wide, "claims": claims, "runs": len(flat)}
+    return {"readings": readings, "matrix": wide, "claims": claims, "runs": len(flat),
+            "distinct_runs": len({s.key() for s in every})}

@@ -172,7 +172,8 @@ def test_the_matrix_bench_times_the_five_readings_and_gives_a_verdict(tmp_path, 
     monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
     assert main(["bench", "--suite", "matrix", "--quick", "--jobs", "1", "--out", str(tmp_path / "b")]) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]
-    assert line.startswith("readings matrix (5 readings, 10 runs, 1 processes, fresh cache)")
+    # S3's two static caps are one run each under every reading (the cache key leaves out eta_a and the bands)
+    assert line.startswith("readings matrix (5 readings, 2 distinct runs, 1 processes, fresh cache)")
     assert "unit 2 of 2" in line and "measures nothing" in line
     assert list(RD.read_readings(tmp_path / "b" / "readings.toml")) == list(MATRIX_READINGS)
     assert len(calls) == 1 and {s.preset for s in calls[0]} == {"draft"}
