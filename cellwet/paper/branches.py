@@ -194,8 +194,9 @@ def reading_branches(reading: str, sets: dict, *, preset: str = "standard", h_va
         fold = fold_on_branch([p.lam for p in points], np.concatenate([[0.0], np.cumsum(seg)]))
         if fold is not None:
             lam_f, _s_f, k = fold
+            near = [q.lam for q in points[k - 1:k + 2]] + [lam_f]
             bifurcations.append({"reading": reading, "kind": "fold", "mode": "even", "h_um": lam_f,
-                                 "h_low_um": min(points[k - 1].lam, points[k + 1].lam), "h_high_um": lam_f,
+                                 "h_low_um": min(near), "h_high_um": max(near),
                                  "rate_low_per_s": math.nan, "rate_high_per_s": math.nan,
                                  "multiplier_real": math.nan, "multiplier_imag": math.nan,
                                  "cycle_period_s": math.nan, "located": True, "evaluations": 0,
@@ -286,14 +287,18 @@ BIFURCATION_COLUMNS = ["reading", "kind", "mode", "h_um", "h_low_um", "h_high_um
 
 def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *, lam_tol_um: float,
                         count: int = 4, notes: list[str]) -> list[dict]:
-    """Where the symmetric branch changes stability between two computed heights: for the odd modes
-    (a symmetry-breaking pitchfork) and for the even ones (a fold or a Hopf point, by the crossing
-    multiplier: :func:`cellwet.sim.bifurcation.crossing_kind`), a bracket of heights whose verdicts
-    were both confirmed on the map, narrowed to ``lam_tol_um`` by
-    :func:`cellwet.sim.bifurcation.locate_crossing` on the class's leading growth rate (each
-    evaluation: the symmetric state at that height from the nearest one found, its spectrum, the
-    verdict checked on the map; one not confirmed ends the search with the bracket it has).
-    ``lam_tol_um = 0``: the brackets only. Returns one row per crossing (:data:`BIFURCATION_COLUMNS`)."""
+    """Where the symmetric branch changes stability between two computed heights, for the odd modes
+    (symmetry-breaking: a pitchfork through a real multiplier, a Hopf point through a complex pair)
+    and for the even ones (a fold or branch point, or a Hopf point), the kind by the crossing
+    multiplier (:func:`cellwet.sim.bifurcation.crossing_kind`): a bracket of heights whose rates
+    are known (:func:`_row_rate`), narrowed to ``lam_tol_um`` by
+    :func:`cellwet.sim.bifurcation.locate_crossing` on the class's leading growth rate. Each
+    evaluation: the symmetric state at that height from the nearest state found below it (or above,
+    where Newton fails from below), its spectrum, and a rate the map itself confirms (for the odd
+    modes the odd power iteration where it settles, else Arnoldi's multiplier checked on the map);
+    one not confirmed ends the search with the bracket it has. ``lam_tol_um = 0``: the brackets
+    only. Returns one row per crossing (:data:`BIFURCATION_COLUMNS`), its ``evidence`` every
+    evaluation's rate, multiplier and how it was confirmed."""
     from cellwet.sim.bifurcation import crossing_kind, locate_crossing, stability_changes
     from cellwet.sim.branches import approach, odd_power_iteration, solve_at, stability
 

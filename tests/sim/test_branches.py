@@ -85,6 +85,11 @@ def test_arnoldi_and_the_map_agree_on_the_6um_chambers_leading_multiplier():
     mu = complex(st.mu[0])
     assert abs(mu.imag) < 1e-9
     assert power_check(fam, p.x, h, st.modes[0]) == pytest.approx(mu.real, rel=0.02)
+    # power iteration on the odd part of the map settles on the same multiplier (0.7539 in the docs),
+    # started from a mode that is not the leading one (an odd ramp in y)
+    ramp = np.outer(np.linspace(-1.0, 1.0, fam.ny), np.ones(p.x.size // fam.ny))
+    mu_odd, spread = odd_power_iteration(fam, p.x, h, ramp - mirror(ramp))
+    assert spread < 0.02 and mu_odd == pytest.approx(mu.real, rel=0.02)
 
 
 class _LinearMirrorFamily:
