@@ -167,7 +167,7 @@ def _cmd_branches(args) -> int:
                         ds=args.ds, jobs=args.jobs, locate_tol_um=args.locate_tol_um, force=args.force,
                         verbosity=min(args.log_verbose, 2))
     for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
-        unchecked = g[g.verified == False]  # noqa: E712  (None: a complex pair)
+        unchecked = g[g.verified == False]  # noqa: E712  (None: not checkable, a pair spanning no plane)
         verdicts = ", ".join(f"{h:g} {'stable' if st else 'unstable'}" for h, st in zip(g.h_um, g.stable))
         print(f"{reading} {branch}: {len(g)} states (h um: {verdicts})"
               + (f"; not confirmed on the map at h = {', '.join(f'{h:g}' for h in unchecked.h_um)}"

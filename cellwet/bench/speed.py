@@ -548,8 +548,7 @@ def run_matrix_bench(out: str | Path, run_matrix, *, quick: bool = False, force:
     """``cellwet bench --suite matrix``: ``run_matrix(out_dir, jobs)`` (the CLI's closure over
     ``cellwet.paper.readings.reproduce_matrix`` with :data:`MATRIX_READINGS`, since the benchmarks
     sit beside the paper, not above it; it returns the matrix's wide DataFrame and the number of
-    distinct runs)
-    timed into ``out/matrix/``, and its verdict in ``out/matrix.md``."""
+    distinct runs) timed into ``out/matrix/``, and its verdict in ``out/matrix.md``."""
     stream = stream or sys.stderr
     outp = prepare_out_dir(out, force=force)
     print(f"matrix: {len(MATRIX_READINGS)} readings on {jobs} processes ...", file=stream, flush=True)

@@ -42,7 +42,7 @@ def plot_branches(df, path, *, bifurcations=None) -> None:
                     ax.plot(h[sl], y[sl], "-" if stable else "--", color=colour, lw=1.2)
                 ax.plot(h, y, marker, color=colour, ms=2.5, mfc="white" if branch == "lopsided" else colour,
                         label=f"{reading}, {branch}")
-                bad = (g.verified == False).to_numpy()  # noqa: E712  (None: a complex pair, not checked)
+                bad = (g.verified == False).to_numpy()  # noqa: E712  (None: not checkable)
                 if bad.any():
                     ax.plot(h[bad], y[bad], "x", color="black", ms=5, label=None)
                 ax.set_xlabel(f"chamber height $h$ ({UM})")
