@@ -36,6 +36,9 @@ from cellwet import CellwetError
 
 #: the kinds a crossing can be (module docstring)
 KINDS = ("fold or branch point", "pitchfork", "period doubling", "hopf")
+#: a located bracket whose two sigmas are both at least this fraction of the first bracket's larger one
+#: is a jump of the test function, not a smooth zero (:attr:`Crossing.jump`)
+JUMP_FRACTION = 0.25
 
 
 def crossing_kind(mu: complex, *, odd: bool | None = None, imag_rel_tol: float = 1e-6) -> str:
@@ -65,10 +68,20 @@ class Crossing:
     converged: bool
     message: str
     history: list[tuple[float, float]] = field(default_factory=list)
+    sigma_first_low: float = math.nan  # sigma at the first bracket's ends
+    sigma_first_high: float = math.nan
 
     @property
     def width(self) -> float:
         return self.lam_high - self.lam_low
+
+    @property
+    def jump(self) -> bool:
+        """True where sigma stays large on both sides of the final bracket (at least
+        :data:`JUMP_FRACTION` of the larger end value of the first bracket): a jump of the test
+        function across it (another state, or a mode that takes over), not a smooth simple zero."""
+        first = max(abs(self.sigma_first_low), abs(self.sigma_first_high))
+        return bool(min(abs(self.sigma_low), abs(self.sigma_high)) >= JUMP_FRACTION * first)
 
 
 def locate_crossing(sigma: Callable[[float], float], lam_a: float, lam_b: float, *, sigma_a: float | None = None,
@@ -102,27 +115,33 @@ def locate_crossing(sigma: Callable[[float], float], lam_a: float, lam_b: float,
                            f"{hi:g} ({shi:+.3g}); expected a bracket of a zero")
     n0 = len(history)
     guess, side, flo, fhi = math.nan, 0, slo, shi  # flo/fhi: the (possibly halved) values the secant uses
+    first = (slo, shi)
+
+    def done(lam, lo, hi, slo, shi, converged, message):
+        c = Crossing(lam, lo, hi, slo, shi, len(history) - n0, converged, message, history, *first)
+        if converged and c.jump:
+            c.message += (f"; sigma is {slo:+.3g} and {shi:+.3g} across it: a jump of the test function, "
+                          "not a smooth zero")
+        return c
+
     while True:
         if hi - lo < lam_tol:
-            return Crossing(_secant(lo, hi, flo, fhi), lo, hi, slo, shi, len(history) - n0, True,
-                            f"bracket narrower than {lam_tol:g}", history)
+            return done(_secant(lo, hi, flo, fhi), lo, hi, slo, shi, True, f"bracket narrower than {lam_tol:g}")
         if len(history) - n0 >= max_evaluations:
-            return Crossing(_secant(lo, hi, flo, fhi), lo, hi, slo, shi, len(history) - n0, False,
-                            f"{max_evaluations} evaluations, bracket still {hi - lo:.3g} wide", history)
+            return done(_secant(lo, hi, flo, fhi), lo, hi, slo, shi, False,
+                        f"{max_evaluations} evaluations, bracket still {hi - lo:.3g} wide")
         new = _secant(lo, hi, flo, fhi)
         if not lo < new < hi:  # round-off at a bracket of a few ulps
             new = 0.5 * (lo + hi)
         if math.isfinite(guess) and abs(new - guess) < 0.5 * lam_tol:
-            return Crossing(new, lo, hi, slo, shi, len(history) - n0, True,
-                            f"secant root moved less than {0.5 * lam_tol:g}", history)
+            return done(new, lo, hi, slo, shi, True, f"secant root moved less than {0.5 * lam_tol:g}")
         guess = new
         try:
             s = f(new)
         except CellwetError as exc:
-            return Crossing(new, lo, hi, slo, shi, len(history) - n0, False,
-                            f"no value at {new:g} ({exc})", history)
+            return done(new, lo, hi, slo, shi, False, f"no value at {new:g} ({exc})")
         if s == 0.0:
-            return Crossing(new, new, new, 0.0, 0.0, len(history) - n0, True, "exact zero", history)
+            return done(new, new, new, 0.0, 0.0, True, "exact zero")
         if np.sign(s) == np.sign(slo):
             lo, slo, flo = new, s, s
             fhi = fhi * 0.5 if side == -1 else fhi

@@ -148,3 +148,15 @@ def test_a_fold_from_three_points_of_a_parabola():
     assert fold_on_branch(c, c) is None  # lam monotonic: no fold
     with pytest.raises(CellwetError, match="1D arrays"):
         fold_on_branch(lam, c[:-1])
+
+
+def test_a_jump_of_the_test_function_is_told_from_a_smooth_zero():
+    # sigma jumps from -0.11 to +0.10 at 4.705 (as the printed chamber's odd rate at 256 columns)
+    def jumping(h):
+        return -0.11 + 0.001 * (h - 4.0) if h < 4.705 else 0.10 + 0.14 * (h - 4.705)
+
+    c = locate_crossing(jumping, 4.0, 5.0, lam_tol=0.05)
+    assert c.converged and c.jump and c.lam_low < 4.705 < c.lam_high
+    assert "a jump of the test function" in c.message
+    smooth = locate_crossing(lambda h: 0.35 * (h - 4.6), 4.0, 5.0, lam_tol=0.05)
+    assert smooth.converged and not smooth.jump and "jump" not in smooth.message
