@@ -381,6 +381,9 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
                         "evidence": "; ".join(evidence)})
             notes.append(f"{reading}: {kind} ({what} mode) at h = {est:.3f} um, within [{lo:.3f}, {hi:.3f}] um "
                          f"({evaluations} states more; {msg})")
+    if not out:
+        notes.append(f"{reading}: no change of the symmetric state's stability bracketed between the heights "
+                     "computed (counting the verdicts confirmed on the map and the settled odd power iterations)")
     return out
 
 

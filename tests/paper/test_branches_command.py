@@ -92,6 +92,10 @@ def test_the_pitchfork_is_located_between_two_confirmed_heights(monkeypatch):
     assert 1 <= b["evaluations"] <= 3  # a linear rate: the secant lands on it at once
     assert set(b) == set(pb.BIFURCATION_COLUMNS)
     assert "pitchfork (odd mode) at h = 4.630 um" in notes[0]
+    # every height unstable: nothing bracketed, and the notes say so
+    notes = []
+    assert pb.locate_bifurcations(_FakeFamily(), rows[1:], states[1:], "unit", lam_tol_um=1e-3, notes=notes) == []
+    assert "no change of the symmetric state's stability bracketed" in notes[0]
     # a verdict the map did not confirm is no end of a bracket: 5 um unconfirmed -> bracket 4..6 um
     rows[1]["verified"] = False
     bif = pb.locate_bifurcations(_FakeFamily(), rows, states, "unit", lam_tol_um=0, notes=[])
