@@ -55,9 +55,9 @@ def plot_branches(df, path, *, bifurcations=None) -> None:
             for ax in axes:
                 ax.axvspan(b.h_low_um, b.h_high_um, color=colour, alpha=0.12, lw=0)
                 ax.axvline(b.h_um, color=colour, ls=":", lw=0.9)
-            axes[0].annotate(str(b.kind).replace("hopf", "Hopf"), (b.h_um, 1.0), xycoords=("data", "axes fraction"),
-                             rotation=90, fontsize=7,
-                             va="top", ha="right", color=colour)
+            # above the panel, clear of the data
+            axes[0].annotate(str(b.kind).replace("hopf", "Hopf"), (b.h_um, 1.02), xycoords=("data", "axes fraction"),
+                             fontsize=7, va="bottom", ha="center", color=colour, annotation_clip=False)
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="upper center", ncol=4, fontsize=7, frameon=False,
                    title="solid: stable, dashed: unstable, x: the verdict not seen on the map", title_fontsize=7)
