@@ -70,8 +70,10 @@ def _seen_on_map(family, x, h_um: float, st, k: int) -> tuple[float, bool | None
 def _odd_seed(family, x: np.ndarray) -> np.ndarray:
     """An odd field on the grid of ``x`` (where Arnoldi found no odd mode to start from): a ramp in y,
     mirrored to minus itself."""
+    from cellwet.sim.branches import mirror
+
     ramp = np.outer(np.linspace(-1.0, 1.0, family.ny), np.ones(np.size(x) // family.ny))
-    return ramp - ramp[(family.ny - np.arange(family.ny)) % family.ny]
+    return ramp - mirror(ramp)
 
 
 def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
