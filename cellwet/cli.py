@@ -436,9 +436,9 @@ def _cmd_theory(args) -> int:
 
 # the bench options that only some suites read: naming one for another suite is refused, not ignored
 _BENCH_OPTION_SUITES = {"presets": ("placement", "rows"), "window_s": ("sim",), "large": ("analysis",),
-                        "jobs": ("placement", "rows", "map", "matrix", "train", "fit"),
+                        "jobs": ("placement", "rows", "map", "matrix", "train", "fit", "stokes"),
                         "quick": ("sim", "placement", "analysis", "profile", "speed", "map", "matrix", "train",
-                                  "fit")}
+                                  "fit", "stokes")}
 
 
 def _preset_list(text: str | None) -> tuple[str, ...] | None:
@@ -519,6 +519,14 @@ def _cmd_bench(args) -> int:
 
         res = run_matrix_bench(args.out, run_matrix, quick=args.quick, force=args.force,
                                jobs=2 if args.jobs is None else args.jobs)
+        print("\n".join(res["targets"]))
+        return 0
+    if args.suite == "stokes":
+        from cellwet.bench.stokes_lag import run_stokes_bench
+
+        res = run_stokes_bench(args.out, quick=args.quick, force=args.force,
+                               jobs=2 if args.jobs is None else args.jobs)
+        print(res["table"])
         print("\n".join(res["targets"]))
         return 0
     if args.suite == "fit":
@@ -875,7 +883,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bench", help="benchmarks: the simulator (sim) or the analysis")
     sp.add_argument("--suite", choices=("sim", "placement", "rows", "extremes", "continuation", "analysis",
-                                         "profile", "speed", "map", "matrix", "train", "fit"),
+                                         "profile", "speed", "map", "matrix", "train", "fit", "stokes"),
                     default="sim", help="sim: speed for accuracy; profile: where a step's time goes; "
                     "fit: the demo-sized cellwet fit cold and warm against its 5 min / 30 s targets; "
                     "speed: the speed targets with their verdicts, the paper preset timed beside; "
@@ -886,9 +894,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "rows: steady values against a reference on rows refined at the faces; "
                     "extremes: stability at extreme parameters; "
                     "continuation: sweep points started from a neighbour's steady state; "
+                    "stokes: the Stokes stopping rule's error on the swept orbit at six figure points; "
                     "analysis: segmentation and linking throughput; train: train-segmenter on two 41-frame "
                     "synthetic DIC stacks against a 2 min target, its held-out F1 beside the classical one")
-    sp.add_argument("--jobs", type=_positive_int, help="placement, rows, map, fit: processes; train: "
+    sp.add_argument("--jobs", type=_positive_int, help="placement, rows, map, matrix, fit, stokes: processes; train: "
                     "train-segmenter --jobs (default 2)")
     sp.add_argument("--scene", choices=("single", "chamber"), default="single",
                     help="placement: one substrate (A = 20 pN) or a 6 um chamber (30/30 pN)")

@@ -1,0 +1,102 @@
+"""The prototypes of 2026-12-24-stokes-lag.md: one steady run with the Stokes iteration changed.
+
+    python3 docs/investigations/2026-12-24-stokes-lag.py SCENE [KEY=VALUE ...] [--warm up|down]
+        [--triangle] [--omega W]
+
+KEY=VALUE are the scene's overrides (``stokes_tol=1e-4``, ``face_sweep_period_s=40``, ...).
+``--warm up|down``: each step's Stokes warm start translated in y by one sweep step (up: the way
+phi and the faces move; down: the other way). ``--triangle``: the faces swept up over half the
+period and back down over the other half (no roll-back), instead of up and rolled back.
+``--omega W``: the preconditioner's drag ``xi0 = max(drag) / W`` (over-relaxation, W < 2).
+Each option is a patch of this one model, not cellwet's: none was adopted.
+"""
+
+import sys
+import time
+
+import numpy as np
+
+import cellwet.sim.model as cm
+from cellwet.sim.model import CellModel
+from cellwet.sim.results import summarise
+from cellwet.sim.run import run
+from cellwet.sim.scene import build_scene
+
+
+def triangle(m: CellModel) -> None:
+    n_steps = m.sweep_steps
+    leg = n_steps // 2
+    g = m.grid
+    up = np.exp(-g.iky * (g.dy / leg))
+    col = lambda a: np.ascontiguousarray(np.broadcast_to(a, (g.ny, 1))[:, 0])  # noqa: E731
+    shifts = {True: (up, col(up)), False: (np.conj(up), col(np.conj(up)))}
+    m.face_offset_um = lambda s: (s.sweep_step if s.sweep_step <= leg else n_steps - s.sweep_step) * g.dy / leg
+
+    def advance(state):
+        state.sweep_step = (state.sweep_step + 1) % n_steps
+
+    m._advance_sweep = advance
+    step = m.step
+
+    def swept(state):
+        m._sweep_shift_hat, column = shifts[state.sweep_step < leg]
+        if m._fused is not None:
+            m._fused.shift = column
+        return step(state)
+
+    m.step = swept
+
+
+def warm(m: CellModel, direction: str) -> None:
+    g = m.grid
+    sh = m._sweep_shift_hat if direction == "up" else np.conj(m._sweep_shift_hat)
+    step = m.step
+
+    def shifted(state):
+        state.ux = g.fft.irfft2(sh * g.fft.rfft2(state.ux), g.shape)
+        state.uy = g.fft.irfft2(sh * g.fft.rfft2(state.uy), g.shape)
+        return step(state)
+
+    m.step = shifted
+
+
+def main(argv):
+    scene, rest = argv[0], argv[1:]
+    opts = {"--warm": None, "--omega": 1.0, "--triangle": False}
+    sets = {}
+    i = 0
+    while i < len(rest):
+        a = rest[i]
+        if a == "--triangle":
+            opts[a] = True
+        elif a in opts:
+            opts[a] = rest[i + 1]
+            i += 1
+        else:
+            k, v = a.split("=")
+            sets[k] = v if k == "stokes_method" else float(v)
+        i += 1
+    for k in ("stokes_max_iter",):
+        if k in sets:
+            sets[k] = int(sets[k])
+    sc = build_scene(scene, preset_name="standard", sets=sets)
+    omega = float(opts["--omega"])
+    if omega != 1.0:
+        make = cm.stokes_preconditioner
+        cm.stokes_preconditioner = lambda grid, params, numerics, *, xi0: make(grid, params, numerics, xi0=xi0 / omega)
+    m = CellModel(sc.params, sc.numerics)
+    if opts["--triangle"]:
+        triangle(m)
+    if opts["--warm"]:
+        warm(m, opts["--warm"])
+    t0 = time.perf_counter()
+    state, record = run(m)
+    record.wall_s = time.perf_counter() - t0
+    r = summarise(m, state, record, sc)
+    print(f"{scene} {sets} warm={opts['--warm']} triangle={opts['--triangle']} omega={omega}: "
+          f"v {r['speed_um_per_s']:.6f} um/s, H_eff {r['effective_height_um']:.4f} um, steady {record.steady} "
+          f"at {state.t_s:.1f} s, {record.wall_s:.1f} s wall, {r['stokes_iterations_per_step']:.2f} sweeps per step")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
