@@ -8,6 +8,8 @@ KEY=VALUE are the scene's overrides (``stokes_tol=1e-4``, ``face_sweep_period_s=
 phi and the faces move; down: the other way). ``--triangle``: the faces swept up over half the
 period and back down over the other half (no roll-back), instead of up and rolled back.
 ``--omega W``: the preconditioner's drag ``xi0 = max(drag) / W`` (over-relaxation, W < 2).
+``--cg-after T``: the scene's own numerics for T s of model time, then on from that state with
+the KEY=VALUE overrides (e.g. ``stokes_method=cg stokes_tol=1e-3``).
 Each option is a patch of this one model, not cellwet's: none was adopted.
 """
 
@@ -17,7 +19,7 @@ import time
 import numpy as np
 
 import cellwet.sim.model as cm
-from cellwet.sim.model import CellModel
+from cellwet.sim.model import CellModel, State
 from cellwet.sim.results import summarise
 from cellwet.sim.run import run
 from cellwet.sim.scene import build_scene
@@ -62,7 +64,7 @@ def warm(m: CellModel, direction: str) -> None:
 
 def main(argv):
     scene, rest = argv[0], argv[1:]
-    opts = {"--warm": None, "--omega": 1.0, "--triangle": False}
+    opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -85,12 +87,19 @@ def main(argv):
         make = cm.stokes_preconditioner
         cm.stokes_preconditioner = lambda grid, params, numerics, *, xi0: make(grid, params, numerics, xi0=xi0 / omega)
     m = CellModel(sc.params, sc.numerics)
+    start = None
+    if opts["--cg-after"]:
+        first = build_scene(scene, preset_name="standard",
+                            sets={k: v for k, v in sets.items() if not k.startswith("stokes_")}
+                            | {"max_time_s": float(opts["--cg-after"]), "steady_window_s": 1e3})
+        s1, _ = run(CellModel(first.params, first.numerics))
+        start = State(s1.phi.copy(), s1.ux.copy(), s1.uy.copy(), sweep_step=s1.sweep_step)
     if opts["--triangle"]:
         triangle(m)
     if opts["--warm"]:
         warm(m, opts["--warm"])
     t0 = time.perf_counter()
-    state, record = run(m)
+    state, record = run(m, start)
     record.wall_s = time.perf_counter() - t0
     r = summarise(m, state, record, sc)
     print(f"{scene} {sets} warm={opts['--warm']} triangle={opts['--triangle']} omega={omega}: "
