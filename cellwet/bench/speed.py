@@ -20,6 +20,9 @@ process, one at a time):
 * the Fig. 2 sweep: its four ``standard`` runs (A = 10-40 pN, each to its steady state) through
   the sweep runner on 2 processes, as ``cellwet reproduce fig2 --jobs 2`` runs them, in under 2
   minutes of wall time (a fresh cache, so nothing is reused);
+* the split of the steady run's error: the same run with the Stokes iteration converged
+  (``stokes_tol`` 1e-4, :data:`STOKES_CONVERGED_CASE`; not in ``--quick``) gives the stopping
+  rule's share, and the converged speed against the reference the grid's;
 * options for the time to steady state, each against the run from the cap (equal accuracy: speed
   and H_eff within 0.1%): two stages, the approach at twice the time step
   (:func:`cellwet.sim.accelerate.run_two_stage`), the start from the steady state of a
@@ -70,6 +73,9 @@ TARGET_MAP_SWEEP_S = 900.0  # Fig. 4a's map, 8 x 8 runs at standard, on 2 proces
 TARGET_MATRIX_S = 1200.0  # the five readings' matrix, every figure at standard, on 2 processes
 # issue 28's readings: each of its two ambiguities both ways, and the chambers' two starts
 MATRIX_READINGS = ("unit", "printed", "printed-sum", "unit-max", "unit-symmetric")
+# the steady run with the Stokes iteration converged (stokes_tol 1e-4): not an option for speed,
+# the split of standard-steady's error into the stopping rule's and the grid's
+STOKES_CONVERGED_CASE = "stokes-converged-steady"
 PROFILED_KERNELS = ("compiled", "fused", "plain")
 
 
@@ -386,6 +392,10 @@ def speed_cases(*, quick: bool) -> list[tuple]:
     if not quick:
         cases.append(("standard-steady-from-A15", "single", "standard", "auto", {},
                       {"adhesion_pN": 15.0}))
+        # the same run with the Stokes iteration converged: the stopping rule's share of the error
+        # (cellwet.bench.stokes_lag; docs/performance.md, "The Stokes stopping rule on the swept orbit")
+        cases.append((STOKES_CONVERGED_CASE, "single", "standard", "auto",
+                      {"stokes_tol": 1e-4, "stokes_max_iter": 200}, None))
         # the steady contact length itself (22.5 um): the best a flatter cap can do
         cases.append(("standard-steady-flat-cap", "single", "standard", "auto", {}, ("cap", 22.5)))
     return cases
@@ -458,6 +468,16 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
             lines.append(f"option {case} against the run from the cap: speed {100 * dv:+.3f}%, H_eff "
                          f"{100 * dh:+.3f}% (target 0.1% each), {base.wall_s / r.wall_s:.2f}x less wall: "
                          + ("equal accuracy" if ok else "NOT equal accuracy"))
+    if STOKES_CONVERGED_CASE in s.index and "standard-steady" in s.index:
+        c, d = s.loc[STOKES_CONVERGED_CASE], s.loc["standard-steady"]
+        rule = d.speed_um_per_s / c.speed_um_per_s - 1.0
+        grid = c.speed_um_per_s / REFERENCE_SPEED_UM_PER_S - 1.0
+        lines.append(f"standard-steady's error, split: the Stokes stopping rule {100 * rule:+.2f}% (against the "
+                     f"same run with stokes_tol 1e-4: v = {c.speed_um_per_s:.6f} um/s, "
+                     f"{c.stokes_iterations_per_step:.1f} sweeps per step, {c.wall_s / d.wall_s:.1f}x the wall, "
+                     f"{'steady' if c.steady else 'NOT steady'}), the rest {100 * grid:+.2f}% against "
+                     f"{REFERENCE_SPEED_UM_PER_S}: " + ("within" if abs(grid) <= TARGET_SPEED_ERROR else "NOT within")
+                     + f" the target's {100 * TARGET_SPEED_ERROR:g}% with the solve converged")
     if "standard-window" in s.index:
         w, wp = s.loc["standard-window"], s.loc["standard-plain-window"]
         wf = s.loc["standard-fused-window"] if "standard-fused-window" in s.index else None

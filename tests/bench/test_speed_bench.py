@@ -55,6 +55,25 @@ def test_verdicts_need_accuracy_and_speed_and_a_steady_run():
     assert [ln for ln in verdicts(unsteady, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
 
 
+def test_the_error_splits_into_the_stopping_rule_and_the_rest_against_a_converged_solve():
+    from cellwet.bench.speed import STOKES_CONVERGED_CASE
+
+    ref = REFERENCE_SPEED_UM_PER_S
+    base = [_row("paper", 20.0, 2.0, float("nan")), _row("standard-steady", 6.0, 216.0, ref * 1.015)]
+    conv = {**_row(STOKES_CONVERGED_CASE, 60.0, 206.0, ref * 0.987), "stokes_iterations_per_step": 17.8}
+    lines = verdicts(pd.DataFrame(base + [conv]), [])
+    (split,) = [ln for ln in lines if ln.startswith("standard-steady's error, split")]
+    # 1.015 / 0.987 - 1 = +2.84%; the converged run -1.30% from the reference; 10x the wall
+    assert "the Stokes stopping rule +2.84%" in split and "the rest -1.30%" in split
+    assert "17.8 sweeps per step, 10.0x the wall, steady" in split and split.endswith(
+        "NOT within the target's 1% with the solve converged")
+    # the converged run is no option for a shorter approach, and has no 400x line of its own
+    assert not any(STOKES_CONVERGED_CASE in ln and ("option" in ln or "400x" in ln) for ln in lines)
+    near = {**conv, "speed_um_per_s": ref * 0.995}
+    (split,) = [ln for ln in verdicts(pd.DataFrame(base + [near]), []) if "split" in ln]
+    assert split.endswith(": within the target's 1% with the solve converged")
+
+
 def test_fig2_sweep_verdict_needs_two_minutes_and_every_run_steady():
     def line(wall, steady):
         sweep = {"wall_s": wall, "runs": 4, "jobs": 2, "preset": "standard", "steady": steady,
