@@ -327,7 +327,7 @@ def run_profile_bench(out: str | Path, *, quick: bool = False, force: bool = Fal
 
 
 # --- the steady state ------------------------------------------------------------------------------
-def _steady_job(job):
+def steady_job(job):
     """A run to the steady-state rule (or a timed window): wall, model time, steady values, RSS."""
     from cellwet.sim.results import summarise
 
@@ -506,7 +506,7 @@ def run_speed_bench(out: str | Path, *, quick: bool = False, force: bool = False
     print(f"profile: {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
     rows = []
     for i, case in enumerate(cases := speed_cases(quick=quick)):
-        rows.append(_fresh(_steady_job, case, fresh=not quick))
+        rows.append(_fresh(steady_job, case, fresh=not quick))
         r = rows[-1]
         print(f"[{i + 1}/{len(cases)}] {case[0]}: {r['wall_s']:.1f} s wall for {r['sim_time_s']:.3g} s, "
               f"v = {r['speed_um_per_s']:.5g} um/s", file=stream, flush=True)

@@ -62,10 +62,10 @@ def placement_cases(dy_um: float, *, quick: bool) -> list[tuple]:
 
 
 def _job(job: tuple) -> dict:
-    from cellwet.bench.speed import _steady_job
+    from cellwet.bench.speed import steady_job
 
     point, case, scene, sets = job
-    r = _steady_job((case, scene, "standard", "auto", sets, None))
+    r = steady_job((case, scene, "standard", "auto", sets, None))
     return {"point": point, "case": case, "scene": scene, **{k: r[k] for k in COLUMNS[3:]}}
 
 
@@ -126,6 +126,7 @@ def run_stokes_bench(out, *, quick: bool = False, force: bool = False, jobs: int
                       + table + "\n\n" + "\n".join(f"- {x}" for x in lines) + "\n")
     write_json(outp / "run.json", provenance(command="bench --suite stokes", quick=quick, jobs=jobs,
                                              converged_tol=CONVERGED_TOL, converged_max_iter=CONVERGED_MAX_ITER,
-                                             placements=PLACEMENTS))
+                                             placements=PLACEMENTS, preset="standard",
+                                             cases=[[p, c, sc, sets] for p, c, sc, sets in cases]))
     return {"table": table, "targets": lines, "rows": df}
 
