@@ -37,6 +37,7 @@ import pandas as pd
 from cellwet import CellwetError
 from cellwet.bench.variants import load_variants
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
+from cellwet.parallel import process_pool
 from cellwet.report.bench_plots import plot_pareto, plot_placement, plot_steady_pareto
 from cellwet.sim.grid import NumpyFFT, ScipyFFT
 from cellwet.sim.params import PRESETS, preset
@@ -400,7 +401,7 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
         n = scene_numerics(scene, p, sets)
         return n.nx * n.ny / n.dt_s
 
-    with ProcessPoolExecutor(max_workers=jobs) as ex:
+    with process_pool(jobs) as ex:
         futures = {}
         paper = None
         if paper_window_s > 0:

@@ -19,11 +19,10 @@ against the converged one, within the steady rule's tolerance (``steady_tol``) o
 from __future__ import annotations
 
 import sys
-from concurrent.futures import ProcessPoolExecutor
-
 import pandas as pd
 
 from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv, write_json
+from cellwet.parallel import process_pool
 
 CONVERGED_TOL = 1e-4
 CONVERGED_MAX_ITER = 200
@@ -109,7 +108,7 @@ def run_stokes_bench(out, *, quick: bool = False, force: bool = False, jobs: int
     # the longest first, so that two processes end together
     order = sorted(range(len(cases)), key=lambda i: cases[i][1] != "converged")
     rows: dict[int, dict] = {}
-    with ProcessPoolExecutor(max_workers=jobs) as ex:
+    with process_pool(jobs) as ex:
         futures = {i: ex.submit(_job, cases[i]) for i in order}
         for i in order:
             rows[i] = futures[i].result()

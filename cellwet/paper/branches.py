@@ -31,7 +31,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +38,7 @@ import pandas as pd
 
 from cellwet import CellwetError
 from cellwet.outputs import OutDir, markdown_table, provenance, write_csv, write_json, atomic_write_text
+from cellwet.parallel import process_pool
 
 log = logging.getLogger(__name__)
 
@@ -418,7 +418,7 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
         if jobs == 1 or len(tasks) == 1:
             results = [_one(dict(t)) for t in tasks]
         else:
-            with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            with process_pool(min(jobs, len(tasks))) as pool:
                 results = list(pool.map(_one, tasks))
         rows = [r for res in results for r in res[0]]
         modes = {k: v for res in results for k, v in res[1].items()}

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
 
 from cellwet import CellwetError
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
+from cellwet.parallel import process_pool
 from cellwet.sim.observables import young_cap
 from cellwet.sim.params import preset
 from cellwet.sim.results import run_scene
@@ -177,7 +177,7 @@ def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"),
           f"{big.get('nx', 128)} x {big.get('ny', 64)} with dt_s = {big.get('dt_s', BASE_DT):g} "
           "(a line per finished run follows)", flush=True)
     rows = []
-    with ProcessPoolExecutor(max_workers=jobs) as ex:
+    with process_pool(jobs) as ex:
         for i, r in enumerate(ex.map(_run, todo)):
             rows.append(r)
             print(f"[{i + 1}/{len(todo)}] {r}", flush=True)

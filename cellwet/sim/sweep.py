@@ -13,7 +13,6 @@ import hashlib
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import scipy
 
 from cellwet import CellwetError, __version__
 from cellwet.outputs import write_json
+from cellwet.parallel import as_completed, process_pool, wait_first
 from cellwet.progress import Counter
 from cellwet.sim import observables as obs
 from cellwet.sim.front_stress import front_stress_prediction
@@ -451,7 +451,7 @@ def run_sweep(specs: list[RunSpec], cache_dir: Path, *, jobs: int = 1, progress:
             if own:
                 client.close()
     elif jobs > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
+        with process_pool(jobs) as ex:  # stopped, it runs no more of todo: the cache resumes it
             futs = {ex.submit(_execute, s): k for s, k in todo}
             for fut in as_completed(futs):
                 store(futs[fut], fut.result())
@@ -470,7 +470,6 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
     """The runs of ``todo`` with continuation: each waits for its parent in the plan (over every
     spec, the cached ones too) and starts from its final state when the parent is steady and its
     state is kept; otherwise cold."""
-    from concurrent.futures import FIRST_COMPLETED, wait
 
     from cellwet.sim.continuation import continuation_plan
 
@@ -496,7 +495,7 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
         final = finals.get(pk) or _load_state(cache_dir, pk)
         return None if final is None else (unique[pk], *final, pk)
 
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 and len(todo) > 1 else _Inline()
+    pool = process_pool(jobs) if jobs > 1 and len(todo) > 1 else _Inline()
     with pool as ex:
         futs = {}
 
@@ -508,7 +507,7 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
             if parent_of[k] not in todo_keys:
                 launch(k)
         while futs:
-            done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
+            done, _ = wait_first(list(futs))
             for fut in done:
                 k = futs.pop(fut)
                 summary, final = fut.result()

@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import replace
 import tempfile
 from pathlib import Path
@@ -25,6 +25,7 @@ from cellwet.analysis.pipeline import (CELLPOSE, CLASSICAL, TRACKED_KINDS, Track
 from cellwet.analysis.provenance import run_record, settings_record
 from cellwet.analysis.trainable import MODEL_FILE
 from cellwet.outputs import OutDir, provenance, write_csv, write_json
+from cellwet.parallel import process_pool
 from cellwet.progress import progress
 from cellwet.report.experiment import write_report
 
@@ -150,15 +151,10 @@ def _run_tasks(tasks: list, *, what: str, jobs: int, scheduler) -> list:
     where = f"on {n} process(es)"
     log.info("analyze: %s %s", what, where)
     if n > 1:
-        with ProcessPoolExecutor(max_workers=n) as ex:
+        with process_pool(n) as ex:  # the first file that fails stops the others
             futs = [ex.submit(fn, *args) for fn, args in tasks]
-            try:
-                for f in progress(as_completed(futs), total=len(futs), desc=f"files {where}"):
-                    f.result()  # the first file that fails raises here
-            except BaseException:
-                # the queued files are not started (those running finish before the pool closes)
-                ex.shutdown(wait=False, cancel_futures=True)
-                raise
+            for f in progress(as_completed(futs), total=len(futs), desc=f"files {where}"):
+                f.result()  # the first file that fails raises here
             return [f.result() for f in futs]
     return [fn(*args) for fn, args in progress(tasks, total=len(tasks), desc=f"files {where}")]
 
