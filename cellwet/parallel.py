@@ -7,12 +7,18 @@ reproduce all --jobs 2` ran on for minutes after SIGTERM with its progress froze
 cancels the futures not started and stops the workers still running instead; what the caller has
 already stored (a sweep's cache) stays, so the same command resumes. A wait without a timeout
 handles a signal only when a future completes (7 s after SIGTERM in a `reproduce fig3`, measured);
-:func:`as_completed` and :func:`wait_first` wake every :data:`POLL_S`.
+:func:`as_completed`, :func:`wait_first`, :func:`result` and :func:`ordered_map` wake every
+:data:`POLL_S`.
+
+A known rare risk: a worker killed while it was sending a large result (a sweep's kept final state,
+about 200 kB) leaves a partial message in the result pipe, and the executor's manager thread can then
+wait on it at the interpreter's exit.
 """
 
 from __future__ import annotations
 
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import TimeoutError as FutureTimeout
 from contextlib import contextmanager
 
 # how often a wait for futures wakes, so that a signal (SIGTERM made an exit) is handled within it
@@ -61,3 +67,20 @@ def as_completed(futures):
     while pending:
         done, pending = wait_first(pending)
         yield from done
+
+
+def result(future):
+    """``future.result()``, waking every :data:`POLL_S`."""
+    while True:
+        try:
+            return future.result(timeout=POLL_S)
+        except FutureTimeout:
+            continue
+
+
+def ordered_map(ex, fn, items):
+    """``ex.map(fn, items)``: every item submitted at once, the results yielded in order, each
+    waited for by :func:`result`."""
+    futures = [ex.submit(fn, item) for item in items]
+    for f in futures:
+        yield result(f)

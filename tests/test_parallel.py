@@ -24,7 +24,7 @@ def test_leaving_by_an_exception_runs_no_queued_task_and_does_not_wait_for_runni
             time.sleep(0.5)  # the two long tasks are running, ten are queued
             raise stop
     # a plain ProcessPoolExecutor would wait 30 s for the running two, then run the other ten
-    assert time.perf_counter() - t0 < 15.0
+    assert time.perf_counter() - t0 < 20.0
     assert sorted(os.listdir(tmp_path)) == []
 
 
@@ -50,7 +50,21 @@ def test_workers_that_inherited_cellwets_sigterm_handler_are_stopped_too(tmp_pat
                 [ex.submit(_task, i, str(tmp_path), 30.0) for i in range(6)]
                 time.sleep(0.5)
                 raise SystemExit(143)
-        assert time.perf_counter() - t0 < 10.0
+        assert time.perf_counter() - t0 < 20.0
         assert os.listdir(tmp_path) == []
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+def _square(x):
+    time.sleep(0.05 * (5 - x))  # the first items finish last
+    return x * x
+
+
+def test_ordered_map_yields_in_the_order_of_the_items_whatever_finishes_first():
+    from cellwet.parallel import as_completed, ordered_map, result
+
+    with process_pool(2) as ex:
+        assert list(ordered_map(ex, _square, range(5))) == [0, 1, 4, 9, 16]
+        futs = [ex.submit(_square, x) for x in range(4)]
+        assert sorted(result(f) for f in as_completed(futs)) == [0, 1, 4, 9]

@@ -37,7 +37,7 @@ import pandas as pd
 from cellwet import CellwetError
 from cellwet.bench.variants import load_variants
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
-from cellwet.parallel import process_pool
+from cellwet.parallel import process_pool, result
 from cellwet.report.bench_plots import plot_pareto, plot_placement, plot_steady_pareto
 from cellwet.sim.grid import NumpyFFT, ScipyFFT
 from cellwet.sim.params import PRESETS, preset
@@ -410,7 +410,7 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
         for j in sorted(range(len(jobs_list)), key=lambda j: -cost(jobs_list[j])):
             futures[j] = ex.submit(_run_placement, jobs_list[j])
         for i in range(len(jobs_list)):
-            row = futures[i].result()
+            row = result(futures[i])
             rows.append(row)
             what = (f"stopped: {row['error']}" if row["error"] else
                     f"v = {row['speed_um_per_s']:.5g} um/s, H_eff = {row['effective_height_um']:.4g} um, "
@@ -419,7 +419,7 @@ def run_placement_study(out: str | Path, *, scene: str = "single",
                   file=stream, flush=True)
         paper_rate = np.nan
         if paper is not None:
-            prow = paper.result()
+            prow = result(paper)
             paper_rate = prow.get("wall_s_per_sim_s", np.nan) if not prow["error"] else np.nan
             print(f"paper timed over {paper_window_s:g} s: "
                   f"{prow['error'] or format(paper_rate, '.3g') + ' s per simulated s'}",

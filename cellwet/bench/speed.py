@@ -64,6 +64,10 @@ SCENES = {"single": ("single_substrate", {"adhesion_pN": 20.0}),
 # (docs/validation.md, "The default reading: standard against accurate"); under the reading `printed`
 # the refined-rows reference was 0.1833 um/s and the run from the cap took 175 s
 REFERENCE_SPEED_UM_PER_S = 0.02997
+# the same `accurate` run with its Stokes iteration converged (stokes_tol 1e-4, at most 200 sweeps
+# per step; cellwet simulate single_substrate --preset accurate --set stokes_tol=1e-4 --set
+# stokes_max_iter=200): the split of the error below (docs/performance.md)
+REFERENCE_CONVERGED_UM_PER_S = 0.030032
 MODEL_TIME_S = 216.0  # the model time of one steady `standard` run from the cap (cellwet simulate single_substrate)
 TARGET_SPEEDUP = 400.0
 TARGET_FLOOR_RATIO = 3.0
@@ -470,14 +474,21 @@ def verdicts(steady: pd.DataFrame, profile: list[dict], sweep: dict | None = Non
                          + ("equal accuracy" if ok else "NOT equal accuracy"))
     if STOKES_CONVERGED_CASE in s.index and "standard-steady" in s.index:
         c, d = s.loc[STOKES_CONVERGED_CASE], s.loc["standard-steady"]
-        rule = d.speed_um_per_s / c.speed_um_per_s - 1.0
-        grid = c.speed_um_per_s / REFERENCE_SPEED_UM_PER_S - 1.0
-        lines.append(f"standard-steady's error, split: the Stokes stopping rule {100 * rule:+.2f}% (against the "
-                     f"same run with stokes_tol 1e-4: v = {c.speed_um_per_s:.6f} um/s, "
-                     f"{c.stokes_iterations_per_step:.1f} sweeps per step, {c.wall_s / d.wall_s:.1f}x the wall, "
-                     f"{'steady' if c.steady else 'NOT steady'}), the rest {100 * grid:+.2f}% against "
-                     f"{REFERENCE_SPEED_UM_PER_S}: " + ("within" if abs(grid) <= TARGET_SPEED_ERROR else "NOT within")
-                     + f" the target's {100 * TARGET_SPEED_ERROR:g}% with the solve converged")
+        head = (f"standard-steady's error, split (against the same run with stokes_tol 1e-4: "
+                f"v = {c.speed_um_per_s:.6f} um/s, {c.stokes_iterations_per_step:.1f} sweeps per step, "
+                f"{c.wall_s / d.wall_s:.1f}x the wall)")
+        if not (bool(c.steady) and bool(d.steady)):
+            lines.append(head + ": no split, " + ("the converged run" if not c.steady else "standard-steady")
+                         + " is NOT steady")
+        else:
+            rule = d.speed_um_per_s / c.speed_um_per_s - 1.0
+            grid = c.speed_um_per_s / REFERENCE_CONVERGED_UM_PER_S - 1.0
+            ref = REFERENCE_CONVERGED_UM_PER_S / REFERENCE_SPEED_UM_PER_S - 1.0
+            lines.append(head + f": the Stokes stopping rule {100 * rule:+.2f}%, the grid {100 * grid:+.2f}% "
+                         f"(against accurate converged, {REFERENCE_CONVERGED_UM_PER_S}), the reference's own "
+                         f"rule {100 * ref:+.2f}% ({REFERENCE_SPEED_UM_PER_S} against it): "
+                         + ("within" if abs(grid) <= TARGET_SPEED_ERROR else "NOT within")
+                         + f" the target's {100 * TARGET_SPEED_ERROR:g}% with both solves converged")
     if "standard-window" in s.index:
         w, wp = s.loc["standard-window"], s.loc["standard-plain-window"]
         wf = s.loc["standard-fused-window"] if "standard-fused-window" in s.index else None

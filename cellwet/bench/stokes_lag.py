@@ -22,7 +22,7 @@ import sys
 import pandas as pd
 
 from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv, write_json
-from cellwet.parallel import process_pool
+from cellwet.parallel import process_pool, result
 
 CONVERGED_TOL = 1e-4
 CONVERGED_MAX_ITER = 200
@@ -111,7 +111,7 @@ def run_stokes_bench(out, *, quick: bool = False, force: bool = False, jobs: int
     with process_pool(jobs) as ex:
         futures = {i: ex.submit(_job, cases[i]) for i in order}
         for i in order:
-            rows[i] = futures[i].result()
+            rows[i] = result(futures[i])
             r = rows[i]
             print(f"stokes {r['point']}, {r['case']}: {r['speed_um_per_s']:.6f} um/s, {r['wall_s']:.1f} s wall",
                   file=stream, flush=True)

@@ -38,7 +38,7 @@ import pandas as pd
 
 from cellwet import CellwetError
 from cellwet.outputs import OutDir, markdown_table, provenance, write_csv, write_json, atomic_write_text
-from cellwet.parallel import process_pool
+from cellwet.parallel import ordered_map, process_pool
 
 log = logging.getLogger(__name__)
 
@@ -419,7 +419,7 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
             results = [_one(dict(t)) for t in tasks]
         else:
             with process_pool(min(jobs, len(tasks))) as pool:
-                results = list(pool.map(_one, tasks))
+                results = list(ordered_map(pool, _one, tasks))
         rows = [r for res in results for r in res[0]]
         modes = {k: v for res in results for k, v in res[1].items()}
         notes = [n for res in results for n in res[2]]

@@ -21,7 +21,7 @@ import pandas as pd
 
 from cellwet import CellwetError
 from cellwet.outputs import atomic_write_text, prepare_out_dir, provenance, releases_out_dirs, write_csv, write_json
-from cellwet.parallel import process_pool
+from cellwet.parallel import ordered_map, process_pool
 from cellwet.sim.observables import young_cap
 from cellwet.sim.params import preset
 from cellwet.sim.results import run_scene
@@ -178,7 +178,7 @@ def run_validation(out: str | Path, *, studies=("young", "fig2", "convergence"),
           "(a line per finished run follows)", flush=True)
     rows = []
     with process_pool(jobs) as ex:
-        for i, r in enumerate(ex.map(_run, todo)):
+        for i, r in enumerate(ordered_map(ex, _run, todo)):
             rows.append(r)
             print(f"[{i + 1}/{len(todo)}] {r}", flush=True)
             write_csv(outp / "validation.csv", pd.DataFrame(rows))

@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import logging
-from concurrent.futures import as_completed
 from dataclasses import replace
 import tempfile
 from pathlib import Path
@@ -25,7 +24,7 @@ from cellwet.analysis.pipeline import (CELLPOSE, CLASSICAL, TRACKED_KINDS, Track
 from cellwet.analysis.provenance import run_record, settings_record
 from cellwet.analysis.trainable import MODEL_FILE
 from cellwet.outputs import OutDir, provenance, write_csv, write_json
-from cellwet.parallel import process_pool
+from cellwet.parallel import as_completed, process_pool
 from cellwet.progress import progress
 from cellwet.report.experiment import write_report
 

@@ -10,6 +10,9 @@ period and back down over the other half (no roll-back), instead of up and rolle
 ``--omega W``: the preconditioner's drag ``xi0 = max(drag) / W`` (over-relaxation, W < 2).
 ``--cg-after T``: the scene's own numerics for T s of model time, then on from that state with
 the KEY=VALUE overrides (e.g. ``stokes_method=cg stokes_tol=1e-3``).
+``--diagnose N``: instead of a run to the steady state, N steps and one more (with the overrides,
+e.g. ``stokes_tol=1e-9 stokes_max_iter=400``): the last solve's sweeps, relative residual and
+whether it converged, and where the velocity changed most from the step before.
 Each option is a patch of this one model, not cellwet's: none was adopted.
 """
 
@@ -62,9 +65,24 @@ def warm(m: CellModel, direction: str) -> None:
     m.step = shifted
 
 
+def diagnose(m: CellModel, steps: int) -> None:
+    s = m.initial_state()
+    for _ in range(steps):
+        s, info = m.step(s)
+    before = s.ux.copy()
+    s, info = m.step(s)
+    change = np.abs(s.ux - before)
+    iy, ix = np.unravel_index(change.argmax(), change.shape)
+    rows = change.max(axis=1) / np.abs(s.ux).max()
+    print(f"after {steps + 1} steps: {info.stokes_iterations} sweeps, relative residual "
+          f"{info.stokes_residual:.2g}, converged {info.stokes_converged}; the largest change of u_x "
+          f"from the step before, {change.max() / np.abs(s.ux).max():.2%} of max |u_x|, at row {iy}, "
+          f"column {ix}, where phi = {s.phi[iy, ix]:.2g}; per row {rows.min():.2%} to {rows.max():.2%}")
+
+
 def main(argv):
     scene, rest = argv[0], argv[1:]
-    opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None}
+    opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -98,6 +116,9 @@ def main(argv):
         triangle(m)
     if opts["--warm"]:
         warm(m, opts["--warm"])
+    if opts["--diagnose"]:
+        diagnose(m, int(opts["--diagnose"]))
+        return
     t0 = time.perf_counter()
     state, record = run(m, start)
     record.wall_s = time.perf_counter() - t0

@@ -55,23 +55,28 @@ def test_verdicts_need_accuracy_and_speed_and_a_steady_run():
     assert [ln for ln in verdicts(unsteady, _profile(2.0)) if "standard-steady" in ln][0].endswith("NOT met")
 
 
-def test_the_error_splits_into_the_stopping_rule_and_the_rest_against_a_converged_solve():
-    from cellwet.bench.speed import STOKES_CONVERGED_CASE
+def test_the_error_splits_into_the_stopping_rule_the_grid_and_the_references_own_rule():
+    from cellwet.bench.speed import REFERENCE_CONVERGED_UM_PER_S, STOKES_CONVERGED_CASE
 
-    ref = REFERENCE_SPEED_UM_PER_S
-    base = [_row("paper", 20.0, 2.0, float("nan")), _row("standard-steady", 6.0, 216.0, ref * 1.015)]
-    conv = {**_row(STOKES_CONVERGED_CASE, 60.0, 206.0, ref * 0.987), "stokes_iterations_per_step": 17.8}
+    conv_ref = REFERENCE_CONVERGED_UM_PER_S
+    base = [_row("paper", 20.0, 2.0, float("nan")), _row("standard-steady", 6.0, 216.0, conv_ref * 1.015)]
+    conv = {**_row(STOKES_CONVERGED_CASE, 60.0, 206.0, conv_ref * 0.987), "stokes_iterations_per_step": 17.8}
     lines = verdicts(pd.DataFrame(base + [conv]), [])
     (split,) = [ln for ln in lines if ln.startswith("standard-steady's error, split")]
-    # 1.015 / 0.987 - 1 = +2.84%; the converged run -1.30% from the reference; 10x the wall
-    assert "the Stokes stopping rule +2.84%" in split and "the rest -1.30%" in split
-    assert "17.8 sweeps per step, 10.0x the wall, steady" in split and split.endswith(
-        "NOT within the target's 1% with the solve converged")
+    # 1.015 / 0.987 - 1 = +2.84%; the grid against accurate converged (not the unconverged
+    # reference: that would read -1.09%), -1.30%; the reference 0.02997 is 0.21% below 0.030032
+    assert "the Stokes stopping rule +2.84%, the grid -1.30% (against accurate converged, 0.030032)" in split
+    assert "the reference's own rule +0.21% (0.02997 against it)" in split
+    assert "17.8 sweeps per step, 10.0x the wall" in split and split.endswith(
+        "NOT within the target's 1% with both solves converged")
     # the converged run is no option for a shorter approach, and has no 400x line of its own
     assert not any(STOKES_CONVERGED_CASE in ln and ("option" in ln or "400x" in ln) for ln in lines)
-    near = {**conv, "speed_um_per_s": ref * 0.995}
+    near = {**conv, "speed_um_per_s": conv_ref * 0.995}
     (split,) = [ln for ln in verdicts(pd.DataFrame(base + [near]), []) if "split" in ln]
-    assert split.endswith(": within the target's 1% with the solve converged")
+    assert split.endswith(": within the target's 1% with both solves converged")
+    # a converged run that did not settle splits nothing
+    (split,) = [ln for ln in verdicts(pd.DataFrame(base + [{**conv, "steady": False}]), []) if "split" in ln]
+    assert split.endswith(": no split, the converged run is NOT steady") and "grid" not in split
 
 
 def test_fig2_sweep_verdict_needs_two_minutes_and_every_run_steady():

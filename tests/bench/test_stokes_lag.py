@@ -46,4 +46,5 @@ def test_the_quick_suite_runs_and_writes_its_table(tmp_path, capsys):
     assert list(df.columns) == list(COLUMNS) and len(df) == 2 * len(POINTS) + 4
     text = (out / "stokes.md").read_text()
     assert text.count("--quick (1 s of model time each, not a measurement)") == len(POINTS)
-    assert "converged" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "--quick (1 s of model time each, not a measurement): Fig. 2, A = 20 pN: default" in printed
