@@ -10,6 +10,7 @@ period and back down over the other half (no roll-back), instead of up and rolle
 ``--omega W``: the preconditioner's drag ``xi0 = max(drag) / W`` (over-relaxation, W < 2).
 ``--cg-after T``: the scene's own numerics for T s of model time, then on from that state with
 the KEY=VALUE overrides (e.g. ``stokes_method=cg stokes_tol=1e-3``).
+``--mask P``: each step's Stokes warm start set to 0 where phi <= P (outside the cell).
 ``--diagnose N``: instead of a run to the steady state, N steps and one more (with the overrides,
 e.g. ``stokes_tol=1e-9 stokes_max_iter=400``): the last solve's sweeps, relative residual and
 whether it converged, and where the velocity changed most from the step before.
@@ -52,6 +53,18 @@ def triangle(m: CellModel) -> None:
     m.step = swept
 
 
+def masked(m: CellModel, threshold: float) -> None:
+    step = m.step
+
+    def cut(state):
+        keep = state.phi > threshold
+        state.ux = np.where(keep, state.ux, 0.0)
+        state.uy = np.where(keep, state.uy, 0.0)
+        return step(state)
+
+    m.step = cut
+
+
 def warm(m: CellModel, direction: str) -> None:
     g = m.grid
     sh = m._sweep_shift_hat if direction == "up" else np.conj(m._sweep_shift_hat)
@@ -82,7 +95,8 @@ def diagnose(m: CellModel, steps: int) -> None:
 
 def main(argv):
     scene, rest = argv[0], argv[1:]
-    opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None}
+    opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None,
+            "--mask": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -116,6 +130,8 @@ def main(argv):
         triangle(m)
     if opts["--warm"]:
         warm(m, opts["--warm"])
+    if opts["--mask"]:
+        masked(m, float(opts["--mask"]))
     if opts["--diagnose"]:
         diagnose(m, int(opts["--diagnose"]))
         return
