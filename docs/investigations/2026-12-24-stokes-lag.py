@@ -11,6 +11,8 @@ period and back down over the other half (no roll-back), instead of up and rolle
 ``--cg-after T``: the scene's own numerics for T s of model time, then on from that state with
 the KEY=VALUE overrides (e.g. ``stokes_method=cg stokes_tol=1e-3``).
 ``--mask P``: each step's Stokes warm start set to 0 where phi <= P (outside the cell).
+``--arnoldi T``: after T s of model time, the 8 largest multipliers of one Richardson sweep,
+``I - P^{-1} L``, at that state (scipy's eigs), and where each mode's weight lies in phi.
 ``--diagnose N``: instead of a run to the steady state, N steps and one more (with the overrides,
 e.g. ``stokes_tol=1e-9 stokes_max_iter=400``): the last solve's sweeps, relative residual and
 whether it converged, and where the velocity changed most from the step before.
@@ -93,10 +95,36 @@ def diagnose(m: CellModel, steps: int) -> None:
           f"column {ix}, where phi = {s.phi[iy, ix]:.2g}; per row {rows.min():.2%} to {rows.max():.2%}")
 
 
+def sweep_modes(scene: str, sets: dict, t_s: float) -> None:
+    from scipy.sparse.linalg import LinearOperator, eigs
+
+    sc = build_scene(scene, preset_name="standard", sets={**sets, "max_time_s": t_s, "steady_window_s": 1e3})
+    m = CellModel(sc.params, sc.numerics)
+    s, _ = run(m)
+    _, drag = m._phase(s)
+    op, pre = m.operator(s.phi, drag), m.precond
+    shape = m.grid.shape
+    n = shape[0] * shape[1]
+
+    def sweep(v):
+        ux, uy = v[:n].reshape(shape), v[n:].reshape(shape)
+        dx, dy = pre.apply(*op.apply(ux, uy))
+        return np.concatenate([(ux - dx).ravel(), (uy - dy).ravel()])
+
+    vals, vecs = eigs(LinearOperator((2 * n, 2 * n), matvec=sweep, dtype=float), k=8, which="LM",
+                      maxiter=5000, tol=1e-6)
+    for i in np.argsort(-np.abs(vals)):
+        w = (vecs[:n, i].real ** 2 + vecs[n:, i].real ** 2).reshape(shape)
+        w /= w.sum()
+        print(f"multiplier {vals[i].real:.6f}: weight where phi > 0.5 {w[s.phi > 0.5].sum():.2f}, "
+              f"1e-3 < phi <= 0.5 {w[(s.phi > 1e-3) & (s.phi <= 0.5)].sum():.2f}, phi <= 1e-3 "
+              f"{w[s.phi <= 1e-3].sum():.2f}")
+
+
 def main(argv):
     scene, rest = argv[0], argv[1:]
     opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None,
-            "--mask": None}
+            "--mask": None, "--arnoldi": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -134,6 +162,9 @@ def main(argv):
         masked(m, float(opts["--mask"]))
     if opts["--diagnose"]:
         diagnose(m, int(opts["--diagnose"]))
+        return
+    if opts["--arnoldi"]:
+        sweep_modes(scene, sets, float(opts["--arnoldi"]))
         return
     t0 = time.perf_counter()
     state, record = run(m, start)
