@@ -11,6 +11,8 @@ period and back down over the other half (no roll-back), instead of up and rolle
 ``--cg-after T``: the scene's own numerics for T s of model time, then on from that state with
 the KEY=VALUE overrides (e.g. ``stokes_method=cg stokes_tol=1e-3``).
 ``--mask P``: each step's Stokes warm start set to 0 where phi <= P (outside the cell).
+``--scaled F``: the preconditioner scaled by phi, ``S^(-1/2) P^{-1} S^(-1/2)`` with
+``S = max(phi, drag / xi0, F)`` (so that where phi is small a sweep is not too short).
 ``--arnoldi T``: after T s of model time, the 8 largest multipliers of one Richardson sweep,
 ``I - P^{-1} L``, at that state (scipy's eigs), and where each mode's weight lies in phi.
 ``--diagnose N``: instead of a run to the steady state, N steps and one more (with the overrides,
@@ -65,6 +67,27 @@ def masked(m: CellModel, threshold: float) -> None:
         return step(state)
 
     m.step = cut
+
+
+def scaled(m: CellModel, floor: float) -> None:
+    plain, xi0 = m.precond, float(m.drag.max())
+
+    class Scaled:
+        s = None
+
+        def apply(self, rx, ry):
+            zx, zy = plain.apply(self.s * rx, self.s * ry)
+            return self.s * zx, self.s * zy
+
+    m.precond = pre = Scaled()
+    step = m.step
+
+    def with_scale(state):
+        _, drag = m._phase(state)
+        pre.s = 1.0 / np.sqrt(np.maximum(np.maximum(state.phi, drag / xi0), floor))
+        return step(state)
+
+    m.step = with_scale
 
 
 def warm(m: CellModel, direction: str) -> None:
@@ -124,7 +147,7 @@ def sweep_modes(scene: str, sets: dict, t_s: float) -> None:
 def main(argv):
     scene, rest = argv[0], argv[1:]
     opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None,
-            "--mask": None, "--arnoldi": None}
+            "--mask": None, "--arnoldi": None, "--scaled": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -160,6 +183,9 @@ def main(argv):
         warm(m, opts["--warm"])
     if opts["--mask"]:
         masked(m, float(opts["--mask"]))
+    if opts["--scaled"]:
+        m = CellModel(sc.params, sc.numerics, kernel="plain")  # its sweep takes the preconditioner as given
+        scaled(m, float(opts["--scaled"]))
     if opts["--diagnose"]:
         diagnose(m, int(opts["--diagnose"]))
         return
