@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "cellwet"
 
 # a part may import the parts of lower rank (and itself); cellwet/__init__ (CellwetError,
 # __version__) is below everything
-RANK = {"outputs": 0, "progress": 0,
+RANK = {"outputs": 0, "progress": 0, "parallel": 0,
         "sim": 1, "theory": 1, "analysis": 1, "stats": 1,
         "synth": 2, "report": 2, "fit": 2,
         "workflows": 3, "paper": 3, "bench": 3,
