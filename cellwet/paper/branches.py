@@ -49,19 +49,20 @@ COLUMNS = ["reading", "branch", "h_um", "speed_um_per_s", "effective_height_um",
            "map_evaluations", "stability_map_evaluations", "wall_s"]
 
 
-def _seen_on_map(family, x, h_um: float, st, k: int) -> tuple[float, bool | None]:
+def _seen_on_map(family, x, h_um: float, st, k: int, *, g0) -> tuple[float, bool | None]:
     """Arnoldi's multiplier k checked on the nonlinear map: a real one by :func:`power_check` (two maps
     of its mode), a complex pair by :func:`pair_check` (the plane of its vector's real and imaginary
     parts mapped, within 10% residual). Returns the modulus the map shows and whether it is within 5%
-    of Arnoldi's (None where the pair spans no plane)."""
+    of Arnoldi's (None where the pair spans no plane). ``g0``: ``x``'s image under the map
+    (:func:`cellwet.sim.branches.image`)."""
     from cellwet.sim.branches import pair_check, power_check
 
     mu = complex(st.mu[k])
     if abs(mu.imag) < 1e-6 * max(abs(mu), 1e-300):
-        seen = power_check(family, x, h_um, st.modes[k])
+        seen = power_check(family, x, h_um, st.modes[k], g0=g0)
         return seen, bool(abs(seen / mu.real - 1) < 0.05)
     try:
-        pair, residual = pair_check(family, x, h_um, st.vectors[:, k])
+        pair, residual = pair_check(family, x, h_um, st.vectors[:, k], g0=g0)
     except CellwetError:
         return math.nan, None
     return abs(pair), bool(abs(abs(pair) / abs(mu) - 1) < 0.05 and residual < 0.1)
@@ -77,14 +78,15 @@ def _odd_seed(family, x: np.ndarray) -> np.ndarray:
 
 
 def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
-    from cellwet.sim.branches import odd_power_iteration, stability
+    from cellwet.sim.branches import image, odd_power_iteration, stability
 
     o = family.observe(point.x, point.lam)
     family.settle_velocity(point.x, point.lam)  # the map of this point (its own velocity start)
+    g0 = image(family, point.x, point.lam)  # the base of every check on the map below
     for attempt, (fd, seed) in enumerate(((1e-6, 0), (1e-5, 1))):
         st = stability(family, point.x, point.lam, count=count, fd_rel_step=fd, seed=seed)
         mu0 = complex(st.mu[0])
-        power, confirmed = _seen_on_map(family, point.x, point.lam, st, 0)
+        power, confirmed = _seen_on_map(family, point.x, point.lam, st, 0, g0=g0)
         if confirmed:
             break
         if attempt == 0:  # once more, with a larger difference step and another start vector
@@ -95,7 +97,7 @@ def _row(family, point, reading: str, branch: str, *, count: int, wall0: float):
     if branch == "symmetric":  # the odd subspace measured on the map itself, whatever Arnoldi found
         start = st.modes[int(np.flatnonzero(odd)[0])] if odd.any() else _odd_seed(family, point.x)
         try:
-            mu_odd, spread = odd_power_iteration(family, point.x, point.lam, start)
+            mu_odd, spread = odd_power_iteration(family, point.x, point.lam, start, g0=g0)
         except CellwetError as exc:
             log.info("branches %s: h = %.3f um: no odd power iteration (%s)", reading, point.lam, exc)
     ratio = o["contact_bottom_um"] / o["contact_top_um"] if o["contact_top_um"] > 0 else math.inf
@@ -302,7 +304,7 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
     only. Returns one row per crossing (:data:`BIFURCATION_COLUMNS`), its ``evidence`` every
     evaluation's rate, multiplier and how it was confirmed."""
     from cellwet.sim.bifurcation import crossing_kind, locate_crossing, stability_changes
-    from cellwet.sim.branches import approach, odd_power_iteration, solve_at, stability
+    from cellwet.sim.branches import approach, image, odd_power_iteration, solve_at, stability
 
     known = [(p.lam, p.x) for p, _st in states]
     out = []
@@ -336,6 +338,7 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
                     raise CellwetError("; ".join(failed) or "no state to start from")
                 known.append((p.lam, p.x))
                 family.settle_velocity(p.x, h_um)
+                g0 = image(family, p.x, h_um)
                 st = stability(family, p.x, h_um, count=count)
                 sel = np.flatnonzero((st.odd_fraction > 0.5) == odd)
                 if not len(sel):
@@ -345,11 +348,11 @@ def locate_bifurcations(family, rows: list[dict], states: list, reading: str, *,
                 rate = float(st.growth_rate_per_s[k])
                 real = abs(mu.imag) < 1e-6 * abs(mu)
                 if odd:  # the odd subspace on the map itself first (it stays odd); Arnoldi where that does not settle
-                    mu_p, spread = odd_power_iteration(family, p.x, h_um, st.modes[k])
+                    mu_p, spread = odd_power_iteration(family, p.x, h_um, st.modes[k], g0=g0)
                     if spread <= POWER_SPREAD_TOL:
                         return _note_rate(complex(mu_p), math.log(mu_p) / family.period_s, h_um,
                                           "power iteration on the map")
-                seen, confirmed = _seen_on_map(family, p.x, h_um, st, k)
+                seen, confirmed = _seen_on_map(family, p.x, h_um, st, k, g0=g0)
                 if not confirmed:
                     raise CellwetError(f"the {what} multiplier {abs(mu):.4f}{'' if real else ' (a complex pair)'} "
                                        f"not confirmed on the map ({seen:.4f})"

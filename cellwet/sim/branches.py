@@ -244,15 +244,23 @@ def stability(family: ChamberFamily, x: np.ndarray, h_um: float, *, count: int =
     return Stability(spec.growth_rate_per_s, spec.mu, odd, modes, spec.map_evaluations, spec.vectors)
 
 
+def image(family: ChamberFamily, x: np.ndarray, h_um: float) -> np.ndarray:
+    """``G(x)``: ``x`` mapped once by the unprojected map at h, the base point of the checks on the map
+    (:func:`power_check`, :func:`pair_check`, :func:`odd_power_iteration`); compute it once per state
+    and start (:meth:`ChamberFamily.settle_velocity`) and pass it to each."""
+    return family.with_symmetry(False)(np.asarray(x, dtype=float).ravel(), h_um)[0]
+
+
 def pair_check(family: ChamberFamily, x: np.ndarray, h_um: float, vector: np.ndarray, *,
-               amplitude: float = 1e-4) -> tuple[complex, float]:
+               amplitude: float = 1e-4, g0: np.ndarray | None = None) -> tuple[complex, float]:
     """A complex pair of multipliers measured on the nonlinear map itself: for Arnoldi's eigenvector
     ``v = v_r + i v_i`` (J v = mu v), the plane of v_r and v_i is invariant, ``J [v_r v_i] = [v_r v_i] B``
     with B's eigenvalues mu and its conjugate. The map gives ``J v_r`` and ``J v_i`` by one-sided
     differences (``x + a v_r``, ``x + a v_i``, with ``a`` the amplitude of the larger part's largest
     entry); B is their least-squares fit on the plane. Returns B's eigenvalue of positive imaginary
     part and the fit's relative residual (near 0 where the plane is invariant on the map; an Arnoldi
-    pair the map does not reproduce is not to be trusted)."""
+    pair the map does not reproduce is not to be trusted). ``g0``: ``x``'s image under the unprojected
+    map (:func:`image`), where the caller has it; else it is mapped here."""
     full = family.with_symmetry(False)
     v = np.asarray(vector).ravel()
     plane = np.stack([np.real(v), np.imag(v)], axis=1)
@@ -261,7 +269,7 @@ def pair_check(family: ChamberFamily, x: np.ndarray, h_um: float, vector: np.nda
         raise CellwetError("pair_check: the vector's real and imaginary parts span no plane (a real mode)")
     plane = plane / scale
     x = np.asarray(x, dtype=float).ravel()
-    g0 = full(x, h_um)[0]
+    g0 = image(family, x, h_um) if g0 is None else g0
     images = np.stack([(full(x + amplitude * plane[:, j], h_um)[0] - g0) / amplitude for j in range(2)], axis=1)
     b, *_ = np.linalg.lstsq(plane, images, rcond=None)
     residual = float(np.linalg.norm(images - plane @ b) / max(np.linalg.norm(images), 1e-300))
@@ -270,14 +278,15 @@ def pair_check(family: ChamberFamily, x: np.ndarray, h_um: float, vector: np.nda
 
 
 def power_check(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndarray, *, amplitude: float = 1e-4,
-                maps: int = 2) -> float:
+                maps: int = 2, g0: np.ndarray | None = None) -> float:
     """The multiplier of ``mode`` measured on the nonlinear map itself: ``x + a mode`` mapped
     ``maps`` times, the growth of its projection on the mode per map (last map). An Arnoldi
-    multiplier that this does not reproduce is not to be trusted (a real mode only)."""
+    multiplier that this does not reproduce is not to be trusted (a real mode only). ``g0`` as in
+    :func:`pair_check`."""
     full = family.with_symmetry(False)
     m = np.asarray(mode, dtype=float).ravel()
     m = m / float(np.abs(m).max())
-    g0 = full(np.asarray(x, dtype=float), h_um)[0]
+    g0 = image(family, x, h_um) if g0 is None else g0
     z, prev, ratio = np.asarray(x, dtype=float) + amplitude * m, amplitude, float("nan")
     for _ in range(int(maps)):
         z = full(z, h_um)[0]
@@ -287,14 +296,16 @@ def power_check(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndar
 
 
 def odd_power_iteration(family: ChamberFamily, x: np.ndarray, h_um: float, mode: np.ndarray, *,
-                        amplitude: float = 1e-4, maps: int = 20) -> tuple[float, float]:
+                        amplitude: float = 1e-4, maps: int = 20, g0: np.ndarray | None = None
+                        ) -> tuple[float, float]:
     """The leading odd multiplier of a mirror-symmetric state ``x`` by power iteration on the map
     itself. The map commutes with the mirror M, so the odd part of a perturbation stays odd: from
     ``m_0`` (``mode``'s odd part), each map takes ``d_k = odd(G(x + a m_k) - G(x)) / a``,
     ``mu_k = ||d_k|| / ||m_k||`` and ``m_{k+1} = d_k / ||d_k||`` (``odd(p) = (p - M p) / 2``; the
     amplitude ``a`` is reset every map, so the iteration stays where the map is linear). Returns the
     last ``mu_k`` and its spread over the last three maps (``max |mu_k / mu_last - 1|``): a
-    real leading odd multiplier has converged where the spread is small; a complex pair does not."""
+    real leading odd multiplier has converged where the spread is small; a complex pair does not.
+    ``g0`` as in :func:`pair_check`."""
     full = family.with_symmetry(False)
     x = np.asarray(x, dtype=float).ravel()
     shape = (family.ny, -1)
@@ -308,7 +319,7 @@ def odd_power_iteration(family: ChamberFamily, x: np.ndarray, h_um: float, mode:
     if norm == 0.0:
         raise CellwetError("odd_power_iteration: the start has no odd part")
     m = m / norm
-    g0 = full(x, h_um)[0]
+    g0 = image(family, x, h_um) if g0 is None else g0
     mus = []
     for _ in range(int(maps)):
         d = odd(full(x + amplitude * m, h_um)[0] - g0) / amplitude

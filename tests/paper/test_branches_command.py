@@ -78,8 +78,9 @@ def test_the_pitchfork_is_located_between_two_confirmed_heights(monkeypatch):
     monkeypatch.setattr(sb, "approach", lambda fam, h, **kw: np.full(16, h))
     monkeypatch.setattr(sb, "solve_at", lambda fam, x0, h: SimpleNamespace(lam=h, x=np.full(16, h)))
     monkeypatch.setattr(sb, "stability", lambda fam, x, h, count=4: _fake_stability(h))
-    monkeypatch.setattr(sb, "power_check", lambda fam, x, h, mode: math.exp(0.2 * (h - 4.63) * 5.0))
-    monkeypatch.setattr(sb, "odd_power_iteration", lambda fam, x, h, mode: (1.0, 1.0))  # never settles
+    monkeypatch.setattr(sb, "image", lambda fam, x, h: None)  # the checks below are fakes: no base image
+    monkeypatch.setattr(sb, "power_check", lambda fam, x, h, mode, g0=None: math.exp(0.2 * (h - 4.63) * 5.0))
+    monkeypatch.setattr(sb, "odd_power_iteration", lambda fam, x, h, mode, g0=None: (1.0, 1.0))  # never settles
     hs = [4.0, 5.0, 6.0, 7.0]
     states = [(SimpleNamespace(lam=h, x=np.full(16, h)), _fake_stability(h)) for h in hs]
     rows = [{"h_um": h, "verified": True} for h in hs]
@@ -106,13 +107,14 @@ def test_the_pitchfork_is_located_between_two_confirmed_heights(monkeypatch):
     assert (bif[0]["h_low_um"], bif[0]["h_high_um"]) == (4.0, 5.0)
     del rows[1]["odd_multiplier_on_map"], rows[1]["odd_power_spread"]
     # Arnoldi's odd multiplier not seen on the map: the odd part's power iteration on the map decides
-    monkeypatch.setattr(sb, "power_check", lambda fam, x, h, mode: 5.0)
-    monkeypatch.setattr(sb, "odd_power_iteration", lambda fam, x, h, mode: (math.exp(0.2 * (h - 4.61) * 5.0), 1e-3))
+    monkeypatch.setattr(sb, "power_check", lambda fam, x, h, mode, g0=None: 5.0)
+    monkeypatch.setattr(sb, "odd_power_iteration",
+                        lambda fam, x, h, mode, g0=None: (math.exp(0.2 * (h - 4.61) * 5.0), 1e-3))
     rows[1]["verified"] = True
     bif = pb.locate_bifurcations(_FakeFamily(), rows, states, "unit", lam_tol_um=1e-3, notes=[])
     assert bif[0]["located"] and bif[0]["h_um"] == pytest.approx(4.61, abs=2e-3)
     # ... and where that does not settle either, the search ends with the bracket it has
-    monkeypatch.setattr(sb, "odd_power_iteration", lambda fam, x, h, mode: (1.2, 0.3))
+    monkeypatch.setattr(sb, "odd_power_iteration", lambda fam, x, h, mode, g0=None: (1.2, 0.3))
     bif = pb.locate_bifurcations(_FakeFamily(), rows, states, "unit", lam_tol_um=1e-3, notes=[])
     assert not bif[0]["located"] and "did not settle" in bif[0]["message"]
     assert (bif[0]["h_low_um"], bif[0]["h_high_um"]) == (4.0, 5.0)

@@ -154,3 +154,35 @@ def test_a_complex_pair_is_measured_on_the_map_from_its_eigenvector():
     assert pair_check(fam, fam.x_star, 6.0, wrong)[1] > 0.05
     with pytest.raises(CellwetError, match="real mode"):
         pair_check(fam, fam.x_star, 6.0, np.real(v[:, k]))
+
+
+class _CountingFamily(_RotatingFamily):
+    """The rotating map, counting its calls."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = 0
+
+    def __call__(self, x, h_um):
+        self.calls += 1
+        return super().__call__(x, h_um)
+
+
+def test_the_checks_on_the_map_take_the_states_image_once_for_all_and_give_the_same_answers():
+    from cellwet.sim.branches import image, power_check
+
+    fam = _CountingFamily()
+    w, v = np.linalg.eig(fam.a)
+    k = int(np.argmax(np.abs(w)))
+    start = np.real(v[:, k])
+    alone = (pair_check(fam, fam.x_star, 6.0, v[:, k]), power_check(fam, fam.x_star, 6.0, start),
+             odd_power_iteration(fam, fam.x_star, 6.0, start.reshape(fam.ny, fam.nx) - mirror(
+                 start.reshape(fam.ny, fam.nx))))
+    calls_alone = fam.calls
+    fam.calls = 0
+    g0 = image(fam, fam.x_star, 6.0)
+    shared = (pair_check(fam, fam.x_star, 6.0, v[:, k], g0=g0), power_check(fam, fam.x_star, 6.0, start, g0=g0),
+              odd_power_iteration(fam, fam.x_star, 6.0, start.reshape(fam.ny, fam.nx) - mirror(
+                  start.reshape(fam.ny, fam.nx)), g0=g0))
+    assert shared == alone  # the same numbers, bit for bit
+    assert calls_alone - fam.calls == 2  # three images of x mapped before, one now
