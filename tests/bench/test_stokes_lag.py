@@ -1,6 +1,7 @@
 """``cellwet bench --suite stokes``: the Stokes stopping rule against the converged iteration."""
 
 import pandas as pd
+import pytest
 
 from cellwet.bench.stokes_lag import COLUMNS, POINTS, lag_verdicts, placement_cases, stokes_cases
 from cellwet.cli import main
@@ -39,6 +40,7 @@ def test_the_cases_cover_every_point_both_ways_and_the_placements_span_one_row()
     assert all(c[3]["face_sweep_period_s"] == 0.0 for c in placement_cases(0.4, quick=True))
 
 
+@pytest.mark.slow  # 16 processes' runs, about 10 s: beside the quick speed and map suites (docs/testing.md)
 def test_the_quick_suite_runs_and_writes_its_table(tmp_path, capsys):
     out = tmp_path / "b"
     assert main(["bench", "--suite", "stokes", "--quick", "--jobs", "1", "--out", str(out)]) == 0
