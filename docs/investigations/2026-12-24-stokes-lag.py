@@ -18,6 +18,11 @@ the KEY=VALUE overrides (e.g. ``stokes_method=cg stokes_tol=1e-3``).
 ``--diagnose N``: instead of a run to the steady state, N steps and one more (with the overrides,
 e.g. ``stokes_tol=1e-9 stokes_max_iter=400``): the last solve's sweeps, relative residual and
 whether it converged, and where the velocity changed most from the step before.
+``--periodic B``: each step's warm start ``u_(n-1) + B (u_(n-N) - u_(n-N-1))``, the change the same
+sweep step made one period before; prints the mean relative residual of the warm start with and
+without it (every 10th step after 150 s).
+``--filter F``: the Stokes forcing's Fourier modes above F of Nyquist in x or y set to 0 (the plain
+step).
 Each option is a patch of this one model, not cellwet's: none was adopted.
 """
 
@@ -103,6 +108,70 @@ def warm(m: CellModel, direction: str) -> None:
     m.step = shifted
 
 
+def periodic(m: CellModel, beta: float) -> None:
+    """Each step's warm start u_(n-1) + beta (u_(n-N) - u_(n-N-1)): the change the same sweep step
+    made one period before (on the periodic orbit the two changes are equal)."""
+    step, recentre, advance = m.step, m._recentre, m._advance_sweep
+    hist: dict = {}
+    prev: list = []
+
+    def roll(shift, axis):
+        for k, (a, b) in hist.items():
+            hist[k] = (np.roll(a, shift, axis=axis), np.roll(b, shift, axis=axis))
+        prev[:] = [np.roll(a, shift, axis=axis) for a in prev]
+
+    def rec(state, x_c):
+        g = m.grid
+        shift = int(round((x_c - 0.5 * g.lx_um) / g.dx))
+        if shift:
+            roll(-shift, 1)
+        recentre(state, x_c)
+
+    def adv(state):
+        advance(state)
+        if m.sweep_steps and state.sweep_step == 0:
+            roll(-1, 0)
+
+    m._recentre, m._advance_sweep = rec, adv
+
+    def stepped(state):
+        k = state.sweep_step
+        prev[:] = [state.ux, state.uy]
+        if k in hist and state.t_s > 150 and state.step % 10 == 0:
+            r0 = m.solve_velocity(state, max_iter=1)[0].residual
+            w = State(state.phi, state.ux + beta * hist[k][0], state.uy + beta * hist[k][1], state.t_s,
+                      state.step, state.frame_offset_um, state.x_c_lab_um, state.sweep_step)
+            r1 = m.solve_velocity(w, max_iter=1)[0].residual
+            RES.append((r0, r1))
+        if k in hist:
+            state = State(state.phi, state.ux + beta * hist[k][0], state.uy + beta * hist[k][1], state.t_s,
+                          state.step, state.frame_offset_um, state.x_c_lab_um, state.sweep_step)
+        new, info = step(state)
+        hist[k] = (new.ux - prev[0], new.uy - prev[1])
+        return new, info
+
+    m.step = stepped
+
+
+RES: list = []
+
+
+def filtered(m: CellModel, fraction: float) -> None:
+    """The Stokes forcing F low-pass filtered: its Fourier modes with |k_x| or |k_y| above
+    ``fraction`` of Nyquist set to 0 (2/3: the dealiasing rule); the plain step only."""
+    g = m.grid
+    kx = np.abs(np.fft.rfftfreq(g.nx) * 2)[None, :]
+    ky = np.abs(np.fft.fftfreq(g.ny) * 2)[:, None]
+    keep = ((kx <= fraction) & (ky <= fraction)).astype(float)
+    forces = m.forces
+
+    def smooth(*a, **k):
+        fx, fy, area = forces(*a, **k)
+        return g.real(keep * g.hat(fx)), g.real(keep * g.hat(fy)), area
+
+    m.forces = smooth
+
+
 def diagnose(m: CellModel, steps: int) -> None:
     s = m.initial_state()
     for _ in range(steps):
@@ -147,7 +216,8 @@ def sweep_modes(scene: str, sets: dict, t_s: float) -> None:
 def main(argv):
     scene, rest = argv[0], argv[1:]
     opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None,
-            "--mask": None, "--arnoldi": None, "--scaled": None}
+            "--mask": None, "--arnoldi": None, "--scaled": None, "--periodic": None,
+            "--filter": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -181,11 +251,16 @@ def main(argv):
         triangle(m)
     if opts["--warm"]:
         warm(m, opts["--warm"])
+    if opts["--periodic"]:
+        periodic(m, float(opts["--periodic"]))
     if opts["--mask"]:
         masked(m, float(opts["--mask"]))
     if opts["--scaled"]:
         m = CellModel(sc.params, sc.numerics, kernel="plain")  # its sweep takes the preconditioner as given
         scaled(m, float(opts["--scaled"]))
+    if opts["--filter"]:
+        m = CellModel(sc.params, sc.numerics, kernel="plain")  # the fused step computes its own forces
+        filtered(m, float(opts["--filter"]))
     if opts["--diagnose"]:
         diagnose(m, int(opts["--diagnose"]))
         return
@@ -199,6 +274,10 @@ def main(argv):
     print(f"{scene} {sets} warm={opts['--warm']} triangle={opts['--triangle']} omega={omega}: "
           f"v {r['speed_um_per_s']:.6f} um/s, H_eff {r['effective_height_um']:.4f} um, steady {record.steady} "
           f"at {state.t_s:.1f} s, {record.wall_s:.1f} s wall, {r['stokes_iterations_per_step']:.2f} sweeps per step")
+    if RES:
+        r = np.array(RES)
+        print(f"warm start's relative residual, mean of {len(r)} steps after 150 s: u_(n-1) {r[:, 0].mean():.3e}, "
+              f"with the period's change {r[:, 1].mean():.3e}")
 
 
 if __name__ == "__main__":
