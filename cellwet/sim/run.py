@@ -599,17 +599,9 @@ def save_checkpoint(path: Path, state: State, record: RunRecord, *, settings: di
     atomic_write_bytes(path, buf.getvalue())
 
 
-def checkpoint_settings(path: Path) -> dict | None:
-    """The ``params`` and ``numerics`` a checkpoint was written with (None for one written
-    without them, by an earlier release)."""
-    import json
-
-    with np.load(path) as z:
-        s = json.loads(str(z["meta"])).get("settings")
-    return s if isinstance(s, dict) else None
-
-
-def load_checkpoint(path: Path) -> tuple[State, RunRecord]:
+def read_checkpoint(path: Path) -> tuple[State, RunRecord, dict | None]:
+    """The state, the samples and the ``settings`` (None for a checkpoint written without them, by
+    an earlier release), from one read of the file."""
     import json
 
     with np.load(path) as z:
@@ -618,7 +610,19 @@ def load_checkpoint(path: Path) -> tuple[State, RunRecord]:
                       meta.get("x_c_lab_um"), meta.get("sweep_step", 0))
     rec = RunRecord(samples=[Sample(**s) for s in meta["samples"]],
                     max_area_drift=meta["max_area_drift"])
-    return state, rec
+    settings = meta.get("settings")
+    return state, rec, settings if isinstance(settings, dict) else None
+
+
+def checkpoint_settings(path: Path) -> dict | None:
+    """The ``params`` and ``numerics`` a checkpoint was written with (None for one written
+    without them, by an earlier release)."""
+    return read_checkpoint(path)[2]
+
+
+def load_checkpoint(path: Path) -> tuple[State, RunRecord]:
+    """The state and samples of a checkpoint (:func:`read_checkpoint` without its settings)."""
+    return read_checkpoint(path)[:2]
 
 
 def default_observers(model: CellModel, *, progress: bool = False, checkpoint: Path | None = None,

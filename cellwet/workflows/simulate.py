@@ -22,7 +22,7 @@ from cellwet.report.sim_plots import plot_shape
 from cellwet.sim.model import CellModel
 from cellwet.sim.params import check_memory, check_run_length
 from cellwet.sim.results import fields_npz, summarise, timeseries_frame
-from cellwet.sim.run import SimulationError, checkpoint_settings, default_observers, load_checkpoint, run
+from cellwet.sim.run import SimulationError, default_observers, read_checkpoint, run
 from cellwet.sim.scene import Scene
 
 
@@ -56,25 +56,30 @@ def simulate_scene(scene: Scene, out: str | Path, *, force: bool = False, resume
     if not (math.isfinite(checkpoint_every_s) and checkpoint_every_s > 0):
         raise CellwetError(f"--checkpoint-every-s: expected a finite positive number of seconds, got "
                            f"{checkpoint_every_s!r}")
-    # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from)
+    # kept: a stopped run's diagnosis, and an interrupted run's checkpoint (to --resume from); the
+    # check reads each candidate, and the one adopted is not read again (the lock holds it meanwhile)
+    read: dict[Path, tuple] = {}
     od = OutDir(out, force=force, command="simulate", keep_on=(SimulationError,),
                 keep_if=lambda tmp: (tmp / CHECKPOINT).exists(), resume=resume, adopt=(CHECKPOINT,),
-                adopt_check=lambda _name, f: _checkpoint_refusal(f, scene))
+                adopt_check=lambda _name, f: _checkpoint_refusal(f, scene, read))
     if resume:
         lock = claim(out)  # held over the check and the run: the finished folder cannot change meanwhile
         try:
             if not force and (Path(out) / "summary.json").exists():
                 return _finished(scene, Path(out))
-            return _run_staged(scene, od, out, progress=progress, checkpoint_every_s=checkpoint_every_s)
+            return _run_staged(scene, od, out, progress=progress, checkpoint_every_s=checkpoint_every_s,
+                               read=read)
         finally:
             release_lock(lock)
-    return _run_staged(scene, od, out, progress=progress, checkpoint_every_s=checkpoint_every_s)
+    return _run_staged(scene, od, out, progress=progress, checkpoint_every_s=checkpoint_every_s, read=read)
 
 
-def _run_staged(scene: Scene, od: OutDir, out, *, progress: bool, checkpoint_every_s: float) -> dict[str, Any]:
+def _run_staged(scene: Scene, od: OutDir, out, *, progress: bool, checkpoint_every_s: float,
+                read: dict) -> dict[str, Any]:
     try:
         with od as tmp:
-            return _simulate_into(scene, tmp, od=od, progress=progress, checkpoint_every_s=checkpoint_every_s)
+            return _simulate_into(scene, tmp, od=od, progress=progress, checkpoint_every_s=checkpoint_every_s,
+                                  read=read)
     except SimulationError as exc:
         if od.committed_to is not None and od.committed_to != od.path:
             raise SimulationError(f"{exc}; the previous results in {out} are kept") from None
@@ -132,7 +137,7 @@ def _t(v) -> str:
 
 
 def _simulate_into(scene: Scene, out: Path, *, od: OutDir, progress: bool,
-                   checkpoint_every_s: float) -> dict[str, Any]:
+                   checkpoint_every_s: float, read: dict) -> dict[str, Any]:
     model = CellModel(scene.params, scene.numerics)
     ckpt = out / CHECKPOINT
     state = record = None
@@ -143,7 +148,8 @@ def _simulate_into(scene: Scene, out: Path, *, od: OutDir, progress: bool,
             print(f"cellwet simulate: --resume: no checkpoint in {od.path} nor in a staging folder of a "
                   "killed run beside it; starting at t = 0", file=sys.stderr, flush=True)
         else:
-            state, record = _load_checked(ckpt, src, model, scene)
+            state, record = read[src] if src in read else _read_checked(ckpt, src, scene)
+            _check_grid(state, src, model)
             resumed_from = state.t_s
             print(f"cellwet simulate: resuming from {src} at t = {state.t_s:.2f} s (step {state.step})",
                   file=sys.stderr, flush=True)
@@ -169,35 +175,33 @@ def _simulate_into(scene: Scene, out: Path, *, od: OutDir, progress: bool,
     return summary
 
 
-def _checkpoint_refusal(ckpt: Path, scene: Scene) -> str | None:
+def _checkpoint_refusal(ckpt: Path, scene: Scene, read: dict) -> str | None:
     """Why checkpoint ``ckpt`` cannot be continued as a run of ``scene`` (one line naming it), or
-    None when it can."""
+    None when it can (its state and samples then kept in ``read[ckpt]``)."""
     try:
-        _read_checked(ckpt, ckpt, scene)
+        read[ckpt] = _read_checked(ckpt, ckpt, scene)
     except CellwetError as exc:
         return str(exc)
     return None
 
 
-def _load_checked(ckpt: Path, shown: Path, model: CellModel, scene: Scene):
-    """The state and record of checkpoint ``ckpt`` (found at ``shown``), refused in one line
-    naming it when it is damaged, records no settings, or is of another grid or other settings."""
-    state, record = _read_checked(ckpt, shown, scene)
+def _check_grid(state, shown: Path, model: CellModel) -> None:
+    """Refuse, in one line naming it, a checkpoint (found at ``shown``) of another grid."""
     if state.phi.shape != model.grid.shape:
         raise CellwetError(f"checkpoint {shown}: grid {state.phi.shape} does not "
                            f"match the scene's {model.grid.shape}")
-    return state, record
 
 
 def _read_checked(ckpt: Path, shown: Path, scene: Scene):
-    """:func:`_load_checked` but for the grid."""
+    """The state and record of checkpoint ``ckpt`` (found at ``shown``), refused in one line
+    naming it when it is damaged, records no settings, or is of other settings (the grid:
+    :func:`_check_grid`)."""
     try:
         with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
             bad = z.testzip()
             if bad is not None or "meta.npy" not in z.namelist():
                 raise ValueError(f"member {bad or 'meta.npy'} is damaged or missing")
-        state, record = load_checkpoint(ckpt)
-        written_by = checkpoint_settings(ckpt)
+        state, record, written_by = read_checkpoint(ckpt)
     except Exception as exc:
         raise CellwetError(f"checkpoint {shown}: corrupt or unreadable "
                            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "

@@ -198,6 +198,20 @@ def test_a_checkpoint_without_settings_is_refused_naming_it(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] is None
 
 
+def test_a_resume_loads_its_checkpoint_once_for_the_state_the_samples_and_the_settings(tmp_path, monkeypatch):
+    import cellwet.sim.run as sim_run
+
+    out = tmp_path / "o"
+    t_s = sim_run.load_checkpoint(_checkpoint(out / "checkpoint.npz", adhesion_pN=20.0))[0].t_s
+    loads = []
+    real_load = np.load
+    monkeypatch.setattr(sim_run.np, "load", lambda *a, **k: loads.append(a[0]) or real_load(*a, **k))
+    assert main(["simulate", *DRAFT, "--set", "adhesion_pN=20", "--set", "max_time_s=1.5", "--resume",
+                 "--out", str(out)]) == 0
+    assert [Path(p).name for p in loads] == ["checkpoint.npz"]
+    assert t_s > 0.5 and json.loads((out / "summary.json").read_text())["resumed_from_t_s"] == t_s
+
+
 def test_a_staging_folder_without_an_owner_file_is_never_continued(tmp_path, capsys):
     # an old-style checkpoint of a 20 pN run in a staging folder that records no owner (an earlier
     # release's): never taken for this run's, nor deleted by the resume
