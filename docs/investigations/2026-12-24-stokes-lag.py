@@ -21,6 +21,7 @@ whether it converged, and where the velocity changed most from the step before.
 ``--periodic B``: each step's warm start ``u_(n-1) + B (u_(n-N) - u_(n-N-1))``, the change the same
 sweep step made one period before; prints the mean relative residual of the warm start with and
 without it (every 10th step after 150 s).
+``--floor F``: the Stokes viscosity ``eta max(phi, F)`` (the plain step).
 ``--filter F``: the Stokes forcing's Fourier modes above F of Nyquist in x or y set to 0 (the plain
 step).
 Each option is a patch of this one model, not cellwet's: none was adopted.
@@ -172,6 +173,15 @@ def filtered(m: CellModel, fraction: float) -> None:
     m.forces = smooth
 
 
+def floored(m: CellModel, floor: float) -> None:
+    """The Stokes viscosity ``eta max(phi, floor)`` instead of ``eta max(phi, 0)`` (the plain step)."""
+    from cellwet.sim.stokes import StokesOperator
+
+    nu = m.params.viscosity_pN_s_per_um
+    m.operator = lambda phi, drag=None: StokesOperator(m.grid, nu * np.maximum(phi, floor),
+                                                       m.drag if drag is None else drag)
+
+
 def diagnose(m: CellModel, steps: int) -> None:
     s = m.initial_state()
     for _ in range(steps):
@@ -217,7 +227,7 @@ def main(argv):
     scene, rest = argv[0], argv[1:]
     opts = {"--warm": None, "--omega": 1.0, "--triangle": False, "--cg-after": None, "--diagnose": None,
             "--mask": None, "--arnoldi": None, "--scaled": None, "--periodic": None,
-            "--filter": None}
+            "--filter": None, "--floor": None}
     sets = {}
     i = 0
     while i < len(rest):
@@ -258,6 +268,9 @@ def main(argv):
     if opts["--scaled"]:
         m = CellModel(sc.params, sc.numerics, kernel="plain")  # its sweep takes the preconditioner as given
         scaled(m, float(opts["--scaled"]))
+    if opts["--floor"]:
+        m = CellModel(sc.params, sc.numerics, kernel="plain")  # the fused step builds its own viscosity
+        floored(m, float(opts["--floor"]))
     if opts["--filter"]:
         m = CellModel(sc.params, sc.numerics, kernel="plain")  # the fused step computes its own forces
         filtered(m, float(opts["--filter"]))
