@@ -16,7 +16,8 @@ exact field's energy lies in wavenumber, and its largest value.
 
 ``steps``: from that state on, CG to TOL (at most 2000 iterations) every step, at ``dt_s`` times
 DT_FACTOR, for DURATION s of model time (the plain step; the sweep's period in seconds kept), the
-largest speed every 2 s of model time, stopping when it passes 5 um/s.
+largest speed (and where the step changed phi most, and the spectra of that change and of u_x) for
+the first four steps and every 2 s of model time, stopping when the speed passes 5 um/s.
 """
 
 import sys
@@ -121,11 +122,17 @@ def steps(tol: float, dt_factor: float, duration_s: float, t_s: float) -> None:
     t0 = time.perf_counter()
     info = None
     for i in range(int(round(duration_s / num.dt_s))):
+        before = st.phi
         st, info = m.step(st)
         umax = info.max_speed_um_per_s
-        if i % every == 0 or not np.isfinite(umax) or umax > 5:
-            print(f"  t {st.t_s:.3f} s (step {i + 1}): CG {info.stokes_iterations} iterations, "
-                  f"max speed {umax:.4f} um/s", flush=True)
+        if i % every == 0 or i < 4 or not np.isfinite(umax) or umax > 5:
+            d = st.phi - before
+            jd = np.unravel_index(np.abs(d).argmax(), d.shape)
+            ju = np.unravel_index(np.hypot(st.ux, st.uy).argmax(), d.shape)
+            print(f"  t {st.t_s:.3f} s (step {i + 1}): CG {info.stokes_iterations} iterations, max speed "
+                  f"{umax:.4f} um/s at phi {before[ju]:.1e}; the step's largest change of phi "
+                  f"{np.abs(d).max():.2e} at phi {before[jd]:.2f}; by wavenumber / Nyquist, the change "
+                  f"of phi {spectrum(d)}, u_x {spectrum(st.ux)}", flush=True)
         if not np.isfinite(umax) or umax > 5:
             print(f"dt {num.dt_s:g} s, CG to {tol:g}: unstable, max speed {umax:.2f} um/s after "
                   f"{i + 1} steps ({time.perf_counter() - t0:.0f} s wall)")
