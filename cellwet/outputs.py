@@ -443,8 +443,17 @@ def _foreign_entries(p: Path) -> list[str]:
         if isinstance(listed, list):
             own = {Path(f).parts[0] for f in listed if isinstance(f, str) and f}
             return sorted(n for n in names if n not in own and n not in ignorable and not leftover(n))
-    return sorted(n for n in names if (n not in KNOWN_OUTPUTS or n in _INPUT_LIKE)
+    return sorted(n for n in names if (n not in KNOWN_OUTPUTS or n in _INPUT_LIKE or not _of_its_kind(p / n))
                   and n not in ignorable and not leftover(n))
+
+
+def _of_its_kind(entry: Path) -> bool:
+    """Whether an entry named like one of :data:`KNOWN_OUTPUTS` is of the kind cellwet writes under
+    that name: a plain file for a name with a suffix (``timeseries.csv``), a folder for one without
+    (``figures``); a folder named ``checkpoint.npz`` is a user's, and so is a link."""
+    if entry.is_symlink():
+        return False
+    return entry.is_file() if entry.suffix else entry.is_dir()
 
 
 def _require_path(path) -> None:
@@ -455,7 +464,7 @@ def _require_path(path) -> None:
                            f"({os.path.realpath(path)})")
 
 
-def _check_target(p: Path, *, force: bool, resume: bool) -> None:
+def _check_target(p: Path, *, force: bool, resume: bool, adopt: tuple[str, ...] = ()) -> None:
     if p.exists() and not p.is_dir():
         raise CellwetError(f"output {p}: exists and is not a folder")
     if p.is_dir():
@@ -466,6 +475,16 @@ def _check_target(p: Path, *, force: bool, resume: bool) -> None:
         if entries and not (force or resume):
             raise CellwetError(f"output folder {p} is not empty; pass --force to replace its "
                                "cellwet outputs")
+        if entries and resume and not force and not (p / MARKER).is_file():
+            # every folder cellwet commits records itself; one that does not is an earlier release's
+            # or a user's: a resume continues the files it adopts there (a checkpoint put there to be
+            # continued) and replaces nothing else
+            other = sorted(e.name for e in entries if not (e.name in adopt and _of_its_kind(e)))
+            if other:
+                raise CellwetError(f"output folder {p}: holds {', '.join(other[:3])}"
+                                   f"{', ...' if len(other) > 3 else ''} and no record of a cellwet run "
+                                   f"({MARKER}); --resume replaces only what a cellwet run wrote: pass "
+                                   "--force to replace its cellwet outputs, or choose another --out")
         if entries and (force or resume):
             # a resumed run's outputs replace the folder as a whole too, when they are committed
             foreign = _foreign_entries(p)
@@ -607,7 +626,7 @@ class OutDir:
         p = self.path
         with _claimed_for_setup(p, "cannot create a folder beside it") as lock:
             stale = tidy_staging(p, lock=lock, keep=self.adopt)
-            _check_target(p, force=self.force, resume=self.resume)
+            _check_target(p, force=self.force, resume=self.resume, adopt=self.adopt)
             try:
                 self.tmp = Path(tempfile.mkdtemp(dir=p.absolute().parent, prefix=f".{p.name}.cellwet-tmp-"))
                 _ACTIVE_STAGING.add(self.tmp.absolute())

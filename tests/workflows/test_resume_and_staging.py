@@ -371,3 +371,39 @@ def test_a_silent_port_and_a_closed_one_are_one_line_each_for_the_sweep_too():
         _dask_client("tcp://127.0.0.1:1", timeout_s=0.5)
     with pytest.raises(CellwetError, match=r"--scheduler 'tcp://nohost': expected tcp://HOST:PORT"):
         _dask_client("tcp://nohost")
+
+
+# ------------------------------------------------------------------ what a resume may replace
+def test_a_resume_into_a_users_folder_with_nothing_to_continue_is_refused_and_keeps_it(tmp_path, capsys):
+    # no record of a cellwet run (.cellwet-out.json) and no checkpoint: a resume would start at 0
+    # and its commit would replace the folder; a user's timeseries.csv is kept
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "timeseries.csv").write_text("my own table\n")
+    assert main(["simulate", *DRAFT, "--set", "max_time_s=1", "--resume", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"output folder {out}: holds timeseries.csv and no record of a cellwet run" in err[0]
+    assert sorted(p.name for p in out.iterdir()) == ["timeseries.csv"]
+    assert (out / "timeseries.csv").read_text() == "my own table\n"
+
+
+def test_a_folder_named_like_an_output_file_is_a_users_and_force_keeps_it(tmp_path, capsys):
+    # checkpoint.npz and timeseries.csv are files cellwet writes; folders of those names are not its
+    out = tmp_path / "o"
+    (out / "checkpoint.npz").mkdir(parents=True)
+    (out / "checkpoint.npz" / "user_data.txt").write_text("keep\n")
+    for flag in ("--force", "--resume"):
+        assert main(["simulate", *DRAFT, "--set", "max_time_s=1", flag, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "checkpoint.npz" in err[0], err
+        assert (out / "checkpoint.npz" / "user_data.txt").read_text() == "keep\n"
+
+
+def test_a_checkpoint_put_alone_into_a_new_folder_is_still_resumed(tmp_path, capsys):
+    src = _checkpoint(tmp_path / "elsewhere" / "checkpoint.npz", adhesion_pN=20.0)
+    out = tmp_path / "new"
+    out.mkdir()
+    (out / "checkpoint.npz").write_bytes(src.read_bytes())
+    assert main(["simulate", *DRAFT, "--set", "adhesion_pN=20", "--set", "max_time_s=1.5", "--resume",
+                 "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] > 0.5
