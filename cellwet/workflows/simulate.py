@@ -149,7 +149,6 @@ def _simulate_into(scene: Scene, out: Path, *, od: OutDir, progress: bool,
                   "killed run beside it; starting at t = 0", file=sys.stderr, flush=True)
         else:
             state, record = read[src] if src in read else _read_checked(ckpt, src, scene)
-            _check_grid(state, src, model)
             resumed_from = state.t_s
             print(f"cellwet simulate: resuming from {src} at t = {state.t_s:.2f} s (step {state.step})",
                   file=sys.stderr, flush=True)
@@ -185,17 +184,10 @@ def _checkpoint_refusal(ckpt: Path, scene: Scene, read: dict) -> str | None:
     return None
 
 
-def _check_grid(state, shown: Path, model: CellModel) -> None:
-    """Refuse, in one line naming it, a checkpoint (found at ``shown``) of another grid."""
-    if state.phi.shape != model.grid.shape:
-        raise CellwetError(f"checkpoint {shown}: grid {state.phi.shape} does not "
-                           f"match the scene's {model.grid.shape}")
-
-
 def _read_checked(ckpt: Path, shown: Path, scene: Scene):
     """The state and record of checkpoint ``ckpt`` (found at ``shown``), refused in one line
-    naming it when it is damaged, records no settings, or is of other settings (the grid:
-    :func:`_check_grid`)."""
+    naming it when it is damaged, records no settings, is of other settings, or holds fields or a
+    clock that no run of these settings writes (:func:`_check_contents`)."""
     try:
         with zipfile.ZipFile(ckpt) as z:  # checked first: np.load leaks the file on a bad one
             bad = z.testzip()
@@ -218,7 +210,55 @@ def _read_checked(ckpt: Path, shown: Path, scene: Scene):
         raise CellwetError(f"checkpoint {shown}: written by a run of other settings "
                            f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); resume it with "
                            "the same --preset and --set, or run without --resume")
+    _check_contents(state, record, shown, scene)
     return state, record
+
+
+def _check_contents(state, record, shown: Path, scene: Scene) -> None:
+    """Refuse, in one line naming the checkpoint, what a run of ``scene`` never writes: fields of
+    another grid or type, values that are not finite, phi outside the run's guard [-0.5, 1.5] or
+    with no cell in it, a clock that is not ``step`` steps of ``dt_s``, a face-sweep step outside
+    its period, samples out of time order or after the state."""
+    n = scene.numerics
+    shape = (n.ny, n.nx)
+
+    def refuse(what: str):
+        raise CellwetError(f"checkpoint {shown}: {what}, which no run of these settings writes; delete "
+                           "it to start again, or run without --resume")
+
+    for name in ("phi", "ux", "uy"):
+        a = getattr(state, name)
+        if not (isinstance(a, np.ndarray) and np.issubdtype(a.dtype, np.floating)):
+            refuse(f"{name} is of type {getattr(a, 'dtype', type(a).__name__)}, expected real floats")
+        if a.shape != shape:
+            refuse(f"{name} has the shape {a.shape}, expected the grid's {shape}")
+        if not np.isfinite(a).all():
+            refuse(f"{name} has values that are not finite")
+    lo, hi = float(state.phi.min()), float(state.phi.max())
+    if lo < -0.5 or hi > 1.5:
+        refuse(f"phi spans [{lo:.3g}, {hi:.3g}], outside the run's guard [-0.5, 1.5]")
+    if hi < 0.5:
+        refuse(f"phi is at most {hi:.3g}: there is no cell in it")
+    t, step = state.t_s, state.step
+    if not (isinstance(step, int) and not isinstance(step, bool) and step >= 0):
+        refuse(f"its step {step!r} is not a whole number >= 0")
+    if not (isinstance(t, (int, float)) and math.isfinite(t)
+            and abs(t - step * n.dt_s) <= 1e-6 * max(1.0, abs(t)) + 1e-3 * n.dt_s):
+        refuse(f"its clock t = {t!r} s is not its {step} steps of dt_s = {n.dt_s:g} s")
+    for name in ("frame_offset_um", "x_c_lab_um"):
+        v = getattr(state, name)
+        if not (v is None and name == "x_c_lab_um") and not (isinstance(v, (int, float)) and math.isfinite(v)):
+            refuse(f"its {name} {v!r} is not a finite number")
+    steps = n.face_sweep_steps
+    if not (isinstance(state.sweep_step, int) and 0 <= state.sweep_step < max(steps, 1)):
+        refuse(f"its sweep_step {state.sweep_step!r} is not a step of the face sweep's {max(steps, 1)}")
+    times = [smp.t_s for smp in record.samples]
+    if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in times) or \
+            any(b < a for a, b in zip(times, times[1:])) or (times and times[-1] > t + 1e-9):
+        refuse("its samples are not in time order up to the state's time")
+    drift = record.max_area_drift
+    if not (isinstance(drift, (int, float)) and math.isfinite(drift) and drift >= 0):
+        refuse(f"its max_area_drift {drift!r} is not a finite number >= 0")
 
 
 def write_stopped_run(out: Path, model: CellModel, exc: SimulationError) -> list[str]:

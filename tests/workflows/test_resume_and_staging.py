@@ -407,3 +407,44 @@ def test_a_checkpoint_put_alone_into_a_new_folder_is_still_resumed(tmp_path, cap
     assert main(["simulate", *DRAFT, "--set", "adhesion_pN=20", "--set", "max_time_s=1.5", "--resume",
                  "--out", str(out)]) == 0
     assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] > 0.5
+
+
+def _altered(src: Path, dst: Path, **changes) -> Path:
+    """A copy of checkpoint ``src`` at ``dst`` with fields of its state changed (its settings kept)."""
+    from dataclasses import replace
+
+    from cellwet.sim.run import read_checkpoint, save_checkpoint
+
+    state, record, settings = read_checkpoint(src)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(dst, replace(state, **{k: (v(state) if callable(v) else v) for k, v in changes.items()}),
+                    record, settings=settings)
+    return dst
+
+
+@pytest.mark.parametrize("changes, why", [
+    (dict(t_s="abc"), "its clock t = 'abc' s is not its"),
+    (dict(t_s=-5.0), "its clock t = -5.0 s is not its"),
+    (dict(t_s=1e9), "its clock t = 1000000000.0 s is not its"),
+    (dict(step=-1), "its step -1 is not a whole number >= 0"),
+    (dict(ux=lambda s: np.zeros((10, 10))), "ux has the shape (10, 10), expected the grid's"),
+    (dict(phi=lambda s: np.full_like(s.phi, np.nan)), "phi has values that are not finite"),
+    (dict(phi=lambda s: s.phi.astype(np.int64)), "phi is of type int64, expected real floats"),
+    (dict(phi=lambda s: np.zeros_like(s.phi)), "phi is at most 0: there is no cell in it"),
+    (dict(frame_offset_um=float("nan")), "its frame_offset_um nan is not a finite number"),
+    (dict(sweep_step=10 ** 6), "its sweep_step 1000000 is not a step of the face sweep's"),
+])
+def test_a_checkpoint_whose_fields_no_run_writes_is_refused_naming_it(tmp_path, capsys, changes, why):
+    # each a real checkpoint with one field changed: resumed, they raised inside the step or, worse,
+    # gave a summary with rc 0 (a speed 10x off from t = -5 s; NaN fields written as the result)
+    src = _checkpoint(tmp_path / "src" / "checkpoint.npz", adhesion_pN=20.0)
+    out = tmp_path / "o"
+    ck = _altered(src, out / "checkpoint.npz", **changes)
+    before = ck.read_bytes()
+    for limit in ("1", "5"):  # the written run's limit, and a longer one
+        assert main(["simulate", *DRAFT, "--set", "adhesion_pN=20", "--set", f"max_time_s={limit}", "--resume",
+                     "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"checkpoint {ck}: " in err[0] and why in err[0], err
+        assert "no run of these settings writes" in err[0]
+        assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz"] and ck.read_bytes() == before
