@@ -163,8 +163,12 @@ def _cmd_branches(args) -> int:
         raise CellwetError(f"--set {sorted(fixed)[0]}: branches sets the chamber height, its box and its rows "
                            "itself (unswept, mirror-symmetric)")
     readings = {n: {**shipped[n]["sets"], **extra} for n in names}
+    if args.ds is not None and not args.arclength:
+        raise CellwetError(f"--ds {args.ds:g}: the step of --arclength; without it the heights are solved "
+                           "one by one (--h-um)")
     df = write_branches(readings, out=args.out, preset=args.preset, h_values_um=heights, arclength=args.arclength,
-                        ds=args.ds, jobs=args.jobs, locate_tol_um=args.locate_tol_um, force=args.force,
+                        ds=0.4 if args.ds is None else args.ds, jobs=args.jobs,
+                        locate_tol_um=args.locate_tol_um, force=args.force,
                         verbosity=min(args.log_verbose, 2))
     for (reading, branch), g in df.groupby(["reading", "branch"], sort=False):
         unchecked = g[g.verified == False]  # noqa: E712  (None: not checkable, a pair spanning no plane)
@@ -692,11 +696,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--arclength", action="store_true",
                     help="follow the symmetric branch by pseudo-arclength continuation from the lowest height "
                     "instead of solving at each height")
-    sp.add_argument("--ds", type=_positive, default=0.4,
+    sp.add_argument("--ds", type=_positive, default=None,
                     help="with --arclength: the step (RMS change of phi plus the change of h in um; default 0.4)")
     sp.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a physical or numerical key of every reading (repeatable; e.g. nx=256, "
-                    "adhesion_top_pN=20)")
+                    help="override a physical or numerical key of every reading (repeatable, each key once; e.g. "
+                    "nx=256; both faces' adhesion: adhesion_pN=20 and adhesion_top_pN=20)")
     sp.add_argument("--locate-tol-um", type=float, default=0.05, metavar="TOL",
                     help="locate each change of the symmetric state's stability between two heights to TOL um "
                     "(regula falsi on the crossing mode's growth rate; 0: the brackets only; default 0.05)")

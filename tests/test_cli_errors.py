@@ -152,6 +152,8 @@ def cases(d: Path, out: Path):
         (["simulate", "single_substrate", "--set", "grid=abc", *o("s1")], "grid", []),
         (["simulate", "single_substrate", "--set", "bogus=1", *o("s1")], "bogus", []),
         (["simulate", "single_substrate", "--set", "novalue", *o("s1")], "KEY=VALUE", []),
+        (["simulate", "single_substrate", "--set", "max_time_s=1", "--set", "max_time_s=2", *o("s1")],
+         "--set max_time_s: given twice", []),
         (["simulate", f("p3.toml"), *o("s1")], "params = 3", []),
         (["simulate", f("nabc.toml"), *o("s1")], "numerics = 'abc'", []),
         (["simulate", f("bin.toml"), *o("s1")], "bin.toml", []),

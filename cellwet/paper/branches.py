@@ -400,6 +400,30 @@ def _one(args):
     return reading_branches(name, sets, **args)
 
 
+def check_reading_sets(reading: str, sets: dict, *, preset: str, h_values_um) -> float:
+    """The adhesion (pN, both faces) of a reading's chamber, after its scene is built at the lowest
+    and the highest height asked for, so that a bad value is refused in one line before anything is
+    computed (inside the scan it would read as "no steady state"). Refused too: a chamber whose
+    faces differ in adhesion (the symmetric branch is the mirror-symmetric one) and a frame other
+    than the co-moving one (the travelling-wave map is its)."""
+    from cellwet.sim.branches import ChamberFamily
+    from cellwet.sim.params import check_memory
+
+    hs = sorted(float(h) for h in h_values_um)
+    family = ChamberFamily(dict(sets), preset=preset, h_max_um=max(10.0, hs[-1]), symmetric=True)
+    scenes = [family.scene(h) for h in (hs[0], hs[-1])]
+    check_memory(scenes[-1].numerics)  # the tallest box; the map and Arnoldi hold tens of states beside it
+    p, n = scenes[0].params, scenes[0].numerics
+    if p.adhesion_top_pN != p.adhesion_pN:
+        raise CellwetError(f"branches, reading {reading}: adhesion {p.adhesion_pN:g} pN at the bottom and "
+                           f"{p.adhesion_top_pN:g} pN at the top; the branches are those of a mirror-symmetric "
+                           "chamber: set adhesion_pN and adhesion_top_pN to the same value")
+    if n.frame != "comoving":
+        raise CellwetError(f"branches, reading {reading}: frame = {n.frame!r}; the travelling-wave map "
+                           "runs in the co-moving frame (frame=comoving)")
+    return float(p.adhesion_pN)
+
+
 def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = "standard",
                    h_values_um=(4, 5, 6, 7, 8, 9, 10), arclength: bool = False, ds: float = 0.4, jobs: int = 1,
                    locate_tol_um: float = 0.05, force: bool = False, verbosity: int = 0) -> pd.DataFrame:
@@ -414,6 +438,8 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
     if not (locate_tol_um >= 0 and math.isfinite(locate_tol_um)):
         raise CellwetError(f"branches --locate-tol-um {locate_tol_um}: expected a finite number >= 0 "
                            "(0: the brackets only)")
+    adhesion = {name: check_reading_sets(name, sets, preset=preset, h_values_um=h_values_um)
+                for name, sets in readings.items()}
     t0 = time.perf_counter()
     with OutDir(out, force=force, command="branches") as outp:
         tasks = [dict(reading=name, sets=sets, preset=preset, h_values_um=tuple(h_values_um), arclength=arclength,
@@ -447,7 +473,8 @@ def write_branches(readings: dict[str, dict], *, out: str | Path, preset: str = 
             check=["not checked (a pair spanning no plane)" if v is None or v != v else ("confirmed" if v else
                    f"not confirmed (Arnoldi {m:.3f}, the map {p:.3f})")
                    for v, m, p in zip(df.verified, df.leading_multiplier, df.power_multiplier)])
-        text = ("# Chamber branches, 30/30 pN\n\n" + "\n".join(f"- {n}" for n in notes) + "\n\n"
+        pairs = sorted({f"{a:g}/{a:g} pN" for a in adhesion.values()})
+        text = (f"# Chamber branches, {', '.join(pairs)}\n\n" + "\n".join(f"- {n}" for n in notes) + "\n\n"
                 + markdown_table(shown, cols) + "\n")
         if len(bif):
             bcols = {"reading": "{reading}", "kind": "{kind}", "mode": "{mode}", "h (um)": "{h_um:.3f}",

@@ -99,6 +99,8 @@ def parse_sets(items: list[str] | None) -> dict[str, Any]:
             raise CellwetError(f"--set {item!r}: expected KEY=VALUE")
         k, v = item.split("=", 1)
         k = k.strip()
+        if k in out:  # the last would win silently: a typo'd script runs with one of the two
+            raise CellwetError(f"--set {k}: given twice ({k}={out[k]!r} and {item!r}); give each key once")
         if k not in PARAM_KEYS and k not in NUMERIC_KEYS:
             raise CellwetError(f"--set {k}: unknown key; physical keys: {', '.join(sorted(PARAM_KEYS))}; "
                                f"numerics keys: {', '.join(sorted(NUMERIC_KEYS))}")

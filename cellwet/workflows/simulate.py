@@ -89,6 +89,9 @@ def _run_staged(scene: Scene, od: OutDir, out, *, progress: bool, checkpoint_eve
             print(f"cellwet simulate: the previous results in {out} are kept; the interrupted run's "
                   f"checkpoint is in {od.committed_to} (continue it with --resume --out {od.committed_to})",
                   file=sys.stderr, flush=True)
+        elif od.committed_to is not None:
+            print(f"cellwet simulate: interrupted; its checkpoint is kept in {out} (continue it with --resume "
+                  f"--out {out})", file=sys.stderr, flush=True)
         raise
 
 

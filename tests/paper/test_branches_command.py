@@ -22,6 +22,16 @@ from cellwet.paper.branches import COLUMNS
     (["--set", "bogus=1"], "--set bogus: unknown key"),
     (["--locate-tol-um", "-1"], "--locate-tol-um -1.0: expected a finite number >= 0"),
     (["--locate-tol-um", "nan"], "--locate-tol-um nan"),
+    # values refused by the scene, before any run (they read as "no steady state at any height" once)
+    (["--set", "nx=abc"], "numerics nx: expected an even integer >= 8, got 'abc'"),
+    (["--set", "dt_s=0"], "numerics dt_s: expected a positive number"),
+    (["--set", "friction_law=nosuch"], "friction_law"),
+    (["--set", "nx=64", "--set", "nx=128"], "--set nx: given twice"),
+    # the mirror-symmetric branches are those of equal faces, in the co-moving frame
+    (["--set", "adhesion_top_pN=20"], "adhesion 30 pN at the bottom and 20 pN at the top"),
+    (["--set", "adhesion_pN=10"], "adhesion 10 pN at the bottom and 30 pN at the top"),
+    (["--set", "frame=lab"], "frame = 'lab'; the travelling-wave map runs in the co-moving frame"),
+    (["--ds", "0.1"], "--ds 0.1: the step of --arclength"),
 ])
 def test_bad_branches_options_are_one_line_and_exit_2(argv, text, capsys, tmp_path):
     from cellwet.cli import main
@@ -33,6 +43,16 @@ def test_bad_branches_options_are_one_line_and_exit_2(argv, text, capsys, tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) <= 2 and text in err[-1]
     assert not (tmp_path / "o").exists()
+
+
+def test_a_chamber_of_equal_faces_other_than_30_pN_is_titled_by_its_adhesion(monkeypatch, tmp_path):
+    import cellwet.paper.branches as pb
+    from cellwet.cli import main
+
+    monkeypatch.setattr(pb, "reading_branches", lambda name, sets, **kw: ([], {}, [f"{name}: nothing"], []))
+    assert main(["branches", "--reading", "unit", "--set", "adhesion_pN=20", "--set", "adhesion_top_pN=20",
+                 "--out", str(tmp_path / "o")]) == 1
+    assert (tmp_path / "o" / "branches.md").read_text().startswith("# Chamber branches, 20/20 pN\n")
 
 
 def test_the_table_names_its_units_and_its_checks():

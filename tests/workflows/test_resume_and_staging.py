@@ -448,3 +448,22 @@ def test_a_checkpoint_whose_fields_no_run_writes_is_refused_naming_it(tmp_path, 
         assert len(err) == 1 and f"checkpoint {ck}: " in err[0] and why in err[0], err
         assert "no run of these settings writes" in err[0]
         assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz"] and ck.read_bytes() == before
+
+
+def test_an_interrupted_run_says_where_its_checkpoint_is_kept(tmp_path, monkeypatch, capsys):
+    import cellwet.workflows.simulate as ws
+
+    def interrupted(model, state, observers, record):
+        ck = next(o for o in observers if type(o).__name__ == "Checkpoint")
+        ck.path.write_bytes(b"a checkpoint")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ws, "run", interrupted)
+    out = tmp_path / "o"
+    try:
+        main(["simulate", *DRAFT, "--set", "max_time_s=5", "--out", str(out)])
+    except KeyboardInterrupt:
+        pass
+    err = capsys.readouterr().err
+    assert f"interrupted; its checkpoint is kept in {out} (continue it with --resume --out {out})" in err
+    assert (out / "checkpoint.npz").read_bytes() == b"a checkpoint"
