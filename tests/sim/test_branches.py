@@ -70,6 +70,7 @@ def test_the_newton_state_is_a_steady_state_of_the_scenes_own_time_stepper():
         fam.observe(p.x, h)["effective_height_um"], rel=model.numerics.steady_shape_tol)
 
 
+@pytest.mark.slow  # 41 s, the default tier's longest; the known linear cases below stay in it
 def test_arnoldi_and_the_map_agree_on_the_6um_chambers_leading_multiplier():
     # the default reading's symmetric 6 um state on the stretched box is stable (docs/continuation.md:
     # multiplier 0.7539 by Arnoldi, 0.7540 on the map); the leading mode is odd under the mirror
