@@ -1,6 +1,6 @@
 """Continuation in the sweep runner (cellwet.sim.continuation, run_sweep(continuation=True)): who
 is whose neighbour, the order, phi carried onto another grid and box, and a continued sweep's
-records; the figure points' check against cold runs is `cellwet bench --suite continuation`."""
+records; the three figure points against cold runs (`-m slow`; `cellwet bench --suite continuation`)."""
 
 import json
 
@@ -12,6 +12,7 @@ from cellwet.sim.continuation import (continuation_plan, map_phi, neighbour_key,
                                       start_state)
 from cellwet.sim.model import CellModel
 from cellwet.sim.scene import build_scene
+from cellwet.bench.simulator import CONTINUATION_CASES
 from cellwet.sim.sweep import run_sweep, spec
 
 
@@ -149,3 +150,22 @@ def test_a_continued_run_that_stops_short_of_a_steady_state_is_not_cached_under_
     assert again["wall_s"] == r[1]["wall_s"]  # from the cache
     for k in ("speed_um_per_s", "effective_height_um", "sim_time_s"):
         assert again[k] == pytest.approx(cold[k], rel=1e-9, abs=1e-12), k
+
+
+@pytest.mark.slow  # six standard runs to their steady states, about 1 min on one core
+@pytest.mark.parametrize("case", [
+    CONTINUATION_CASES[0],
+    pytest.param(CONTINUATION_CASES[1], marks=pytest.mark.xfail(
+        strict=True, reason="measured 2026-12-24 (docs/continuation.md): from the 6 um state the 8 um run stops "
+        "0.37% below the cold one (0.0293178 against 0.0294264 um/s), beyond the steady rule's 0.2%; run on to "
+        "600 s the two stay 0.08% apart")),
+    CONTINUATION_CASES[2],
+], ids=["fig2-A20-to-30", "fig3-h6-to-8", "fig3d-bottom30-to-40"])
+def test_a_figure_point_continued_from_its_neighbour_gives_the_cold_answer(tmp_path, case):
+    from cellwet.bench.simulator import run_continuation_study
+
+    df = run_continuation_study(tmp_path / "c", cases=(case,))["frame"]
+    cold, warm = df.iloc[0], df.iloc[1]
+    assert cold.steady and warm.steady and cold.steady_kind == warm.steady_kind
+    assert warm.speed_um_per_s == pytest.approx(cold.speed_um_per_s, rel=2e-3)  # standard's steady_tol
+    assert bool(warm.same_answer)
