@@ -110,7 +110,7 @@ def _num(v, fmt: str) -> str:
 
 
 def _cmd_reproduce(args) -> int:
-    from cellwet.paper.reproduce import reproduce
+    from cellwet.paper.reproduce import reproduce, steadiness_note
     from cellwet.sim.scene import parse_sets
 
     if args.matrix is not None:
@@ -130,7 +130,8 @@ def _cmd_reproduce(args) -> int:
     res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,
                     scheduler=args.scheduler, sets=parse_sets(args.set))
     for c in res["claims"]:
-        print(f"[{'holds' if c['holds'] else 'FAILS'}] {c['id']}: {c['claim']} -- {c['evidence'][:160]}")
+        print(f"[{'holds' if c['holds'] else 'FAILS'}] {c['id']}: {c['claim']} -- {c['evidence'][:160]}"
+              + steadiness_note(c))
     print(f"wrote {args.out}/claims.json and per-figure CSV and PNG")
     return 0
 
@@ -750,7 +751,8 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--friction-Pa-s-per-um", type=float, default=5.0,
                     help="the substrate friction xi_s (Pa s/um)")
     tp = tsub.add_parser("check", help="rectangle theory vs the 2D Stokes solver, H = 4-12 um")
-    tp.add_argument("--dx-um", type=float, default=0.25, help="the 2D solver's grid spacing (um)")
+    tp.add_argument("--dx-um", type=float, default=0.25,
+                    help="the 2D solver's grid spacing (um; at most half the 1 um interface width)")
     out_arg(tp)
     tp = tsub.add_parser("predict", help="predict a simulation's speed from its H_eff and front stress")
     tp.add_argument("run", help="a cellwet simulate output folder")
@@ -997,6 +999,36 @@ def _check_out_against_inputs(args) -> None:
                                    "replace it: choose another --out")
 
 
+def _refuse_repeated_options(parser: argparse.ArgumentParser, argv: list[str]) -> None:
+    """Refuse a single-valued option given twice (``--preset standard --preset draft``): argparse
+    keeps the last silently, so a script that meant the first runs with the other. Repeatable
+    options (``--set``, ``--h-um``, ...) append and are not counted."""
+    p = parser
+    counts: dict[str, int] = {}
+
+    def singles(q):
+        return {o: a for a in q._actions if type(a).__name__ == "_StoreAction" for o in a.option_strings}
+
+    options = singles(p)
+    for tok in argv:
+        if tok == "--":
+            break
+        sub = next((a for a in p._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if sub is not None and tok in sub.choices:
+            p = sub.choices[tok]
+            options.update(singles(p))
+            continue
+        if not tok.startswith("-") or tok in ("-", "--"):
+            continue
+        name = tok.split("=", 1)[0]
+        hits = [o for o in options if o == name] or [o for o in options if name.startswith("--") and o.startswith(name)]
+        if len(hits) == 1:
+            dest = options[hits[0]].dest
+            counts[dest] = counts.get(dest, 0) + 1
+            if counts[dest] > 1:
+                raise CellwetError(f"{options[hits[0]].option_strings[-1]}: given twice; give it once")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command. Bad input: one line naming the file or parameter, exit 2. An unexpected
     exception (a bug): one line ``internal error ..., details in FILE`` with the traceback saved to
@@ -1011,6 +1043,7 @@ def main(argv: list[str] | None = None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         command = args.command
+        _refuse_repeated_options(parser, sys.argv[1:] if argv is None else argv)
         from cellwet.analysis.provenance import set_command_line
         from cellwet.progress import configure_logging
 

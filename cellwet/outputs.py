@@ -531,12 +531,32 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
         tidy_staging(p, lock=lock)
         if p.is_dir() and not (force or resume) and any(e.name != MARKER for e in p.iterdir()):
             raise CellwetError(f"output folder {p} is not empty; pass --force to overwrite it")
+        if p.is_dir() and resume and not force and not _written_by_cellwet(p):
+            raise CellwetError(f"output folder {p} is not empty and holds no cellwet cache (cache/) nor run "
+                               "record (run.json): there is nothing of cellwet's to continue there; pass "
+                               "--force to overwrite it, or choose another --out")
         p.mkdir(parents=True, exist_ok=True)
     out = ClaimedDir(p)
     out._claim_lock = lock
     if _SCOPES:
         _SCOPES[-1].append(out)
     return out
+
+
+def _written_by_cellwet(p: Path) -> bool:
+    """Whether a folder a command continues in place is empty or one cellwet wrote: it holds a
+    ``cache`` folder (the sweep's, what a resume continues) or a ``run.json`` that records a cellwet
+    version (a finished run), so that a user's folder is never written over by a resume."""
+    entries = [e for e in p.iterdir() if e.name not in (MARKER, ".DS_Store")]
+    if not entries:
+        return True
+    if (p / "cache").is_dir() and not (p / "cache").is_symlink():
+        return True
+    try:
+        record = json.loads((p / "run.json").read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(record, dict) and "cellwet_version" in record
 
 
 # the folders prepare_out_dir claimed inside each releases_out_dirs call, innermost last

@@ -172,6 +172,8 @@ def cases(d: Path, out: Path):
          "viscosity", []),
         (["theory", "two-rect", "--h1-um", "4", "--h2-um", "inf"], "h2_um", []),
         (["theory", "check", "--dx-um", "1e-6", *o("th")], "dx_um", []),
+        (["theory", "check", "--dx-um", "100", *o("th")], "--dx-um) = 100 um does not resolve the interface", []),
+        (["theory", "check", "--dx-um", "5", *o("th")], "expected at most 0.5 um", []),
         (["theory", "predict", f("nosummary")], "missing key", []),
         (["theory", "predict", f("badjson")], "summary.json", []),
         (["theory", "predict", f("nothere")], "nothere", []),
@@ -206,7 +208,7 @@ def cases(d: Path, out: Path):
         (["validate", "--study", "convergence", "--finest-nx", "1", *o("v")],
          "argument --finest-nx: expected a grid size from 16 to 1024, got '1'", []),
         (["validate", "--study", "convergence", "--finest-nx", "32", *o("v")],
-         "--finest-nx 32: expected at least 64, the convergence ladder's coarsest grid", []),
+         "--finest-nx 32: expected at least 96: a convergence study needs two grids of its ladder", []),
         (["validate", "--max-time-s", "0.01", *o("v")], "argument --max-time-s: expected a time limit from 2", []),
         (["validate", "--study", "young", "--finest-nx", "64", *o("v")],
          "--finest-nx: only for --study convergence", []),
@@ -306,7 +308,7 @@ def test_validate_ranges_are_the_librarys_and_it_refuses_them_too(tmp_path):
     cases = [("--eps", "eps_list", [v.EPS_RANGE_UM[0] - 0.01], [v.EPS_RANGE_UM[1]]),
              ("--young-adhesion", "young_adhesions", [v.YOUNG_ADHESION_RANGE_PN[1]], [39.0]),
              ("--convergence-nx", "convergence_nx", [v.NX_RANGE[1] + 2], [v.NX_RANGE[0]]),
-             ("--finest-nx", "finest_nx", v.NX_RANGE[0] - 1, 64),
+             ("--finest-nx", "finest_nx", v.NX_RANGE[0] - 1, 96),
              ("--max-time-s", "max_time_s", v.MAX_TIME_RANGE_S[0] / 2, v.MAX_TIME_RANGE_S[1])]
     from cellwet.cli import build_parser
 
@@ -322,6 +324,14 @@ def test_validate_ranges_are_the_librarys_and_it_refuses_them_too(tmp_path):
             else:
                 with pytest.raises(SystemExit):
                     parser.parse_args(["validate", option, text, "--out", "o"])
-    with pytest.raises(CellwetError, match="^--finest-nx 100: expected at least 128"):
-        v.check_options(studies=("convergence",), finest_nx=100, convergence_nx=[128, 256])
+    # a convergence study needs two of its grids: 80 keeps only 64 of the ladder; nor does naming a grid
+    # finer than the cap, or one twice, leave the ladder the user named
+    with pytest.raises(CellwetError, match="^--finest-nx 80: expected at least 96: a convergence study needs two"):
+        v.check_options(studies=("convergence",), finest_nx=80)
+    with pytest.raises(CellwetError, match="^--convergence-nx 256: expected a grid no finer than --finest-nx 128"):
+        v.check_options(studies=("convergence",), finest_nx=128, convergence_nx=[64, 256])
+    with pytest.raises(CellwetError, match="^--convergence-nx 64: expected each grid once"):
+        v.check_options(studies=("convergence",), convergence_nx=[64, 64])
+    with pytest.raises(CellwetError, match="^--finest-nx 100: expected at least 128: a convergence study needs two"):
+        v.check_options(studies=("convergence",), quick=True, finest_nx=100)
     assert not (tmp_path / "o").exists()

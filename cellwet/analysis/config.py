@@ -68,7 +68,7 @@ def read_config(path: str | Path) -> dict:
         raise CellwetError(f"--config {path}: file not found (expected a .toml analysis configuration)")
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise CellwetError(f"{path}: not a valid TOML file ({' '.join(str(exc).split())})") from None
     except OSError as exc:
         raise CellwetError(f"--config {path}: cannot read it ({exc.strerror or exc})") from None

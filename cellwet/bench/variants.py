@@ -153,6 +153,6 @@ def load_variants(path: str | Path | None = None) -> BenchVariants:
         table = tomllib.loads(res.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise CellwetError(f"{source}: not found") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise CellwetError(f"{source}: not valid TOML ({exc})") from None
     return parse_variants(table, source)

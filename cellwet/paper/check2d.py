@@ -53,6 +53,10 @@ class RectangleCase:
                             if k not in ("band_width_um", "outside_damping") and v is not None})
         if self.band_width_um is not None:
             require_positive(band_width_um=self.band_width_um)
+        if self.dx_um > 0.5 * self.interface_width_um:
+            raise CellwetError(f"theory: dx_um (--dx-um) = {self.dx_um:g} um does not resolve the interface "
+                               f"(width {self.interface_width_um:g} um); expected at most "
+                               f"{0.5 * self.interface_width_um:g} um (two points across it)")
         points = ((self.length_um + 12 * self.interface_width_um + 8.0) / self.dx_um
                   * (self.height_um + 12 * self.interface_width_um) / self.dx_um)
         if points > 2 ** 24:

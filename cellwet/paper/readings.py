@@ -34,7 +34,7 @@ import pandas as pd
 from cellwet import CellwetError
 from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
                              save_figure, write_csv, write_json)
-from cellwet.paper.reproduce import _check_names, figure_specs, write_figures
+from cellwet.paper.reproduce import _check_names, figure_specs, steadiness_note, write_figures
 from cellwet.sim.scene import NUMERIC_KEYS, PARAM_KEYS, build_scene
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
 
@@ -62,7 +62,7 @@ def read_readings(path: str | Path) -> dict[str, dict[str, Any]]:
         raise CellwetError(f"--matrix {p}: no such file (a TOML file of readings, or 'builtin')") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise CellwetError(f"--matrix {p}: cannot read it ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:  # RecursionError: nested too deeply
         raise CellwetError(f"--matrix {p}: not valid TOML ({exc})") from None
     if not table:
         raise CellwetError(f"--matrix {p}: no readings (expected one [NAME] table per reading)")
@@ -146,7 +146,7 @@ def claims_matrix(claims_by_reading: dict[str, list[dict]]) -> tuple[pd.DataFram
                 rows.append({"reading": name, **r.to_dict(), "holds": False, "evidence": evidence})
             else:
                 rows.append({"reading": name, **r.to_dict(), "holds": bool(c["holds"]),
-                             "evidence": str(c["evidence"])})
+                             "evidence": str(c["evidence"]) + steadiness_note(c)})
     long = pd.DataFrame(rows, columns=["reading"] + MATRIX_ID_COLUMNS + ["holds", "evidence"])
     wide = ids.copy()
     for name in claims_by_reading:

@@ -190,6 +190,9 @@ def _check_names(names: list[str]) -> list[str]:
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
         raise CellwetError(f"figure {unknown[0]!r}: expected one of {', '.join(FIGURES)} or all")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:  # its claims would be counted twice
+        raise CellwetError(f"figure {twice[0]}: named twice; name each figure once")
     return names
 
 
@@ -242,9 +245,13 @@ def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]],
         claims = fig.claims(ok) if len(ok) == len(df) else [
             {"id": f"{n}-runs", "claim": "all runs of the figure finished", "holds": False,
              "evidence": stopped_runs_evidence(df, sorted(_label_keys(fig)))}]
+        # a run stopped by its time limit before the steady rule held stands in by its last window;
+        # every claim says how many of its figure's runs did (0: all steady)
+        unsteady = int((~ok["steady"].fillna(False).astype(bool)).sum()) if "steady" in ok else 0
         for c in claims:
             c["figure"] = n
             c["sets"] = dict(sets)
+            c["runs_not_steady"], c["runs"] = unsteady, len(df)
         all_claims += claims
     pred = theory_table(tables)
     if len(pred):
@@ -321,12 +328,20 @@ def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) 
     plt.close(f)
 
 
+def steadiness_note(claim: dict) -> str:
+    """``"; K of N runs not steady by their time limit ..."`` for a claim whose figure had runs that
+    the time limit stopped before the steady rule held (their last window stands in), else ""."""
+    k = claim.get("runs_not_steady") or 0
+    return (f"; {k} of {claim.get('runs')} runs not steady by their time limit (their last window stands in)"
+            if k else "")
+
+
 def claims_markdown(claims: list[dict], *, preset: str, sets: dict | None = None) -> str:
     """The claims as a markdown table (figure, claim, holds, evidence), under a title that names
     the preset and the overrides (``sets``) every run had."""
     df = pd.DataFrame([{"figure": c["figure"], "claim": c["claim"],
                         "result": "holds" if c["holds"] else "**fails**",
-                        "evidence": str(c["evidence"])} for c in claims],
+                        "evidence": str(c["evidence"]) + steadiness_note(c)} for c in claims],
                       columns=["figure", "claim", "result", "evidence"])
     n_ok = sum(bool(c["holds"]) for c in claims)
     table = markdown_table(df, {k: "{" + k + "}" for k in df.columns})

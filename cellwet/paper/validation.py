@@ -139,11 +139,18 @@ def check_options(*, studies=("young", "fig2", "convergence"), jobs: int = 2, ep
     lo, hi = MAX_TIME_RANGE_S
     if max_time_s is not None and not (isinstance(max_time_s, (int, float)) and lo <= max_time_s <= hi):
         raise bad("--max-time-s", max_time_s, f"a time limit from {lo:g} to {hi:g} s")
+    twice = sorted({n for n in convergence_nx or () if list(convergence_nx).count(n) > 1})
+    if twice:
+        raise bad("--convergence-nx", twice[0], "each grid once (it is given twice)")
+    if convergence_nx and finest_nx is not None and max(convergence_nx) > finest_nx:
+        raise bad("--convergence-nx", max(convergence_nx), f"a grid no finer than --finest-nx {finest_nx} (both "
+                  "given: name the grids, or cap the ladder)")
     if "convergence" in studies and finest_nx is not None:
         ladder = tuple(convergence_nx or ((64, 128) if quick else CONVERGENCE_NX))
-        if not [n for n in ladder if n <= finest_nx]:
-            raise bad("--finest-nx", finest_nx, f"at least {min(ladder)}, the convergence ladder's coarsest "
-                      f"grid ({', '.join(map(str, ladder))}), or it leaves nothing to run")
+        kept = [n for n in ladder if n <= finest_nx]
+        if len(kept) < 2:
+            raise bad("--finest-nx", finest_nx, f"at least {sorted(ladder)[1] if len(ladder) > 1 else ladder[0]}: "
+                      f"a convergence study needs two grids of its ladder ({', '.join(map(str, ladder))})")
 
 
 

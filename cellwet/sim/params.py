@@ -124,10 +124,12 @@ class PhysicalParams:
         if self.protrusion_mode not in PROTRUSION_MODES:
             raise CellwetError(f"parameter protrusion_mode: expected one of {PROTRUSION_MODES}, "
                                f"got {self.protrusion_mode!r}")
+        # checked whatever the mode, so that a value that would not be used is not taken silently
+        _require("band_fraction", self.band_fraction, lambda v: 0 < v <= 1, "a number in (0, 1]")
         if self.protrusion_mode == "band_fraction":
             if self.chamber_height_um is None:
                 raise CellwetError("parameter protrusion_mode='band_fraction' needs chamber_height_um")
-            _require("band_fraction", self.band_fraction, lambda v: 0 < v <= 1, "a number in (0, 1]")
+
         if self.band_rule not in BAND_RULES:
             raise CellwetError(f"parameter band_rule: expected one of {BAND_RULES}, got {self.band_rule!r}")
         if self.oscillation_form not in OSCILLATION_FORMS:

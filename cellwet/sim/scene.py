@@ -72,7 +72,7 @@ def read_scene_file(name_or_path: str) -> tuple[dict, str]:
         source = f"builtin:{name_or_path}"
     try:
         table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:  # RecursionError: nested too deeply
         raise CellwetError(f"scene file {source}: invalid TOML ({exc})") from None
     return table, source
 

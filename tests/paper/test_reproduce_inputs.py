@@ -1,0 +1,56 @@
+"""`cellwet reproduce`: what a review's fuzzing found taken wrongly. A user's folder is never written
+over by the resume every reproduce does; a figure named twice, an option given twice, a readings
+file nested too deeply and an out-of-range value that the runs would not use are one line and exit 2;
+a claim on runs that the time limit stopped says so."""
+
+import json
+
+import pytest
+
+from cellwet.cli import main
+
+
+def test_a_users_folder_is_not_written_over_by_reproduces_resume(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "s3.csv").write_text("my data\n")
+    (out / "claims.md").write_text("my notes\n")
+    assert main(["reproduce", "s3", "--preset", "draft", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"output folder {out} is not empty and holds no cellwet cache" in err[0]
+    assert (out / "s3.csv").read_text() == "my data\n" and (out / "claims.md").read_text() == "my notes\n"
+    assert sorted(p.name for p in out.iterdir()) == ["claims.md", "s3.csv"]
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["reproduce", "s3", "s3", "--preset", "draft"], "figure s3: named twice"),
+    (["reproduce", "s3", "--preset", "standard", "--preset", "draft"], "--preset: given twice"),
+    (["reproduce", "s3", "--preset=standard", "--preset", "draft"], "--preset: given twice"),
+    (["theory", "point", "--height-um", "4", "--height-um", "8"], "--height-um: given twice"),
+    (["reproduce", "s3", "--preset", "draft", "--set", "band_fraction=2"],
+     "parameter band_fraction: expected a number in (0, 1], got 2.0"),
+])
+def test_an_input_taken_wrongly_before_is_one_line_and_exit_2(argv, text, tmp_path, capsys):
+    assert main([*argv, "--out", str(tmp_path / "o")] if argv[0] == "reproduce" else argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_readings_file_nested_too_deeply_is_not_valid_toml(tmp_path, capsys):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("[a]\nsets = { x = " + "[" * 5000 + "]" * 5000 + " }\n")
+    assert main(["reproduce", "s3", "--preset", "draft", "--matrix", str(deep), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--matrix {deep}: not valid TOML" in err[0]
+
+
+def test_a_claim_on_runs_the_time_limit_stopped_says_so(tmp_path, capsys):
+    # 0.05 s: both runs of Fig. S3 stop at their time limit, on (nearly) the starting shape
+    out = tmp_path / "o"
+    assert main(["reproduce", "s3", "--preset", "draft", "--set", "max_time_s=0.05", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    claims = json.loads((out / "claims.json").read_text())
+    assert claims and all(c["runs_not_steady"] == c["runs"] == 2 for c in claims)
+    note = "2 of 2 runs not steady by their time limit (their last window stands in)"
+    assert printed.count(note) == len(claims) and (out / "claims.md").read_text().count(note) == len(claims)
