@@ -15,9 +15,19 @@ from cellwet import CellwetError
 from cellwet.outputs import OutDir, provenance, read_table, save_figure, write_csv, write_json
 
 MODEL_COLUMNS = ["chamber_height_um", "bottom_coating", "speed_um_per_s"]
+POSITIVE = "a finite positive number"
+SPEED = "a finite speed >= 0"
 
 
 def read_model(path: str | Path) -> pd.DataFrame:
+    """The model's predictions (a CSV, or a folder holding model_predictions.csv), checked: one row
+    per (chamber_height_um, bottom_coating), each named; finite positive heights; finite speeds >= 0,
+    empty only on a row whose ``error`` says why (a failed simulation of ``cellwet predict``); the
+    optional contact ratio and H_eff numbers (finite, >= 0) or empty."""
+    return _read_model(path)[0]
+
+
+def _read_model(path: str | Path) -> tuple[pd.DataFrame, Path]:
     p = Path(path)
     f = p / "model_predictions.csv" if p.is_dir() else p
     if not f.is_file():
@@ -25,7 +35,33 @@ def read_model(path: str | Path) -> pd.DataFrame:
     m = read_table(f, what="model", required=MODEL_COLUMNS)
     if m.empty:
         raise CellwetError(f"model {f}: holds no rows")
-    return _numeric(m, f, "model", ["chamber_height_um", "speed_um_per_s"])
+    optional = [c for c in ("contact_ratio_bottom_over_top", "effective_height_um") if c in m]
+    m = _numeric(m, f, "model", ["chamber_height_um", "speed_um_per_s", *optional])
+    m = _coating(m, f, "model")
+    _in_range(m, f, "model", "chamber_height_um", POSITIVE, np.isfinite(m.chamber_height_um)
+              & (m.chamber_height_um > 0))
+    failed = ~m["error"].map(_blank) if "error" in m else pd.Series(False, index=m.index)
+    speed = m.speed_um_per_s
+    _in_range(m, f, "model", "speed_um_per_s", SPEED + " (empty only where the row's error says why)",
+              (np.isfinite(speed) & (speed >= 0)) | (speed.isna() & failed))
+    for c in optional:
+        _in_range(m, f, "model", c, "a finite number >= 0 (or empty)",
+                  m[c].isna() | (np.isfinite(m[c]) & (m[c] >= 0)))
+    dup = m.duplicated(["chamber_height_um", "bottom_coating"], keep=False)
+    if dup.any():
+        d = m[dup]
+        h, c = d.chamber_height_um.iloc[0], d.bottom_coating.iloc[0]
+        rows = [i + 2 for i in np.flatnonzero(dup & (m.chamber_height_um == h) & (m.bottom_coating == c))]
+        more = d.groupby(["chamber_height_um", "bottom_coating"]).ngroups - 1
+        raise CellwetError(f"model {f}, rows {', '.join(map(str, rows))}: chamber_height_um {h:g}, "
+                           f"bottom_coating {c} given {len(rows)} times"
+                           + (f" ({more} more condition(s) repeated)" if more else "")
+                           + "; expected one row per condition")
+    return m, f
+
+
+def _blank(v) -> bool:
+    return v is None or (isinstance(v, float) and np.isnan(v)) or (isinstance(v, str) and not v.strip())
 
 
 def _numeric(df: pd.DataFrame, f, what: str, cols: list[str]) -> pd.DataFrame:
@@ -36,23 +72,84 @@ def _numeric(df: pd.DataFrame, f, what: str, cols: list[str]) -> pd.DataFrame:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise CellwetError(f"{what} {f}, row {i + 2}: {c} = {df[c].iloc[i]!s} is not a number")
-        df[c] = v
+        df[c] = v.astype(float)
+    return df
+
+
+def _in_range(df: pd.DataFrame, f, what: str, c: str, expected: str, ok: pd.Series) -> None:
+    """Refuse the first row of column ``c`` (numbers or NaN) that ``ok`` does not hold, named."""
+    if not ok.all():
+        i = int(np.flatnonzero(~ok.to_numpy())[0])
+        v = df[c].iloc[i]
+        raise CellwetError(f"{what} {f}, row {i + 2}: {c} = {'empty' if np.isnan(v) else f'{v:g}'}; "
+                           f"expected {expected}")
+
+
+def _coating(df: pd.DataFrame, f, what: str) -> pd.DataFrame:
+    """``bottom_coating`` as text, refused where empty (a condition without a coating matches none)."""
+    blank = df["bottom_coating"].map(_blank)
+    if blank.any():
+        raise CellwetError(f"{what} {f}: {int(blank.sum())} row(s) with an empty bottom_coating (first: row "
+                           f"{int(np.flatnonzero(blank)[0]) + 2}); expected a coating on every row")
+    df = df.copy()
+    df["bottom_coating"] = df["bottom_coating"].astype(str).str.strip()
     return df
 
 
 EXPERIMENT_COLUMNS = ["vx_um_per_s", "bottom_coating", "chamber_height_um", "day"]
 
 
+def read_experiment(experiment: str | Path) -> pd.DataFrame:
+    """An analysed experiment's cells.csv (``cellwet analyze`` writes every row with a day, a coating
+    and a finite positive height; V_x and area ratio finite, or empty where a cell has none),
+    checked: anything else is refused with the row or the count named."""
+    exp = Path(experiment)
+    f = exp / "cells.csv"
+    if not f.is_file():
+        raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")
+    cells = read_table(f, what="experiment", required=EXPERIMENT_COLUMNS)
+    ratio = [c for c in ("area_ratio_bottom_over_top",) if c in cells]
+    cells = _numeric(cells, f, "experiment", ["vx_um_per_s", "chamber_height_um", *ratio])
+    if cells["vx_um_per_s"].notna().sum() == 0:
+        raise CellwetError(f"experiment {f}: no cell has a V_x (vx_um_per_s); nothing to compare")
+    no_day = cells["day"].map(_blank)
+    if no_day.any():
+        raise CellwetError(f"experiment {f}: {int(no_day.sum())} row(s) with an empty day (first: row "
+                           f"{int(np.flatnonzero(no_day)[0]) + 2}); expected the day of every cell (the "
+                           "days are the replicates)")
+    cells = _coating(cells, f, "experiment")
+    h = cells.chamber_height_um
+    _in_range(cells, f, "experiment", "chamber_height_um", POSITIVE, np.isfinite(h) & (h > 0))
+    _in_range(cells, f, "experiment", "vx_um_per_s", "a finite speed (or empty)",
+              cells.vx_um_per_s.isna() | np.isfinite(cells.vx_um_per_s))
+    for c in ratio:
+        _in_range(cells, f, "experiment", c, "a finite number >= 0 (or empty)",
+                  cells[c].isna() | (np.isfinite(cells[c]) & (cells[c] >= 0)))
+    return cells
+
+
+def _conditions(df: pd.DataFrame) -> str:
+    keys = sorted(set(zip(df.chamber_height_um, df.bottom_coating)))
+    shown = ", ".join(f"{h:g} um {c}" for h, c in keys[:8])
+    return shown + (f" and {len(keys) - 8} more" if len(keys) > 8 else "") if keys else "none"
+
+
+def _check_common(cells: pd.DataFrame, exp_file: Path, mod: pd.DataFrame, mod_file: Path) -> None:
+    """Refuse a comparison without a condition (height, coating) that has both a V_x and a positive
+    model speed: its agreement would be NaN over 0 conditions."""
+    v = cells[cells.vx_um_per_s.notna()]
+    s = mod[mod.speed_um_per_s > 0]
+    if not len(v.merge(s, on=["chamber_height_um", "bottom_coating"])):
+        raise CellwetError(f"experiment {exp_file} and model {mod_file}: no condition in common; the "
+                           f"experiment's V_x are at {_conditions(v)}, the model's positive speeds at "
+                           f"{_conditions(s)} (chamber height, bottom coating)")
+
+
 def compare(experiment: str | Path, model: str | Path, *, out: str | Path, force: bool = False) -> dict:
     exp = Path(experiment)
-    if not (exp / "cells.csv").is_file():
-        raise CellwetError(f"experiment {exp}: no cells.csv (run cellwet analyze first)")
-    cells = _numeric(read_table(exp / "cells.csv", what="experiment", required=EXPERIMENT_COLUMNS),
-                     exp / "cells.csv", "experiment", ["vx_um_per_s", "chamber_height_um"])
-    if cells["vx_um_per_s"].notna().sum() == 0:
-        raise CellwetError(f"experiment {exp / 'cells.csv'}: no cell has a V_x (vx_um_per_s); "
-                           "nothing to compare")
-    mod = read_model(model)
+    cells = read_experiment(exp)
+    mod, mod_file = _read_model(model)
+    _check_common(cells, exp / "cells.csv", mod, mod_file)
     with OutDir(out, force=force, command="compare") as outp:
         res = _compare_into(outp, cells, mod, exp, model, plt)
     return dict(figure=str(Path(out) / "compare.png"), table=res, agreement=agreement(res))
