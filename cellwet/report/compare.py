@@ -16,12 +16,12 @@ from cellwet.outputs import OutDir, provenance, read_table, save_figure, write_c
 
 MODEL_COLUMNS = ["chamber_height_um", "bottom_coating", "speed_um_per_s"]
 POSITIVE = "a finite positive number"
-SPEED = "a finite speed >= 0"
+SPEED = "a finite speed"  # signed: a cell of the model may crawl backwards
 
 
 def read_model(path: str | Path) -> pd.DataFrame:
     """The model's predictions (a CSV, or a folder holding model_predictions.csv), checked: one row
-    per (chamber_height_um, bottom_coating), each named; finite positive heights; finite speeds >= 0,
+    per (chamber_height_um, bottom_coating), each named; finite positive heights; finite speeds,
     empty only on a row whose ``error`` says why (a failed simulation of ``cellwet predict``); the
     optional contact ratio and H_eff numbers (finite, >= 0) or empty."""
     return _read_model(path)[0]
@@ -43,7 +43,7 @@ def _read_model(path: str | Path) -> tuple[pd.DataFrame, Path]:
     failed = ~m["error"].map(_blank) if "error" in m else pd.Series(False, index=m.index)
     speed = m.speed_um_per_s
     _in_range(m, f, "model", "speed_um_per_s", SPEED + " (empty only where the row's error says why)",
-              (np.isfinite(speed) & (speed >= 0)) | (speed.isna() & failed))
+              np.isfinite(speed) | (speed.isna() & failed))
     for c in optional:
         _in_range(m, f, "model", c, "a finite number >= 0 (or empty)",
                   m[c].isna() | (np.isfinite(m[c]) & (m[c] >= 0)))
@@ -136,7 +136,7 @@ def _conditions(df: pd.DataFrame) -> str:
 
 def _check_common(cells: pd.DataFrame, exp_file: Path, mod: pd.DataFrame, mod_file: Path) -> None:
     """Refuse a comparison without a condition (height, coating) that has both a V_x and a positive
-    model speed: its agreement would be NaN over 0 conditions."""
+    model speed (the agreement's ratios are over those): its agreement would be NaN over 0 conditions."""
     v = cells[cells.vx_um_per_s.notna()]
     s = mod[mod.speed_um_per_s > 0]
     if not len(v.merge(s, on=["chamber_height_um", "bottom_coating"])):
