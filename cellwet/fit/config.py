@@ -61,6 +61,10 @@ LIKELIHOOD_KEYS = {"form", "discrepancy_relative", "model_relative_error", "min_
 DESIGN_KEYS = {"n_points", "refine_points", "seed"}
 SAMPLER_KEYS = {"n_walkers", "n_steps", "burn", "thin", "seed"}
 FREE_KEYS = {"min", "max", "prior", "mean", "sd"}
+# a fit design is tens to hundreds of points (each run once per condition); more is a typo
+MAX_DESIGN_POINTS = 10_000
+# a normal prior with less of its mass within the bounds is a typo (emcee would start nowhere)
+MIN_PRIOR_MASS = 1e-6
 
 # The model's own numerical error in speed, relative, per preset (docs/fit.md, "Likelihood"). Sources:
 # `standard` 3%: docs/validation.md, "The default reading: standard against accurate" (every Fig. 2
@@ -153,17 +157,21 @@ def read_fit_config(path: str | Path, **kw) -> FitConfig:
 
 
 def _number(src: str, key: str, v, *, integer: bool = False, lo: float | None = None,
-            lo_open: bool = False) -> float:
+            lo_open: bool = False, hi: float | None = None, why: str = "") -> float:
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     if integer:
         ok = ok and float(v).is_integer()
     if ok and lo is not None:
         ok = v > lo if lo_open else v >= lo
+    if ok and hi is not None:
+        ok = v <= hi
     if not ok:
         what = "an integer" if integer else "a finite number"
         if lo is not None:
             what += f" {'>' if lo_open else '>='} {lo:g}"
-        raise CellwetError(f"{src}: {key} = {v!r}; expected {what}")
+        if hi is not None:
+            what += f"{' and' if lo is not None else ''} <= {hi:g}"
+        raise CellwetError(f"{src}: {key} = {v!r}; expected {what}{why}")
     return int(v) if integer else float(v)
 
 
@@ -213,11 +221,85 @@ def _free_parameter(src: str, name: str, spec, param_keys: set[str]) -> FreePara
                 raise CellwetError(f"{src}: {key}.{k} missing (a normal prior needs mean and sd)")
         mean = _number(src, f"{key}.mean", spec["mean"])
         sd = _number(src, f"{key}.sd", spec["sd"], lo=0.0, lo_open=True)
+        _check_prior_mass(src, key, lo, hi, mean, sd)
     else:
         for k in ("mean", "sd"):
             if k in spec:
                 raise CellwetError(f"{src}: {key}.{k}: only for prior = \"normal\" (the prior is {prior})")
     return FreeParameter(name, lo, hi, prior, mean, sd)
+
+
+def _check_prior_mass(src: str, key: str, lo: float, hi: float, mean: float, sd: float) -> None:
+    """A normal prior truncated to [lo, hi] needs some of its mass there (else no walker can start)."""
+    from scipy.stats import norm
+
+    mass = float(norm.cdf(hi, mean, sd) - norm.cdf(lo, mean, sd))
+    if not mass >= MIN_PRIOR_MASS:
+        raise CellwetError(f"{src}: {key}: the normal prior (mean = {mean:g}, sd = {sd:g}) has {mass:.3g} of its "
+                           f"mass within the bounds [{lo:g}, {hi:g}]; expected at least {MIN_PRIOR_MASS:g} "
+                           "(put the mean near the bounds, or widen sd or the bounds)")
+
+
+def _observable_names(src: str, obs) -> list[str]:
+    if obs is None:
+        raise CellwetError(f"{src}: observables missing; expected a list of {', '.join(OBSERVABLES)}")
+    if isinstance(obs, str):
+        obs = [obs]
+    if not isinstance(obs, list) or not obs or not all(isinstance(o, str) for o in obs):
+        raise CellwetError(f"{src}: observables = {obs!r}; expected a non-empty list of names (strings) of "
+                           f"{', '.join(OBSERVABLES)}")
+    names = []
+    for o in obs:
+        if o in NEVER_OBSERVED:
+            raise CellwetError(f"{src}: observables: {o!r} is not an observable (H_eff is not measured by "
+                               "the experiment; it never enters a fit)")
+        o2 = OBSERVABLE_ALIASES.get(o, o)
+        if o2 not in OBSERVABLES:
+            raise CellwetError(f"{src}: observables: unknown observable {o!r}; expected {', '.join(OBSERVABLES)}")
+        if o2 in names:
+            raise CellwetError(f"{src}: observables: {o!r} given twice")
+        names.append(o2)
+    return names
+
+
+def _trial_height(fixed: dict, free) -> float:
+    """A chamber height the model takes at any interface width of the config (the chamber scene's
+    6 um, or more): the data's heights are checked by each run."""
+    eps = [p.max for p in free if p.name == "interface_width_um"]
+    v = fixed.get("interface_width_um")
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+        eps.append(v)
+    return max([6.0] + [2.0 * e for e in eps])
+
+
+def _scene_refusal(preset: str, point: dict) -> str:
+    """Why the chamber scene refuses these settings ("" if it takes them): the model's own checks."""
+    from cellwet.sim.scene import build_scene
+
+    try:
+        build_scene("chamber", preset_name=preset, sets=point)
+    except (CellwetError, TypeError, ValueError, OverflowError) as exc:
+        return " ".join(str(exc).split()) or type(exc).__name__
+    return ""
+
+
+def _check_against_model(src: str, preset: str, free, fixed: dict) -> None:
+    """Build the chamber scene's parameters (no run) with each fixed value, then with each free
+    parameter at its bounds and midpoint: a value the model refuses is named here by its key, not
+    by a design run."""
+    scene_fixed = {k: v for k, v in fixed.items() if not _COATING_KEY.match(k)}
+    base = {"chamber_height_um": _trial_height(fixed, free)}
+    for k, v in scene_fixed.items():
+        if why := _scene_refusal(preset, {**base, k: v}):
+            raise CellwetError(f"{src}: fixed.{k} = {v!r}: {why}")
+    if why := _scene_refusal(preset, {**base, **scene_fixed}):
+        raise CellwetError(f"{src}: [fixed]: the values together: {why}")
+    for p in free:
+        key = "adhesion_pN" if p.coating else p.name
+        for at, x in (("min", p.min), ("max", p.max), ("midpoint", 0.5 * (p.min + p.max))):
+            if why := _scene_refusal(preset, {**base, **scene_fixed, key: x}):
+                raise CellwetError(f"{src}: free.{p.name}: at its {at} {x:g}: {why}; give bounds within the "
+                                   "parameter's valid range (or fix it in [fixed])")
 
 
 def parse_fit_config(doc: dict, *, source: str = "FIT.toml", sha256: str = "") -> FitConfig:
@@ -235,24 +317,7 @@ def parse_fit_config(doc: dict, *, source: str = "FIT.toml", sha256: str = "") -
     if not isinstance(preset, str) or preset not in PRESETS:
         raise CellwetError(f"{src}: preset = {preset!r}; expected one of {', '.join(sorted(PRESETS))}")
 
-    obs = doc.get("observables")
-    if obs is None:
-        raise CellwetError(f"{src}: observables missing; expected a list of {', '.join(OBSERVABLES)}")
-    if isinstance(obs, str):
-        obs = [obs]
-    if not isinstance(obs, list) or not obs:
-        raise CellwetError(f"{src}: observables = {obs!r}; expected a non-empty list of {', '.join(OBSERVABLES)}")
-    names = []
-    for o in obs:
-        if o in NEVER_OBSERVED:
-            raise CellwetError(f"{src}: observables: {o!r} is not an observable (H_eff is not measured by "
-                               "the experiment; it never enters a fit)")
-        o2 = OBSERVABLE_ALIASES.get(o, o)
-        if o2 not in OBSERVABLES:
-            raise CellwetError(f"{src}: observables: unknown observable {o!r}; expected {', '.join(OBSERVABLES)}")
-        if o2 in names:
-            raise CellwetError(f"{src}: observables: {o!r} given twice")
-        names.append(o2)
+    names = _observable_names(src, doc.get("observables"))
 
     param_keys, numeric_keys = _scene_keys()
     free_t = doc.get("free")
@@ -278,10 +343,14 @@ def parse_fit_config(doc: dict, *, source: str = "FIT.toml", sha256: str = "") -
             raise CellwetError(f"{src}: {key}: also free; a parameter is free or fixed, not both")
         if isinstance(v, (dict, list)):
             raise CellwetError(f"{src}: {key} = {v!r}; expected a single value")
+        if _COATING_KEY.match(k):
+            v = _number(src, key, v, lo=0.0, why=" (the coating's bottom adhesion, pN)")
         fixed[k] = v
     if "adhesion_top_pN" not in free_t and "adhesion_top_pN" not in fixed:
         raise CellwetError(f"{src}: adhesion_top_pN missing; give it in [free] or [fixed] (the top face's "
                            "adhesion, pN)")
+
+    _check_against_model(src, preset, free, fixed)
 
     lk = _table(src, doc, "likelihood", LIKELIHOOD_KEYS)
     form = lk.get("form", "student_t")
@@ -303,8 +372,11 @@ def parse_fit_config(doc: dict, *, source: str = "FIT.toml", sha256: str = "") -
 
     d = len(free)
     ds = _table(src, doc, "design", DESIGN_KEYS)
-    n_design = _number(src, "design.n_points", ds.get("n_points", max(10 * d, 12)), integer=True, lo=d + 2)
-    n_refine = _number(src, "design.refine_points", ds.get("refine_points", 0), integer=True, lo=0)
+    big = " (a fit design is tens to hundreds of points, each run once per condition)"
+    n_design = _number(src, "design.n_points", ds.get("n_points", max(10 * d, 12)), integer=True, lo=d + 2,
+                       hi=MAX_DESIGN_POINTS, why=big)
+    n_refine = _number(src, "design.refine_points", ds.get("refine_points", 0), integer=True, lo=0,
+                       hi=MAX_DESIGN_POINTS, why=big)
     dseed = _number(src, "design.seed", ds.get("seed", 0), integer=True, lo=0)
 
     sm = _table(src, doc, "sampler", SAMPLER_KEYS)

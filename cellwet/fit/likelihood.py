@@ -86,7 +86,9 @@ def condition_data(cells: pd.DataFrame, observables, *, min_days: int = 2) -> tu
 
 
 def read_cells(analysis_dir, observables, *, source: str = "") -> pd.DataFrame:
-    """cells.csv of a ``cellwet analyze`` folder, checked for the columns the observables need."""
+    """cells.csv of a ``cellwet analyze`` folder, checked for the columns the observables need and
+    for values no cell can have (a row is never dropped silently: a cell without a speed or a ratio,
+    an empty value, is left out of that observable only)."""
     from pathlib import Path
 
     from cellwet.outputs import read_table
@@ -98,19 +100,64 @@ def read_cells(analysis_dir, observables, *, source: str = "") -> pd.DataFrame:
     if not f.is_file():
         raise CellwetError(f"analysis folder {d}: no cells.csv (run cellwet analyze first)")
     cells = read_table(f, what="analysis", required=list(CELLS_COLUMNS))
+    _check_header(f)
     for obs in observables:
         col = DATA_COLUMN[obs]
         if col not in cells.columns or pd.to_numeric(cells[col], errors="coerce").notna().sum() == 0:
             raise CellwetError(f"{source or 'config'}: observables: {obs} needs {col} in {f}, and no cell has "
                                "one (drop the observable, or analyse the confocal pairs)")
-    for col in ["chamber_height_um"] + [DATA_COLUMN[o] for o in observables]:
+    for col in CELLS_COLUMNS:
+        _refuse(f, cells, col, _blank(cells[col]), "without a value", f"a {col} for every cell (fill it in "
+                "or remove those rows)")
+    used = [DATA_COLUMN[o] for o in observables]
+    for col in ["chamber_height_um"] + used:
         num = pd.to_numeric(cells[col], errors="coerce")
         bad = num.isna() & cells[col].notna()
         if bad.any():
             raise CellwetError(f"analysis {f}: column {col}: {cells[col][bad].iloc[0]!r} is not a number")
         cells[col] = num
+    h = cells["chamber_height_um"].to_numpy(float)
+    _refuse(f, cells, "chamber_height_um", ~(np.isfinite(h) & (h > 0)), "not a positive finite height",
+            "a chamber height in um > 0")
+    if "vx_um_per_s" in used:
+        _refuse(f, cells, "vx_um_per_s", np.isinf(cells["vx_um_per_s"].to_numpy(float)), "not finite",
+                "a finite speed in um/s (empty for a cell without one)")
+    if "area_ratio_bottom_over_top" in used:
+        r = cells["area_ratio_bottom_over_top"].to_numpy(float)
+        # 0 is a cell with no bottom contact (cellwet analyze writes it); empty, a cell without a pair
+        _refuse(f, cells, "area_ratio_bottom_over_top", np.isinf(r) | (r < 0), "negative or not finite",
+                "a bottom/top area ratio >= 0 (empty for a cell without a confocal pair)")
     cells["bottom_coating"] = cells["bottom_coating"].astype(str)
     return cells
+
+
+def _check_header(f) -> None:
+    """Refuse a column named twice (pandas would read the second as NAME.1, and the first would win)."""
+    import csv
+
+    try:
+        with open(f, newline="", encoding="utf-8-sig") as fh:
+            header = [h.strip() for h in next(csv.reader(fh), [])]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return  # read_table has read the file; its header is what pandas saw
+    for i, c in enumerate(header):
+        if c and c in header[:i]:  # empty names (trailing commas) are pandas' "Unnamed: N", not a clash
+            raise CellwetError(f"analysis {f}: column {c!r} appears twice in the header (columns {header.index(c) + 1} "
+                               f"and {i + 1}); expected each column once")
+
+
+def _blank(col: pd.Series) -> np.ndarray:
+    return col.isna().to_numpy() | np.array([isinstance(v, str) and not v.strip() for v in col], bool)
+
+
+def _refuse(f, cells: pd.DataFrame, col: str, bad: np.ndarray, what: str, expected: str) -> None:
+    """One line naming the file, the column, how many rows are bad and the first (its line in the file)."""
+    bad = np.asarray(bad, bool)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        first = "" if what == "without a value" else f", {float(cells[col].iloc[i]):g}"
+        raise CellwetError(f"analysis {f}: column {col}: {int(bad.sum())} row(s) {what} (the first: data row "
+                           f"{i + 1}{first}); expected {expected}")
 
 
 def total_sd(model, sem, *, model_relative_error: float, loo_rmse, discrepancy_relative: float = 0.0):
