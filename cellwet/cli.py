@@ -367,6 +367,9 @@ def _cmd_compare(args) -> int:
 
     res = compare(args.experiment, args.model, out=args.out, force=args.force)
     a = res["agreement"]
+    if not a["n_conditions"]:
+        print("no condition (chamber height, bottom coating) of the experiment has a positive model speed at "
+              "the same height: the plot shows both, the agreement is not computed")
     print(f"agreement over {a['n_conditions']} condition(s): experiment / model speed {a['slope_exp_over_model']:.3f} "
           f"(slope through the origin; per condition {a['min_exp_over_model']:.3f}-{a['max_exp_over_model']:.3f}), "
           f"Pearson r {a['pearson_r']:.3f}")

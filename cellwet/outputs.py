@@ -450,10 +450,9 @@ def _foreign_entries(p: Path) -> list[str]:
 def _of_its_kind(entry: Path) -> bool:
     """Whether an entry named like one of :data:`KNOWN_OUTPUTS` is of the kind cellwet writes under
     that name: a plain file for a name with a suffix (``timeseries.csv``), a folder for one without
-    (``figures``); a folder named ``checkpoint.npz`` is a user's, and so is a link."""
-    if entry.is_symlink():
-        return False
-    return entry.is_file() if entry.suffix else entry.is_dir()
+    (``figures``); a folder named ``checkpoint.npz`` is a user's. A link to a file counts as the
+    file (replacing the folder removes the link, never what it points to); a linked folder does not."""
+    return entry.is_file() if entry.suffix else (entry.is_dir() and not entry.is_symlink())
 
 
 def _require_path(path) -> None:
@@ -479,7 +478,8 @@ def _check_target(p: Path, *, force: bool, resume: bool, adopt: tuple[str, ...] 
             # every folder cellwet commits records itself; one that does not is an earlier release's
             # or a user's: a resume continues the files it adopts there (a checkpoint put there to be
             # continued) and replaces nothing else
-            other = sorted(e.name for e in entries if not (e.name in adopt and _of_its_kind(e)))
+            other = sorted(e.name for e in entries
+                           if e.name != ".DS_Store" and not (e.name in adopt and _of_its_kind(e)))
             if other:
                 raise CellwetError(f"output folder {p}: holds {', '.join(other[:3])}"
                                    f"{', ...' if len(other) > 3 else ''} and no record of a cellwet run "
@@ -544,17 +544,22 @@ def prepare_out_dir(path: str | os.PathLike, *, force: bool = False, resume: boo
 
 
 def _written_by_cellwet(p: Path) -> bool:
-    """Whether a folder a command continues in place is empty or one cellwet wrote: it holds a
-    ``cache`` folder (the sweep's, what a resume continues) or a ``run.json`` that records a cellwet
-    version (a finished run), so that a user's folder is never written over by a resume."""
+    """Whether a folder a command continues in place is empty or one cellwet wrote: its ``cache``
+    folder holds a sweep entry (a JSON record of a cellwet version: what a resume continues) or
+    its ``run.json`` records a cellwet version (a finished run), so that a user's folder, a
+    ``cache`` of the user's own among it, is never written over by a resume."""
     entries = [e for e in p.iterdir() if e.name not in (MARKER, ".DS_Store")]
     if not entries:
         return True
-    if (p / "cache").is_dir() and not (p / "cache").is_symlink():
-        return True
+    cache = p / "cache"
+    records = sorted(cache.glob("*.json"))[:1] if cache.is_dir() else []
+    return any(_records_cellwet(f) for f in [*records, p / "run.json"])
+
+
+def _records_cellwet(f: Path) -> bool:
     try:
-        record = json.loads((p / "run.json").read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
+        record = json.loads(f.read_text())
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
         return False
     return isinstance(record, dict) and "cellwet_version" in record
 

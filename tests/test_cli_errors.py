@@ -307,7 +307,7 @@ def test_validate_ranges_are_the_librarys_and_it_refuses_them_too(tmp_path):
 
     cases = [("--eps", "eps_list", [v.EPS_RANGE_UM[0] - 0.01], [v.EPS_RANGE_UM[1]]),
              ("--young-adhesion", "young_adhesions", [v.YOUNG_ADHESION_RANGE_PN[1]], [39.0]),
-             ("--convergence-nx", "convergence_nx", [v.NX_RANGE[1] + 2], [v.NX_RANGE[0]]),
+             ("--convergence-nx", "convergence_nx", [v.NX_RANGE[1] + 2], [v.NX_RANGE[0], v.NX_RANGE[0] + 2]),
              ("--finest-nx", "finest_nx", v.NX_RANGE[0] - 1, 96),
              ("--max-time-s", "max_time_s", v.MAX_TIME_RANGE_S[0] / 2, v.MAX_TIME_RANGE_S[1])]
     from cellwet.cli import build_parser
@@ -330,6 +330,8 @@ def test_validate_ranges_are_the_librarys_and_it_refuses_them_too(tmp_path):
         v.check_options(studies=("convergence",), finest_nx=80)
     with pytest.raises(CellwetError, match="^--convergence-nx 256: expected a grid no finer than --finest-nx 128"):
         v.check_options(studies=("convergence",), finest_nx=128, convergence_nx=[64, 256])
+    with pytest.raises(CellwetError, match="^--convergence-nx 128: expected at least two grids"):
+        v.check_options(studies=("convergence",), convergence_nx=[128], finest_nx=256)
     with pytest.raises(CellwetError, match="^--convergence-nx 64: expected each grid once"):
         v.check_options(studies=("convergence",), convergence_nx=[64, 64])
     with pytest.raises(CellwetError, match="^--finest-nx 100: expected at least 128: a convergence study needs two"):

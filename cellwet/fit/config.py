@@ -289,10 +289,12 @@ def _check_against_model(src: str, preset: str, free, fixed: dict) -> None:
     by a design run."""
     scene_fixed = {k: v for k, v in fixed.items() if not _COATING_KEY.match(k)}
     base = {"chamber_height_um": _trial_height(fixed, free)}
-    for k, v in scene_fixed.items():
-        if why := _scene_refusal(preset, {**base, k: v}):
-            raise CellwetError(f"{src}: fixed.{k} = {v!r}: {why}")
     if why := _scene_refusal(preset, {**base, **scene_fixed}):
+        # together first (a key may be valid only beside another: frame_velocity_um_per_s with
+        # frame = "constant"); then, to name it, the first the model refuses alone
+        for k, v in scene_fixed.items():
+            if alone := _scene_refusal(preset, {**base, k: v}):
+                raise CellwetError(f"{src}: fixed.{k} = {v!r}: {alone}")
         raise CellwetError(f"{src}: [fixed]: the values together: {why}")
     for p in free:
         key = "adhesion_pN" if p.coating else p.name

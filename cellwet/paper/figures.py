@@ -77,11 +77,13 @@ def claim(cid: str, text: str, result: tuple[bool, str], runs: pd.DataFrame | No
     ends with how many of them were not steady by their time limit (their speeds are the last
     window's means, their scatter that window's halves)."""
     evidence = result[1]
+    counts = {}
     if runs is not None and "steady" in runs and len(runs):
         unsteady = int((~runs["steady"].fillna(False).astype(bool)).sum())
+        counts = {"runs": len(runs), "runs_not_steady": unsteady, "runs_scope": "claim"}
         if unsteady:
             evidence += f"; {unsteady} of {len(runs)} runs not steady by their time limit"
-    return {"id": cid, "claim": text, "holds": bool(result[0]), "evidence": evidence}
+    return {"id": cid, "claim": text, "holds": bool(result[0]), "evidence": evidence, **counts}
 
 
 # figures ---------------------------------------------------------------------------------------

@@ -246,12 +246,13 @@ def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]],
             {"id": f"{n}-runs", "claim": "all runs of the figure finished", "holds": False,
              "evidence": stopped_runs_evidence(df, sorted(_label_keys(fig)))}]
         # a run stopped by its time limit before the steady rule held stands in by its last window;
-        # every claim says how many of its figure's runs did (0: all steady)
+        # a claim that does not count its own runs (figures.claim's runs) counts its figure's
         unsteady = int((~ok["steady"].fillna(False).astype(bool)).sum()) if "steady" in ok else 0
         for c in claims:
             c["figure"] = n
             c["sets"] = dict(sets)
-            c["runs_not_steady"], c["runs"] = unsteady, len(df)
+            if "runs_not_steady" not in c:
+                c.update(runs=len(df), runs_not_steady=unsteady, runs_scope="figure")
         all_claims += claims
     pred = theory_table(tables)
     if len(pred):
@@ -329,11 +330,12 @@ def plot_flow_fields(results: list[dict], path: Path, *, label_keys: list[str]) 
 
 
 def steadiness_note(claim: dict) -> str:
-    """``"; K of N runs not steady by their time limit ..."`` for a claim whose figure had runs that
-    the time limit stopped before the steady rule held (their last window stands in), else ""."""
+    """``"; of the figure's N runs, K not steady by their time limit ..."`` for a claim counted by its
+    figure (``runs_scope`` "figure") whose runs the time limit stopped before the steady rule held
+    (their last window stands in), else "" (a claim that counts its own runs says so in its evidence)."""
     k = claim.get("runs_not_steady") or 0
-    return (f"; {k} of {claim.get('runs')} runs not steady by their time limit (their last window stands in)"
-            if k else "")
+    return (f"; of the figure's {claim.get('runs')} runs, {k} not steady by their time limit (their last "
+            "window stands in)" if k and claim.get("runs_scope") == "figure" else "")
 
 
 def claims_markdown(claims: list[dict], *, preset: str, sets: dict | None = None) -> str:

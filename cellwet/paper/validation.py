@@ -145,6 +145,8 @@ def check_options(*, studies=("young", "fig2", "convergence"), jobs: int = 2, ep
     if convergence_nx and finest_nx is not None and max(convergence_nx) > finest_nx:
         raise bad("--convergence-nx", max(convergence_nx), f"a grid no finer than --finest-nx {finest_nx} (both "
                   "given: name the grids, or cap the ladder)")
+    if "convergence" in studies and convergence_nx and len(convergence_nx) < 2:
+        raise bad("--convergence-nx", convergence_nx[0], "at least two grids (a convergence study compares them)")
     if "convergence" in studies and finest_nx is not None:
         ladder = tuple(convergence_nx or ((64, 128) if quick else CONVERGENCE_NX))
         kept = [n for n in ladder if n <= finest_nx]

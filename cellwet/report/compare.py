@@ -135,11 +135,13 @@ def _conditions(df: pd.DataFrame) -> str:
 
 
 def _check_common(cells: pd.DataFrame, exp_file: Path, mod: pd.DataFrame, mod_file: Path) -> None:
-    """Refuse a comparison without a condition (height, coating) that has both a V_x and a positive
-    model speed (the agreement's ratios are over those): its agreement would be NaN over 0 conditions."""
+    """Refuse a comparison whose inputs share no coating among the experiment's V_x and the model's
+    positive speeds (the agreement's ratios are over those): nothing of one is about the other.
+    With a coating in common but no height, the plot still shows both (a model swept at other
+    heights) and the agreement is over 0 conditions (the command says so)."""
     v = cells[cells.vx_um_per_s.notna()]
     s = mod[mod.speed_um_per_s > 0]
-    if not len(v.merge(s, on=["chamber_height_um", "bottom_coating"])):
+    if not set(v.bottom_coating) & set(s.bottom_coating):
         raise CellwetError(f"experiment {exp_file} and model {mod_file}: no condition in common; the "
                            f"experiment's V_x are at {_conditions(v)}, the model's positive speeds at "
                            f"{_conditions(s)} (chamber height, bottom coating)")

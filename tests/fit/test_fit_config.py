@@ -218,3 +218,14 @@ def test_a_column_named_twice_in_cells_csv_is_refused(analysis_dir, fit_doc, tmp
     assert main(["fit", str(analysis_dir), "--config", str(cfg), "--out", str(tmp_path / "o"), "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(f) in err and "'vx_um_per_s' appears twice in the header" in err, err
+
+
+def test_fixed_values_valid_only_together_are_taken(tmp_path):
+    # frame_velocity_um_per_s is valid only beside frame = "constant": checked alone it was refused
+    from cellwet.fit.config import parse_fit_config
+
+    doc = {"observables": ["vx"], "free": {"adhesion_pN[PEG]": {"min": 4.0, "max": 30.0}},
+           "fixed": {"adhesion_pN[PDMS]": 30.0, "adhesion_top_pN": 30.0, "frame": "constant",
+                     "frame_velocity_um_per_s": 0.1}}
+    cfg = parse_fit_config(doc)
+    assert cfg.fixed["frame"] == "constant" and cfg.fixed["frame_velocity_um_per_s"] == 0.1

@@ -22,6 +22,16 @@ def test_a_users_folder_is_not_written_over_by_reproduces_resume(tmp_path, capsy
     assert sorted(p.name for p in out.iterdir()) == ["claims.md", "s3.csv"]
 
 
+def test_a_folder_of_its_own_named_cache_does_not_make_a_users_folder_cellwets(tmp_path, capsys):
+    out = tmp_path / "mine"
+    (out / "cache").mkdir(parents=True)
+    (out / "cache" / "notes.json").write_text('{"mine": 1}')
+    (out / "claims.md").write_text("my notes\n")
+    assert main(["reproduce", "s3", "--preset", "draft", "--out", str(out)]) == 2
+    assert "holds no cellwet cache" in capsys.readouterr().err
+    assert (out / "claims.md").read_text() == "my notes\n"
+
+
 @pytest.mark.parametrize("argv, text", [
     (["reproduce", "s3", "s3", "--preset", "draft"], "figure s3: named twice"),
     (["reproduce", "s3", "--preset", "standard", "--preset", "draft"], "--preset: given twice"),
@@ -45,12 +55,23 @@ def test_a_readings_file_nested_too_deeply_is_not_valid_toml(tmp_path, capsys):
     assert len(err) == 1 and f"--matrix {deep}: not valid TOML" in err[0]
 
 
+def test_a_claim_that_counts_its_own_runs_is_not_counted_again_by_its_figure():
+    import pandas as pd
+
+    from cellwet.paper.figures import claim
+    from cellwet.paper.reproduce import steadiness_note
+
+    c = claim("x", "a claim", (True, "fine"), runs=pd.DataFrame({"steady": [True, False, False]}))
+    assert c["evidence"] == "fine; 2 of 3 runs not steady by their time limit" and c["runs_scope"] == "claim"
+    assert steadiness_note(c) == ""
+
+
 def test_a_claim_on_runs_the_time_limit_stopped_says_so(tmp_path, capsys):
     # 0.05 s: both runs of Fig. S3 stop at their time limit, on (nearly) the starting shape
     out = tmp_path / "o"
     assert main(["reproduce", "s3", "--preset", "draft", "--set", "max_time_s=0.05", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     claims = json.loads((out / "claims.json").read_text())
-    assert claims and all(c["runs_not_steady"] == c["runs"] == 2 for c in claims)
-    note = "2 of 2 runs not steady by their time limit (their last window stands in)"
+    assert claims and all(c["runs_not_steady"] == c["runs"] == 2 and c["runs_scope"] == "figure" for c in claims)
+    note = "of the figure's 2 runs, 2 not steady by their time limit (their last window stands in)"
     assert printed.count(note) == len(claims) and (out / "claims.md").read_text().count(note) == len(claims)

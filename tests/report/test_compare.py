@@ -94,16 +94,22 @@ def test_an_experiment_area_ratio_that_is_not_a_finite_number_is_refused(value, 
     refused(tmp_path, capsys, "experiment", "cells.csv", *words, cells=cells)
 
 
+def test_a_model_at_other_heights_is_plotted_and_its_agreement_said_to_be_over_no_condition(tmp_path, capsys):
+    # a model swept at other heights than the experiment's, same coatings: the plot is the use
+    rc, err, out = run_compare(tmp_path, capsys, model=model_table().assign(chamber_height_um=[4.0, 4.0, 8.0, 8.0]))
+    assert rc == 0, err
+    assert "the plot shows both, the agreement is not computed" in out and "agreement over 0 condition(s)" in out
+
+
 @pytest.mark.parametrize("col, values", [
     ("bottom_coating", ["GLASS", "PLL", "GLASS", "PLL"]),
-    ("chamber_height_um", [50.0, 50.0, 70.0, 70.0]),
 ])
 def test_a_model_without_a_condition_in_common_with_the_experiment_is_refused(col, values, tmp_path, capsys):
     """These once exited 0 with an agreement 'over 0 condition(s)' of NaN."""
     msg = refused(tmp_path, capsys, "exp", "model.csv", "no condition in common",
                   model=model_table().assign(**{col: values}))
     assert "experiment's V_x are at 5 um PDMS, 5 um PEG, 7 um PDMS, 7 um PEG" in msg
-    assert ("GLASS" if col == "bottom_coating" else "50 um PDMS") in msg
+    assert "GLASS" in msg
 
 
 @pytest.mark.parametrize("speed", [0.0, -0.05])

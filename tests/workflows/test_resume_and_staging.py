@@ -467,3 +467,15 @@ def test_an_interrupted_run_says_where_its_checkpoint_is_kept(tmp_path, monkeypa
     err = capsys.readouterr().err
     assert f"interrupted; its checkpoint is kept in {out} (continue it with --resume --out {out})" in err
     assert (out / "checkpoint.npz").read_bytes() == b"a checkpoint"
+
+
+def test_a_checkpoint_linked_or_beside_a_ds_store_in_a_new_folder_is_still_resumed(tmp_path):
+    src = _checkpoint(tmp_path / "elsewhere" / "checkpoint.npz", adhesion_pN=20.0)
+    out = tmp_path / "new"
+    out.mkdir()
+    (out / "checkpoint.npz").symlink_to(src)
+    (out / ".DS_Store").write_bytes(b"\0")
+    assert main(["simulate", *DRAFT, "--set", "adhesion_pN=20", "--set", "max_time_s=1.5", "--resume",
+                 "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["resumed_from_t_s"] > 0.5
+    assert src.is_file()  # the link went with the folder it was in, never what it points to
