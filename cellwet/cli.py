@@ -746,8 +746,9 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--h1-um", type=float, required=True, help="the first rectangle's height (um)")
     tp.add_argument("--h2-um", type=float, required=True, help="the second rectangle's height (um)")
     tp.add_argument("--length-um", type=float, default=10.0, help="each rectangle's length (um)")
-    tp.add_argument("--beta", type=float, default=1.0, help="the fraction of the front stress on the second "
-                    "rectangle (S14, S15; dimensionless)")
+    tp.add_argument("--beta", type=float, default=1.0, help="the assumed ratio of the two rectangles' integrated "
+                    "stresses at their junction, (du1/dx)/(du2/dx) at x = 0 (S14, S15; dimensionless, > 0; 1 "
+                    "when H1 = H2)")
     tp.add_argument("--band-width-um", type=float, default=1.0, help="the protrusion band's width (um)")
     tp.add_argument("--stress-pN-per-um", type=float, default=250.0, help="the active stress at the front (pN/um)")
     tp.add_argument("--viscosity-pN-s-per-um", type=float, default=100.0, help="the viscosity nu (pN s/um)")
