@@ -164,6 +164,10 @@ def figure_specs(names: list[str], preset: str, sets: dict | None = None, *,
     A key that a figure's own runs set (the quantity it sweeps, or one it fixes such as Fig. 3c,d's
     height) is refused: overriding it would void the figure. ``where`` names the overrides' source
     in messages (``--set``, or a matrix file's reading)."""
+    from cellwet.sim.params import PRESETS
+
+    if preset not in PRESETS:  # the runs' scenes are built only for figures whose specs ask for one
+        raise CellwetError(f"--preset {preset}: not a preset ({', '.join(PRESETS)})")
     sets = dict(sets or {})
     out = {}
     for n in names:

@@ -34,6 +34,7 @@ def test_a_folder_of_its_own_named_cache_does_not_make_a_users_folder_cellwets(t
 
 @pytest.mark.parametrize("argv, text", [
     (["reproduce", "s3", "s3", "--preset", "draft"], "figure s3: named twice"),
+    (["reproduce", "s3", "--preset", "bogus"], "--preset bogus: not a preset"),
     (["reproduce", "s3", "--preset", "standard", "--preset", "draft"], "--preset: given twice"),
     (["reproduce", "s3", "--preset=standard", "--preset", "draft"], "--preset: given twice"),
     (["theory", "point", "--height-um", "4", "--height-um", "8"], "--height-um: given twice"),
