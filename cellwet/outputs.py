@@ -37,6 +37,9 @@ from cellwet import CellwetError, __version__
 
 MARKER = ".cellwet-out.json"  # written into every folder an OutDir commits
 # names earlier cellwet releases wrote (a folder holding only these may be replaced by --force)
+# a folder's entries that are neither cellwet's outputs nor a user's files: the record of the run and
+# the file a macOS Finder leaves in every folder it opens
+IGNORABLE = frozenset({MARKER, ".DS_Store"})
 KNOWN_OUTPUTS = {
     "summary.json", "timeseries.csv", "fields.npz", "shape.png", "checkpoint.npz",
     "fields_at_stop.npz", "shape_at_stop.png", "tracks.csv", "tracks.xml", "labels.tif", "cells.csv",
@@ -144,6 +147,7 @@ def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tupl
     except (pd.errors.ParserError, ValueError, OSError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CellwetError(f"{what} {p}: not a readable CSV ({msg})") from None
+    _refuse_repeated_columns(p, what)
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in required if c not in df.columns]
     if missing:
@@ -152,6 +156,28 @@ def read_table(path: str | os.PathLike, *, what: str, required: list[str] | tupl
             hint = " (the file looks ';'- or tab-separated; cellwet reads comma-separated CSV)"
         raise CellwetError(f"{what} {p}: missing column(s) {', '.join(missing)}{hint}")
     return df
+
+
+def _refuse_repeated_columns(p: Path, what: str) -> None:
+    """Refuse a header that names a column twice: pandas reads the second as ``NAME.1`` and the
+    first wins silently (a table whose ``cell_id`` was renamed to a speed column read the ids as
+    speeds). Empty names (trailing commas) are pandas' "Unnamed: N", not a clash."""
+    import csv
+
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            header = [h.strip() for h in next(csv.reader(fh), [])]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return  # pandas has read the file: its header is what pandas saw
+    for i, c in enumerate(header):
+        if c and c in header[:i]:
+            raise CellwetError(f"{what} {p}: column {c!r} appears twice in the header (columns "
+                               f"{header.index(c) + 1} and {i + 1}); expected each column once")
+
+
+def is_blank(v) -> bool:
+    """Whether a table cell holds no value: None, NaN or text of spaces only."""
+    return v is None or (isinstance(v, float) and math.isnan(v)) or (isinstance(v, str) and not v.strip())
 
 
 # ------------------------------------------------------------------------------------ claims
@@ -429,7 +455,7 @@ def _foreign_entries(p: Path) -> list[str]:
     cellwet's, never a folder of the input-like names (``images``, ``truth``, ...), which a user's
     experiment holds too."""
     names = [e.name for e in p.iterdir()]
-    ignorable = {MARKER, ".DS_Store"}
+    ignorable = IGNORABLE
 
     def leftover(n: str) -> bool:  # atomic writes' and staged folders' leftovers
         return n.startswith(".") and (n.endswith(".tmp") or ".cellwet-tmp-" in n)
@@ -479,7 +505,7 @@ def _check_target(p: Path, *, force: bool, resume: bool, adopt: tuple[str, ...] 
             # or a user's: a resume continues the files it adopts there (a checkpoint put there to be
             # continued) and replaces nothing else
             other = sorted(e.name for e in entries
-                           if e.name != ".DS_Store" and not (e.name in adopt and _of_its_kind(e)))
+                           if e.name not in IGNORABLE and not (e.name in adopt and _of_its_kind(e)))
             if other:
                 raise CellwetError(f"output folder {p}: holds {', '.join(other[:3])}"
                                    f"{', ...' if len(other) > 3 else ''} and no record of a cellwet run "
@@ -548,8 +574,7 @@ def _written_by_cellwet(p: Path) -> bool:
     folder holds a sweep entry (a JSON record of a cellwet version: what a resume continues) or
     its ``run.json`` records a cellwet version (a finished run), so that a user's folder, a
     ``cache`` of the user's own among it, is never written over by a resume."""
-    entries = [e for e in p.iterdir() if e.name not in (MARKER, ".DS_Store")]
-    if not entries:
+    if not any(e.name not in IGNORABLE for e in p.iterdir()):
         return True
     cache = p / "cache"
     records = sorted(cache.glob("*.json"))[:1] if cache.is_dir() else []

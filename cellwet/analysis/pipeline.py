@@ -24,7 +24,7 @@ from cellwet.analysis.cellpose_seg import CELLPOSE, cellpose_labels, check_cellp
 from cellwet.analysis.provenance import run_record, settings_record, sha256_file
 from cellwet.analysis.trackmate import write_trackmate_xml
 from cellwet.analysis.trainable import MODEL_FILE, load_model, predict_labels
-from cellwet.outputs import OutDir, provenance, read_table, write_csv, write_json
+from cellwet.outputs import OutDir, is_blank, provenance, read_table, write_csv, write_json
 from cellwet.progress import progress
 
 MANIFEST_COLUMNS = ["path", "kind", "day", "chamber_height_um", "bottom_coating",
@@ -656,7 +656,7 @@ def _tracked_column(m: pd.DataFrame, col: str, path, resolve, *, only: str) -> N
     (``only`` says where it belongs)."""
     out = []
     for i, v in enumerate(m[col] if col in m else [None] * len(m)):
-        if _blank(v):
+        if is_blank(v):
             out.append(None)
             continue
         if m["kind"].iloc[i] not in TRACKED_KINDS:
@@ -664,10 +664,6 @@ def _tracked_column(m: pd.DataFrame, col: str, path, resolve, *, only: str) -> N
                                f"row; {only}")
         out.append(resolve(str(v).strip(), i))
     m[col] = pd.Series(out, index=m.index, dtype=object)
-
-def _blank(v) -> bool:
-    return v is None or (isinstance(v, float) and np.isnan(v)) or (isinstance(v, str) and not v.strip())
-
 
 def file_fingerprint(path: str | Path, chunk: int = 1 << 20) -> tuple:
     """(size, sha256 of the first and last MiB): equal for copies of one file."""
@@ -704,7 +700,7 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
         raise CellwetError(f"manifest {path}: holds no rows (expected one row per image file)")
     m = m.copy()
     for col in ("path", "kind", "day", "bottom_coating"):
-        blank = [i for i, v in enumerate(m[col]) if _blank(v)]
+        blank = [i for i, v in enumerate(m[col]) if is_blank(v)]
         if blank:
             raise CellwetError(f"manifest {path}, row {blank[0] + 2}: {col} is empty")
     m["path"] = m["path"].astype(str).str.strip()
@@ -753,7 +749,7 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
             continue
         vals = []
         for i, v in enumerate(m[col]):
-            if _blank(v):
+            if is_blank(v):
                 vals.append(None)
                 continue
             try:
@@ -830,7 +826,7 @@ def read_manifest(path: str | Path) -> pd.DataFrame:
     m["chamber_x0_um"] = x0
     if "sample" not in m:
         m["sample"] = ""
-    m["sample"] = pd.Series(["" if _blank(v) else str(v) for v in m["sample"]], index=m.index, dtype=object)
+    m["sample"] = pd.Series(["" if is_blank(v) else str(v) for v in m["sample"]], index=m.index, dtype=object)
     return m
 
 

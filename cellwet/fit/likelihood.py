@@ -100,7 +100,6 @@ def read_cells(analysis_dir, observables, *, source: str = "") -> pd.DataFrame:
     if not f.is_file():
         raise CellwetError(f"analysis folder {d}: no cells.csv (run cellwet analyze first)")
     cells = read_table(f, what="analysis", required=list(CELLS_COLUMNS))
-    _check_header(f)
     for obs in observables:
         col = DATA_COLUMN[obs]
         if col not in cells.columns or pd.to_numeric(cells[col], errors="coerce").notna().sum() == 0:
@@ -131,23 +130,10 @@ def read_cells(analysis_dir, observables, *, source: str = "") -> pd.DataFrame:
     return cells
 
 
-def _check_header(f) -> None:
-    """Refuse a column named twice (pandas would read the second as NAME.1, and the first would win)."""
-    import csv
-
-    try:
-        with open(f, newline="", encoding="utf-8-sig") as fh:
-            header = [h.strip() for h in next(csv.reader(fh), [])]
-    except (OSError, UnicodeDecodeError, csv.Error):
-        return  # read_table has read the file; its header is what pandas saw
-    for i, c in enumerate(header):
-        if c and c in header[:i]:  # empty names (trailing commas) are pandas' "Unnamed: N", not a clash
-            raise CellwetError(f"analysis {f}: column {c!r} appears twice in the header (columns {header.index(c) + 1} "
-                               f"and {i + 1}); expected each column once")
-
-
 def _blank(col: pd.Series) -> np.ndarray:
-    return col.isna().to_numpy() | np.array([isinstance(v, str) and not v.strip() for v in col], bool)
+    from cellwet.outputs import is_blank
+
+    return col.isna().to_numpy() | col.map(is_blank).to_numpy(bool)
 
 
 def _refuse(f, cells: pd.DataFrame, col: str, bad: np.ndarray, what: str, expected: str) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import OutDir, provenance, read_table, save_figure, write_csv, write_json
+from cellwet.outputs import OutDir, is_blank, provenance, read_table, save_figure, write_csv, write_json
 
 MODEL_COLUMNS = ["chamber_height_um", "bottom_coating", "speed_um_per_s"]
 POSITIVE = "a finite positive number"
@@ -40,7 +40,7 @@ def _read_model(path: str | Path) -> tuple[pd.DataFrame, Path]:
     m = _coating(m, f, "model")
     _in_range(m, f, "model", "chamber_height_um", POSITIVE, np.isfinite(m.chamber_height_um)
               & (m.chamber_height_um > 0))
-    failed = ~m["error"].map(_blank) if "error" in m else pd.Series(False, index=m.index)
+    failed = ~m["error"].map(is_blank) if "error" in m else pd.Series(False, index=m.index)
     speed = m.speed_um_per_s
     _in_range(m, f, "model", "speed_um_per_s", SPEED + " (empty only where the row's error says why)",
               np.isfinite(speed) | (speed.isna() & failed))
@@ -58,10 +58,6 @@ def _read_model(path: str | Path) -> tuple[pd.DataFrame, Path]:
                            + (f" ({more} more condition(s) repeated)" if more else "")
                            + "; expected one row per condition")
     return m, f
-
-
-def _blank(v) -> bool:
-    return v is None or (isinstance(v, float) and np.isnan(v)) or (isinstance(v, str) and not v.strip())
 
 
 def _numeric(df: pd.DataFrame, f, what: str, cols: list[str]) -> pd.DataFrame:
@@ -87,7 +83,7 @@ def _in_range(df: pd.DataFrame, f, what: str, c: str, expected: str, ok: pd.Seri
 
 def _coating(df: pd.DataFrame, f, what: str) -> pd.DataFrame:
     """``bottom_coating`` as text, refused where empty (a condition without a coating matches none)."""
-    blank = df["bottom_coating"].map(_blank)
+    blank = df["bottom_coating"].map(is_blank)
     if blank.any():
         raise CellwetError(f"{what} {f}: {int(blank.sum())} row(s) with an empty bottom_coating (first: row "
                            f"{int(np.flatnonzero(blank)[0]) + 2}); expected a coating on every row")
@@ -112,7 +108,7 @@ def read_experiment(experiment: str | Path) -> pd.DataFrame:
     cells = _numeric(cells, f, "experiment", ["vx_um_per_s", "chamber_height_um", *ratio])
     if cells["vx_um_per_s"].notna().sum() == 0:
         raise CellwetError(f"experiment {f}: no cell has a V_x (vx_um_per_s); nothing to compare")
-    no_day = cells["day"].map(_blank)
+    no_day = cells["day"].map(is_blank)
     if no_day.any():
         raise CellwetError(f"experiment {f}: {int(no_day.sum())} row(s) with an empty day (first: row "
                            f"{int(np.flatnonzero(no_day)[0]) + 2}); expected the day of every cell (the "

@@ -196,3 +196,17 @@ def test_an_experiment_height_that_is_not_finite_and_positive_is_refused(value, 
     cells = with_value(cells_table(), "chamber_height_um", 0, value)
     refused(tmp_path, capsys, "experiment", "cells.csv", f"row 2: chamber_height_um = {shown}; expected a finite",
             cells=cells)
+
+
+def test_any_table_a_user_gives_with_a_column_named_twice_is_refused(tmp_path):
+    # read_table serves every command's CSV inputs: pandas would read the second as NAME.1 silently
+    from cellwet import CellwetError
+    from cellwet.outputs import read_table
+
+    f = tmp_path / "model.csv"
+    f.write_text("chamber_height_um,bottom_coating,speed_um_per_s,speed_um_per_s,\n5,PDMS,0.1,0.2,\n")
+    with pytest.raises(CellwetError, match=r"model .*model.csv: column 'speed_um_per_s' appears twice in the "
+                                           r"header \(columns 3 and 4\)"):
+        read_table(f, what="model")
+    f.write_text("chamber_height_um,bottom_coating,speed_um_per_s,,\n5,PDMS,0.1,,\n")  # empty names: no clash
+    assert list(read_table(f, what="model").columns[:3]) == ["chamber_height_um", "bottom_coating", "speed_um_per_s"]
