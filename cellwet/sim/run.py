@@ -78,6 +78,10 @@ class Observer:
         pass
 
 
+# the range phi may not leave in a run (:class:`BlowUpGuard`; a checkpoint outside it was not written by one)
+PHI_GUARD = (-0.5, 1.5)
+
+
 class BlowUpGuard(Observer):
     """Stops at the first step where a field is not finite, phi leaves [-0.5, 1.5], the flow
     exceeds ``max_flow_um_per_s`` or the advective CFL number exceeds ``max_cfl``.
@@ -98,8 +102,8 @@ class BlowUpGuard(Observer):
             raise SimulationError(f"simulation blew up {where}: the flow or phi is not finite; "
                                   "reduce dt_s or check the parameters")
         lo, hi = float(state.phi.min()), float(state.phi.max())
-        if lo < -0.5 or hi > 1.5:
-            raise SimulationError(f"simulation blew up {where}: phi left [-0.5, 1.5] "
+        if lo < PHI_GUARD[0] or hi > PHI_GUARD[1]:
+            raise SimulationError(f"simulation blew up {where}: phi left [{PHI_GUARD[0]:g}, {PHI_GUARD[1]:g}] "
                                   f"(min {lo:.3g}, max {hi:.3g}); reduce dt_s")
         if info.max_speed_um_per_s > self.max_flow:
             raise SimulationError(f"simulation blew up {where}: max flow {info.max_speed_um_per_s:.3g}"

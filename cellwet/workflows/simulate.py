@@ -22,7 +22,7 @@ from cellwet.report.sim_plots import plot_shape
 from cellwet.sim.model import CellModel
 from cellwet.sim.params import check_memory, check_run_length
 from cellwet.sim.results import fields_npz, summarise, timeseries_frame
-from cellwet.sim.run import SimulationError, default_observers, read_checkpoint, run
+from cellwet.sim.run import PHI_GUARD, SimulationError, default_observers, read_checkpoint, run
 from cellwet.sim.scene import Scene
 
 
@@ -238,8 +238,8 @@ def _check_contents(state, record, shown: Path, scene: Scene) -> None:
         if not np.isfinite(a).all():
             refuse(f"{name} has values that are not finite")
     lo, hi = float(state.phi.min()), float(state.phi.max())
-    if lo < -0.5 or hi > 1.5:
-        refuse(f"phi spans [{lo:.3g}, {hi:.3g}], outside the run's guard [-0.5, 1.5]")
+    if lo < PHI_GUARD[0] or hi > PHI_GUARD[1]:
+        refuse(f"phi spans [{lo:.3g}, {hi:.3g}], outside the run's guard [{PHI_GUARD[0]:g}, {PHI_GUARD[1]:g}]")
     if hi < 0.5:
         refuse(f"phi is at most {hi:.3g}: there is no cell in it")
     t, step = state.t_s, state.step
