@@ -1010,17 +1010,20 @@ def _refuse_repeated_options(parser: argparse.ArgumentParser, argv: list[str]) -
     p = parser
     counts: dict[str, int] = {}
 
-    def singles(q):
-        return {o: a for a in q._actions if type(a).__name__ == "_StoreAction" for o in a.option_strings}
+    def singles(q):  # its options that take one value (append, count and flags are not counted)
+        return {o: a for a in q._actions if type(a) is argparse._StoreAction for o in a.option_strings}
 
-    options = singles(p)
+    def subcommands(q):
+        return next((a.choices for a in q._actions if isinstance(a, argparse._SubParsersAction)), {})
+
+    options, subs = singles(p), subcommands(p)
     for tok in argv:
         if tok == "--":
             break
-        sub = next((a for a in p._actions if isinstance(a, argparse._SubParsersAction)), None)
-        if sub is not None and tok in sub.choices:
-            p = sub.choices[tok]
+        if tok in subs:
+            p = subs[tok]
             options.update(singles(p))
+            subs = subcommands(p)
             continue
         if not tok.startswith("-") or tok in ("-", "--"):
             continue

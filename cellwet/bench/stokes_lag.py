@@ -19,6 +19,7 @@ against the converged one, within the steady rule's tolerance (``steady_tol``) o
 from __future__ import annotations
 
 import sys
+
 import pandas as pd
 
 from cellwet.outputs import atomic_write_text, markdown_table, prepare_out_dir, provenance, write_csv, write_json

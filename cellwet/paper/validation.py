@@ -151,7 +151,7 @@ def check_options(*, studies=("young", "fig2", "convergence"), jobs: int = 2, ep
         ladder = tuple(convergence_nx or ((64, 128) if quick else CONVERGENCE_NX))
         kept = [n for n in ladder if n <= finest_nx]
         if len(kept) < 2:
-            raise bad("--finest-nx", finest_nx, f"at least {sorted(ladder)[1] if len(ladder) > 1 else ladder[0]}: "
+            raise bad("--finest-nx", finest_nx, f"at least {sorted(ladder)[1]}: "
                       f"a convergence study needs two grids of its ladder ({', '.join(map(str, ladder))})")
 
 

@@ -470,7 +470,6 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
     """The runs of ``todo`` with continuation: each waits for its parent in the plan (over every
     spec, the cached ones too) and starts from its final state when the parent is steady and its
     state is kept; otherwise cold."""
-
     from cellwet.sim.continuation import continuation_plan
 
     unique: dict[str, RunSpec] = {}
