@@ -125,6 +125,10 @@ def _cmd_reproduce(args) -> int:
         for name in res["readings"]:
             print(f"{name}: {int((wide[name] == 'holds').sum())} of {len(wide)} claims hold "
                   f"({', '.join(f'{k}={v}' for k, v in res['readings'][name]['sets'].items())})")
+        if res["removed_readings"]:
+            gone = res["removed_readings"]
+            print(f"removed {len(gone)} reading folder(s) an earlier run wrote for readings not in this matrix: "
+                  + ", ".join(f"{args.out}/readings/{n}" for n in gone))
         print(f"wrote {args.out}/claims_matrix.csv, claims_matrix.md, claims_matrix.png and readings/NAME/")
         return 0
     res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,

@@ -127,6 +127,13 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
 
 
 def write_csv(path: str | os.PathLike, df) -> None:
+    """Write ``df`` as CSV, atomically; a float column's negative zero is written as ``0.0`` (a
+    ``-0.0`` reads as a sign the value does not have, e.g. a static cap's zero front stress)."""
+    floats = [i for i, t in enumerate(df.dtypes) if t.kind == "f"]
+    if floats:
+        df = df.copy()
+        for i in floats:  # + 0.0 changes -0.0 alone (NaN and every other value stay as they are)
+            df.isetitem(i, df.iloc[:, i] + 0.0)
     atomic_write_text(path, df.to_csv(index=False))
 
 
@@ -479,6 +486,25 @@ def _of_its_kind(entry: Path) -> bool:
     (``figures``); a folder named ``checkpoint.npz`` is a user's. A link to a file counts as the
     file (replacing the folder removes the link, never what it points to); a linked folder does not."""
     return entry.is_file() if entry.suffix else (entry.is_dir() and not entry.is_symlink())
+
+
+def refuse_entries_of_another_kind(out: str | os.PathLike, *, folders: tuple[str, ...] | list[str] = (),
+                                   files: tuple[str, ...] | list[str] = ()) -> None:
+    """Refuse, before anything is written, an output folder ``out`` (one a command writes in place)
+    where an entry it writes is of the other kind: a file (or a dangling link) where it keeps a
+    folder (``cache``), a folder where it writes a file (``s3.csv``); the run would otherwise fail
+    part-way with an OS error naming a temporary file. ``folders`` and ``files`` are paths inside
+    ``out``; the user's entry is left as it is. A link to a folder counts as the folder (the
+    command writes inside it, never replaces it), a link to a file as the file (as
+    :func:`_of_its_kind`)."""
+    p = Path(out)
+    for names, folder in ((folders, True), (files, False)):
+        for n in names:
+            e = p / n
+            if os.path.lexists(e) and not (e.is_dir() if folder else e.is_file()):
+                kind = "folder" if folder else "file"
+                raise CellwetError(f"output {e}: exists and is not a {kind}; expected the {kind} cellwet "
+                                   f"writes there (move it away, or choose another --out)")
 
 
 def _require_path(path) -> None:

@@ -14,7 +14,9 @@ run under two band rules, runs once), writes each reading's figures and claims u
 ``DIR/readings/NAME/`` as ``cellwet reproduce --set`` would, and the claim x reading matrix as
 ``claims_matrix.csv`` (one row per claim, one column per reading: ``holds`` / ``fails``),
 ``claims_by_reading.csv`` (one row per claim and reading, with the evidence), ``claims_matrix.md``
-and ``claims_matrix.png``.
+and ``claims_matrix.png``. Each reading's folder records what cellwet wrote there
+(``.cellwet-out.json``); a rerun with another matrix file removes the folders of readings that file
+does not have when they hold only what cellwet wrote there, and refuses to run beside any other.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -32,15 +35,17 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
-                             save_figure, write_csv, write_json)
-from cellwet.paper.reproduce import _check_names, figure_specs, steadiness_note, write_figures
+from cellwet.outputs import (IGNORABLE, MARKER, _foreign_entries, _records_cellwet, atomic_write_text,
+                             markdown_table, prepare_out_dir, provenance, refuse_entries_of_another_kind,
+                             releases_out_dirs, save_figure, write_csv, write_json)
+from cellwet.paper.reproduce import _check_names, figure_files, figure_specs, steadiness_note, write_figures
 from cellwet.sim.scene import NUMERIC_KEYS, PARAM_KEYS, build_scene
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
 
 BUILTIN = "builtin"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 MATRIX_ID_COLUMNS = ["figure", "id", "claim"]
+MATRIX_FILES = ["claims_matrix.csv", "claims_by_reading.csv", "claims_matrix.md", "claims_matrix.png", "run.json"]
 
 
 def builtin_readings_path() -> Path:
@@ -195,20 +200,57 @@ def plot_matrix(wide: pd.DataFrame, path: Path) -> None:
     plt.close(f)
 
 
+def _listed_files(folder: Path) -> list[str]:
+    """The files a reading's folder records as cellwet's (its :data:`~cellwet.outputs.MARKER`), if
+    cellwet wrote that record, that are still there; else none."""
+    if not _records_cellwet(folder / MARKER):
+        return []
+    listed = json.loads((folder / MARKER).read_text()).get("files")
+    if not isinstance(listed, list):
+        return []
+    return [f for f in listed if isinstance(f, str) and f and Path(f).name == f and (folder / f).is_file()]
+
+
+def _stale_readings(outp: Path, readings: dict, src: Path) -> list[Path]:
+    """The folders under ``outp/readings/`` of readings that are not in ``readings`` (an earlier
+    run's, with another matrix file), each one cellwet wrote: its record lists every entry it
+    holds. Anything else there is refused (one line naming it): the readings folder describes the
+    current matrix alone, and what cellwet did not write is never removed."""
+    top = outp / "readings"
+    if not top.is_dir():
+        return []
+    stale = []
+    for e in sorted(top.iterdir()):
+        if e.name in readings or e.name in IGNORABLE:
+            continue
+        if not (e.is_dir() and not e.is_symlink() and _listed_files(e) and not _foreign_entries(e)):
+            raise CellwetError(f"output {e}: not a reading of --matrix {src}, and not a reading folder holding "
+                               "only what cellwet wrote there; move it away, or choose another --out")
+        stale.append(e)
+    return stale
+
+
 @releases_out_dirs
 def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, preset: str = "standard",
                      jobs: int = 1, force: bool = False, resume: bool = True, scheduler=None) -> dict:
     """Reproduce the figures ``names`` under every reading of the file ``matrix`` (one sweep, one
     run cache), write each reading's outputs under ``out/readings/NAME/`` and the matrix files.
-    Returns ``{"readings": ..., "matrix": wide DataFrame, "claims": {name: claims}}``."""
+    The folders an earlier run left there for readings the file does not have are removed once the
+    outputs are written (:func:`_stale_readings`; refused before any run where one holds what
+    cellwet did not write). Returns ``{"readings": ..., "matrix": wide DataFrame, "claims": {name:
+    claims}, "removed_readings": [names], ...}``."""
     names = _check_names(names)
     readings = read_readings(matrix)
     if scheduler is not None:
-        require_scheduler_support()
+        require_scheduler_support(scheduler)
     src = builtin_readings_path() if str(matrix) == BUILTIN else Path(matrix)
     specs = {r: figure_specs(names, preset, readings[r]["sets"], where=f"--matrix {src}: reading {r!r}: sets")
              for r in readings}
     outp = prepare_out_dir(out, force=force, resume=resume)
+    refuse_entries_of_another_kind(
+        outp, folders=["cache", "readings", *(f"readings/{r}" for r in readings)],
+        files=[*MATRIX_FILES, *(f"readings/{r}/{f}" for r in readings for f in [*figure_files(names), MARKER])])
+    stale = _stale_readings(outp, readings, src)
     every = [s for r in readings for n in names for s in specs[r][n]]
     flat = run_sweep(every, outp / "cache", jobs=jobs, scheduler=scheduler)
     claims: dict[str, list[dict]] = {}
@@ -217,8 +259,13 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
         n_runs = sum(len(specs[r][n]) for n in names)
         sub = outp / "readings" / r
         sub.mkdir(parents=True, exist_ok=True)
+        written: list[str] = []
         claims[r] = write_figures(sub, names, specs[r], flat[at:at + n_runs], preset=preset,
-                                  sets=readings[r]["sets"])
+                                  sets=readings[r]["sets"], written=written)
+        # the record of what cellwet wrote here (an earlier run's files too): what a later rerun
+        # with another matrix file may remove
+        write_json(sub / MARKER, {"command": "reproduce --matrix", "reading": r,
+                                  "files": sorted({*written, *_listed_files(sub)}), **provenance()})
         at += n_runs
     wide, long = claims_matrix(claims)
     write_csv(outp / "claims_matrix.csv", wide)
@@ -228,5 +275,11 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
                                              matrix_file=str(src), readings=readings,
                                              scheduler=None if scheduler is None else str(scheduler)))
+    for e in stale:
+        try:
+            shutil.rmtree(e)
+        except OSError as exc:
+            raise CellwetError(f"output {e}: cannot remove this earlier matrix's reading folder "
+                               f"({exc.strerror})") from None
     return {"readings": readings, "matrix": wide, "claims": claims, "runs": len(flat),
-            "distinct_runs": len({s.key() for s in every})}
+            "distinct_runs": len({s.key() for s in every}), "removed_readings": [e.name for e in stale]}

@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance, releases_out_dirs,
-                             save_figure, write_csv, write_json)
+from cellwet.outputs import (atomic_write_text, markdown_table, prepare_out_dir, provenance,
+                             refuse_entries_of_another_kind, releases_out_dirs, save_figure, write_csv, write_json)
 from cellwet.paper.figures import FIGURES, Figure
 from cellwet.sim.sweep import RunSpec, require_scheduler_support, run_sweep
 
@@ -211,9 +211,10 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     names = _check_names(names)
     sets = dict(sets or {})
     if scheduler is not None:
-        require_scheduler_support()
+        require_scheduler_support(scheduler)
     specs = figure_specs(names, preset, sets)
     outp = prepare_out_dir(out, force=force, resume=resume)
+    refuse_entries_of_another_kind(outp, folders=["cache"], files=["run.json", *figure_files(names)])
     where = f"on the Dask cluster {scheduler}" if scheduler is not None else f"on {jobs} process(es)"
     logging.getLogger(__name__).info("reproduce: %d figure(s) %s", len(names), where)
     # one sweep over every figure's runs, the costliest first: figure by figure, each figure's
@@ -225,10 +226,24 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     return {"claims": all_claims}
 
 
+def figure_files(names: list[str]) -> list[str]:
+    """The names of the files :func:`write_figures` may write for the figures ``names``."""
+    extra = {"fig4": ["fig4_map.png"], "s4": ["s4_flow.png"]}
+    theory = ["theory_vs_simulation.csv", "theory_vs_simulation.png"] if {"fig2", "fig3"} & set(names) else []
+    return ([f for n in names for f in (f"{n}.csv", f"{n}.png", *extra.get(n, []))] + theory
+            + ["timings.csv", "claims.json", "claims.md"])
+
+
 def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]], flat: list[dict], *,
-                  preset: str, sets: dict) -> list[dict]:
+                  preset: str, sets: dict, written: list[str] | None = None) -> list[dict]:
     """The figures' tables, plots, the theory comparison and the claims (claims.json, claims.md)
-    from the sweep's results ``flat`` (in the order of ``specs``); returns the claims."""
+    from the sweep's results ``flat`` (in the order of ``specs``); returns the claims. ``written``
+    (optional) gets the name of each file written into ``outp``."""
+    def target(name: str) -> Path:
+        if written is not None:
+            written.append(name)
+        return outp / name
+
     all_claims = []
     tables = {}
     timings = []
@@ -238,13 +253,13 @@ def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]],
         results, at = flat[at:at + len(specs[n])], at + len(specs[n])
         df = figure_table(fig, results)
         tables[n] = df
-        write_csv(outp / f"{n}.csv", df)
+        write_csv(target(f"{n}.csv"), df)
         timings.append(timing_table(fig, n, results))
-        plot_figure(fig, df, results, outp / f"{n}.png")
+        plot_figure(fig, df, results, target(f"{n}.png"))
         if n == "fig4" and "friction_Pa_s_per_um" in df and (df.get("panel") == "a").any():
-            plot_speed_map(df[df.panel == "a"], outp / "fig4_map.png")
+            plot_speed_map(df[df.panel == "a"], target("fig4_map.png"))
         if any(r.get("flow_field") for r in results) and n == "s4":
-            plot_flow_fields(results, outp / f"{n}_flow.png", label_keys=sorted(_label_keys(fig)))
+            plot_flow_fields(results, target(f"{n}_flow.png"), label_keys=sorted(_label_keys(fig)))
         ok = df[df["error"].fillna("") == ""]
         claims = fig.claims(ok) if len(ok) == len(df) else [
             {"id": f"{n}-runs", "claim": "all runs of the figure finished", "holds": False,
@@ -260,11 +275,11 @@ def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]],
         all_claims += claims
     pred = theory_table(tables)
     if len(pred):
-        write_csv(outp / "theory_vs_simulation.csv", pred)
-        plot_theory_vs_simulation(pred, outp / "theory_vs_simulation.png")
-    write_csv(outp / "timings.csv", pd.concat(timings, ignore_index=True))
-    write_json(outp / "claims.json", all_claims)
-    atomic_write_text(outp / "claims.md", claims_markdown(all_claims, preset=preset, sets=sets))
+        write_csv(target("theory_vs_simulation.csv"), pred)
+        plot_theory_vs_simulation(pred, target("theory_vs_simulation.png"))
+    write_csv(target("timings.csv"), pd.concat(timings, ignore_index=True))
+    write_json(target("claims.json"), all_claims)
+    atomic_write_text(target("claims.md"), claims_markdown(all_claims, preset=preset, sets=sets))
     return all_claims
 
 

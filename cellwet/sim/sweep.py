@@ -181,16 +181,12 @@ def _dask_client(scheduler, *, timeout_s: float = 10.0):
     if isinstance(scheduler, Client):
         return scheduler, False
     name = f"--scheduler {str(scheduler)!r}"
-    text = str(scheduler).strip()
-    hostport = text[len("tcp://"):] if text.startswith("tcp://") else (text if "://" not in text else None)
+    hostport = _scheduler_host_port(scheduler)
     if hostport is not None:
-        host, _, port = hostport.rpartition(":")
-        host = host.strip("[]")
-        if not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise CellwetError(f"{name}: expected tcp://HOST:PORT (a Dask scheduler's address)")
+        host, port = hostport
         where = f"{host}:{port}"
         try:
-            sock = socket.create_connection((host, int(port)), timeout=timeout_s)
+            sock = socket.create_connection((host, port), timeout=timeout_s)
         except socket.timeout:
             raise CellwetError(f"{name}: cannot connect to a Dask scheduler (no answer from {where} within "
                                f"{timeout_s:g} s)") from None
@@ -329,13 +325,32 @@ def _read_cached(f: Path, stream) -> dict | None:
     return None
 
 
-def require_scheduler_support() -> None:
-    """Refuse ``--scheduler`` early (before any run) when ``distributed`` is not installed."""
+def _scheduler_host_port(scheduler) -> tuple[str, int] | None:
+    """(host, port) of a ``tcp://HOST:PORT`` (or ``HOST:PORT``) address; None for another
+    protocol's (``inproc://``, ``tls://``: distributed reads those). An address of neither form is
+    refused, one line naming ``--scheduler``."""
+    text = str(scheduler).strip()
+    hostport = text[len("tcp://"):] if text.startswith("tcp://") else (text if "://" not in text else None)
+    if hostport is None:
+        return None
+    host, _, port = hostport.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise CellwetError(f"--scheduler {str(scheduler)!r}: expected tcp://HOST:PORT (a Dask scheduler's address)")
+    return host, int(port)
+
+
+def require_scheduler_support(scheduler=None) -> None:
+    """Refuse ``--scheduler`` early (before any run, before any folder is made) when ``distributed``
+    is not installed, or when ``scheduler`` (an address given as text) is not of the form
+    ``tcp://HOST:PORT``; whether a scheduler answers there is asked when the sweep starts."""
     try:
         import distributed  # noqa: F401
     except ImportError:
         raise CellwetError("--scheduler: running a sweep on a Dask cluster needs the `distributed` "
                            "package (pip install 'cellwet[dask]')") from None
+    if isinstance(scheduler, str):  # a Client given (tests) is the caller's own
+        _scheduler_host_port(scheduler)
 
 
 def _state_file(cache_dir: Path, key: str) -> Path:

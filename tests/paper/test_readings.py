@@ -2,6 +2,7 @@
 row per claim and one column per reading, the default reading is the documented one."""
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -188,3 +189,58 @@ def test_the_matrix_verdict_is_against_twenty_minutes():
     held = {"unit": 22, "printed": 16}
     assert matrix_verdict(611.0, readings=held, claims=26, runs=217, jobs=2, quick=False).endswith("met")
     assert matrix_verdict(1201.0, readings=held, claims=26, runs=217, jobs=2, quick=False).endswith("NOT met")
+
+
+def test_a_rerun_with_another_matrix_removes_the_readings_cellwet_wrote_for_the_first(tmp_path, monkeypatch,
+                                                                                      capsys):
+    (tmp_path / "two.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n'
+                                       '[high]\nsets = { protrusion_coefficient = 1000.0 }\n')
+    (tmp_path / "one.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+    calls = []
+    monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
+    out = tmp_path / "out"
+
+    def run(matrix):
+        capsys.readouterr()
+        rc = main(["reproduce", "s3", "--preset", "draft", "--matrix", str(tmp_path / matrix), "--out", str(out)])
+        return rc, capsys.readouterr()
+
+    assert run("two.toml")[0] == 0
+    assert sorted(p.name for p in (out / "readings").iterdir()) == ["high", "low"]
+    rc, printed = run("one.toml")
+    assert rc == 0
+    assert sorted(p.name for p in (out / "readings").iterdir()) == ["low"]
+    lines = [ln for ln in printed.out.splitlines() if ln.startswith("removed")]
+    assert lines == [f"removed 1 reading folder(s) an earlier run wrote for readings not in this matrix: "
+                     f"{out}/readings/high"]
+    assert list(pd.read_csv(out / "claims_matrix.csv").columns) == ["figure", "id", "claim", "low"]
+    # a folder there that cellwet did not write, or a reading folder holding a user's file too, is
+    # refused before any run, and kept
+    assert run("two.toml")[0] == 0
+    (out / "readings" / "high" / "notes.txt").write_text("mine\n")
+    (out / "readings" / "mine").mkdir()
+    n_sweeps = len(calls)
+    rc, printed = run("one.toml")
+    err = printed.err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    assert f"output {out / 'readings' / 'high'}: not a reading of --matrix {tmp_path / 'one.toml'}" in err[0]
+    assert len(calls) == n_sweeps
+    assert (out / "readings" / "high" / "notes.txt").read_text() == "mine\n" and (out / "readings" / "mine").is_dir()
+
+
+@pytest.mark.parametrize("name, kind", [("readings", "folder"), ("readings/low/s3.csv", "file")])
+def test_a_matrix_output_entry_of_the_other_kind_is_refused_up_front(name, kind, tmp_path, monkeypatch, capsys):
+    (tmp_path / "m.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+    calls = []
+    monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
+    out = tmp_path / "out"
+    argv = ["reproduce", "s3", "--preset", "draft", "--matrix", str(tmp_path / "m.toml"), "--out", str(out)]
+    assert main(argv) == 0
+    entry = out / name
+    shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+    entry.write_text("mine\n") if kind == "folder" else entry.mkdir()
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"output {entry}: exists and is not a {kind}" in err[0], err
+    assert len(calls) == 1 and (entry.read_text() == "mine\n" if kind == "folder" else entry.is_dir())
