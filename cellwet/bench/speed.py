@@ -27,7 +27,10 @@ process, one at a time):
   and H_eff within 0.1%): two stages, the approach at twice the time step
   (:func:`cellwet.sim.accelerate.run_two_stage`), the start from the steady state of a
   nearby run (A = 15 pN) and from a cap of the steady contact length, 22.5 um
-  (:func:`cellwet.sim.accelerate.cap_start`) (these two not in ``--quick``).
+  (:func:`cellwet.sim.accelerate.cap_start`), and the direct steady solve
+  (:func:`cellwet.sim.newton.solve_travelling_wave`: a 60 s approach, then Newton-Krylov on phi;
+  its map's Stokes iteration at a fixed count per step, the scene's own mean rounded: 1 at
+  ``standard``) (these three not in ``--quick``).
 
 ``map``: Fig. 4a's 8 x 8 map within 15 minutes on 2 processes (fresh cache).
 
@@ -348,6 +351,22 @@ def steady_job(job):
         pre_wall = time.perf_counter() - t0
         start = State(s0.phi.copy(), s0.ux.copy(), s0.uy.copy(),
                       sweep_step=s0.sweep_step if m0.sweep_steps else 0)
+    if start_from == "newton":  # the travelling-wave solve: a 60 s approach, then Newton-Krylov on phi
+        from cellwet.sim.newton import solve_travelling_wave
+
+        model = CellModel(sc.params, sc.numerics, kernel=kernel)
+        res = solve_travelling_wave(sc, approach_s=60.0, fallback=False)
+        sim_time = res["approach_s"] + res["map_evaluations"] * res["period_s"]
+        phi = res["state"].phi
+        return {"case": label, "scene": scene, "preset": preset, "kernel": model.kernel,
+                "start": f"cap, 60 s approach, then Newton ({res['newton_iterations']} steps, "
+                         f"{res['map_evaluations']} maps of {res['period_s']:g} s)",
+                "wall_s": res["wall_s"], "sim_time_s": sim_time, "wall_s_per_sim_s": res["wall_s"] / sim_time,
+                "steady": bool(res["converged"]), "speed_um_per_s": res["speed_um_per_s"],
+                "effective_height_um": observables.effective_height(phi, model.grid, model.geometry.chi_cells),
+                # the map's fixed count (cellwet.sim.newton.newton_numerics)
+                "start_run_wall_s": 0.0, "stokes_iterations_per_step": float(res["stokes_iterations"]),
+                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
     if start_from == "two-stage":
         from cellwet.sim.accelerate import run_two_stage
 
@@ -402,6 +421,8 @@ def speed_cases(*, quick: bool) -> list[tuple]:
                       {"stokes_tol": 1e-4, "stokes_max_iter": 200}, None))
         # the steady contact length itself (22.5 um): the best a flatter cap can do
         cases.append(("standard-steady-flat-cap", "single", "standard", "auto", {}, ("cap", 22.5)))
+        # the direct steady solve (cellwet.sim.newton.solve_travelling_wave; issue 32: "Newton allowed")
+        cases.append(("standard-steady-newton", "single", "standard", "auto", {}, "newton"))
     return cases
 
 

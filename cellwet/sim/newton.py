@@ -19,15 +19,17 @@ plus the centre of mass on the grid). The pieces are kept apart:
   ``scipy.sparse.linalg.LinearOperator`` (no matrix is formed), shared with
   :mod:`cellwet.sim.stability`;
 - the solver (:func:`solve_fixed_point`): inexact Newton, ``(I - J) dx = F(x)`` by GMRES to a
-  forcing tolerance, with a backtracking line search; no preconditioner (the slow modes of the
-  step map are few, so ``I - J`` is the identity but for a few eigenvalues and GMRES needs few
-  iterations).
+  forcing tolerance, with a backtracking line search. The map over a period is itself the
+  preconditioner of the time-stepper's stiffness (its fast modes are damped away, so ``I - J`` is
+  the identity but for the slow modes); what GMRES spends its iterations on is finding the slow
+  modes, and :class:`cellwet.sim.secant.SecantPreconditioner` remembers the ones an earlier
+  Newton step found (right preconditioning by the Jacobian-vector products GMRES already made).
 
 The stopping rule is the steady rule's (``Numerics.steady_tol`` on the speed): the speed of the
 map changed by less than ``speed_tol |v| + speed_floor`` from one Newton iterate to the next and
 ``||F||_inf`` is below ``residual_tol``. Where Newton does not converge,
 :func:`solve_travelling_wave` falls back to time-stepping from its best iterate and says so.
-Not done: branches (pseudo-arclength continuation in a parameter) and a preconditioner.
+Branches (pseudo-arclength continuation in a parameter): :mod:`cellwet.sim.arclength`.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from scipy.sparse.linalg import LinearOperator, gmres
 
 from cellwet import CellwetError
 from cellwet.sim import observables as obs
+from cellwet.sim.secant import SecantPreconditioner
 
 # x -> (G(x), v): the realigned map over T and the speed it measured
 PeriodMap = Callable[[np.ndarray], tuple[np.ndarray, float]]
@@ -92,8 +95,8 @@ def jacobian_operator(advance: PeriodMap, x: np.ndarray, gx: np.ndarray, *,
 
 def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, speed_floor: float = 0.0,
                       residual_tol: float = 1e-4, max_newton: int = 8, gmres_restart: int = 30,
-                      gmres_max_restarts: int = 1, forcing: float = 1e-2, fd_rel_step: float = 1e-6
-                      ) -> FixedPointResult:
+                      gmres_max_restarts: int = 1, forcing: float = 1e-2, fd_rel_step: float = 1e-6,
+                      preconditioner: SecantPreconditioner | None = None) -> FixedPointResult:
     """A zero of F(x) = G(x) - x by inexact Newton-Krylov (module docstring).
 
     Each Newton step solves ``(I - J) dx = G(x) - x`` (J: :func:`jacobian_operator`) by GMRES to
@@ -101,7 +104,13 @@ def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, s
     lowers ``||F||_2`` (the merit function whose descent direction the Newton step is). It stops
     converged when ``||F||_inf <= residual_tol`` and the speed
     changed by at most ``speed_tol |v| + speed_floor`` since the previous iterate; it gives up
-    after ``max_newton`` steps, or when no step lowers the residual."""
+    after ``max_newton`` steps, or when no step lowers the residual.
+
+    ``preconditioner``: the :class:`cellwet.sim.secant.SecantPreconditioner` that remembers the
+    Jacobian-vector products of the earlier GMRES solves (right preconditioning); give one to share
+    it between calls (the points of a branch), ``SecantPreconditioner(0)`` for none; default: a new
+    one for this call (the Newton steps share it)."""
+    pre = SecantPreconditioner() if preconditioner is None else preconditioner
     g = _Counted(advance)
     x = np.array(x0, dtype=float).ravel()
     gx, v = g(x)
@@ -115,8 +124,7 @@ def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, s
     k = 0
     for k in range(1, max_newton + 1):
         jac = jacobian_operator(g, x, gx, fd_rel_step=fd_rel_step)
-        a = LinearOperator(jac.shape, matvec=lambda w, jac=jac: np.asarray(w).ravel() - jac.matvec(w), dtype=float)
-        dx, _info = gmres(a, f, rtol=forcing, atol=0.0, restart=gmres_restart, maxiter=gmres_max_restarts)
+        dx = _preconditioned_gmres(jac, f, pre, rtol=forcing, restart=gmres_restart, maxiter=gmres_max_restarts)
         step_ok = False
         for lam in (1.0, 0.5, 0.25, 0.125):
             xt = x + lam * dx
@@ -143,6 +151,23 @@ def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, s
             break
     r, xb, vb = best
     return FixedPointResult(xb, vb, converged, message, k, g.calls, res, speeds)
+
+
+def _preconditioned_gmres(jac: LinearOperator, f: np.ndarray, pre: SecantPreconditioner, *, rtol: float,
+                          restart: int, maxiter: int) -> np.ndarray:
+    """``(I - J) dx = f`` by GMRES on ``(I - J) P^{-1}`` (right preconditioning, P frozen for the
+    solve), each product recorded as a pair of ``pre``; returns dx."""
+    pre.freeze()
+
+    def matvec(w):
+        s = pre.solve(w)
+        ks = s - jac.matvec(s)
+        pre.record(s, ks)
+        return ks
+
+    op = LinearOperator(jac.shape, matvec=matvec, dtype=float)
+    w, _info = gmres(op, f, rtol=rtol, atol=0.0, restart=restart, maxiter=maxiter)
+    return pre.solve(w)
 
 
 # the model's map --------------------------------------------------------------------------------
@@ -278,14 +303,28 @@ def model_period_map(params, numerics, *, periods: int = 1, speed_guess_um_per_s
 
 def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, periods: int = 1,
                           residual_tol: float = 2e-4, max_newton: int = 6, gmres_restart: int = 20,
-                          fallback: bool = True) -> dict:
+                          fallback: bool = True, phi_only: bool = True, settle_maps: int = 3,
+                          velocity_sweeps: int = 100, stokes_iterations: int | None = None) -> dict:
     """The scene's travelling wave by Newton-Krylov, from the state after ``approach_s`` of plain
     time-stepping (from ``start``, a :class:`cellwet.sim.model.State`, or the initial shape), with
     the steady rule's tolerance on the speed (:func:`solve_fixed_point`). Where Newton does not
     converge and ``fallback`` is set, the scene is time-stepped to its steady rule from Newton's
     best iterate. Returns ``speed_um_per_s``, ``method`` ("newton" or "time-stepping ..."),
-    ``converged``, ``message``, ``wall_s``, the counts, ``state`` (the model State) and the
-    time-stepped ``summary`` where it fell back."""
+    ``converged``, ``message``, ``wall_s``, the counts (``map_evaluations`` counts the settling
+    maps too), ``state`` (the model State) and the time-stepped ``summary`` where it fell back.
+
+    ``phi_only`` (the default): Newton on phi alone (:class:`ModelMap`), each map's velocity made by
+    ``velocity_sweeps`` Stokes sweeps from a fixed start, that start settled by ``settle_maps``
+    maps of the approach's end state (each map's end velocity the next one's start), as the
+    chamber's branches do. The velocity's own slow modes (where phi = 0 it relaxes over thousands of
+    seconds and moves nothing) are then not unknowns: at one substrate, A = 20 pN, GMRES needed a
+    quarter of the map evaluations (docs/continuation.md). False: Newton on phi and the velocity.
+
+    ``stokes_iterations``: the map's fixed count of Stokes sweeps per step (:func:`newton_numerics`).
+    None (the default): the scene's own mean count per step over one more period of time-stepping
+    after the approach, rounded (at least 1, at most ``stokes_max_iter``), so that the solve finds the
+    steady state of the scene's own numerics as nearly as a fixed count can (``standard``: about 1.1
+    sweeps per step, so 1). Reported as ``stokes_iterations``."""
     from cellwet.sim.model import CellModel, State
     from cellwet.sim.results import run_scene
     from cellwet.sim.run import run
@@ -305,14 +344,34 @@ def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, period
     # the map starts at sweep step 0: carry the approach to the end of its sweep period
     while plain.sweep_steps and state.sweep_step:
         state, _ = plain.step(state)
+    if stokes_iterations is None:  # the scene's own count over one more period (whole sweeps, or 10 s)
+        steps = plain.sweep_steps * int(periods) or max(1, int(round(10.0 / n.dt_s)))
+        total = 0
+        for _ in range(steps):
+            state, info = plain.step(state)
+            total += info.stokes_iterations
+        stokes_iterations = int(min(max(1, round(total / steps)), n.stokes_max_iter))
     gmap = model_period_map(scene.params, n, periods=periods, speed_guess_um_per_s=v_guess,
-                            u_scale_um_per_s=u_scale)
+                            u_scale_um_per_s=u_scale, stokes_iterations=int(stokes_iterations))
     t_newton = time.perf_counter()
-    res = solve_fixed_point(gmap, gmap.pack(state.phi, state.ux, state.uy), speed_tol=n.steady_tol,
-                            speed_floor=0.0, residual_tol=residual_tol, max_newton=max_newton,
-                            gmres_restart=gmres_restart)
+    settled = 0
+    if phi_only:
+        gmap = replace(gmap, phi_only=True, velocity_sweeps=int(velocity_sweeps),
+                       velocity_start=(state.ux.copy(), state.uy.copy()))
+        x0 = gmap.pack(state.phi)
+        for _ in range(int(settle_maps)):
+            _gx, _v, fields = gmap.advance(x0)
+            settled += 1
+            if fields is None:
+                break
+            gmap = replace(gmap, velocity_start=(fields[1], fields[2]))
+    else:
+        x0 = gmap.pack(state.phi, state.ux, state.uy)
+    res = solve_fixed_point(gmap, x0, speed_tol=n.steady_tol, speed_floor=0.0, residual_tol=residual_tol,
+                            max_newton=max_newton, gmres_restart=gmres_restart)
     out = {"speed_um_per_s": res.speed, "converged": res.converged, "message": res.message,
-           "newton_iterations": res.newton_iterations, "map_evaluations": res.map_evaluations,
+           "newton_iterations": res.newton_iterations, "map_evaluations": res.map_evaluations + settled,
+           "phi_only": bool(phi_only), "stokes_iterations": int(gmap.model.numerics.stokes_max_iter),
            "period_s": gmap.period_s, "residual_norms": res.residual_norms, "speeds": res.speeds,
            "approach_s": state.t_s, "approach_wall_s": t_newton - t0,
            "newton_wall_s": time.perf_counter() - t_newton, "method": "newton"}

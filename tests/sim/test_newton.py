@@ -106,3 +106,38 @@ def test_the_model_map_packs_steps_and_realigns():
     lab = build_scene("static_wetting", preset_name="paper")
     with pytest.raises(CellwetError, match="comoving"):
         model_period_map(lab.params, lab.numerics)
+
+
+def test_the_direct_solve_runs_on_phi_alone_with_the_scenes_own_stokes_count():
+    from cellwet.sim.newton import solve_travelling_wave
+    from cellwet.sim.scene import build_scene
+
+    sc = build_scene("static_wetting", preset_name="draft")
+    out = solve_travelling_wave(sc, approach_s=5.0, max_newton=1, gmres_restart=2, fallback=False)
+    assert out["phi_only"] and out["method"] == "newton"
+    # the scene's own mean count over one period after the approach, rounded, within [1, stokes_max_iter]
+    assert 1 <= out["stokes_iterations"] <= sc.numerics.stokes_max_iter
+    # the three settling maps are counted: 1 map, 2 GMRES products and at least 1 line-search map per step
+    assert out["map_evaluations"] >= 3 + 4
+    assert out["state"].phi.shape == out["state"].ux.shape and np.isfinite(out["speed_um_per_s"])
+    # 5 s carried to the end of its face-sweep period, then one more period to count the sweeps
+    assert out["period_s"] == pytest.approx(10.0)
+    assert out["approach_s"] == pytest.approx(2 * out["period_s"], abs=sc.numerics.dt_s)
+
+
+@pytest.mark.slow
+def test_the_direct_solve_finds_the_time_stepped_steady_speed_of_one_substrate():
+    """Newton on phi alone, the map's Stokes count the scene's own (1 sweep per step at standard),
+    against the scene time-stepped from the cap to its steady rule: the same speed within the steady
+    rule's tolerance (measured: 0.030423 against 0.030425 um/s, 14 maps of 10 s)."""
+    from cellwet.sim.newton import solve_travelling_wave
+    from cellwet.sim.results import run_scene
+    from cellwet.sim.scene import build_scene
+
+    sc = build_scene("single_substrate", preset_name="standard")
+    out = solve_travelling_wave(sc, approach_s=60.0, fallback=False)
+    assert out["converged"] and out["method"] == "newton", out["message"]
+    assert out["stokes_iterations"] == 1
+    _model, _state, _record, summary = run_scene(sc)
+    assert summary["steady"]
+    assert out["speed_um_per_s"] == pytest.approx(summary["speed_um_per_s"], rel=sc.numerics.steady_tol)
