@@ -129,6 +129,9 @@ def _cmd_reproduce(args) -> int:
             gone = res["removed_readings"]
             print(f"removed {len(gone)} reading folder(s) an earlier run wrote for readings not in this matrix: "
                   + ", ".join(f"{args.out}/readings/{n}" for n in gone))
+        for n in res["kept_readings"]:
+            print(f"kept {args.out}/readings/{n} (a reading not in this matrix): files were added there during "
+                  "the run that cellwet did not write; move it away yourself")
         print(f"wrote {args.out}/claims_matrix.csv, claims_matrix.md, claims_matrix.png and readings/NAME/")
         return 0
     res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,

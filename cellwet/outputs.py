@@ -127,9 +127,10 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
 
 
 def write_csv(path: str | os.PathLike, df) -> None:
-    """Write ``df`` as CSV, atomically; a float column's negative zero is written as ``0.0`` (a
-    ``-0.0`` reads as a sign the value does not have, e.g. a static cap's zero front stress)."""
-    floats = [i for i, t in enumerate(df.dtypes) if t.kind == "f"]
+    """Write ``df`` (a DataFrame, or a Series) as CSV, atomically; a DataFrame's float column's
+    negative zero is written as ``0.0`` (a ``-0.0`` reads as a sign the value does not have, e.g. a
+    static cap's zero front stress); ``df`` itself is not changed."""
+    floats = [i for i, t in enumerate(df.dtypes) if t.kind == "f"] if hasattr(df, "columns") else []
     if floats:
         df = df.copy()
         for i in floats:  # + 0.0 changes -0.0 alone (NaN and every other value stay as they are)

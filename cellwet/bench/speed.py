@@ -354,7 +354,7 @@ def steady_job(job):
     if start_from == "newton":  # the travelling-wave solve: a 60 s approach, then Newton-Krylov on phi
         from cellwet.sim.newton import solve_travelling_wave
 
-        model = CellModel(sc.params, sc.numerics, kernel=kernel)
+        model = CellModel(sc.params, sc.numerics)  # the solve's own (default) kernel, for the report
         res = solve_travelling_wave(sc, approach_s=60.0, fallback=False)
         sim_time = res["approach_s"] + res["map_evaluations"] * res["period_s"]
         phi = res["state"].phi

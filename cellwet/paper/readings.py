@@ -35,9 +35,8 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (IGNORABLE, MARKER, _foreign_entries, _records_cellwet, atomic_write_text,
-                             markdown_table, prepare_out_dir, provenance, refuse_entries_of_another_kind,
-                             releases_out_dirs, save_figure, write_csv, write_json)
+from cellwet.outputs import (IGNORABLE, MARKER, atomic_write_text, markdown_table, prepare_out_dir, provenance,
+                             refuse_entries_of_another_kind, releases_out_dirs, save_figure, write_csv, write_json)
 from cellwet.paper.reproduce import _check_names, figure_files, figure_specs, steadiness_note, write_figures
 from cellwet.sim.scene import NUMERIC_KEYS, PARAM_KEYS, build_scene
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
@@ -200,22 +199,53 @@ def plot_matrix(wide: pd.DataFrame, path: Path) -> None:
     plt.close(f)
 
 
+MATRIX_COMMAND = "reproduce --matrix"
+
+
+def _reading_record(folder: Path) -> dict | None:
+    """The record (:data:`~cellwet.outputs.MARKER`) that ``reproduce --matrix`` writes in a
+    reading's folder, where it is one: a plain file, written by cellwet (its version), by this
+    command, for the reading the folder is named after; else None."""
+    f = folder / MARKER
+    if f.is_symlink() or not f.is_file():
+        return None
+    try:
+        record = json.loads(f.read_text())
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
+        return None
+    if not (isinstance(record, dict) and "cellwet_version" in record and record.get("command") == MATRIX_COMMAND
+            and record.get("reading") == folder.name and isinstance(record.get("files"), list)):
+        return None
+    return record
+
+
 def _listed_files(folder: Path) -> list[str]:
-    """The files a reading's folder records as cellwet's (its :data:`~cellwet.outputs.MARKER`), if
-    cellwet wrote that record, that are still there; else none."""
-    if not _records_cellwet(folder / MARKER):
+    """The files a reading's folder records as cellwet's (:func:`_reading_record`) that are still
+    there as plain files; none where there is no such record."""
+    record = _reading_record(folder)
+    if record is None:
         return []
-    listed = json.loads((folder / MARKER).read_text()).get("files")
-    if not isinstance(listed, list):
-        return []
-    return [f for f in listed if isinstance(f, str) and f and Path(f).name == f and (folder / f).is_file()]
+    return [f for f in record["files"] if isinstance(f, str) and f and Path(f).name == f
+            and not (folder / f).is_symlink() and (folder / f).is_file()]
+
+
+def _holds_only_what_cellwet_wrote(folder: Path) -> bool:
+    """True where ``folder`` (not a link) is a reading's folder of ``reproduce --matrix`` and every
+    entry beside its record is a plain file (no folder, no link) that the record lists."""
+    if folder.is_symlink() or not folder.is_dir():
+        return False
+    listed = set(_listed_files(folder))
+    if not listed:
+        return False
+    return all(e.name == MARKER or e.name in listed for e in folder.iterdir())
 
 
 def _stale_readings(outp: Path, readings: dict, src: Path) -> list[Path]:
     """The folders under ``outp/readings/`` of readings that are not in ``readings`` (an earlier
-    run's, with another matrix file), each one cellwet wrote: its record lists every entry it
-    holds. Anything else there is refused (one line naming it): the readings folder describes the
-    current matrix alone, and what cellwet did not write is never removed."""
+    run's, with another matrix file), each holding only what cellwet wrote there
+    (:func:`_holds_only_what_cellwet_wrote`). Anything else there is refused (one line naming it):
+    the readings folder describes the current matrix alone, and what cellwet did not write is never
+    removed."""
     top = outp / "readings"
     if not top.is_dir():
         return []
@@ -223,7 +253,7 @@ def _stale_readings(outp: Path, readings: dict, src: Path) -> list[Path]:
     for e in sorted(top.iterdir()):
         if e.name in readings or e.name in IGNORABLE:
             continue
-        if not (e.is_dir() and not e.is_symlink() and _listed_files(e) and not _foreign_entries(e)):
+        if not _holds_only_what_cellwet_wrote(e):
             raise CellwetError(f"output {e}: not a reading of --matrix {src}, and not a reading folder holding "
                                "only what cellwet wrote there; move it away, or choose another --out")
         stale.append(e)
@@ -264,7 +294,7 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
                                   sets=readings[r]["sets"], written=written)
         # the record of what cellwet wrote here (an earlier run's files too): what a later rerun
         # with another matrix file may remove
-        write_json(sub / MARKER, {"command": "reproduce --matrix", "reading": r,
+        write_json(sub / MARKER, {"command": MATRIX_COMMAND, "reading": r,
                                   "files": sorted({*written, *_listed_files(sub)}), **provenance()})
         at += n_runs
     wide, long = claims_matrix(claims)
@@ -275,11 +305,17 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
                                              matrix_file=str(src), readings=readings,
                                              scheduler=None if scheduler is None else str(scheduler)))
+    removed, kept = [], []
     for e in stale:
+        # checked again: the sweep can take hours, and a file added meanwhile is the user's
+        if not _holds_only_what_cellwet_wrote(e):
+            kept.append(e.name)
+            continue
         try:
             shutil.rmtree(e)
         except OSError as exc:
             raise CellwetError(f"output {e}: cannot remove this earlier matrix's reading folder "
                                f"({exc.strerror})") from None
+        removed.append(e.name)
     return {"readings": readings, "matrix": wide, "claims": claims, "runs": len(flat),
-            "distinct_runs": len({s.key() for s in every}), "removed_readings": [e.name for e in stale]}
+            "distinct_runs": len({s.key() for s in every}), "removed_readings": removed, "kept_readings": kept}

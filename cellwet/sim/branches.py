@@ -35,6 +35,7 @@ from cellwet import CellwetError
 from cellwet.sim import observables as obs
 from cellwet.sim.arclength import Branch, BranchPoint, continue_branch
 from cellwet.sim.newton import model_period_map, solve_fixed_point
+from cellwet.sim.secant import SecantPreconditioner
 from cellwet.sim.stability import leading_eigenvalues
 
 
@@ -194,8 +195,10 @@ def solve_at(family: ChamberFamily, x0: np.ndarray, h_um: float, *, residual_tol
     for _pass in range(2):
         for attempt in range(2):
             family.settle_velocity(x, h_um)
+            # no secant preconditioner: shared between passes and heights it did not pay (docs/continuation.md)
             res = solve_fixed_point(lambda z: family(z, h_um), x, speed_tol=1.0, residual_tol=residual_tol,
-                                    max_newton=max_newton, gmres_restart=30, gmres_max_restarts=2)
+                                    max_newton=max_newton, gmres_restart=30, gmres_max_restarts=2,
+                                    preconditioner=SecantPreconditioner(0))
             calls += res.map_evaluations + 1
             if res.converged:
                 break

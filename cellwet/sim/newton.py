@@ -1,8 +1,9 @@
 """A direct steady solver: travelling waves (relative equilibria) by Newton-Krylov on the step map.
 
-A travelling wave of speed v is a state x (phi and the velocity) that the time-stepper S_T carries
-over a time T into itself shifted by v T. With the shift R (a translation in x that puts the
-centre of mass of S_T(x) back where x had it; the phase condition) the wave is a zero of
+A travelling wave of speed v is a state x (phi, or phi and the velocity: :class:`ModelMap`) that
+the time-stepper S_T carries over a time T into itself shifted by v T. With the shift R (a
+translation in x that puts the centre of mass of S_T(x) back where x had it; the phase condition)
+the wave is a zero of
 
     F(x) = G(x) - x,    G(x) = R[S_T(x)],    v = (X_lab(S_T(x)) - X_lab(x)) / T,
 
@@ -13,8 +14,10 @@ plus the centre of mass on the grid). The pieces are kept apart:
   :meth:`cellwet.sim.model.CellModel.step` in its co-moving frame; T whole face-sweep periods,
   after which the sweep's geometry is back where it started, so G's fixed point is the swept
   run's periodic orbit). The Stokes iteration runs exactly ``stokes_max_iter`` sweeps per step
-  (tolerance 0) so that G is a smooth function of x; a fixed point of the step, u_{k+1} = u_k,
-  solves the Stokes equation exactly whatever the iteration's stopping rule;
+  (tolerance 0) so that G is a smooth function of x. With the faces fixed a fixed point of the step
+  (u_{k+1} = u_k) solves the Stokes equation exactly whatever that count; on a swept orbit it does
+  not, and the count is part of the numerics whose steady state G's fixed point is
+  (:func:`solve_travelling_wave` takes the scene's own);
 - the operator (:func:`jacobian_operator`): J v = (G(x + h v) - G(x)) / h, a
   ``scipy.sparse.linalg.LinearOperator`` (no matrix is formed), shared with
   :mod:`cellwet.sim.stability`;
@@ -315,8 +318,9 @@ def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, period
 
     ``phi_only`` (the default): Newton on phi alone (:class:`ModelMap`), each map's velocity made by
     ``velocity_sweeps`` Stokes sweeps from a fixed start, that start settled by ``settle_maps``
-    maps of the approach's end state (each map's end velocity the next one's start), as the
-    chamber's branches do. The velocity's own slow modes (where phi = 0 it relaxes over thousands of
+    maps of the approach's end state from the approach's own velocity (each map's end velocity the
+    next one's start; the chamber's branches settle likewise, but from rest, since their states are
+    carried between heights). The velocity's own slow modes (where phi = 0 it relaxes over thousands of
     seconds and moves nothing) are then not unknowns: at one substrate, A = 20 pN, GMRES needed a
     quarter of the map evaluations (docs/continuation.md). False: Newton on phi and the velocity.
 
@@ -329,6 +333,13 @@ def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, period
     from cellwet.sim.results import run_scene
     from cellwet.sim.run import run
 
+    for name, value, least in (("stokes_iterations", stokes_iterations, 1), ("velocity_sweeps", velocity_sweeps, 1),
+                               ("settle_maps", settle_maps, 0), ("max_newton", max_newton, 1),
+                               ("gmres_restart", gmres_restart, 1), ("periods", periods, 1)):
+        if value is not None and (isinstance(value, bool) or int(value) != value or value < least):
+            raise CellwetError(f"newton: {name} = {value!r}; expected a whole number >= {least}")
+    if not (np.isfinite(approach_s) and approach_s >= 0):
+        raise CellwetError(f"newton: approach_s = {approach_s!r}; expected a finite number of seconds >= 0")
     t0 = time.perf_counter()
     n = scene.numerics
     approach = replace(n, max_time_s=max(approach_s, n.dt_s))

@@ -35,12 +35,17 @@ from scipy.linalg import lu_factor, lu_solve
 
 class SecantPreconditioner:
     """``P^{-1}`` from the last ``memory`` pairs ``(s, K s)`` (module docstring); ``memory = 0``:
-    the identity (no preconditioner). ``record`` adds a pair; ``freeze`` builds the operator from
-    the pairs so far; ``solve(r)`` applies the frozen ``P^{-1}`` (the identity before any freeze)."""
+    the identity (no preconditioner). ``record`` adds a pair (a pair of another size than those kept
+    drops them: another problem's); ``freeze`` builds the operator from the pairs so far;
+    ``solve(r)`` applies the frozen ``P^{-1}`` (the identity before any freeze, and for a vector of
+    another size than the frozen pairs').
+
+    scipy's GMRES makes one product more per restart cycle, its check of the true residual; that
+    pair lies in the span of the cycle's others and costs a slot of the memory, no accuracy."""
 
     def __init__(self, memory: int = 40, *, rank_tol: float = 1e-8):
-        if memory < 0:
-            raise ValueError(f"SecantPreconditioner: memory = {memory!r}; expected >= 0")
+        if int(memory) != memory or memory < 0:
+            raise ValueError(f"SecantPreconditioner: memory = {memory!r}; expected a whole number >= 0")
         self.memory = int(memory)
         self.rank_tol = float(rank_tol)
         self._pairs: deque = deque(maxlen=max(self.memory, 1))
@@ -53,6 +58,10 @@ class SecantPreconditioner:
             return
         s = np.array(s, dtype=float).ravel()
         ks = np.array(ks, dtype=float).ravel()
+        if s.size != ks.size:
+            raise ValueError(f"SecantPreconditioner.record: s has {s.size} entries, K s {ks.size}")
+        if self._pairs and self._pairs[0][0].size != s.size:
+            self._pairs.clear()  # another problem's pairs (another grid or unknowns): start afresh
         if np.isfinite(s).all() and np.isfinite(ks).all() and np.any(s):
             self._pairs.append((s, ks))
 
@@ -79,6 +88,6 @@ class SecantPreconditioner:
     def solve(self, r: np.ndarray) -> np.ndarray:
         """``P^{-1} r`` (a new array)."""
         r = np.array(r, dtype=float).ravel()
-        if self._q is None:
+        if self._q is None or self._q.shape[0] != r.size:
             return r
         return r - self._zq @ lu_solve(self._lu, self._q.T @ r)

@@ -335,7 +335,7 @@ def _scheduler_host_port(scheduler) -> tuple[str, int] | None:
         return None
     host, _, port = hostport.rpartition(":")
     host = host.strip("[]")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+    if not host or not (port.isascii() and port.isdigit()) or not 0 < int(port) < 65536:
         raise CellwetError(f"--scheduler {str(scheduler)!r}: expected tcp://HOST:PORT (a Dask scheduler's address)")
     return host, int(port)
 

@@ -32,13 +32,19 @@ from cellwet.report.experiment import write_report
 log = logging.getLogger(__name__)
 
 
-def require_scheduler_support() -> None:
-    """Refuse ``--scheduler`` before any work when ``distributed`` is not installed."""
+def require_scheduler_support(scheduler=None) -> None:
+    """Refuse ``--scheduler`` before any work when ``distributed`` is not installed, or when
+    ``scheduler`` (an address given as text) is not of the form ``tcp://HOST:PORT`` (the sweep's
+    check)."""
     try:
         import distributed  # noqa: F401
     except ImportError:
         raise CellwetError("--scheduler: running the analysis on a Dask cluster needs the `distributed` "
                            "package (pip install 'cellwet[dask]')") from None
+    if isinstance(scheduler, str):
+        from cellwet.sim.sweep import _scheduler_host_port
+
+        _scheduler_host_port(scheduler)
 
 
 def _dask_client(scheduler):
@@ -108,7 +114,7 @@ def analyze_manifest(manifest: str, *, out: str, force: bool = False, jobs: int 
     a ``distributed.Client``) runs the per-stack work on a Dask cluster instead of ``jobs`` local
     processes (the stacks' paths must be readable from the workers)."""
     if scheduler is not None:
-        require_scheduler_support()
+        require_scheduler_support(scheduler)
     cfg = read_config(config) if config is not None else None
     by_kind = kind_settings(settings=settings, config=cfg, linker=linker)
     m = read_manifest(manifest)

@@ -31,7 +31,7 @@ def fit_command(analysis_dir: str | Path, *, config: str | Path, out: str | Path
     if scheduler is not None:
         from cellwet.sim.sweep import require_scheduler_support
 
-        require_scheduler_support()
+        require_scheduler_support(scheduler)
     cfg = read_fit_config(config)
     with OutDir(out, force=force, command="fit") as outp:
         cache_dir = Path(cache) if cache is not None else outp / "runs"

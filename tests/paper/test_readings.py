@@ -228,6 +228,67 @@ def test_a_rerun_with_another_matrix_removes_the_readings_cellwet_wrote_for_the_
     assert (out / "readings" / "high" / "notes.txt").read_text() == "mine\n" and (out / "readings" / "mine").is_dir()
 
 
+@pytest.mark.parametrize("make", ["folder-at-a-listed-name", "another-commands-output", "link"])
+def test_a_stale_reading_folder_is_removed_only_if_it_is_a_matrix_readings_own(make, tmp_path, monkeypatch, capsys):
+    """A user's folder where the record lists a file, another command's output folder (its record
+    lists all it holds, but it is no matrix reading's), or a link, under readings/: refused, kept."""
+    (tmp_path / "two.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n'
+                                       '[high]\nsets = { protrusion_coefficient = 1000.0 }\n')
+    (tmp_path / "one.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+    calls = []
+    monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
+    out = tmp_path / "out"
+    argv = ["reproduce", "s3", "--preset", "draft", "--out", str(out), "--matrix"]
+    assert main([*argv, str(tmp_path / "two.toml")]) == 0
+    high = out / "readings" / "high"
+    if make == "folder-at-a-listed-name":
+        (high / "s3.png").unlink()
+        (high / "s3.png").mkdir()
+        (high / "s3.png" / "mine.txt").write_text("mine\n")
+        keep = high / "s3.png" / "mine.txt"
+    elif make == "another-commands-output":
+        other = out / "readings" / "sim"
+        other.mkdir()
+        (other / "summary.json").write_text("{}\n")
+        (other / ".cellwet-out.json").write_text(json.dumps(
+            {"command": "simulate", "files": ["summary.json"], "cellwet_version": "0.1.0"}))
+        keep = other / "summary.json"
+    else:
+        elsewhere = tmp_path / "elsewhere"
+        shutil.copytree(high, elsewhere)
+        (out / "readings" / "linked").symlink_to(elsewhere, target_is_directory=True)
+        keep = elsewhere / "s3.csv"
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "one.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a reading folder holding only what cellwet wrote there" in err[0], err
+    assert keep.exists() and len(calls) == 1
+
+
+def test_a_file_added_to_a_stale_reading_during_the_run_keeps_its_folder(tmp_path, monkeypatch, capsys):
+    (tmp_path / "two.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n'
+                                       '[high]\nsets = { protrusion_coefficient = 1000.0 }\n')
+    (tmp_path / "one.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+    calls = []
+    fake = _fake_sweep(calls)
+    out = tmp_path / "out"
+
+    def adding(specs, cache, *, jobs, scheduler):  # the user writes into the stale folder meanwhile
+        if len(calls) == 1:
+            (out / "readings" / "high" / "notes.txt").write_text("mine\n")
+        return fake(specs, cache, jobs=jobs, scheduler=scheduler)
+
+    monkeypatch.setattr(RD, "run_sweep", adding)
+    argv = ["reproduce", "s3", "--preset", "draft", "--out", str(out), "--matrix"]
+    assert main([*argv, str(tmp_path / "two.toml")]) == 0
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "one.toml")]) == 0
+    printed = capsys.readouterr().out
+    assert (out / "readings" / "high" / "notes.txt").read_text() == "mine\n"
+    assert f"kept {out}/readings/high (a reading not in this matrix)" in printed
+    assert "removed" not in printed
+
+
 @pytest.mark.parametrize("name, kind", [("readings", "folder"), ("readings/low/s3.csv", "file")])
 def test_a_matrix_output_entry_of_the_other_kind_is_refused_up_front(name, kind, tmp_path, monkeypatch, capsys):
     (tmp_path / "m.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')

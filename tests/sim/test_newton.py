@@ -117,12 +117,24 @@ def test_the_direct_solve_runs_on_phi_alone_with_the_scenes_own_stokes_count():
     assert out["phi_only"] and out["method"] == "newton"
     # the scene's own mean count over one period after the approach, rounded, within [1, stokes_max_iter]
     assert 1 <= out["stokes_iterations"] <= sc.numerics.stokes_max_iter
-    # the three settling maps are counted: 1 map, 2 GMRES products and at least 1 line-search map per step
-    assert out["map_evaluations"] >= 3 + 4
+    # the three settling maps are counted; then 1 map, 2 GMRES products, scipy's residual check and
+    # at least 1 line-search map
+    assert out["map_evaluations"] >= 3 + 5
     assert out["state"].phi.shape == out["state"].ux.shape and np.isfinite(out["speed_um_per_s"])
     # 5 s carried to the end of its face-sweep period, then one more period to count the sweeps
     assert out["period_s"] == pytest.approx(10.0)
     assert out["approach_s"] == pytest.approx(2 * out["period_s"], abs=sc.numerics.dt_s)
+
+
+@pytest.mark.parametrize("key, value", [("stokes_iterations", 0), ("velocity_sweeps", 0), ("settle_maps", -1),
+                                        ("approach_s", float("nan")), ("max_newton", 1.5)])
+def test_the_direct_solve_refuses_a_bad_option_naming_it(key, value):
+    from cellwet import CellwetError
+    from cellwet.sim.newton import solve_travelling_wave
+    from cellwet.sim.scene import build_scene
+
+    with pytest.raises(CellwetError, match=f"newton: {key} = "):
+        solve_travelling_wave(build_scene("static_wetting", preset_name="draft"), **{key: value})
 
 
 @pytest.mark.slow

@@ -85,3 +85,14 @@ def test_a_second_solve_with_the_remembered_slow_modes_needs_fewer_map_evaluatio
     assert np.allclose(warm.x, cold.x, atol=1e-6)
     # without memory GMRES finds the six slow modes again; with it they are known
     assert warm.map_evaluations <= cold.map_evaluations - 4, (warm.map_evaluations, cold.map_evaluations)
+
+
+def test_a_pair_of_another_size_starts_the_memory_afresh():
+    pre = SecantPreconditioner(5)
+    pre.record(np.ones(4), 2 * np.ones(4))
+    pre.record(np.ones(6), 2 * np.ones(6))  # another problem's: the first pair is dropped
+    assert pre.freeze() == 1
+    assert np.allclose(pre.solve(2 * np.ones(6)), np.ones(6))
+    assert np.array_equal(pre.solve(np.arange(4.0)), np.arange(4.0))  # another size: the identity
+    with pytest.raises(ValueError, match="entries"):
+        pre.record(np.ones(3), np.ones(2))

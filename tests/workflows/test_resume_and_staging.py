@@ -371,6 +371,24 @@ def test_a_silent_port_and_a_closed_one_are_one_line_each_for_the_sweep_too():
         _dask_client("tcp://127.0.0.1:1", timeout_s=0.5)
     with pytest.raises(CellwetError, match=r"--scheduler 'tcp://nohost': expected tcp://HOST:PORT"):
         _dask_client("tcp://nohost")
+    # a port of non-ASCII digits (str.isdigit takes '²') is refused in one line, not int()'s ValueError
+    with pytest.raises(CellwetError, match=r"expected tcp://HOST:PORT"):
+        _dask_client("tcp://host:\u00b2")
+
+
+@pytest.mark.parametrize("command", ["analyze", "fit"])
+def test_analyze_and_fit_refuse_a_bad_scheduler_address_before_any_work(command, tmp_path):
+    pytest.importorskip("distributed")
+    from cellwet.workflows.analyze import analyze_manifest
+    from cellwet.workflows.fit import fit_command
+
+    out = tmp_path / "out"
+    with pytest.raises(CellwetError, match=r"--scheduler 'BAD': expected tcp://HOST:PORT"):
+        if command == "analyze":
+            analyze_manifest(str(tmp_path / "no-manifest.csv"), out=str(out), scheduler="BAD")
+        else:
+            fit_command(tmp_path / "analysis", config=tmp_path / "fit.toml", out=out, scheduler="BAD")
+    assert not out.exists()
 
 
 # ------------------------------------------------------------------ what a resume may replace
