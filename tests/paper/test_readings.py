@@ -191,11 +191,16 @@ def test_the_matrix_verdict_is_against_twenty_minutes():
     assert matrix_verdict(1201.0, readings=held, claims=26, runs=217, jobs=2, quick=False).endswith("NOT met")
 
 
-def test_a_rerun_with_another_matrix_removes_the_readings_cellwet_wrote_for_the_first(tmp_path, monkeypatch,
-                                                                                      capsys):
+def _two_matrices(tmp_path):
+    """two.toml (readings low and high) and one.toml (low alone) in tmp_path."""
     (tmp_path / "two.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n'
                                        '[high]\nsets = { protrusion_coefficient = 1000.0 }\n')
     (tmp_path / "one.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+
+
+def test_a_rerun_with_another_matrix_removes_the_readings_cellwet_wrote_for_the_first(tmp_path, monkeypatch,
+                                                                                      capsys):
+    _two_matrices(tmp_path)
     calls = []
     monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
     out = tmp_path / "out"
@@ -232,9 +237,7 @@ def test_a_rerun_with_another_matrix_removes_the_readings_cellwet_wrote_for_the_
 def test_a_stale_reading_folder_is_removed_only_if_it_is_a_matrix_readings_own(make, tmp_path, monkeypatch, capsys):
     """A user's folder where the record lists a file, another command's output folder (its record
     lists all it holds, but it is no matrix reading's), or a link, under readings/: refused, kept."""
-    (tmp_path / "two.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n'
-                                       '[high]\nsets = { protrusion_coefficient = 1000.0 }\n')
-    (tmp_path / "one.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+    _two_matrices(tmp_path)
     calls = []
     monkeypatch.setattr(RD, "run_sweep", _fake_sweep(calls))
     out = tmp_path / "out"
@@ -266,9 +269,7 @@ def test_a_stale_reading_folder_is_removed_only_if_it_is_a_matrix_readings_own(m
 
 
 def test_a_file_added_to_a_stale_reading_during_the_run_keeps_its_folder(tmp_path, monkeypatch, capsys):
-    (tmp_path / "two.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n'
-                                       '[high]\nsets = { protrusion_coefficient = 1000.0 }\n')
-    (tmp_path / "one.toml").write_text('[low]\nsets = { protrusion_coefficient = 250.0 }\n')
+    _two_matrices(tmp_path)
     calls = []
     fake = _fake_sweep(calls)
     out = tmp_path / "out"
