@@ -608,12 +608,18 @@ def _written_by_cellwet(p: Path) -> bool:
     return any(_records_cellwet(f) for f in [*records, p / "run.json"])
 
 
-def _records_cellwet(f: Path) -> bool:
+def cellwet_record(f: Path) -> dict | None:
+    """The JSON record in ``f`` where cellwet wrote it (an object with ``cellwet_version``); None
+    where ``f`` is missing, unreadable, not JSON or another program's."""
     try:
         record = json.loads(f.read_text())
     except (OSError, ValueError, UnicodeDecodeError, RecursionError):
-        return False
-    return isinstance(record, dict) and "cellwet_version" in record
+        return None
+    return record if isinstance(record, dict) and "cellwet_version" in record else None
+
+
+def _records_cellwet(f: Path) -> bool:
+    return cellwet_record(f) is not None
 
 
 # the folders prepare_out_dir claimed inside each releases_out_dirs call, innermost last

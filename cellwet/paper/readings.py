@@ -35,8 +35,9 @@ import numpy as np
 import pandas as pd
 
 from cellwet import CellwetError
-from cellwet.outputs import (IGNORABLE, MARKER, atomic_write_text, markdown_table, prepare_out_dir, provenance,
-                             refuse_entries_of_another_kind, releases_out_dirs, save_figure, write_csv, write_json)
+from cellwet.outputs import (IGNORABLE, MARKER, atomic_write_text, cellwet_record, markdown_table, prepare_out_dir,
+                             provenance, refuse_entries_of_another_kind, releases_out_dirs, save_figure, write_csv,
+                             write_json)
 from cellwet.paper.reproduce import _check_names, figure_files, figure_specs, steadiness_note, write_figures
 from cellwet.sim.scene import NUMERIC_KEYS, PARAM_KEYS, build_scene
 from cellwet.sim.sweep import require_scheduler_support, run_sweep
@@ -207,14 +208,9 @@ def _reading_record(folder: Path) -> dict | None:
     reading's folder, where it is one: a plain file, written by cellwet (its version), by this
     command, for the reading the folder is named after; else None."""
     f = folder / MARKER
-    if f.is_symlink() or not f.is_file():
-        return None
-    try:
-        record = json.loads(f.read_text())
-    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
-        return None
-    if not (isinstance(record, dict) and "cellwet_version" in record and record.get("command") == MATRIX_COMMAND
-            and record.get("reading") == folder.name and isinstance(record.get("files"), list)):
+    record = None if f.is_symlink() or not f.is_file() else cellwet_record(f)
+    if record is None or not (record.get("command") == MATRIX_COMMAND and record.get("reading") == folder.name
+                              and isinstance(record.get("files"), list)):
         return None
     return record
 
