@@ -34,7 +34,7 @@ import numpy as np
 from cellwet import CellwetError
 from cellwet.sim import observables as obs
 from cellwet.sim.arclength import Branch, BranchPoint, continue_branch
-from cellwet.sim.newton import model_period_map, solve_fixed_point
+from cellwet.sim.newton import model_period_map, settle_velocity_start, solve_fixed_point
 from cellwet.sim.secant import SecantPreconditioner
 from cellwet.sim.stability import leading_eigenvalues
 
@@ -97,12 +97,11 @@ class ChamberFamily:
         z = self.project(x) if self.symmetric else np.asarray(x, dtype=float)
         # from rest: the start is then a function of x and h alone (a start carried from another
         # state keeps that state's slow far-field flow, which gave spurious growth rates of +0.27 /s)
-        self._start.pop("u", None)
-        for _ in range(int(maps)):
-            _gx, _v, fields = replace(self.map_at(h_um), velocity_start=self._start.get("u")).advance(z)
-            if fields is None:
-                return
-            self._start["u"] = (fields[1], fields[2])
+        g, _made = settle_velocity_start(replace(self.map_at(h_um), velocity_start=None), z, maps=maps)
+        if g.velocity_start is None:
+            self._start.pop("u", None)
+        else:
+            self._start["u"] = g.velocity_start
 
     def scene_sets(self, h_um: float) -> dict:
         box = self.box_factor * h_um

@@ -279,6 +279,21 @@ class ModelMap:
         return self.pack(*fields), float(v), fields
 
 
+def settle_velocity_start(gmap: ModelMap, z: np.ndarray, *, maps: int) -> tuple[ModelMap, int]:
+    """``gmap`` with its velocity start settled at ``z``: ``maps`` maps of ``z``, each from the
+    velocity the one before ended with (from ``gmap.velocity_start`` first), so that the start
+    depends on ``z`` and not on the states mapped before. Stops at a map that fails. Returns the
+    settled map and the number of maps made."""
+    made = 0
+    for _ in range(int(maps)):
+        _gz, _v, fields = gmap.advance(z)
+        made += 1
+        if fields is None:
+            break
+        gmap = replace(gmap, velocity_start=(fields[1], fields[2]))
+    return gmap, made
+
+
 def newton_numerics(numerics, *, stokes_iterations: int = 3):
     """The scene's numerics with the Stokes iteration at a fixed count per step (tolerance 0:
     every step runs ``stokes_iterations`` sweeps, at most the scene's ``stokes_max_iter``), so
@@ -370,12 +385,7 @@ def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, period
         gmap = replace(gmap, phi_only=True, velocity_sweeps=int(velocity_sweeps),
                        velocity_start=(state.ux.copy(), state.uy.copy()))
         x0 = gmap.pack(state.phi)
-        for _ in range(int(settle_maps)):
-            _gx, _v, fields = gmap.advance(x0)
-            settled += 1
-            if fields is None:
-                break
-            gmap = replace(gmap, velocity_start=(fields[1], fields[2]))
+        gmap, settled = settle_velocity_start(gmap, x0, maps=settle_maps)
     else:
         x0 = gmap.pack(state.phi, state.ux, state.uy)
     res = solve_fixed_point(gmap, x0, speed_tol=n.steady_tol, speed_floor=0.0, residual_tol=residual_tol,
