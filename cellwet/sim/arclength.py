@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.sparse.linalg import LinearOperator, gmres
 
 from cellwet import CellwetError
+from cellwet.sim.krylov import gmres
 
 # (x, lam) -> (G(x; lam), v): the map at a parameter and the speed it measured
 ParamMap = Callable[[np.ndarray, float], tuple[np.ndarray, float]]
@@ -110,9 +110,8 @@ def correct(advance: ParamMap, x_pred: np.ndarray, lam_pred: float, tangent: tup
             # the arclength row scaled by n, so that it weighs like one row of F
             return np.concatenate([jw, [float(np.dot(tx, wx) + n * tl * wl / lam_scale ** 2)]])
 
-        op = LinearOperator((n + 1, n + 1), matvec=matvec, dtype=float)
         rhs = -np.concatenate([f, [n * arc]])
-        dy, _info = gmres(op, rhs, rtol=forcing, atol=0.0, restart=gmres_restart, maxiter=gmres_max_restarts)
+        dy = gmres(matvec, rhs, rtol=forcing, restart=gmres_restart, max_restarts=gmres_max_restarts).x
         for step in (1.0, 0.5, 0.25, 0.125):
             xt, lt = x + step * dy[:n], lam + step * float(dy[n])
             gt, vt, ft, at = residual(xt, lt)

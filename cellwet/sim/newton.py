@@ -22,7 +22,8 @@ plus the centre of mass on the grid). The pieces are kept apart:
   ``scipy.sparse.linalg.LinearOperator`` (no matrix is formed), shared with
   :mod:`cellwet.sim.stability`;
 - the solver (:func:`solve_fixed_point`): inexact Newton, ``(I - J) dx = F(x)`` by GMRES to a
-  forcing tolerance, with a backtracking line search. The map over a period is itself the
+  forcing tolerance (:func:`cellwet.sim.krylov.gmres`: one map per iteration, none for its
+  residual), with a backtracking line search. The map over a period is itself the
   preconditioner of the time-stepper's stiffness (its fast modes are damped away, so ``I - J`` is
   the identity but for the slow modes); what GMRES spends its iterations on is finding the slow
   modes, and :class:`cellwet.sim.secant.SecantPreconditioner` remembers the ones an earlier
@@ -42,10 +43,11 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
-from scipy.sparse.linalg import LinearOperator, gmres
+from scipy.sparse.linalg import LinearOperator
 
 from cellwet import CellwetError
 from cellwet.sim import observables as obs
+from cellwet.sim.krylov import gmres
 from cellwet.sim.secant import SecantPreconditioner
 
 # x -> (G(x), v): the realigned map over T and the speed it measured
@@ -168,9 +170,7 @@ def _preconditioned_gmres(jac: LinearOperator, f: np.ndarray, pre: SecantPrecond
         pre.record(s, ks)
         return ks
 
-    op = LinearOperator(jac.shape, matvec=matvec, dtype=float)
-    w, _info = gmres(op, f, rtol=rtol, atol=0.0, restart=restart, maxiter=maxiter)
-    return pre.solve(w)
+    return pre.solve(gmres(matvec, f, rtol=rtol, restart=restart, max_restarts=maxiter).x)
 
 
 # the model's map --------------------------------------------------------------------------------
@@ -321,7 +321,7 @@ def model_period_map(params, numerics, *, periods: int = 1, speed_guess_um_per_s
 
 def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, periods: int = 1,
                           residual_tol: float = 2e-4, max_newton: int = 6, gmres_restart: int = 20,
-                          fallback: bool = True, phi_only: bool = True, settle_maps: int = 3,
+                          fallback: bool = True, phi_only: bool = True, settle_maps: int = 1,
                           velocity_sweeps: int = 100, stokes_iterations: int | None = None) -> dict:
     """The scene's travelling wave by Newton-Krylov, from the state after ``approach_s`` of plain
     time-stepping (from ``start``, a :class:`cellwet.sim.model.State`, or the initial shape), with
@@ -334,8 +334,10 @@ def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, period
     ``phi_only`` (the default): Newton on phi alone (:class:`ModelMap`), each map's velocity made by
     ``velocity_sweeps`` Stokes sweeps from a fixed start, that start settled by ``settle_maps``
     maps of the approach's end state from the approach's own velocity (each map's end velocity the
-    next one's start; the chamber's branches settle likewise, but from rest, since their states are
-    carried between heights). The velocity's own slow modes (where phi = 0 it relaxes over thousands of
+    next one's start; the chamber's branches settle likewise, three maps from rest, since their
+    states are carried between heights). One map is the default: at one substrate (A = 10, 20, 40
+    pN) and in the 6 um chamber it gave the time-stepped speed as nearly as three (within 0.02% of
+    three's, and three did not converge at 40 pN; docs/continuation.md). The velocity's own slow modes (where phi = 0 it relaxes over thousands of
     seconds and moves nothing) are then not unknowns: at one substrate, A = 20 pN, GMRES needed a
     quarter of the map evaluations (docs/continuation.md). False: Newton on phi and the velocity.
 

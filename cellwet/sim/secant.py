@@ -38,10 +38,7 @@ class SecantPreconditioner:
     the identity (no preconditioner). ``record`` adds a pair (a pair of another size than those kept
     drops them: another problem's); ``freeze`` builds the operator from the pairs so far;
     ``solve(r)`` applies the frozen ``P^{-1}`` (the identity before any freeze, and for a vector of
-    another size than the frozen pairs').
-
-    scipy's GMRES makes one product more per restart cycle, its check of the true residual; that
-    pair lies in the span of the cycle's others and costs a slot of the memory, no accuracy."""
+    another size than the frozen pairs')."""
 
     def __init__(self, memory: int = 40, *, rank_tol: float = 1e-8):
         if int(memory) != memory or memory < 0:

@@ -117,9 +117,9 @@ def test_the_direct_solve_runs_on_phi_alone_with_the_scenes_own_stokes_count():
     assert out["phi_only"] and out["method"] == "newton"
     # the scene's own mean count over one period after the approach, rounded, within [1, stokes_max_iter]
     assert 1 <= out["stokes_iterations"] <= sc.numerics.stokes_max_iter
-    # the three settling maps are counted; then 1 map, 2 GMRES products, scipy's residual check and
-    # at least 1 line-search map
-    assert out["map_evaluations"] >= 3 + 5
+    # the settling map (settle_maps = 1) is counted; then 1 map, 2 GMRES products (no residual check
+    # of its own: cellwet.sim.krylov) and 1 to 4 line-search maps
+    assert 1 + 1 + 2 + 1 <= out["map_evaluations"] <= 1 + 1 + 2 + 4
     assert out["state"].phi.shape == out["state"].ux.shape and np.isfinite(out["speed_um_per_s"])
     # 5 s carried to the end of its face-sweep period, then one more period to count the sweeps
     assert out["period_s"] == pytest.approx(10.0)
@@ -141,7 +141,7 @@ def test_the_direct_solve_refuses_a_bad_option_naming_it(key, value):
 def test_the_direct_solve_finds_the_time_stepped_steady_speed_of_one_substrate():
     """Newton on phi alone, the map's Stokes count the scene's own (1 sweep per step at standard),
     against the scene time-stepped from the cap to its steady rule: the same speed within the steady
-    rule's tolerance (measured: 0.030423 against 0.030425 um/s, 14 maps of 10 s)."""
+    rule's tolerance (measured: 0.030424 against 0.030425 um/s, 10 maps of 10 s)."""
     from cellwet.sim.newton import solve_travelling_wave
     from cellwet.sim.results import run_scene
     from cellwet.sim.scene import build_scene
@@ -153,3 +153,33 @@ def test_the_direct_solve_finds_the_time_stepped_steady_speed_of_one_substrate()
     _model, _state, _record, summary = run_scene(sc)
     assert summary["steady"]
     assert out["speed_um_per_s"] == pytest.approx(summary["speed_um_per_s"], rel=sc.numerics.steady_tol)
+
+
+@pytest.mark.slow
+def test_the_direct_solve_finds_the_static_cap_at_rest_each_newton_step_cutting_the_residual_a_hundredfold():
+    """The known answer: a cap without active stress is at rest (v = 0 by its mirror symmetry). At
+    standard the cap has a steady state (time-stepped, phi moves less than 1.5e-4 per 10 s after
+    200 s), and Newton finds it in 3 steps, each cutting the residual by about the GMRES forcing
+    tolerance, 1e-2, as inexact Newton does (measured: ||F||_inf 1.6e-3 -> 2.3e-5 -> 2.4e-7 ->
+    3.1e-10, speed -6e-12 um/s), its contact angle the time-stepped one's (90.267
+    against 90.278 deg at 300 s; Young: 90 deg). At draft the cap has none: it goes unsteady after
+    about 100 s (docs/investigations/2026-12-24-static-cap-newton.md)."""
+    from cellwet.sim import observables as obs
+    from cellwet.sim.model import CellModel
+    from cellwet.sim.newton import solve_travelling_wave
+    from cellwet.sim.scene import build_scene
+
+    sc = build_scene("static_wetting", preset_name="standard")
+    out = solve_travelling_wave(sc, approach_s=60.0, fallback=False)
+    assert out["converged"] and out["method"] == "newton", out["message"]
+    r = out["residual_norms"]
+    assert r[-1] < 1e-8
+    # linear at the forcing's rate: every step cuts ||F||_inf at least 20-fold (measured 70-100-fold)
+    assert len(r) <= 5 and all(b <= a / 20.0 for a, b in zip(r[:-1], r[1:]))
+    assert abs(out["speed_um_per_s"]) < 1e-9
+    m = CellModel(sc.params, sc.numerics)
+    geo = m.geometry_of(m.initial_state())
+    angle = obs.contact_angle(out["state"].phi, m.grid, geo.bottom_y_um,
+                              margin_um=sc.params.interface_width_um)["contact_angle_deg"]
+    young = obs.young_cap(m.grid.integrate(out["state"].phi), sc.params.adhesion_pN, sc.params.tension_pN)
+    assert angle == pytest.approx(young["contact_angle_deg"], abs=0.5)
