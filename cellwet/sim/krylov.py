@@ -11,14 +11,19 @@ the Arnoldi relation instead, ``A V_k = V_{k+1} H_k``, so that
     r_k = b - A x_k = V_{k+1} (beta e_1 - H_k y_k),    x_k = x_0 + V_k y_k,
 
 at no product's cost, and a restart cycle starts from it. For an operator that is linear this is
-the true residual to rounding (tested against ``b - A x``); for finite-difference products it is
-the residual of the products as they were made, which is what GMRES minimised.
+the true residual to rounding (tested against ``b - A x``), with a drift of about machine epsilon
+times the condition number per cycle, which matters only far below the forcing tolerances of
+Newton (1e-2); for finite-difference products it is the residual of the products as they were
+made, which is what GMRES minimised.
 
-The iteration (Saad and Schultz 1986): Arnoldi with modified Gram-Schmidt done twice (a second
-pass where the first lost more than half of the vector's norm: "twice is enough"), Givens
-rotations for the least-squares problem ``min ||beta e_1 - H_k y||``, whose value is the residual
-norm at every step; it stops where that is at most ``rtol ||b||``, at a breakdown (the Krylov
-space is invariant: the solve is exact), or after ``max_restarts`` cycles of ``restart`` products.
+The iteration (Saad and Schultz 1986): Arnoldi with classical Gram-Schmidt, repeated once where
+the first pass lost more than half of the vector's norm (CGS2: "twice is enough"), Givens
+rotations for the running value of ``min ||beta e_1 - H_k y||``, the residual norm at every step;
+it stops where that is at most ``rtol ||b||``, where the Krylov space became invariant (``A v_j``
+in the span of the earlier vectors; exact for a non-singular A, the least-squares residual for a
+singular one), or after ``max_restarts`` cycles of ``restart`` products. At the end of each cycle
+the small least-squares problem is solved afresh (``numpy.linalg.lstsq``), so a singular H_k
+gives the least-squares y and an honest residual rather than an overflow.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ import numpy as np
 class KrylovResult:
     """What :func:`gmres` found: ``x``; ``products``, the operator products it made;
     ``relative_residual``, ``||b - A x|| / ||b||`` by the Arnoldi relation (module docstring);
-    ``converged``: that is at most ``rtol`` (or the space became invariant)."""
+    ``converged``: that is at most ``rtol``."""
 
     x: np.ndarray
     products: int
@@ -45,9 +50,10 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
           max_restarts: int = 1, x0: np.ndarray | None = None) -> KrylovResult:
     """Solve ``A x = b`` by restarted GMRES, ``matvec(v) = A v``, to ``||b - A x|| <= rtol ||b||``.
 
-    At most ``restart * max_restarts`` products and never one more (module docstring). A product
-    that is not finite ends the solve with the iterate before it (``converged`` False). ``b`` and
-    ``x0`` are not modified."""
+    At most ``restart * max_restarts`` products (one more for a non-zero ``x0``, its residual), and
+    no residual check of their own (module docstring). A product that is not finite ends the solve
+    with the iterate before it (``converged`` False); so does a ``b`` that is not finite, before any
+    product. ``b`` and ``x0`` are not modified."""
     if restart < 1 or max_restarts < 1:
         raise ValueError(f"gmres: restart = {restart}, max_restarts = {max_restarts}; expected each >= 1")
     b = np.asarray(b, dtype=float).ravel()
@@ -55,6 +61,8 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
     bnorm = float(np.linalg.norm(b))
     x = np.zeros(n) if x0 is None else np.array(x0, dtype=float).ravel()
     products = 0
+    if not np.isfinite(bnorm):
+        return KrylovResult(x, 0, float("nan"), False)
     if bnorm == 0.0:
         return KrylovResult(np.zeros(n), 0, 0.0, True)
     if x0 is None or not np.any(x):
@@ -85,7 +93,7 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
             if not np.isfinite(w).all():
                 bad = True
                 break
-            wnorm0 = float(np.linalg.norm(w))
+            wnorm0 = a_vj = float(np.linalg.norm(w))
             for _pass in range(2):
                 c = v[: j + 1] @ w
                 w = w - c @ v[: j + 1]
@@ -103,34 +111,27 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
             rot[: j + 2, j] = col
             g[j], g[j + 1] = cs[j] * g[j], -sn[j] * g[j]
             k = j + 1
-            invariant = h[j + 1, j] <= 1e-14 * max(1.0, float(np.abs(h[: j + 1, j]).max()))
+            invariant = h[j + 1, j] <= 1e-14 * a_vj
             if not invariant:
                 v[j + 1] = w / h[j + 1, j]
             if abs(g[k]) <= target or invariant:
                 break
         if k == 0:
             return KrylovResult(x, products, rel, False)
-        y = _back_substitute(rot[:k, :k], g[:k])
+        # the least-squares problem min ||beta e_1 - H_k y|| solved afresh (a singular H_k, as at a
+        # fold, gives the least-squares y rather than an overflow of the back substitution)
+        rhs = np.zeros(k + 1)
+        rhs[0] = beta
+        y = np.linalg.lstsq(h[: k + 1, :k], rhs, rcond=None)[0]
         if not np.isfinite(y).all():
             return KrylovResult(x, products, rel, False)
         x = x + y @ v[:k]
-        e = -h[: k + 1, :k] @ y
-        e[0] += beta
-        r = e @ v[: k + 1] if not invariant else np.zeros(n)
-        rel = float(np.linalg.norm(e)) / bnorm if not invariant else 0.0
-        if bad:
-            return KrylovResult(x, products, rel, False)
-        if rel <= rtol or invariant:
+        e = rhs - h[: k + 1, :k] @ y
+        rel = float(np.linalg.norm(e)) / bnorm
+        # v_k exists unless the space became invariant, where e_k = -h_{k,k-1} y_{k-1} is rounding
+        r = e @ v[: k + 1] if not invariant else e[:k] @ v[:k]
+        if bad or invariant:  # an invariant space: restarting cannot lower the residual further
+            return KrylovResult(x, products, rel, (not bad) and rel <= rtol)
+        if rel <= rtol:
             return KrylovResult(x, products, rel, True)
     return KrylovResult(x, products, rel, rel <= rtol)
-
-
-def _back_substitute(u: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """``u y = g`` for upper-triangular ``u`` (a zero pivot gives a non-finite y, which the caller
-    refuses)."""
-    k = g.size
-    y = np.zeros(k)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for i in range(k - 1, -1, -1):
-            y[i] = (g[i] - u[i, i + 1:] @ y[i + 1:]) / u[i, i]
-    return y

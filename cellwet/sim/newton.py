@@ -337,9 +337,10 @@ def solve_travelling_wave(scene, *, approach_s: float = 40.0, start=None, period
     next one's start; the chamber's branches settle likewise, three maps from rest, since their
     states are carried between heights). One map is the default: at one substrate (A = 10, 20, 40
     pN) and in the 6 um chamber it gave the time-stepped speed as nearly as three (within 0.02% of
-    three's, and three did not converge at 40 pN; docs/continuation.md). The velocity's own slow modes (where phi = 0 it relaxes over thousands of
-    seconds and moves nothing) are then not unknowns: at one substrate, A = 20 pN, GMRES needed a
-    quarter of the map evaluations (docs/continuation.md). False: Newton on phi and the velocity.
+    three's, and three did not converge at 40 pN; docs/continuation.md). The velocity's own slow
+    modes (where phi = 0 it relaxes over thousands of seconds and moves nothing) are then not
+    unknowns: at one substrate, A = 20 pN, GMRES needed a quarter of the map evaluations
+    (docs/continuation.md). False: Newton on phi and the velocity.
 
     ``stokes_iterations``: the map's fixed count of Stokes sweeps per step (:func:`newton_numerics`).
     None (the default): the scene's own mean count per step over one more period of time-stepping

@@ -109,6 +109,45 @@ def test_a_non_finite_product_ends_the_solve_with_the_iterate_before_it():
     assert res.relative_residual == pytest.approx(true, rel=1e-6)
 
 
+def test_a_singular_operator_reports_its_least_squares_residual_not_convergence():
+    # b has a part outside A's range: no x solves it; the Krylov space becomes invariant after two
+    # products, and the honest residual is that part, 1/sqrt(2)
+    a = Counted(np.diag([1.0, 0.0]))
+    res = gmres(a, np.ones(2), rtol=1e-6, max_restarts=3)
+    assert not res.converged
+    assert res.relative_residual == pytest.approx(np.sqrt(0.5), rel=1e-9)
+    assert np.linalg.norm(np.ones(2) - a.a @ res.x) / np.sqrt(2) == pytest.approx(np.sqrt(0.5), rel=1e-9)
+    assert a.calls == 2  # no restart from an invariant space
+    # nearly singular, within reach: solved, and the residual the true one
+    d = np.diag([1e-10, 1.0])
+    b = np.array([1.0, 5e-15])
+    res = gmres(Counted(d), b, rtol=1e-10)
+    true = np.linalg.norm(b - d @ res.x) / np.linalg.norm(b)
+    assert res.relative_residual == pytest.approx(true, rel=1e-3, abs=1e-14)
+
+
+def test_a_start_that_is_not_the_answer_costs_one_product_and_is_improved_on():
+    rng = np.random.default_rng(7)
+    d = np.ones(40)
+    d[:3] = (0.1, 0.4, 0.7)
+    a = _symmetric(rng, d, n=40)
+    b = rng.standard_normal(40)
+    x0 = rng.standard_normal(40)
+    cnt = Counted(a)
+    res = gmres(cnt, b, rtol=1e-10, x0=x0)
+    assert res.converged and cnt.calls == res.products == 1 + 4
+    assert np.linalg.norm(b - a @ res.x) / np.linalg.norm(b) <= 1e-10 * (1 + 1e-6)
+
+
+def test_a_right_hand_side_that_is_not_finite_is_not_solved_and_costs_nothing():
+    for bad in (np.array([np.inf, 1.0]), np.array([np.nan, 1.0])):
+        a = Counted(np.eye(2))
+        res = gmres(a, bad, rtol=1e-6)
+        assert not res.converged and a.calls == 0 and np.isnan(res.relative_residual)
+
+
 def test_bad_cycle_sizes_are_refused():
     with pytest.raises(ValueError, match="restart = 0"):
         gmres(lambda v: v, np.ones(3), rtol=1e-3, restart=0)
+    with pytest.raises(ValueError, match="max_restarts = 0"):
+        gmres(lambda v: v, np.ones(3), rtol=1e-3, max_restarts=0)

@@ -117,9 +117,9 @@ def test_the_direct_solve_runs_on_phi_alone_with_the_scenes_own_stokes_count():
     assert out["phi_only"] and out["method"] == "newton"
     # the scene's own mean count over one period after the approach, rounded, within [1, stokes_max_iter]
     assert 1 <= out["stokes_iterations"] <= sc.numerics.stokes_max_iter
-    # the settling map (settle_maps = 1) is counted; then 1 map, 2 GMRES products (no residual check
-    # of its own: cellwet.sim.krylov) and 1 to 4 line-search maps
-    assert 1 + 1 + 2 + 1 <= out["map_evaluations"] <= 1 + 1 + 2 + 4
+    # the settling map (settle_maps = 1) is counted; then 1 map, 1 or 2 GMRES products (no residual
+    # check of its own: cellwet.sim.krylov) and 1 to 4 line-search maps
+    assert 1 + 1 + 1 + 1 <= out["map_evaluations"] <= 1 + 1 + 2 + 4
     assert out["state"].phi.shape == out["state"].ux.shape and np.isfinite(out["speed_um_per_s"])
     # 5 s carried to the end of its face-sweep period, then one more period to count the sweeps
     assert out["period_s"] == pytest.approx(10.0)
