@@ -4,9 +4,8 @@ Newton-Krylov on a step map (:mod:`cellwet.sim.newton`, :mod:`cellwet.sim.arclen
 map of the time-stepper, seconds to minutes, for each product ``A v``. scipy's
 ``scipy.sparse.linalg.gmres`` (1.17) makes one product more per restart cycle than it iterates:
 at the end of each cycle it re-evaluates the true residual ``b - A x`` (and it applies the operator
-to the zero vector once at its start, which a Jacobian-vector product answers without a map). Here
-that residual comes from
-the Arnoldi relation instead, ``A V_k = V_{k+1} H_k``, so that
+to the zero vector once at its start, which a Jacobian-vector product answers without a map).
+Here that residual comes from the Arnoldi relation instead, ``A V_k = V_{k+1} H_k``, so that
 
     r_k = b - A x_k = V_{k+1} (beta e_1 - H_k y_k),    x_k = x_0 + V_k y_k,
 
@@ -80,7 +79,6 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
         m = restart
         v = np.zeros((m + 1, n))
         h = np.zeros((m + 1, m))  # the Hessenberg matrix as made (the residual's relation needs it)
-        rot = np.zeros((m + 1, m))  # its rotated copy, upper triangular in its first k columns
         cs, sn = np.zeros(m), np.zeros(m)
         g = np.zeros(m + 1)
         g[0] = beta
@@ -107,8 +105,6 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
                 col[i], col[i + 1] = cs[i] * col[i] + sn[i] * col[i + 1], -sn[i] * col[i] + cs[i] * col[i + 1]
             den = float(np.hypot(col[j], col[j + 1]))
             cs[j], sn[j] = (1.0, 0.0) if den == 0.0 else (col[j] / den, col[j + 1] / den)
-            col[j], col[j + 1] = den, 0.0
-            rot[: j + 2, j] = col
             g[j], g[j + 1] = cs[j] * g[j], -sn[j] * g[j]
             k = j + 1
             invariant = h[j + 1, j] <= 1e-14 * a_vj
