@@ -24,7 +24,8 @@ process, one at a time):
   (``stokes_tol`` 1e-4, :data:`STOKES_CONVERGED_CASE`; not in ``--quick``) gives the stopping
   rule's share, and the converged speed against the reference the grid's;
 * options for the time to steady state, each against the run from the cap (equal accuracy: speed
-  and H_eff within 0.1%): two stages, the approach at twice the time step
+  and H_eff within 0.1%): twice the time step throughout (``dt_s`` 0.04: other numerics, so its
+  line against the reference is the one that counts), two stages, the approach at twice the time step
   (:func:`cellwet.sim.accelerate.run_two_stage`), the start from the steady state of a
   nearby run (A = 15 pN) and from a cap of the steady contact length, 22.5 um
   (:func:`cellwet.sim.accelerate.cap_start`), and the direct steady solve
@@ -412,6 +413,8 @@ def speed_cases(*, quick: bool) -> list[tuple]:
              ("standard-window", "single", "standard", "auto", short, None),
              ("standard-steady", "single", "standard", "auto", cap, None)]
     cases.append(("standard-steady-two-stage", "single", "standard", "auto", cap, "two-stage"))
+    # twice standard's step (docs/performance.md, "The time step"): as close to accurate at Figs. 2-3
+    cases.append(("standard-steady-dt0.04", "single", "standard", "auto", {**cap, "dt_s": 0.04}, None))
     if not quick:
         cases.append(("standard-steady-from-A15", "single", "standard", "auto", {},
                       {"adhesion_pN": 15.0}))
