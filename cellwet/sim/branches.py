@@ -26,6 +26,7 @@ settles on a lopsided state (one contact longer). Time-stepping finds only the s
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field, replace
 
@@ -37,6 +38,8 @@ from cellwet.sim.arclength import Branch, BranchPoint, continue_branch
 from cellwet.sim.newton import model_period_map, settle_velocity_start, solve_fixed_point
 from cellwet.sim.secant import SecantPreconditioner
 from cellwet.sim.stability import leading_eigenvalues
+
+log = logging.getLogger(__name__)
 
 
 def mirror(phi: np.ndarray) -> np.ndarray:
@@ -160,27 +163,41 @@ def approach(family: ChamberFamily, h_um: float, *, time_s: float, start: np.nda
     :func:`cellwet.sim.continuation.map_phi` (y affine between the faces, which the stretched box
     already is, and x rescaled by h_src / h_dst so that the area is kept). (A given start is stepped
     at half the scene's dt: its first Stokes solves carry a transient flow that can exceed the CFL
-    limit.)"""
+    limit.) The approach only makes a start for Newton, whose map runs at the scene's own dt, so
+    where its run stops unstable within its first second (the bridge's first steps at `accurate`
+    under the reading `printed` exceed the advective CFL limit: 0.56 at h = 4 um) it is run again
+    from its start at half the step, down to an eighth of the scene's; a later stop, or one at an
+    eighth, is raised."""
     from cellwet.sim.model import CellModel, State
-    from cellwet.sim.run import default_observers, run
+    from cellwet.sim.run import SimulationError, default_observers, run
 
     sc = family.scene(h_um)
     dt = dt_s if dt_s is not None else (sc.numerics.dt_s / 2 if start is not None else sc.numerics.dt_s)
-    model = CellModel(sc.params, replace(sc.numerics, max_time_s=float(time_s), dt_s=float(dt)))
-    st = model.initial_state()
-    if start is not None:
-        # the family's map state: phi, its velocity (the map's Stokes start), the frame co-moving
-        phi = np.asarray(start, dtype=float).reshape(model.grid.shape).copy()
-        if start_h_um is not None and abs(start_h_um - h_um) > 1e-12:
-            from cellwet.sim.continuation import map_phi
+    while True:
+        model = CellModel(sc.params, replace(sc.numerics, max_time_s=float(time_s), dt_s=float(dt)))
+        st = model.initial_state()
+        if start is not None:
+            # the family's map state: phi, its velocity (the map's Stokes start), the frame co-moving
+            phi = np.asarray(start, dtype=float).reshape(model.grid.shape).copy()
+            if start_h_um is not None and abs(start_h_um - h_um) > 1e-12:
+                from cellwet.sim.continuation import map_phi
 
-            src = family.scene(start_h_um)
-            phi = map_phi(phi, src_params=src.params, src_numerics=src.numerics, dst_params=sc.params,
-                          dst_numerics=sc.numerics)
-        st = State(phi, np.zeros_like(phi), np.zeros_like(phi))
-    observers = [o for o in default_observers(model) if type(o).__name__ != "SteadyState"]
-    st, _rec = run(model, st, observers)
-    return st.phi.ravel().copy()
+                src = family.scene(start_h_um)
+                phi = map_phi(phi, src_params=src.params, src_numerics=src.numerics, dst_params=sc.params,
+                              dst_numerics=sc.numerics)
+            st = State(phi, np.zeros_like(phi), np.zeros_like(phi))
+        observers = [o for o in default_observers(model) if type(o).__name__ != "SteadyState"]
+        try:
+            st, _rec = run(model, st, observers)
+        except SimulationError as exc:
+            at = exc.state.t_s if exc.state is not None else 0.0
+            if at > 1.0 + 1e-9 or dt <= sc.numerics.dt_s / 8 * (1 + 1e-9):
+                raise
+            log.info("branches: the approach at h = %.3f um stopped at t = %.2f s at dt %.3g s (%s); again "
+                     "at dt %.3g s", h_um, at, dt, exc, dt / 2)
+            dt /= 2
+            continue
+        return st.phi.ravel().copy()
 
 
 def solve_at(family: ChamberFamily, x0: np.ndarray, h_um: float, *, residual_tol: float = 1e-4,

@@ -187,3 +187,52 @@ def test_the_checks_on_the_map_take_the_states_image_once_for_all_and_give_the_s
                   start.reshape(fam.ny, fam.nx)), g0=g0))
     assert shared == alone  # the same numbers, bit for bit
     assert calls_alone - fam.calls == 2  # three images of x mapped before, one now
+
+
+def test_an_approach_that_goes_unstable_at_its_first_steps_is_run_again_at_half_the_step(monkeypatch):
+    # the bridge's first steps at accurate under `printed` exceed the CFL limit (0.56 at h = 4 um);
+    # the approach only makes Newton's start, so it halves its step there, down to an eighth
+    import cellwet.sim.run as run_module
+
+    fam = ChamberFamily(UNIT, preset="draft", h_max_um=8.0, period_s=2.0)
+    real_run = run_module.run
+    seen = []
+
+    def flaky(model, st, observers, *a, **k):
+        seen.append(model.numerics.dt_s)
+        if len(seen) < 3:
+            exc = run_module.SimulationError("simulation unstable at step 1: advective CFL number 0.56 exceeds 0.5")
+            exc.state = replace(st, t_s=model.numerics.dt_s)
+            raise exc
+        return real_run(model, st, observers, *a, **k)
+
+    monkeypatch.setattr(run_module, "run", flaky)
+    dt = fam.scene(6.0).numerics.dt_s
+    phi = approach(fam, 6.0, time_s=0.2)
+    assert seen == pytest.approx([dt, dt / 2, dt / 4])
+    assert np.isfinite(phi).all()
+    # a stop later than the first second, or at an eighth of the step, is raised
+    seen.clear()
+
+    def late(model, st, observers, *a, **k):
+        seen.append(model.numerics.dt_s)
+        exc = run_module.SimulationError("unstable")
+        exc.state = replace(st, t_s=5.0)
+        raise exc
+
+    monkeypatch.setattr(run_module, "run", late)
+    with pytest.raises(run_module.SimulationError):
+        approach(fam, 6.0, time_s=10.0)
+    assert seen == pytest.approx([dt])
+    seen.clear()
+
+    def always(model, st, observers, *a, **k):
+        seen.append(model.numerics.dt_s)
+        exc = run_module.SimulationError("unstable")
+        exc.state = replace(st, t_s=model.numerics.dt_s)
+        raise exc
+
+    monkeypatch.setattr(run_module, "run", always)
+    with pytest.raises(run_module.SimulationError):
+        approach(fam, 6.0, time_s=10.0)
+    assert seen == pytest.approx([dt, dt / 2, dt / 4, dt / 8])
