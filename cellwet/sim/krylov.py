@@ -70,7 +70,6 @@ def gmres(matvec: Callable[[np.ndarray], np.ndarray], b: np.ndarray, *, rtol: fl
         r = b - np.asarray(matvec(x.copy()), dtype=float).ravel()
         products += 1
     target = rtol * bnorm
-    rel = float(np.linalg.norm(r)) / bnorm
     for _cycle in range(max_restarts):
         beta = float(np.linalg.norm(r))
         rel = beta / bnorm
