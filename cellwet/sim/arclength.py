@@ -32,6 +32,7 @@ import numpy as np
 
 from cellwet import CellwetError
 from cellwet.sim.krylov import gmres
+from cellwet.sim.linesearch import backtrack
 
 # (x, lam) -> (G(x; lam), v): the map at a parameter and the speed it measured
 ParamMap = Callable[[np.ndarray, float], tuple[np.ndarray, float]]
@@ -112,15 +113,15 @@ def correct(advance: ParamMap, x_pred: np.ndarray, lam_pred: float, tangent: tup
 
         rhs = -np.concatenate([f, [n * arc]])
         dy = gmres(matvec, rhs, rtol=forcing, restart=gmres_restart, max_restarts=gmres_max_restarts).x
-        for step in (1.0, 0.5, 0.25, 0.125):
+        def trial(step, x=x, lam=lam, dy=dy):
             xt, lt = x + step * dy[:n], lam + step * float(dy[n])
             gt, vt, ft, at = residual(xt, lt)
-            mt = float(np.sqrt(np.dot(ft, ft) + (n * at) ** 2))
-            if np.isfinite(mt) and mt < merit:
-                break
-        else:
+            return float(np.sqrt(np.dot(ft, ft) + (n * at) ** 2)), (xt, lt, gt, vt, ft, at)
+
+        taken = backtrack(trial, merit)
+        if taken is None:
             return None, f"no Newton step lowered the residual at step {k} (||F||_inf {np.abs(f).max():.2e})"
-        x, lam, gx, v, f, arc, merit = xt, lt, gt, vt, ft, at, mt
+        (x, lam, gx, v, f, arc), merit = taken
         r = float(np.abs(f).max())
         if r <= residual_tol:
             return BranchPoint(x, lam, float(v), r, k, g.calls), f"converged after {k} Newton steps"

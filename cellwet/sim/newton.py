@@ -48,6 +48,7 @@ from scipy.sparse.linalg import LinearOperator
 from cellwet import CellwetError
 from cellwet.sim import observables as obs
 from cellwet.sim.krylov import gmres
+from cellwet.sim.linesearch import backtrack
 from cellwet.sim.secant import SecantPreconditioner
 
 # x -> (G(x), v): the realigned map over T and the speed it measured
@@ -106,7 +107,8 @@ def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, s
 
     Each Newton step solves ``(I - J) dx = G(x) - x`` (J: :func:`jacobian_operator`) by GMRES to
     the relative residual ``forcing``, then takes the longest of ``1, 1/2, 1/4, 1/8`` of ``dx`` that
-    lowers ``||F||_2`` (the merit function whose descent direction the Newton step is). It stops
+    lowers ``||F||_2``, the merit function whose descent direction the Newton step is
+    (:func:`cellwet.sim.linesearch.backtrack`). It stops
     converged when ``||F||_inf <= residual_tol`` and the speed
     changed by at most ``speed_tol |v| + speed_floor`` since the previous iterate; it gives up
     after ``max_newton`` steps, or when no step lowers the residual.
@@ -130,18 +132,17 @@ def solve_fixed_point(advance: PeriodMap, x0: np.ndarray, *, speed_tol: float, s
     for k in range(1, max_newton + 1):
         jac = jacobian_operator(g, x, gx, fd_rel_step=fd_rel_step)
         dx = _preconditioned_gmres(jac, f, pre, rtol=forcing, restart=gmres_restart, maxiter=gmres_max_restarts)
-        step_ok = False
-        for lam in (1.0, 0.5, 0.25, 0.125):
+        def trial(lam, x=x, dx=dx):
             xt = x + lam * dx
             gt, vt = g(xt)
             ft = gt - xt
-            mt = float(np.linalg.norm(ft))
-            if np.isfinite(mt) and mt < merit:
-                step_ok = True
-                break
-        if not step_ok:
+            return float(np.linalg.norm(ft)), (xt, gt, ft, vt)
+
+        taken = backtrack(trial, merit)
+        if taken is None:
             message = f"no Newton step lowered the residual (||F||_2 = {merit:.3g}) at step {k}"
             break
+        (xt, gt, ft, vt), mt = taken
         dv = abs(vt - v)
         rt = float(np.abs(ft).max())
         x, gx, f, v, merit = xt, gt, ft, vt, mt
