@@ -120,7 +120,8 @@ def _cmd_reproduce(args) -> int:
             raise CellwetError("--set with --matrix: put the overrides in the matrix file's readings "
                                "(each reading's sets = {...})")
         res = reproduce_matrix(args.figure, matrix=args.matrix, out=args.out, preset=args.preset,
-                               jobs=args.jobs, force=args.force, scheduler=args.scheduler)
+                               jobs=args.jobs, force=args.force, scheduler=args.scheduler,
+                               continuation=args.continuation)
         wide = res["matrix"]
         for name in res["readings"]:
             print(f"{name}: {int((wide[name] == 'holds').sum())} of {len(wide)} claims hold "
@@ -135,7 +136,7 @@ def _cmd_reproduce(args) -> int:
         print(f"wrote {args.out}/claims_matrix.csv, claims_matrix.md, claims_matrix.png and readings/NAME/")
         return 0
     res = reproduce(args.figure, out=args.out, preset=args.preset, jobs=args.jobs, force=args.force,
-                    scheduler=args.scheduler, sets=parse_sets(args.set))
+                    scheduler=args.scheduler, sets=parse_sets(args.set), continuation=args.continuation)
     for c in res["claims"]:
         print(f"[{'holds' if c['holds'] else 'FAILS'}] {c['id']}: {c['claim']} -- {c['evidence'][:160]}"
               + steadiness_note(c))
@@ -693,6 +694,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="reproduce under each reading of FILE.toml (named sets of overrides; 'builtin': the "
                     "shipped readings) with one shared run cache; writes claims_matrix.csv/.md/.png")
     sp.add_argument("--out", required=True, help="output folder; an existing one is resumed from its cache")
+    sp.add_argument("--continuation", action="store_true",
+                    help="start each run from the steady state of its nearest finished neighbour (one numeric "
+                    "key apart) instead of the initial shape; off by default (docs/continuation.md); local "
+                    "processes only")
     sp.add_argument("--force", action="store_true", help="replace what cellwet wrote in a non-empty --out")
     verbosity_args(sp)
     sp.set_defaults(func=_cmd_reproduce)

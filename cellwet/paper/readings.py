@@ -258,15 +258,19 @@ def _stale_readings(outp: Path, readings: dict, src: Path) -> list[Path]:
 
 @releases_out_dirs
 def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, preset: str = "standard",
-                     jobs: int = 1, force: bool = False, resume: bool = True, scheduler=None) -> dict:
+                     jobs: int = 1, force: bool = False, resume: bool = True, scheduler=None,
+                     continuation: bool = False) -> dict:
     """Reproduce the figures ``names`` under every reading of the file ``matrix`` (one sweep, one
-    run cache), write each reading's outputs under ``out/readings/NAME/`` and the matrix files.
+    run cache; ``continuation`` as in :func:`cellwet.paper.reproduce.reproduce`), write each
+    reading's outputs under ``out/readings/NAME/`` and the matrix files.
     The folders an earlier run left there for readings the file does not have are removed once the
     outputs are written (:func:`_stale_readings`; refused before any run where one holds what
     cellwet did not write). Returns ``{"readings": ..., "matrix": wide DataFrame, "claims": {name:
     claims}, "removed_readings": [names], ...}``."""
     names = _check_names(names)
     readings = read_readings(matrix)
+    if continuation and scheduler is not None:  # before any folder is made
+        raise CellwetError("--continuation with --scheduler: continuation runs on local processes only; drop one")
     if scheduler is not None:
         require_scheduler_support(scheduler)
     src = builtin_readings_path() if str(matrix) == BUILTIN else Path(matrix)
@@ -278,7 +282,7 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
         files=[*MATRIX_FILES, *(f"readings/{r}/{f}" for r in readings for f in [*figure_files(names), MARKER])])
     stale = _stale_readings(outp, readings, src)
     every = [s for r in readings for n in names for s in specs[r][n]]
-    flat = run_sweep(every, outp / "cache", jobs=jobs, scheduler=scheduler)
+    flat = run_sweep(every, outp / "cache", jobs=jobs, scheduler=scheduler, continuation=continuation)
     claims: dict[str, list[dict]] = {}
     at = 0
     for r in readings:
@@ -300,7 +304,8 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
     plot_matrix(wide, outp / "claims_matrix.png")
     write_json(outp / "run.json", provenance(command="reproduce --matrix", figures=names, preset=preset,
                                              matrix_file=str(src), readings=readings,
-                                             scheduler=None if scheduler is None else str(scheduler)))
+                                             scheduler=None if scheduler is None else str(scheduler),
+                                             continuation=continuation))
     removed, kept = [], []
     for e in stale:
         # checked again: the sweep can take hours, and a file added meanwhile is the user's

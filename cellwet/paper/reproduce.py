@@ -24,6 +24,7 @@ TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "con
 # timings vary from run to run: kept apart in timings.csv, so that the same inputs give
 # byte-identical figure tables
 TIMING_COLUMNS = ["wall_s"]
+CONTINUATION_COLUMNS = ["started_from", "sim_time_s"]
 
 
 def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
@@ -42,8 +43,11 @@ def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
 def timing_table(fig: Figure, name: str, results: list[dict]) -> pd.DataFrame:
     """The runs' wall times (``figure``, the run's labels, ``wall_s``), apart from the tables."""
     keys = sorted(_label_keys(fig))
+    # what a continued run started from (the parent's cache key, or "cold") and the model time it
+    # took: columns only where the sweep was continued (a cold sweep's table keeps its columns)
+    extra = CONTINUATION_COLUMNS if any("started_from" in r for r in results) else []
     rows = [{"figure": name, **{k: r.get(k) for k in keys if k in r},
-             **{c: r.get(c) for c in TIMING_COLUMNS}} for r in results]
+             **{c: r.get(c) for c in TIMING_COLUMNS + extra}} for r in results]
     return pd.DataFrame(rows)
 
 
@@ -202,14 +206,20 @@ def _check_names(names: list[str]) -> list[str]:
 
 @releases_out_dirs
 def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jobs: int = 1,
-              force: bool = False, resume: bool = True, scheduler=None, sets: dict | None = None) -> dict:
+              force: bool = False, resume: bool = True, scheduler=None, sets: dict | None = None,
+              continuation: bool = False) -> dict:
     """Run the figures' sweeps and write each figure's table, plot and claims.
 
     ``sets``: overrides applied to every run of every figure (``cellwet reproduce --set``; a
     reading of the paper, docs/paper-figures.md "Readings"); recorded in claims.json, claims.md and
-    run.json, and part of every run's cache key."""
+    run.json, and part of every run's cache key. ``continuation`` (``--continuation``; off by
+    default): each run starts from its nearest finished neighbour's steady state
+    (:func:`cellwet.sim.sweep.run_sweep`; docs/continuation.md), each run's ``started_from`` in
+    timings.csv, the choice in run.json."""
     names = _check_names(names)
     sets = dict(sets or {})
+    if continuation and scheduler is not None:  # before any folder is made
+        raise CellwetError("--continuation with --scheduler: continuation runs on local processes only; drop one")
     if scheduler is not None:
         require_scheduler_support(scheduler)
     specs = figure_specs(names, preset, sets)
@@ -219,10 +229,12 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     logging.getLogger(__name__).info("reproduce: %d figure(s) %s", len(names), where)
     # one sweep over every figure's runs, the costliest first: figure by figure, each figure's
     # last run held the next figure's start with the other processes idle
-    flat = run_sweep([s for n in names for s in specs[n]], outp / "cache", jobs=jobs, scheduler=scheduler)
+    flat = run_sweep([s for n in names for s in specs[n]], outp / "cache", jobs=jobs, scheduler=scheduler,
+                     continuation=continuation)
     all_claims = write_figures(outp, names, specs, flat, preset=preset, sets=sets)
     write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset, sets=sets,
-                                             scheduler=None if scheduler is None else str(scheduler)))
+                                             scheduler=None if scheduler is None else str(scheduler),
+                                             continuation=continuation))
     return {"claims": all_claims}
 
 

@@ -513,14 +513,15 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
     with pool as ex:
         futs = {}
 
-        def launch(k):
-            futs[ex.submit(_execute, unique[k], start_of(k), keep_state=True)] = k
-
-        # roots first, costliest first (todo is in that order)
-        for _, k in todo:
-            if parent_of[k] not in todo_keys:
-                launch(k)
-        while futs:
+        # at most one run per process in flight, so that each result is cached (and counted) as
+        # it finishes, also in one process, where a submission runs at once: the roots first,
+        # costliest first (todo is in that order), a finished run's children before them (a chain
+        # is the sweep's longest path)
+        ready = [k for _, k in todo if parent_of[k] not in todo_keys]
+        while ready or futs:
+            while ready and len(futs) < max(1, jobs):
+                k = ready.pop(0)
+                futs[ex.submit(_execute, unique[k], start_of(k), keep_state=True)] = k
             done, _ = wait_first(list(futs))
             for fut in done:
                 k = futs.pop(fut)
@@ -540,5 +541,4 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
                     finals[k] = final
                     _save_state(cache_dir, k, final)
                 store(k, summary)
-                for child in children.get(k, ()):
-                    launch(child)
+                ready[:0] = children.get(k, [])

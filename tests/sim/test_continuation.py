@@ -152,6 +152,28 @@ def test_a_continued_run_that_stops_short_of_a_steady_state_is_not_cached_under_
         assert again[k] == pytest.approx(cold[k], rel=1e-9, abs=1e-12), k
 
 
+def test_a_continued_sweep_on_one_process_caches_each_run_before_it_starts_the_next(tmp_path, monkeypatch):
+    """A killed sweep keeps what it finished: each run's result is in the cache (and counted) before
+    the next run starts, the roots of independent lines included (they used to run one after
+    another first, cached only once all had finished)."""
+    import cellwet.sim.sweep as sweep
+
+    real = sweep._execute
+    seen = []
+
+    def recording(s, start=None, *, keep_state=False):
+        seen.append(sorted(p.stem for p in tmp_path.glob("*.json")))
+        return real(s, start, keep_state=keep_state)
+
+    monkeypatch.setattr(sweep, "_execute", recording)
+    # two lines (max_time_s, a numerics key, is no continuation): 15 -> 20 at 8 s, and 15 at 6 s
+    specs = [spec("static_wetting", "draft", {"a": a}, adhesion_pN=a, **{**QUICK, "max_time_s": t})
+             for a, t in ((15.0, 8.0), (20.0, 8.0), (15.0, 6.0))]
+    r = run_sweep(specs, tmp_path, progress=False, continuation=True)
+    assert [x["started_from"] for x in r] == ["cold", specs[0].key(), "cold"]
+    assert [len(files) for files in seen] == [0, 1, 2]
+
+
 @pytest.mark.slow  # six standard runs to their steady states, about 1 min on one core
 @pytest.mark.parametrize("case", [
     CONTINUATION_CASES[0],
