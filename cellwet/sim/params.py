@@ -170,8 +170,9 @@ class Numerics:
     (preconditioned conjugate gradients with the same spectral preconditioner);
     ``stokes_tol`` the relative stopping tolerance (for richardson the paper's
     max|u_{k+1}-u_k|/max|u_k|, for cg the relative residual); ``stokes_max_iter`` the cap;
-    ``max_time_s`` the time limit; ``steady_tol``, ``steady_shape_tol`` and ``steady_window_s``
-    the steady-state rule (relative change of the speed between three consecutive half-windows,
+    ``max_time_s`` the time limit; ``steady_tol``, ``steady_shape_tol``, ``steady_window_s`` and
+    ``steady_speed_floor_um_per_s`` the steady-state rule (change of the speed between three
+    consecutive half-windows under ``steady_tol |v| + steady_speed_floor_um_per_s``,
     and of the effective height, the cell length and the contact lengths over the window,
     :class:`cellwet.sim.run.SteadyState`; the shape's tolerance is tighter because
     the shape is smooth in time while the speed carries grid-crossing noise, and a shape still
@@ -212,6 +213,11 @@ class Numerics:
     steady_tol: float = 2e-3
     steady_shape_tol: float = 5e-4
     steady_window_s: float = 20.0
+    # the speed tolerance's absolute part (um/s): the rule's speed tolerance is steady_tol |v| +
+    # this, so that a static cap (v ~ 1e-12 um/s) can be steady; 2e-4 until 2026-12-24 (eighth stop),
+    # 0.4-1.1% of the default reading's speeds of Figs. 2-3, so that a run could stop 0.26% from its
+    # steady speed under a 0.2% rule (docs/investigations/2026-12-24-steady-speed-floor.md)
+    steady_speed_floor_um_per_s: float = 2e-5
     # the longest period (s) of a limit cycle the steady-state rule recognises (0: off;
     # :func:`cellwet.sim.run.limit_cycle`)
     steady_max_period_s: float = 60.0
@@ -282,6 +288,8 @@ class Numerics:
         _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.dy_um + 1e-12,
                  f"a number (um) within one grid row ({self.domain_y_um / self.ny:.4g} um): it places "
                  "the faces between rows", prefix="")
+        _require("numerics steady_speed_floor_um_per_s", self.steady_speed_floor_um_per_s, lambda v: v >= 0,
+                 "a number >= 0 (um/s)", prefix="")
         _require("numerics steady_max_period_s", self.steady_max_period_s, lambda v: v >= 0,
                  "a number >= 0 (s; 0: no periodic steady state)", prefix="")
         _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,

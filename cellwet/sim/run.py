@@ -426,7 +426,7 @@ class SteadyState(Observer):
     ``record.cycle_window_s`` are set and the summary averages over whole pairs of that window."""
 
     def __init__(self, window_s: float, tol: float, every_steps: int,
-                 speed_floor_um_per_s: float = 2e-4, shape_tol: float | None = None,
+                 speed_floor_um_per_s: float = 2e-5, shape_tol: float | None = None,
                  max_period_s: float = 0.0):
         self.window = window_s
         self.tol = tol
@@ -635,6 +635,7 @@ def default_observers(model: CellModel, *, progress: bool = False, checkpoint: P
     every = max(1, int(round(n.sample_every_s / n.dt_s)))
     obsv: list[Observer] = [BlowUpGuard(), AreaWatch(), Sampler(every), DomainGuard(every),
                             SteadyState(n.steady_window_s, n.steady_tol, every,
+                                        speed_floor_um_per_s=n.steady_speed_floor_um_per_s,
                                         shape_tol=n.steady_shape_tol, max_period_s=n.steady_max_period_s)]
     if progress:
         obsv.append(Progress(label=label))

@@ -1,14 +1,18 @@
 """The steady rule's speed floor (2026-12-24-steady-speed-floor.md): the three runs of Fig. 3's
 continuation point and the one-substrate A = 20 pN run at `standard`, with the floor of
-:class:`cellwet.sim.run.SteadyState` set to FLOOR um/s (2e-4 in cellwet).
+:class:`cellwet.sim.run.SteadyState` set to FLOOR um/s (2e-4 in cellwet until the eighth stop, 2e-5 since;
+now also ``--set steady_speed_floor_um_per_s=FLOOR``).
 
     python3 docs/investigations/2026-12-24-steady-speed-floor.py FLOOR
     python3 docs/investigations/2026-12-24-steady-speed-floor.py creep
+    python3 docs/investigations/2026-12-24-steady-speed-floor.py compare OLD NEW
 
 FLOOR: the 6 um chamber (cold), the 8 um chamber cold and continued from the 6 um state, and the
 one-substrate run: each one's steady speed and the model time at which the rule held. ``creep``:
 the 8 um chamber continued from the 6 um state with the rule off for 300 s, its speed over each
-10 s window (one face-sweep period).
+10 s window (one face-sweep period). ``compare OLD NEW``: two ``cellwet reproduce all`` folders (e.g.
+``--set steady_speed_floor_um_per_s=2e-4`` and the default), every run whose speed or model time
+differs, the model time summed.
 """
 
 import sys
@@ -55,7 +59,30 @@ def creep() -> None:
         print(f"{t:4d} s: speed over the last 10 s {window_speed(rec.samples, t - 10, t):.6f} um/s")
 
 
+def compare(old: str, new: str) -> None:
+    import pandas as pd
+
+    figures = ["fig2", "fig3", "fig4", "s2", "s3", "s4", "s6", "s7", "s8", "s12"]
+    rows = []
+    for f in figures:
+        a, b = pd.read_csv(f"{old}/{f}.csv"), pd.read_csv(f"{new}/{f}.csv")
+        for i in range(len(a)):
+            va, vb = float(a.speed_um_per_s[i]), float(b.speed_um_per_s[i])
+            rows.append({"figure": f, "row": i, "old_um_per_s": va, "new_um_per_s": vb,
+                         "change_pct": 100 * (vb / va - 1) if abs(va) > 1e-9 else float("nan"),
+                         "old_model_s": a.sim_time_s[i], "new_model_s": b.sim_time_s[i],
+                         "steady": f"{a.steady[i]}/{b.steady[i]}"})
+    d = pd.DataFrame(rows)
+    moved = d[(d.change_pct.abs() > 1e-6) | (d.old_model_s != d.new_model_s)]
+    print(f"{len(d)} runs; {len(moved)} with another speed or model time")
+    print(moved.to_string(index=False))
+    print(f"model time summed: {d.old_model_s.sum():.1f} s -> {d.new_model_s.sum():.1f} s")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    if len(sys.argv) != (4 if sys.argv[1:2] == ["compare"] else 2):
         sys.exit(__doc__)
-    creep() if sys.argv[1] == "creep" else main(float(sys.argv[1]))
+    if sys.argv[1] == "compare":
+        compare(sys.argv[2], sys.argv[3])
+    else:
+        creep() if sys.argv[1] == "creep" else main(float(sys.argv[1]))

@@ -330,3 +330,35 @@ def test_steady_rule_waits_for_a_shape_still_relaxing():
     assert preset("standard").steady_shape_tol < preset("standard").steady_tol
     with pytest.raises(Exception, match="steady_shape_tol"):
         preset("standard", steady_shape_tol=0.0)
+
+
+def test_the_steady_rules_speed_floor_is_a_small_part_of_a_slow_cells_tolerance():
+    """A 0.03 um/s cell (the default reading's Figs. 2-3 speeds) whose half-window speeds swing by
+    0.5% (1.5e-4 um/s) is not steady under the 0.2% rule: the floor, 2e-5 um/s, adds 0.07% of its
+    speed. Under the floor of earlier releases, 2e-4 um/s (0.67% of it), the same run was steady."""
+    from types import SimpleNamespace
+
+    from cellwet.sim.run import RunRecord, Sample, SteadyState, default_observers
+
+    speeds = {0: 0.03, 1: 0.03, 2: 0.03015, 3: 0.03}  # per 10 s half-window, t = 0-40 s
+
+    def x_c(t):
+        k = min(int(t // 10), 3)
+        return sum(10.0 * speeds[i] for i in range(k)) + speeds[k] * (t - 10.0 * k)
+
+    rec_of = lambda: RunRecord(samples=[  # noqa: E731
+        Sample(t_s=float(t), x_c_um=x_c(t), area_um2=100.0, effective_height_um=5.0, cell_length_um=26.0,
+               contact_length_bottom_um=22.0, contact_length_top_um=None, stokes_iterations=1.0,
+               stokes_residual=0.0, max_flow_um_per_s=1.0) for t in np.arange(0.0, 40.0 + 1e-9, 0.5)])
+    state = SimpleNamespace(t_s=40.0)
+    for floor, steady in ((2e-5, False), (2e-4, True)):
+        rec = rec_of()
+        said = SteadyState(20.0, 2e-3, 1, speed_floor_um_per_s=floor)(None, state, None, rec)
+        assert rec.steady is steady and (said is not None) is steady, floor
+    n = preset("standard")
+    assert n.steady_speed_floor_um_per_s == 2e-5
+    model = SimpleNamespace(numerics=n)
+    rule = [o for o in default_observers(model) if isinstance(o, SteadyState)][0]
+    assert rule.floor == n.steady_speed_floor_um_per_s
+    with pytest.raises(Exception, match="steady_speed_floor_um_per_s"):
+        preset("standard", steady_speed_floor_um_per_s=-1e-5)
