@@ -179,8 +179,8 @@ def test_a_continued_sweep_on_one_process_caches_each_run_before_it_starts_the_n
     CONTINUATION_CASES[0],
     pytest.param(CONTINUATION_CASES[1], marks=pytest.mark.xfail(
         strict=True, reason="measured 2026-12-24 (docs/continuation.md): from the 6 um state the 8 um run stops "
-        "0.37% below the cold one (0.0293178 against 0.0294264 um/s), beyond the steady rule's 0.2%; run on to "
-        "600 s the two stay 0.08% apart")),
+        "0.27% below the cold one (0.0293472 against 0.0294264 um/s; 0.37% under the floor 2e-4 of earlier "
+        "releases), beyond the steady rule's 0.2%; run on to 600 s the two stay 0.08% apart")),
     CONTINUATION_CASES[2],
 ], ids=["fig2-A20-to-30", "fig3-h6-to-8", "fig3d-bottom30-to-40"])
 def test_a_figure_point_continued_from_its_neighbour_gives_the_cold_answer(tmp_path, case):
