@@ -291,7 +291,7 @@ def reproduce_matrix(names: list[str], *, matrix: str | Path, out: str | Path, p
         sub.mkdir(parents=True, exist_ok=True)
         written: list[str] = []
         claims[r] = write_figures(sub, names, specs[r], flat[at:at + n_runs], preset=preset,
-                                  sets=readings[r]["sets"], written=written)
+                                  sets=readings[r]["sets"], written=written, continuation=continuation)
         # the record of what cellwet wrote here (an earlier run's files too): what a later rerun
         # with another matrix file may remove
         write_json(sub / MARKER, {"command": MATRIX_COMMAND, "reading": r,

@@ -24,7 +24,6 @@ TABLE_COLUMNS = ["speed_um_per_s", "effective_height_um", "cell_length_um", "con
 # timings vary from run to run: kept apart in timings.csv, so that the same inputs give
 # byte-identical figure tables
 TIMING_COLUMNS = ["wall_s"]
-CONTINUATION_COLUMNS = ["started_from", "sim_time_s"]
 
 
 def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
@@ -40,14 +39,18 @@ def figure_table(fig: Figure, results: list[dict]) -> pd.DataFrame:
     return df
 
 
-def timing_table(fig: Figure, name: str, results: list[dict]) -> pd.DataFrame:
-    """The runs' wall times (``figure``, the run's labels, ``wall_s``), apart from the tables."""
+def timing_table(fig: Figure, name: str, results: list[dict], *, continuation: bool = False) -> pd.DataFrame:
+    """The runs' wall times (``figure``, the run's labels, ``wall_s``), apart from the tables; with
+    ``continuation`` (a continued sweep) also what each run started from (``started_from``: the
+    parent's cache key, or "cold", which a run a cold sweep cached also is) and its model time
+    (``sim_time_s``). A cold sweep's table keeps its columns, whatever its cache holds."""
     keys = sorted(_label_keys(fig))
-    # what a continued run started from (the parent's cache key, or "cold") and the model time it
-    # took: columns only where the sweep was continued (a cold sweep's table keeps its columns)
-    extra = CONTINUATION_COLUMNS if any("started_from" in r for r in results) else []
-    rows = [{"figure": name, **{k: r.get(k) for k in keys if k in r},
-             **{c: r.get(c) for c in TIMING_COLUMNS + extra}} for r in results]
+    rows = []
+    for r in results:
+        row = {"figure": name, **{k: r.get(k) for k in keys if k in r}, **{c: r.get(c) for c in TIMING_COLUMNS}}
+        if continuation:
+            row.update(started_from=r.get("started_from", "cold"), sim_time_s=r.get("sim_time_s"))
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -231,7 +234,7 @@ def reproduce(names: list[str], *, out: str | Path, preset: str = "standard", jo
     # last run held the next figure's start with the other processes idle
     flat = run_sweep([s for n in names for s in specs[n]], outp / "cache", jobs=jobs, scheduler=scheduler,
                      continuation=continuation)
-    all_claims = write_figures(outp, names, specs, flat, preset=preset, sets=sets)
+    all_claims = write_figures(outp, names, specs, flat, preset=preset, sets=sets, continuation=continuation)
     write_json(outp / "run.json", provenance(command="reproduce", figures=names, preset=preset, sets=sets,
                                              scheduler=None if scheduler is None else str(scheduler),
                                              continuation=continuation))
@@ -247,10 +250,12 @@ def figure_files(names: list[str]) -> list[str]:
 
 
 def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]], flat: list[dict], *,
-                  preset: str, sets: dict, written: list[str] | None = None) -> list[dict]:
+                  preset: str, sets: dict, written: list[str] | None = None,
+                  continuation: bool = False) -> list[dict]:
     """The figures' tables, plots, the theory comparison and the claims (claims.json, claims.md)
     from the sweep's results ``flat`` (in the order of ``specs``); returns the claims. ``written``
-    (optional) gets the name of each file written into ``outp``."""
+    (optional) gets the name of each file written into ``outp``; ``continuation``: the sweep was
+    continued (:func:`timing_table`'s columns)."""
     def target(name: str) -> Path:
         if written is not None:
             written.append(name)
@@ -266,7 +271,7 @@ def write_figures(outp: Path, names: list[str], specs: dict[str, list[RunSpec]],
         df = figure_table(fig, results)
         tables[n] = df
         write_csv(target(f"{n}.csv"), df)
-        timings.append(timing_table(fig, n, results))
+        timings.append(timing_table(fig, n, results, continuation=continuation))
         plot_figure(fig, df, results, target(f"{n}.png"))
         if n == "fig4" and "friction_Pa_s_per_um" in df and (df.get("panel") == "a").any():
             plot_speed_map(df[df.panel == "a"], target("fig4_map.png"))

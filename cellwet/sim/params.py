@@ -288,8 +288,8 @@ class Numerics:
         _require("numerics face_offset_um", self.face_offset_um, lambda v: abs(v) <= self.dy_um + 1e-12,
                  f"a number (um) within one grid row ({self.domain_y_um / self.ny:.4g} um): it places "
                  "the faces between rows", prefix="")
-        _require("numerics steady_speed_floor_um_per_s", self.steady_speed_floor_um_per_s, lambda v: v >= 0,
-                 "a number >= 0 (um/s)", prefix="")
+        _require("numerics steady_speed_floor_um_per_s", self.steady_speed_floor_um_per_s, lambda v: v > 0,
+                 "a positive number (um/s; without it a static cell is never steady)", prefix="")
         _require("numerics steady_max_period_s", self.steady_max_period_s, lambda v: v >= 0,
                  "a number >= 0 (s; 0: no periodic steady state)", prefix="")
         _require("numerics face_sweep_period_s", self.face_sweep_period_s, lambda v: v >= 0,

@@ -18,9 +18,16 @@ def test_continuation_is_recorded_per_run_and_a_cold_sweep_keeps_its_columns(tmp
     t = pd.read_csv(tmp_path / "c" / "timings.csv")
     assert t["started_from"].tolist() == ["cold", "cold"] and (t["sim_time_s"] > 0).all()
     assert json.loads((tmp_path / "c" / "run.json").read_text())["continuation"] is True
+    cold_columns = ["figure", "adhesion_pN", "wall_s"]
     assert main([*args, "--out", str(tmp_path / "o")]) == 0
-    assert pd.read_csv(tmp_path / "o" / "timings.csv").columns.tolist() == ["figure", "adhesion_pN", "wall_s"]
+    assert pd.read_csv(tmp_path / "o" / "timings.csv").columns.tolist() == cold_columns
     assert json.loads((tmp_path / "o" / "run.json").read_text())["continuation"] is False
+    # the columns follow the command, not the cache: a cold resume of the continued folder keeps a
+    # cold table; a continued resume of the cold folder says its cached runs started cold
+    assert main([*args, "--out", str(tmp_path / "c")]) == 0
+    assert pd.read_csv(tmp_path / "c" / "timings.csv").columns.tolist() == cold_columns
+    assert main([*args, "--continuation", "--out", str(tmp_path / "o")]) == 0
+    assert pd.read_csv(tmp_path / "o" / "timings.csv")["started_from"].tolist() == ["cold", "cold"]
 
 
 @pytest.mark.parametrize("matrix", [False, True])
