@@ -95,7 +95,8 @@ def test_reproduce_runs_every_figure_in_one_sweep_and_splits_the_tables_back(tmp
 
     calls = []
 
-    def fake_sweep(specs, cache, *, jobs, scheduler):
+    def fake_sweep(specs, cache, *, jobs, scheduler, continuation=False):
+        assert continuation is False  # off unless asked for
         calls.append(specs)
         out = []
         for s in specs:

@@ -18,7 +18,8 @@ from cellwet.sim.sweep import spec
 
 
 def _fake_sweep(calls):
-    def fake(specs, cache, *, jobs, scheduler):
+    def fake(specs, cache, *, jobs, scheduler, continuation=False):
+        assert continuation is False  # off unless asked for
         calls.append(list(specs))
         out = []
         for s in specs:
@@ -274,10 +275,10 @@ def test_a_file_added_to_a_stale_reading_during_the_run_keeps_its_folder(tmp_pat
     fake = _fake_sweep(calls)
     out = tmp_path / "out"
 
-    def adding(specs, cache, *, jobs, scheduler):  # the user writes into the stale folder meanwhile
+    def adding(specs, cache, *, jobs, scheduler, continuation=False):  # the user writes into the stale folder meanwhile
         if len(calls) == 1:
             (out / "readings" / "high" / "notes.txt").write_text("mine\n")
-        return fake(specs, cache, jobs=jobs, scheduler=scheduler)
+        return fake(specs, cache, jobs=jobs, scheduler=scheduler, continuation=continuation)
 
     monkeypatch.setattr(RD, "run_sweep", adding)
     argv = ["reproduce", "s3", "--preset", "draft", "--out", str(out), "--matrix"]
