@@ -495,7 +495,7 @@ def _run_continued(specs, keys, todo, results, store, cache_dir: Path, *, jobs: 
     parent_of = {ukeys[i]: (None if j is None else ukeys[j]) for i, j in plan}
     todo_keys = {k for _, k in todo}
     children: dict[str, list[str]] = {}
-    for k in todo_keys:
+    for _, k in todo:  # in todo's order (costliest first), not a set's
         pk = parent_of[k]
         if pk in todo_keys:
             children.setdefault(pk, []).append(k)
