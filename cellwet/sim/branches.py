@@ -173,21 +173,19 @@ def approach(family: ChamberFamily, h_um: float, *, time_s: float, start: np.nda
 
     sc = family.scene(h_um)
     dt = dt_s if dt_s is not None else (sc.numerics.dt_s / 2 if start is not None else sc.numerics.dt_s)
-    phi = None  # the start carried onto h, made once (a retry at a smaller step starts from it again)
+    phi = None  # the start carried onto h, once (a retry at a smaller step starts from it again)
+    if start is not None:
+        # the family's map state: phi, its velocity (the map's Stokes start), the frame co-moving
+        phi = np.asarray(start, dtype=float).reshape(sc.numerics.ny, sc.numerics.nx).copy()
+        if start_h_um is not None and abs(start_h_um - h_um) > 1e-12:
+            from cellwet.sim.continuation import map_phi
+
+            src = family.scene(start_h_um)
+            phi = map_phi(phi, src_params=src.params, src_numerics=src.numerics, dst_params=sc.params,
+                          dst_numerics=sc.numerics)
     while True:
         model = CellModel(sc.params, replace(sc.numerics, max_time_s=float(time_s), dt_s=float(dt)))
-        st = model.initial_state()
-        if start is not None:
-            if phi is None:
-                # the family's map state: phi, its velocity (the map's Stokes start), the frame co-moving
-                phi = np.asarray(start, dtype=float).reshape(model.grid.shape).copy()
-                if start_h_um is not None and abs(start_h_um - h_um) > 1e-12:
-                    from cellwet.sim.continuation import map_phi
-
-                    src = family.scene(start_h_um)
-                    phi = map_phi(phi, src_params=src.params, src_numerics=src.numerics, dst_params=sc.params,
-                                  dst_numerics=sc.numerics)
-            st = State(phi.copy(), np.zeros_like(phi), np.zeros_like(phi))
+        st = model.initial_state() if phi is None else State(phi.copy(), np.zeros_like(phi), np.zeros_like(phi))
         observers = [o for o in default_observers(model) if type(o).__name__ != "SteadyState"]
         try:
             st, _rec = run(model, st, observers)
